@@ -1,0 +1,57 @@
+"""Physics: constitutive models and plasticity (pure NumPy, no dolfinx import).
+
+- :mod:`vnode_dolfinx.physics.materials`: linear, corotated and neo-Hookean models in
+  the invertible diagonalized form of Irving, Teran and Fedkiw 2004, with ``P`` and
+  ``dP/dF`` per cell; Rayleigh damping; membrane kinematics.
+- :mod:`vnode_dolfinx.physics.plasticity`: multiplicative plasticity ``F = Fe Fp``.
+
+See docs/materials.md.
+"""
+
+from __future__ import annotations
+
+from vnode_dolfinx.physics.materials import (
+    Corotated,
+    DiagonalizedMaterial,
+    FixedCorotated,
+    LinearElastic,
+    Material,
+    MembraneDeformation,
+    NeoHookean,
+    RayleighDamping,
+    check_deformation_gradient,
+    lame_parameters,
+    membrane_deformation_gradient,
+    signed_singular_values,
+    signed_svd,
+)
+from vnode_dolfinx.physics.plasticity import (
+    HenckyPlasticity,
+    PlasticState,
+    PlasticUpdate,
+    energy_density_with_plasticity,
+    stress_with_plasticity,
+    tangent_with_plasticity,
+)
+
+__all__ = [
+    "Corotated",
+    "DiagonalizedMaterial",
+    "FixedCorotated",
+    "HenckyPlasticity",
+    "LinearElastic",
+    "Material",
+    "MembraneDeformation",
+    "NeoHookean",
+    "PlasticState",
+    "PlasticUpdate",
+    "RayleighDamping",
+    "check_deformation_gradient",
+    "energy_density_with_plasticity",
+    "lame_parameters",
+    "membrane_deformation_gradient",
+    "signed_singular_values",
+    "signed_svd",
+    "stress_with_plasticity",
+    "tangent_with_plasticity",
+]
