@@ -1,0 +1,477 @@
+"""Continuous collision detection (CCD) for point-triangle and edge-edge pairs.
+
+Both kinds of query reduce to one question about a function of three parameters,
+
+- vertex-face: ``F(t, u, v) = p(t) - [f0(t) + u (f1(t) - f0(t)) + v (f2(t) - f0(t))]``
+  on ``t in [0, 1]``, ``u, v >= 0``, ``u + v <= 1``;
+- edge-edge: ``F(t, u, v) = [ea0(t) + u (ea1(t) - ea0(t))] - [eb0(t) + v (eb1(t) - eb0(t))]``
+  on ``[0, 1]^3``;
+
+with every point moving linearly, ``x(t) = x_t0 + t (x_t1 - x_t0)``. A collision is a
+zero of ``F`` in the (closed) domain: contact exactly at ``t = 0`` or ``t = 1``, or
+exactly on an edge or a vertex of the face, counts.
+
+Method (an inclusion-based root finder in the manner of Tight-Inclusion CCD, Wang et
+al. 2021, vectorised over all queries at once):
+
+- ``F`` is *multilinear* in ``(t, u, v)`` (degree at most one in each parameter), so
+  over any axis-aligned box its exact range per coordinate is spanned by its values at
+  the eight box corners. Each corner value is computed in ``float64`` with a rigorous
+  forward error bound ``err = gamma_7 * 18 * M`` per coordinate (``gamma_7 = 7u/(1-7u)``,
+  ``u = 2^-53``, ``M`` the largest magnitude of that coordinate over the eight input
+  points), derived from the standard bound ``|fl(E) - E| <= gamma_k E_abs`` for an
+  expression of depth ``k`` (here 7) whose absolute-value form ``E_abs`` is at most
+  ``18 M``. Box bounds are dyadic rationals, so bisection midpoints are exact.
+- A box is discarded only if, for some coordinate, the corner values lie entirely above
+  ``+eps`` or entirely below ``-eps`` (``eps = err + min_distance``): then ``F`` has
+  provably no zero (no point closer than ``min_distance`` in the max-norm) in it.
+  For vertex-face, a box is also discarded if it lies entirely outside the triangle
+  ``u + v <= 1`` (tested with rounding that can only keep boxes).
+- Surviving boxes are bisected along the parameter whose width is largest relative
+  to its tolerance; a box becomes *terminal* when every width is below its tolerance
+  (chosen so that ``F`` varies by at most ``tolerance`` over the box) or when its whole
+  range lies inside ``[-eps, eps]``. A terminal box makes the query a hit; its lower
+  time bound is a candidate time of impact, and live boxes starting later are dropped.
+  Boxes are processed earliest-first per query (a bounded number per round) so that
+  sliding or resting contacts, whose zero sets are curves or surfaces, stay cheap.
+- A query that needs more than ``max_checks`` box evaluations is reported as a hit at
+  the earliest time still undecided (conservative; counted in :func:`ccd_stats`).
+
+Guarantees: no false negatives (a query with a zero of ``F`` in the closed domain is
+always a hit) whatever the rounding, and the reported ``toi`` is a lower bound of the
+earliest time of contact. A hit may be a false positive only if the two primitives come
+within about ``tolerance + min_distance`` (max-norm of ``F``) of each other, or if the
+check budget was exhausted. On the 7,279 sample queries of the Wang et al. benchmark
+(``../shared/data/ccd-sample-queries``) there are no false negatives; see
+``docs/collisions.md`` for the false-positive count.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["CCDResult", "CCDStats", "ccd_stats", "edge_edge", "vertex_face"]
+
+#: Unit roundoff of float64.
+_U = 2.0**-53
+#: ``gamma_7 * 18`` with a 1 % safety margin on the computation of the bound itself.
+_ERR_FACTOR = 1.01 * 18.0 * (7.0 * _U / (1.0 - 7.0 * _U))
+#: ``gamma_10 * 18`` (1 % margin): bound for ``F`` projected on a direction ``n``,
+#: multiplied by ``sum_k |n_k| M_k``.
+_ERR_FACTOR_N = 1.01 * 18.0 * (10.0 * _U / (1.0 - 10.0 * _U))
+#: Smallest box width ever produced by bisection (keeps midpoints exact).
+_MIN_WIDTH = 2.0**-40
+
+
+class CCDResult(NamedTuple):
+    """Result of a batch of CCD queries.
+
+    Attributes:
+        hit: ``True`` where the query (conservatively) collides, shape ``(n,)``.
+        toi: Time of impact in ``[0, 1]`` where ``hit``, ``inf`` elsewhere, shape
+            ``(n,)``. It never exceeds the earliest true time of contact.
+    """
+
+    hit: npt.NDArray[np.bool_]
+    toi: npt.NDArray[np.float64]
+
+
+class CCDStats(NamedTuple):
+    """Work counters of the last CCD batch (for benchmarks and diagnostics).
+
+    Attributes:
+        checks: Number of box evaluations per query, shape ``(n,)``.
+        budget_exhausted: Queries reported as hits because ``max_checks`` was reached,
+            shape ``(n,)``.
+        rounds: Number of vectorised rounds of the whole batch.
+    """
+
+    checks: npt.NDArray[np.int64]
+    budget_exhausted: npt.NDArray[np.bool_]
+    rounds: int
+
+
+_last_stats: CCDStats | None = None
+
+
+def ccd_stats() -> CCDStats | None:
+    """Work counters of the most recent call of :func:`vertex_face` or :func:`edge_edge`.
+
+    Returns:
+        The counters, or ``None`` before the first call.
+    """
+    return _last_stats
+
+
+def _validate(
+    x0: npt.ArrayLike, x1: npt.ArrayLike, tolerance: float, min_distance: float, name: str
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    a = np.asarray(x0, dtype=np.float64)
+    b = np.asarray(x1, dtype=np.float64)
+    for arr, label in ((a, "x0"), (b, "x1")):
+        if arr.ndim != 3 or arr.shape[1:] != (4, 3):
+            raise ValueError(
+                f"{name}: {label} must have shape (n, 4, 3) (four points of each query), "
+                f"got shape {arr.shape}"
+            )
+    if a.shape != b.shape:
+        raise ValueError(f"{name}: x0 and x1 must have the same shape, got {a.shape} and {b.shape}")
+    for arr, label in ((a, "x0"), (b, "x1")):
+        bad = ~np.isfinite(arr).all(axis=(1, 2))
+        if bad.any():
+            idx = np.flatnonzero(bad)
+            raise ValueError(
+                f"{name}: {label} has NaN or infinite coordinates in {idx.size} queries "
+                f"(first: query {int(idx[0])})"
+            )
+    if not (np.isfinite(tolerance) and tolerance >= 0.0):
+        raise ValueError(f"{name}: tolerance must be finite and >= 0, got {tolerance}")
+    if not (np.isfinite(min_distance) and min_distance >= 0.0):
+        raise ValueError(f"{name}: min_distance must be finite and >= 0, got {min_distance}")
+    return a, b
+
+
+def _coefficients(
+    x0: npt.NDArray[np.float64], x1: npt.NDArray[np.float64], vertex_face: bool
+) -> npt.NDArray[np.float64]:
+    """Coefficients of ``F(t, u, v) = A(t) + u B(t) + v C(t)`` with linear ``A, B, C``.
+
+    Returns:
+        Array ``K`` of shape ``(n, 2, 3, 3)``: ``K[:, 0]`` holds ``A, B, C`` at ``t = 0``
+        and ``K[:, 1]`` their increments ``X(1) - X(0)``, so ``X(t) = K0 + t K1``.
+    """
+    if vertex_face:
+        # F = (p - f0) + u (f0 - f1) + v (f0 - f2)
+        def abc(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+            return np.stack(
+                (x[:, 0] - x[:, 1], x[:, 1] - x[:, 2], x[:, 1] - x[:, 3]), axis=1
+            )
+
+    else:
+        # F = (ea0 - eb0) + u (ea1 - ea0) + v (eb0 - eb1)
+        def abc(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+            return np.stack(
+                (x[:, 0] - x[:, 2], x[:, 1] - x[:, 0], x[:, 2] - x[:, 3]), axis=1
+            )
+
+    k0 = abc(x0)
+    k1 = abc(x1)
+    return np.stack((k0, k1 - k0), axis=1)
+
+
+def _tolerances(
+    coef: npt.NDArray[np.float64], vertex_face: bool, tolerance: float
+) -> npt.NDArray[np.float64]:
+    """Per-query parameter tolerances ``(n, 3)`` for ``t, u, v``.
+
+    The width of a terminal box in parameter ``s`` is at most ``tolerance / (3 S_s)``,
+    ``S_s`` the largest rate of change of ``F`` (max-norm) along ``s``, so ``F`` varies
+    by at most ``tolerance`` over a terminal box.
+    """
+    k0, dk = coef[:, 0], coef[:, 1]
+    a, b, c = dk[:, 0], dk[:, 1], dk[:, 2]
+    corners = [a, a + b, a + c] if vertex_face else [a, a + b, a + c, a + b + c]
+    s_t = np.max([np.abs(x).max(axis=1) for x in corners], axis=0)
+    k1 = k0 + dk
+    s_u = np.maximum(np.abs(k0[:, 1]).max(axis=1), np.abs(k1[:, 1]).max(axis=1))
+    s_v = np.maximum(np.abs(k0[:, 2]).max(axis=1), np.abs(k1[:, 2]).max(axis=1))
+    sens = np.stack((s_t, s_u, s_v), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tol = tolerance / (3.0 * sens)
+    tol[sens == 0.0] = np.inf
+    return np.maximum(tol, _MIN_WIDTH)
+
+
+def _split_dimension(
+    xt: npt.NDArray[np.float64],
+    box: npt.NDArray[np.float64],
+    lo: npt.NDArray[np.float64],
+    hi: npt.NDArray[np.float64],
+    eps: npt.NDArray[np.float64],
+    ratio: npt.NDArray[np.float64],
+    tolerance: float,
+) -> npt.NDArray[np.int64]:
+    """Parameter (0: t, 1: u, 2: v) to bisect in each box, shape ``(w,)``.
+
+    Greedy: among the coordinates of ``F`` whose range still exceeds ``tolerance``,
+    take the one closest to excluding zero (largest ``|centre| / (half range + eps)``)
+    and bisect the parameter that contributes most to its range. Parameters already
+    below their tolerance are never chosen; if none is left for that coordinate, the
+    parameter widest relative to its tolerance is bisected.
+
+    Args:
+        xt: ``A, B, C`` at the box's two times, shape ``(w, 2, 3, 3)``.
+        box: Boxes, shape ``(w, 3, 2)``.
+        lo: Lower bounds of ``F``, shape ``(w, 3)``.
+        hi: Upper bounds of ``F``, shape ``(w, 3)``.
+        eps: Error bound plus minimum distance, shape ``(w, 3)``.
+        ratio: Parameter widths over their tolerances, shape ``(w, 3)``.
+        tolerance: Spatial tolerance.
+    """
+    width = box[:, :, 1] - box[:, :, 0]
+    bmax = np.abs(xt[:, :, 1]).max(axis=1)  # (w, 3) max |B| over the two times
+    cmax = np.abs(xt[:, :, 2]).max(axis=1)
+    diff = np.abs(xt[:, 1] - xt[:, 0])  # (w, 3[ABC], 3)
+    c_t = diff[:, 0] + box[:, 1, 1, None] * diff[:, 1] + box[:, 2, 1, None] * diff[:, 2]
+    contrib = np.stack((c_t, width[:, 1, None] * bmax, width[:, 2, None] * cmax), axis=1)
+    contrib[ratio <= 1.0] = 0.0  # (w, 3[param], 3[coord])
+    half = 0.5 * (hi - lo)
+    gap = np.abs(0.5 * (hi + lo)) / (half + eps)
+    gap[2.0 * half <= tolerance] = -1.0
+    axis = np.argmax(gap, axis=1)
+    rows = np.arange(box.shape[0])
+    c = contrib[rows, :, axis]  # (w, 3[param])
+    dim = np.argmax(c, axis=1)
+    none = c[rows, dim] <= 0.0
+    dim[none] = np.argmax(ratio[none], axis=1)
+    return dim
+
+
+def _solve(
+    x0: npt.NDArray[np.float64],
+    x1: npt.NDArray[np.float64],
+    vertex_face: bool,
+    tolerance: float,
+    min_distance: float,
+    max_checks: int,
+    boxes_per_round: int,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64], CCDStats]:
+    """Vectorised inclusion-based root finding over all queries (see module docstring)."""
+    n = x0.shape[0]
+    coef = _coefficients(x0, x1, vertex_face)  # (n, 2, 3, 3)
+    mag = np.maximum(np.abs(x0).max(axis=1), np.abs(x1).max(axis=1))  # (n, 3)
+    eps = _ERR_FACTOR * mag + np.finfo(np.float64).tiny + min_distance  # (n, 3)
+    tol = _tolerances(coef, vertex_face, tolerance)  # (n, 3)
+
+    best = np.full(n, np.inf)  # earliest lower time bound of a terminal box
+    checks = np.zeros(n, dtype=np.int64)
+    exhausted = np.zeros(n, dtype=bool)
+
+    # Worklist: one row per box, boxes (W, 3, 2) = [t|u|v, lo|hi]; kept sorted by (q, tlo).
+    q = np.arange(n, dtype=np.int64)
+    box = np.zeros((n, 3, 2))
+    box[:, :, 1] = 1.0
+    depth = np.zeros(n, dtype=np.int64)
+    rounds = 0
+    while q.size:
+        rounds += 1
+        # -- earliest-first scheduling: at most boxes_per_round boxes per query.
+        start = np.searchsorted(q, q, side="left")
+        rank = np.arange(q.size) - start
+        active = rank < boxes_per_round
+        qa, ba, da = q[active], box[active], depth[active]
+        waiting_q, waiting_box, waiting_d = q[~active], box[~active], depth[~active]
+
+        # -- evaluate the conservative range of F over each active box.
+        checks += np.bincount(qa, minlength=n)
+        k = coef[qa]  # (w, 2, 3, 3)
+        tt = ba[:, 0, :]  # (w, 2)
+        xt = k[:, None, 0] + tt[:, :, None, None] * k[:, None, 1]  # (w, 2[t], 3[ABC], 3)
+        # 4th component: F along the box's own separating direction n = B x C (the
+        # triangle normal, or the common normal of the edges) at the box's mid time.
+        nrm = np.cross(xt[:, 0, 1] + xt[:, 1, 1], xt[:, 0, 2] + xt[:, 1, 2])  # (w, 3)
+        nn = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
+        nrm *= np.divide(1.0, nn, out=np.zeros_like(nn), where=nn > 0.0)[:, None]
+        g = xt[..., 0] * nrm[:, None, None, 0] + xt[..., 1] * nrm[:, None, None, 1]
+        g += xt[..., 2] * nrm[:, None, None, 2]
+        xt = np.concatenate((xt, g[..., None]), axis=3)  # (w, 2, 3, 4)
+        an = np.abs(nrm)
+        e = np.empty((qa.size, 4))
+        e[:, :3] = eps[qa]
+        e[:, 3] = _ERR_FACTOR_N * np.einsum("ij,ij->i", an, mag[qa])
+        e[:, 3] += min_distance * an.sum(axis=1) + np.finfo(np.float64).tiny
+
+        av = xt[:, :, 0]  # (w, 2, 4)
+        bu = xt[:, :, 1, None, :] * ba[:, None, 1, :, None]  # (w, 2[t], 2[u], 4)
+        cv = xt[:, :, 2, None, :] * ba[:, None, 2, :, None]  # (w, 2[t], 2[v], 4)
+        lo = (av + bu.min(axis=2)) + cv.min(axis=2)  # corner values, order of the error bound
+        hi = (av + bu.max(axis=2)) + cv.max(axis=2)
+        lo = lo.min(axis=1)  # (w, 4)
+        hi = hi.max(axis=1)
+        keep = np.all((lo <= e) & (hi >= -e), axis=1)
+        lo3, hi3, e3 = lo[:, :3], hi[:, :3], e[:, :3]
+        inside = np.all((lo3 >= -e3) & (hi3 <= e3), axis=1)
+        width = ba[:, :, 1] - ba[:, :, 0]  # (w, 3)
+        ratio = width / tol[qa]
+        small = np.all(ratio <= 1.0, axis=1) | (np.max(hi3 - lo3, axis=1) <= tolerance)
+        terminal = keep & (small | inside)
+
+        # -- terminal boxes: the query is a hit; the earliest such box bounds the toi.
+        if terminal.any():
+            tq = qa[terminal]
+            tlo = ba[terminal, 0, 0]
+            order = np.lexsort((tlo, tq))
+            tq, tlo = tq[order], tlo[order]
+            first = np.ones(tq.size, dtype=bool)
+            first[1:] = tq[1:] != tq[:-1]
+            best[tq[first]] = np.minimum(best[tq[first]], tlo[first])
+
+        # -- split the other surviving boxes along the relatively widest parameter.
+        split = keep & ~terminal
+        sq, sb, sr, sd = qa[split], ba[split], ratio[split], da[split] + 1
+        dim = _split_dimension(
+            xt[split], sb, lo[split], hi[split], e[split], sr, tolerance
+        )
+        rows = np.arange(sq.size)
+        mid = 0.5 * (sb[rows, dim, 0] + sb[rows, dim, 1])
+        left = sb.copy()
+        left[rows, dim, 1] = mid
+        right = sb
+        right[rows, dim, 0] = mid
+        cq = np.concatenate((sq, sq, waiting_q))
+        cb = np.concatenate((left, right, waiting_box))
+        cd = np.concatenate((sd, sd, waiting_d))
+        # -- drop boxes that start no earlier than a known impact, and for vertex-face
+        #    boxes outside the triangle u + v <= 1 (rounding can only keep boxes).
+        ok = cb[:, 0, 0] < best[cq]
+        if vertex_face:
+            ok &= cb[:, 1, 0] + cb[:, 2, 0] <= 1.0
+        cq, cb, cd = cq[ok], cb[ok], cd[ok]
+
+        # -- budget: undecided queries over max_checks become conservative hits.
+        over = checks[cq] >= max_checks
+        if over.any():
+            oq = cq[over]
+            otlo = cb[over, 0, 0]
+            np.minimum.at(best, oq, otlo)
+            exhausted[oq] = True
+            cq, cb, cd = cq[~over], cb[~over], cd[~over]
+
+        # earliest first; among boxes starting at the same time, deepest first.
+        order = np.lexsort((-cd, cb[:, 0, 0], cq))
+        q, box, depth = cq[order], cb[order], cd[order]
+
+    hit = np.isfinite(best)
+    return hit, best, CCDStats(checks, exhausted, rounds)
+
+
+def _run(
+    x0: npt.ArrayLike,
+    x1: npt.ArrayLike,
+    vertex_face: bool,
+    tolerance: float,
+    min_distance: float,
+    max_checks: int,
+    boxes_per_round: int,
+    chunk_size: int,
+    name: str,
+) -> CCDResult:
+    global _last_stats
+    a, b = _validate(x0, x1, tolerance, min_distance, name)
+    if int(max_checks) < 1:
+        raise ValueError(f"{name}: max_checks must be >= 1, got {max_checks}")
+    if int(boxes_per_round) < 1:
+        raise ValueError(f"{name}: boxes_per_round must be >= 1, got {boxes_per_round}")
+    n = a.shape[0]
+    hit = np.zeros(n, dtype=bool)
+    toi = np.full(n, np.inf)
+    checks = np.zeros(n, dtype=np.int64)
+    exhausted = np.zeros(n, dtype=bool)
+    rounds = 0
+    for s in range(0, n, max(int(chunk_size), 1)):
+        sl = slice(s, s + int(chunk_size))
+        h, t, st = _solve(
+            a[sl], b[sl], vertex_face, float(tolerance), float(min_distance),
+            int(max_checks), int(boxes_per_round),
+        )
+        hit[sl], toi[sl], checks[sl], exhausted[sl] = h, t, st.checks, st.budget_exhausted
+        rounds += st.rounds
+    _last_stats = CCDStats(checks, exhausted, rounds)
+    return CCDResult(hit, toi)
+
+
+def vertex_face(
+    x0: npt.ArrayLike,
+    x1: npt.ArrayLike,
+    tolerance: float = 1e-6,
+    min_distance: float = 0.0,
+    *,
+    max_checks: int = 100_000,
+    boxes_per_round: int = 8,
+    chunk_size: int = 65_536,
+) -> CCDResult:
+    """Continuous collision detection of points against moving triangles.
+
+    Each query is a point ``v`` and a triangle ``(f0, f1, f2)`` moving linearly from
+    ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every query
+    where the point touches the closed triangle at some ``t`` in the closed interval
+    ``[0, 1]`` is a hit (contact at ``t = 0``, at ``t = 1``, on an edge or a vertex of
+    the face included), whatever the floating-point rounding.
+
+    Args:
+        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points in the order
+            ``v, f0, f1, f2``.
+        x1: Positions at ``t = 1``, shape ``(n, 4, 3)``, same order.
+        tolerance: Spatial tolerance (same unit as the positions): a hit may be a false
+            positive only if the point comes within about this distance (max-norm) of
+            the triangle; also the accuracy of ``toi`` in distance travelled.
+        min_distance: Report contact when the point comes within this distance
+            (max-norm, so conservative for the Euclidean distance) of the triangle.
+        max_checks: Box evaluations allowed per query before it is reported as a
+            (conservative) hit at its earliest undecided time.
+        boxes_per_round: Boxes per query evaluated in one vectorised round.
+        chunk_size: Queries solved together (bounds the memory of the worklist).
+
+    Returns:
+        ``CCDResult(hit, toi)``, both of shape ``(n,)``; ``toi`` is ``inf`` where there
+        is no hit, and otherwise a lower bound of the earliest time of contact within
+        the time tolerance.
+
+    Raises:
+        ValueError: If the shapes are not ``(n, 4, 3)``, positions are NaN or infinite,
+            or a parameter is negative.
+    """
+    return _run(
+        x0, x1, True, tolerance, min_distance, max_checks, boxes_per_round, chunk_size,
+        "vertex_face",
+    )
+
+
+def edge_edge(
+    x0: npt.ArrayLike,
+    x1: npt.ArrayLike,
+    tolerance: float = 1e-6,
+    min_distance: float = 0.0,
+    *,
+    max_checks: int = 100_000,
+    boxes_per_round: int = 8,
+    chunk_size: int = 65_536,
+) -> CCDResult:
+    """Continuous collision detection of moving edge pairs.
+
+    Each query is an edge ``(ea0, ea1)`` and an edge ``(eb0, eb1)`` moving linearly
+    from ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every
+    query where the closed segments touch at some ``t`` in ``[0, 1]`` is a hit
+    (endpoints, parallel and collinear overlaps, and contact at ``t = 0`` or ``t = 1``
+    included), whatever the floating-point rounding.
+
+    Args:
+        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points in the order
+            ``ea0, ea1, eb0, eb1``.
+        x1: Positions at ``t = 1``, shape ``(n, 4, 3)``, same order.
+        tolerance: Spatial tolerance: a hit may be a false positive only if the edges
+            come within about this distance (max-norm) of each other; also the
+            accuracy of ``toi`` in distance travelled.
+        min_distance: Report contact when the edges come within this distance
+            (max-norm, so conservative for the Euclidean distance).
+        max_checks: Box evaluations allowed per query before it is reported as a
+            (conservative) hit at its earliest undecided time.
+        boxes_per_round: Boxes per query evaluated in one vectorised round.
+        chunk_size: Queries solved together (bounds the memory of the worklist).
+
+    Returns:
+        ``CCDResult(hit, toi)``, both of shape ``(n,)``; ``toi`` is ``inf`` where there
+        is no hit, and otherwise a lower bound of the earliest time of contact within
+        the time tolerance.
+
+    Raises:
+        ValueError: If the shapes are not ``(n, 4, 3)``, positions are NaN or infinite,
+            or a parameter is negative.
+    """
+    return _run(
+        x0, x1, False, tolerance, min_distance, max_checks, boxes_per_round, chunk_size,
+        "edge_edge",
+    )
