@@ -1,0 +1,379 @@
+"""Cut sources: planes, level sets, blades (including a swept scalpel), explicit cuts
+and sculpting. All work in rest (material) space and return a new
+:class:`~vnode_dolfinx.core.cutstate.CutState`; cuts accumulate, and a cut that
+crosses an edge that already has an embedded node reuses it (paper section 7,
+"snapping").
+
+Conventions: a level set ``phi`` is negative-or-zero on one side and positive on the
+other; a vertex with ``phi == 0`` counts as negative, so a plane through a vertex
+puts an embedded node at the clamped distance ``eps`` from it (a harmless sliver).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+from .cutstate import CutError, CutState
+
+__all__ = [
+    "Blade",
+    "cut_plane",
+    "cut_level_set",
+    "cut_blade",
+    "cut_cells_with_planes",
+    "cut_elements",
+    "sculpt",
+    "swept_blade",
+    "nodal_values",
+]
+
+LevelSet = Callable[[npt.NDArray[np.float64]], npt.ArrayLike] | npt.ArrayLike
+
+
+def nodal_values(state: CutState, phi: LevelSet, name: str = "phi") -> npt.NDArray[np.float64]:
+    """Evaluate a level set at the parent vertices.
+
+    Args:
+        phi: a callable ``x (n, gdim) -> (n,)`` or nodal values ``(num_vertices,)``.
+
+    Raises:
+        CutError: wrong size or non-finite values (naming the first bad node).
+    """
+    x = state.parent.x
+    vals = phi(x) if callable(phi) else phi
+    vals = np.asarray(vals, dtype=np.float64).ravel()
+    if vals.shape != (x.shape[0],):
+        raise CutError(f"{name} must have one value per parent vertex "
+                       f"({x.shape[0]}), got {vals.shape[0]}")
+    bad = ~np.isfinite(vals)
+    if bad.any():
+        raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
+    return vals
+
+
+def _edge_crossings(state: CutState, phi: npt.NDArray[np.float64]):
+    """Edges whose ends lie on opposite sides and the fraction of the zero crossing."""
+    e = state.parent.edges
+    pa, pb = phi[e[:, 0]], phi[e[:, 1]]
+    cross = (pa > 0) != (pb > 0)
+    ids = np.flatnonzero(cross)
+    lam = pa[ids] / (pa[ids] - pb[ids])
+    eps = state.eps
+    return ids, np.clip(lam, eps, 1.0 - eps)
+
+
+def cut_level_set(state: CutState, phi: LevelSet, *, on_conflict: str = "skip") -> CutState:
+    """Cut along the zero set of a level set (marching triangles / tetrahedra, one
+    embedded node per edge).
+
+    Args:
+        state: the current cut state.
+        phi: callable or nodal values (see :func:`nodal_values`).
+        on_conflict: what to do in a cell where this cut and earlier cuts form a
+            combination that is not allowed: ``"skip"`` (default: the cell keeps its
+            earlier cuts) or ``"raise"``.
+
+    Returns:
+        The new state.
+    """
+    phi_v = nodal_values(state, phi)
+    parent = state.parent
+    tab = parent.tables
+    side = ((phi_v[parent.cells] > 0) * (1 << np.arange(tab.k))).sum(axis=1)
+    bits = tab.sign_cut[side]
+    cells = np.flatnonzero(bits)
+    ids, lam = _edge_crossings(state, phi_v)
+    return state.with_cuts(cells, bits[cells], ids, lam, on_conflict=on_conflict)
+
+
+def cut_plane(state: CutState, point: npt.ArrayLike, normal: npt.ArrayLike,
+              **kwargs) -> CutState:
+    """Cut along an infinite plane (a line in 2D) through ``point`` with ``normal``."""
+    p = np.asarray(point, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    gdim = state.parent.gdim
+    if p.shape != (gdim,) or n.shape != (gdim,):
+        raise CutError(f"point and normal must have shape ({gdim},)")
+    if not np.isfinite(n).all() or np.linalg.norm(n) == 0:
+        raise CutError("the plane normal must be finite and non-zero")
+    return cut_level_set(state, (state.parent.x - p) @ (n / np.linalg.norm(n)), **kwargs)
+
+
+# -------------------------------------------------------------------- blades
+@dataclass(frozen=True)
+class Blade:
+    """A finite piecewise linear blade in rest space.
+
+    Attributes:
+        vertices: ``(nv, gdim)``.
+        faces: ``(nf, gdim)`` triangles in 3D, segments in 2D.
+    """
+
+    vertices: npt.NDArray[np.float64]
+    faces: npt.NDArray[np.int64]
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, dtype=np.float64)
+        f = np.asarray(self.faces, dtype=np.int64)
+        if v.ndim != 2 or v.shape[1] not in (2, 3):
+            raise CutError(f"blade vertices must have shape (n, 2|3), got {v.shape}")
+        if f.ndim != 2 or f.shape[1] != v.shape[1]:
+            raise CutError(f"blade faces must have shape (m, {v.shape[1]}), got {f.shape}")
+        if not np.isfinite(v).all():
+            raise CutError("blade vertices must be finite")
+        if len(f) and (f.min() < 0 or f.max() >= len(v)):
+            raise CutError("blade faces index vertices out of range")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+
+
+def swept_blade(edge_poses: npt.ArrayLike) -> Blade:
+    """The surface swept by a scalpel's cutting edge through a sequence of poses.
+
+    Args:
+        edge_poses: ``(n_poses, 2, 3)`` the two ends of the cutting edge at each pose
+            (3D; the ruled surface between consecutive poses is split into two
+            triangles per step), or ``(n_poses, 2)`` the tip of a 2D scalpel at each
+            pose (the path becomes a polyline).
+
+    Returns:
+        The blade.
+    """
+    p = np.asarray(edge_poses, dtype=np.float64)
+    if p.ndim == 2 and p.shape[1] == 2:
+        n = len(p)
+        if n < 2:
+            raise CutError("a 2D scalpel path needs at least two poses")
+        return Blade(p, np.column_stack([np.arange(n - 1), np.arange(1, n)]))
+    if p.ndim != 3 or p.shape[1:] != (2, 3) or len(p) < 2:
+        raise CutError(f"edge_poses must have shape (n_poses >= 2, 2, 3), got {p.shape}")
+    n = len(p)
+    v = p.reshape(-1, 3)  # pose i: vertices 2i (end 0), 2i+1 (end 1)
+    i = np.arange(n - 1)
+    f = np.concatenate([np.column_stack([2 * i, 2 * i + 2, 2 * i + 1]),
+                        np.column_stack([2 * i + 1, 2 * i + 2, 2 * i + 3])])
+    return Blade(v, f)
+
+
+def _segment_triangle(p, d, v0, v1, v2):
+    """Inclusive segment/triangle intersection, vectorized: fraction t along p + t d
+    of the hit, NaN where there is none."""
+    e1, e2 = v1 - v0, v2 - v0
+    h = np.cross(d, e2)
+    a = np.einsum("ij,ij->i", e1, h)
+    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * np.linalg.norm(d, axis=1)
+    ok = np.abs(a) > 1e-14 * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = 1.0 / a
+        s = p - v0
+        u = f * np.einsum("ij,ij->i", s, h)
+        q = np.cross(s, e1)
+        v = f * np.einsum("ij,ij->i", d, q)
+        t = f * np.einsum("ij,ij->i", e2, q)
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+    return np.where(hit, t, np.nan)
+
+
+def _segment_segment(p, d, a, b):
+    """Inclusive 2D segment/segment intersection: fraction along p + t d, or NaN."""
+    e = b - a
+    den = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+    s = a - p
+    ok = np.abs(den) > 1e-14 * np.linalg.norm(d, axis=1) * np.linalg.norm(e, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (s[:, 0] * e[:, 1] - s[:, 1] * e[:, 0]) / den
+        u = (s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0]) / den
+    hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return np.where(hit, t, np.nan)
+
+
+def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> CutState:
+    """Cut with a finite blade: only the cells the blade crosses completely are cut,
+    so partial cuts and crack fronts inside the mesh exist (paper figure 4).
+
+    A cell is cut when the set of its edges that the blade crosses is exactly the
+    edge set of one cut type (a corner or, for tetrahedra, a quad); cells where the
+    blade ends are left uncut and the crack front runs along their faces.
+
+    Args:
+        state: the current cut state.
+        blade: the blade (triangles in 3D, segments in 2D; see :func:`swept_blade`).
+        on_conflict: ``"skip"`` (default) or ``"raise"``, as in :func:`cut_level_set`.
+    """
+    parent = state.parent
+    if blade.vertices.shape[1] != parent.gdim:
+        raise CutError(f"blade is {blade.vertices.shape[1]}D but the mesh is {parent.gdim}D")
+    x, edges = parent.x, parent.edges
+    pa, pb = x[edges[:, 0]], x[edges[:, 1]]
+    mid = 0.5 * (pa + pb)
+    half = 0.5 * np.linalg.norm(pb - pa, axis=1).max()
+    tree = cKDTree(mid)
+    bv = blade.vertices[blade.faces]  # (nf, p, gdim)
+    centre = bv.mean(axis=1)
+    radius = np.linalg.norm(bv - centre[:, None, :], axis=2).max(axis=1) + half
+    cand = tree.query_ball_point(centre, radius * (1 + 1e-9))
+    lam = np.full(parent.num_edges, np.nan)
+    for f, ids in enumerate(cand):
+        if not ids:
+            continue
+        ids = np.asarray(ids, dtype=np.int64)
+        ids = ids[np.isnan(lam[ids])]
+        if not len(ids):
+            continue
+        p, d = pa[ids], pb[ids] - pa[ids]
+        if parent.gdim == 3:
+            v = np.broadcast_to(bv[f], (len(ids), 3, 3))
+            t = _segment_triangle(p, d, v[:, 0], v[:, 1], v[:, 2])
+        else:
+            v = np.broadcast_to(bv[f], (len(ids), 2, 2))
+            t = _segment_segment(p, d, v[:, 0], v[:, 1])
+        hit = ~np.isnan(t)
+        lam[ids[hit]] = t[hit]
+    crossed = ~np.isnan(lam)
+    tab = parent.tables
+    n_le = len(tab.local_edges)
+    cbits = (crossed[parent.cell_edges] * (1 << np.arange(n_le))).sum(axis=1)
+    lookup = np.zeros(1 << n_le, dtype=np.int64)
+    for b in range(tab.n_cut_types):
+        lookup[tab.cut_edges[b]] = 1 << b
+    bits = lookup[cbits]
+    cells = np.flatnonzero(bits)
+    ids = np.flatnonzero(crossed)
+    return state.with_cuts(cells, bits[cells], ids,
+                           np.clip(lam[ids], state.eps, 1 - state.eps),
+                           on_conflict=on_conflict)
+
+
+# ------------------------------------------------------------ explicit cuts
+def cut_cells_with_planes(state: CutState, cells: npt.ArrayLike, points: npt.ArrayLike,
+                          normals: npt.ArrayLike, *, on_conflict: str = "raise") -> CutState:
+    """Cut given cells, each by its own plane (what fracture uses).
+
+    Each cell gets the cut type that separates its corners on the two sides of its
+    plane; edges that already have an embedded node keep it (snapping to the cracks of
+    neighbours), the others get the plane's crossing. A cell whose corners all lie on
+    one side is an error.
+
+    Args:
+        cells: ``(m,)`` cell ids.
+        points: ``(m, gdim)`` a point of each plane.
+        normals: ``(m, gdim)`` plane normals (any non-zero length).
+    """
+    parent = state.parent
+    tab = parent.tables
+    cells_a = np.asarray(cells).astype(np.int64).ravel()
+    m = len(cells_a)
+    pts = np.asarray(points, dtype=np.float64).reshape(m, parent.gdim)
+    nrm = np.asarray(normals, dtype=np.float64).reshape(m, parent.gdim)
+    if ((cells_a < 0) | (cells_a >= parent.num_cells)).any():
+        raise CutError(f"cell id {int(cells_a[(cells_a < 0) | (cells_a >= parent.num_cells)][0])}"
+                       f" out of range [0, {parent.num_cells})")
+    ln = np.linalg.norm(nrm, axis=1)
+    bad = ~np.isfinite(ln) | (ln == 0) | ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        raise CutError(f"cell {int(cells_a[bad][0])}: plane normal must be finite and "
+                       "non-zero")
+    cv = parent.cells[cells_a]
+    phi = np.einsum("mkd,md->mk", parent.x[cv] - pts[:, None, :], nrm / ln[:, None])
+    side = ((phi > 0) * (1 << np.arange(tab.k))).sum(axis=1)
+    bits = tab.sign_cut[side]
+    if (bits == 0).any():
+        c = int(cells_a[np.flatnonzero(bits == 0)[0]])
+        raise CutError(f"cell {c}: its plane does not separate its corners")
+    le = tab.local_edges
+    pa, pb = phi[:, le[:, 0]], phi[:, le[:, 1]]
+    cross = (pa > 0) != (pb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = pa / (pa - pb)  # from local vertex le[:, 0]
+    ga, gb = cv[:, le[:, 0]], cv[:, le[:, 1]]
+    t = np.where(ga < gb, t, 1.0 - t)
+    eids = parent.cell_edges[cells_a][cross]
+    lam = np.clip(t[cross], state.eps, 1 - state.eps)
+    return state.with_cuts(cells_a, bits, eids, lam, on_conflict=on_conflict)
+
+
+def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
+                 lam: npt.ArrayLike | None = None) -> CutState:
+    """Add explicit cuts to cells.
+
+    Args:
+        cells: ``(m,)`` cell ids.
+        cut_bits: ``(m,)`` bitmask of cut types to add (see
+            :mod:`vnode_dolfinx.core.tables`).
+        lam: ``(m, n_local_edges)`` fractions along each local edge, from local
+            vertex ``local_edges[i, 0]`` to ``local_edges[i, 1]``; NaN where the edge
+            already has an embedded node (that node is reused anyway).
+
+    Raises:
+        CutError: for a combination that is not allowed, a missing embedded node or a
+            fraction outside (0, 1), naming the cell or edge; the state is unchanged.
+    """
+    parent = state.parent
+    tab = parent.tables
+    cells_a = np.asarray(cells).astype(np.int64).ravel()
+    bits_a = np.asarray(cut_bits).astype(np.int64).ravel()
+    if cells_a.shape != bits_a.shape:
+        raise CutError("cells and cut_bits must have equal length")
+    if ((cells_a < 0) | (cells_a >= parent.num_cells)).any():
+        bad = cells_a[(cells_a < 0) | (cells_a >= parent.num_cells)][0]
+        raise CutError(f"cell id {int(bad)} out of range [0, {parent.num_cells})")
+    if lam is None:
+        return state.with_cuts(cells_a, bits_a)
+    n_le = len(tab.local_edges)
+    la = np.asarray(lam, dtype=np.float64)
+    if la.shape != (len(cells_a), n_le):
+        raise CutError(f"lam must have shape ({len(cells_a)}, {n_le}), got {la.shape}")
+    given = ~np.isnan(la)
+    cv = parent.cells[cells_a]
+    ga, gb = cv[:, tab.local_edges[:, 0]], cv[:, tab.local_edges[:, 1]]
+    t = np.where(ga < gb, la, 1.0 - la)
+    return state.with_cuts(cells_a, bits_a, parent.cell_edges[cells_a][given], t[given])
+
+
+# ----------------------------------------------------------------- sculpting
+def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = None
+           ) -> CutState:
+    """Keep the material where ``phi <= 0`` and remove the rest (paper section 8).
+
+    Args:
+        state: the current cut state.
+        phi: the level set (callable or nodal values).
+        indelible: ``(m,)`` parent vertex ids (or a ``(num_vertices,)`` bool mask)
+            whose material is never removed: ``phi`` is limited to ``<= 0`` there.
+
+    Returns:
+        The new state; removed material is recorded as void regions.
+    """
+    phi_v = nodal_values(state, phi).copy()
+    parent = state.parent
+    if indelible is not None:
+        ind = np.asarray(indelible)
+        if ind.dtype == bool:
+            if ind.shape != (parent.num_vertices,):
+                raise CutError("an indelible mask needs one flag per parent vertex")
+            ind = np.flatnonzero(ind)
+        ind = ind.astype(np.int64).ravel()
+        if ((ind < 0) | (ind >= parent.num_vertices)).any():
+            bad = ind[(ind < 0) | (ind >= parent.num_vertices)][0]
+            raise CutError(f"indelible node {int(bad)} out of range")
+        phi_v[ind] = np.minimum(phi_v[ind], 0.0)
+    cut = cut_level_set(state, phi_v)
+    tab = parent.tables
+    k = tab.k
+    pos = phi_v[parent.cells] > 0  # (nc, k)
+    cand = np.flatnonzero(pos.any(axis=1))
+    roc = tab.region_of_corner[cut.mask[cand], cut.void[cand]]  # (m, k)
+    p = pos[cand]
+    void_bits = np.zeros(len(cand), dtype=np.int64)
+    for r in range(k):
+        in_r = roc == r
+        all_pos = (p | ~in_r).all(axis=1) & in_r.any(axis=1)
+        void_bits |= np.where(all_pos, (in_r * (1 << np.arange(k))).sum(axis=1), 0)
+    sel = void_bits != 0
+    return cut.with_cuts(cand[sel], np.zeros(int(sel.sum()), dtype=np.int64),
+                         void=void_bits[sel])

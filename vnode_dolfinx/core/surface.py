@@ -1,0 +1,441 @@
+"""The embedded material surface and the map ``W`` from sim nodes to its vertices.
+
+Paper section 4: for every replica, the boundary of its material is triangulated
+and a triangle met twice with opposite orientations cancels ("surface
+cancellation"). For triangles in 2D the surface is made of boundary segments; for
+shells (triangles in 3D) it is the material sub-triangles themselves, quads split in
+two.
+
+Surface vertices are real nodes, embedded nodes and, for quad cuts, the centre of
+the cut quad; never virtual nodes. Each is a fixed linear combination of sim node
+positions, so one sparse matrix ``W`` of shape ``(num_surface_vertices, num_nodes)``
+gives surface positions and velocities, ``x_surf = W @ x_sim`` (DESIGN.md section 4).
+
+Vertex identity: a corner is its sim node; an embedded node is the pair of sim nodes
+at the ends of its edge (so replicas that share both nodes share the embedded node,
+and those that do not are split apart); a quad centre belongs to its replica.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .algorithm import SimTopology
+from .tables import FACE_PATTERNS
+
+__all__ = ["MaterialSurface", "material_surface"]
+
+KIND_NODE, KIND_EMBEDDED, KIND_CENTRE = 0, 1, 2
+
+# Outward faces of a positively oriented tetrahedron, by the local vertex opposite.
+_TET_OUT = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+# Counter-clockwise boundary edges of a positively oriented triangle, by opposite vertex.
+_TRI_OUT = np.array([[1, 2], [2, 0], [0, 1]])
+# Local edge index of each local vertex pair, by cell size.
+_PAIR_EDGE = {3: {(0, 1): 0, (0, 2): 1, (1, 2): 2},
+              4: {(0, 1): 0, (0, 2): 1, (0, 3): 2, (1, 2): 3, (1, 3): 4, (2, 3): 5}}
+
+
+def _local_edge_table(k: int) -> npt.NDArray[np.int64]:
+    t = np.full((k, k), -1, dtype=np.int64)
+    for (a, b), e in _PAIR_EDGE[k].items():
+        t[a, b] = t[b, a] = e
+    return t
+
+
+@dataclass(frozen=True, eq=False)
+class MaterialSurface:
+    """The boundary of the material, in surface-vertex numbering.
+
+    Attributes:
+        topology: the simulation topology it was built from.
+        faces: ``(num_faces, 3)`` triangles (volumes and shells) or ``(num_faces, 2)``
+            segments (2D), outward oriented (counter-clockwise seen from outside).
+        face_replica: ``(num_faces,)`` replica each face belongs to.
+        W: ``(num_surface_vertices, num_nodes)`` CSR map from sim node values to
+            surface vertex values.
+        vertex_kind: ``(num_surface_vertices,)`` 0 real node, 1 embedded node,
+            2 quad centre.
+        vertex_node: ``(num_surface_vertices,)`` the sim node of kind-0 vertices,
+            -1 otherwise.
+    """
+
+    topology: SimTopology
+    faces: npt.NDArray[np.int64]
+    face_replica: npt.NDArray[np.int64]
+    W: sp.csr_matrix
+    vertex_kind: npt.NDArray[np.int64]
+    vertex_node: npt.NDArray[np.int64]
+
+    @property
+    def num_vertices(self) -> int:
+        return self.W.shape[0]
+
+    @property
+    def num_faces(self) -> int:
+        return self.faces.shape[0]
+
+    @cached_property
+    def rest_positions(self) -> npt.NDArray[np.float64]:
+        """``(num_surface_vertices, gdim)`` positions in rest space."""
+        return self.positions(self.topology.x)
+
+    def positions(self, x_sim: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Surface vertex values from sim node values.
+
+        Args:
+            x_sim: ``(num_nodes, d)`` positions (or velocities) of the sim nodes.
+
+        Returns:
+            ``(num_surface_vertices, d)``.
+        """
+        x_sim = np.asarray(x_sim, dtype=np.float64)
+        if x_sim.ndim != 2 or x_sim.shape[0] != self.W.shape[1]:
+            raise ValueError(f"x_sim must have shape ({self.W.shape[1]}, d), got "
+                             f"{x_sim.shape}")
+        return np.asarray(self.W @ x_sim)
+
+    @cached_property
+    def face_fragment(self) -> npt.NDArray[np.int64]:
+        """``(num_faces,)`` fragment of the replica of each face."""
+        return self.topology.fragment[self.face_replica]
+
+    # ------------------------------------------------------------ checks
+    def edge_use(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Undirected edges of a triangle surface and how often each is used.
+
+        Returns:
+            ``(num_edges, 2)`` sorted vertex pairs and ``(num_edges,)`` counts.
+        """
+        f = self.faces
+        if f.shape[1] == 2:  # segments: "edges" are the vertices
+            v, c = np.unique(f.ravel(), return_counts=True)
+            return v[:, None], c
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        return np.unique(np.sort(e, axis=1), axis=0, return_counts=True)
+
+    def is_closed(self) -> bool:
+        """Every directed edge (vertex for segments) is matched by its reverse."""
+        f = self.faces
+        if f.shape[1] == 2:
+            out = np.bincount(f[:, 0], minlength=self.num_vertices)
+            inn = np.bincount(f[:, 1], minlength=self.num_vertices)
+            return bool(np.array_equal(out, inn))
+        d = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        fw = np.unique(d, axis=0, return_counts=True)
+        bw = np.unique(d[:, ::-1], axis=0, return_counts=True)
+        return (len(fw[0]) == len(bw[0]) and bool(np.array_equal(fw[0], bw[0]))
+                and bool(np.array_equal(fw[1], bw[1])))
+
+    def nonmanifold_edges(self) -> npt.NDArray[np.int64]:
+        """``(m, 2)`` edges used by more than two triangles (pinches where a partial
+        crack's two faces share all their nodes; see docs/architecture.md)."""
+        e, c = self.edge_use()
+        return e[c > 2]
+
+    def components(self) -> tuple[int, npt.NDArray[np.int64]]:
+        """Connected components of the surface: count and ``(num_faces,)`` labels."""
+        nf, p = self.faces.shape
+        rows = np.repeat(np.arange(nf), p)
+        g = sp.coo_matrix((np.ones(nf * p), (rows, self.faces.ravel())),
+                          shape=(nf, self.num_vertices)).tocsr()
+        adj = g @ g.T
+        return connected_components(adj, directed=False)
+
+    def euler_characteristic(self, faces: npt.NDArray[np.int64] | None = None) -> int:
+        """V - E + F of a set of triangles (default: the whole surface)."""
+        f = self.faces if faces is None else faces
+        if f.shape[1] == 2:
+            return len(np.unique(f)) - len(f)
+        v = len(np.unique(f))
+        e = len(np.unique(np.sort(np.concatenate(
+            [f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0))
+        return v - e + len(f)
+
+    def enclosed_measure(self, x_surf: npt.NDArray[np.float64] | None = None,
+                         faces: npt.NDArray[np.int64] | None = None) -> float:
+        """Volume (area in 2D) enclosed by closed faces, by the divergence theorem."""
+        x = self.rest_positions if x_surf is None else x_surf
+        f = self.faces if faces is None else faces
+        if f.shape[1] == 2:
+            a, b = x[f[:, 0]], x[f[:, 1]]
+            return float(0.5 * np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        a, b, c = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
+        return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+
+    def area(self, x_surf: npt.NDArray[np.float64] | None = None) -> float:
+        """Total area of a triangle surface (length of a segment surface)."""
+        x = self.rest_positions if x_surf is None else x_surf
+        f = self.faces
+        if f.shape[1] == 2:
+            return float(np.linalg.norm(x[f[:, 1]] - x[f[:, 0]], axis=1).sum())
+        return float(0.5 * np.linalg.norm(np.cross(x[f[:, 1]] - x[f[:, 0]],
+                                                   x[f[:, 2]] - x[f[:, 0]]), axis=1).sum())
+
+
+class _Emitter:
+    """Collects oriented faces as tuples of vertex keys, plus embedded fractions."""
+
+    def __init__(self, n_nodes: int):
+        self.N = np.int64(n_nodes)
+        self.faces: list[np.ndarray] = []
+        self.reps: list[np.ndarray] = []
+        self.emb_keys: list[np.ndarray] = []
+        self.emb_lam: list[np.ndarray] = []
+
+    def emb_key(self, n_lo, n_hi, lam):
+        key = self.N + n_lo * self.N + n_hi
+        self.emb_keys.append(np.ravel(key))
+        self.emb_lam.append(np.ravel(np.broadcast_to(lam, np.shape(key))))
+        return key
+
+    def centre_key(self, replica):
+        return self.N + self.N * self.N + replica
+
+    def add(self, faces: np.ndarray, reps: np.ndarray) -> None:
+        if len(faces):
+            self.faces.append(faces)
+            self.reps.append(reps)
+
+
+def _face_triangles(em: _Emitter, gv, nodes, eid, lam_e, mat, reps, flip):
+    """Triangulate triangles (parent faces or shell cells) by their embedded nodes.
+
+    Args:
+        gv: ``(n, 3)`` global vertex ids, in the order whose counter-clockwise sense
+            is the wanted orientation (``flip`` reverses it).
+        nodes: ``(n, 3)`` sim nodes at those vertices.
+        eid: ``(n, 3)`` parent edge ids of the vertex pairs (0,1), (1,2), (0,2).
+        lam_e: fraction of every parent edge (NaN: no embedded node).
+        mat: ``(n, 4)`` material flags of corner pieces 0, 1, 2 and the centre piece.
+        reps: ``(n,)`` replica of each triangle.
+        flip: ``(n,)`` bool, reverse the orientation.
+    """
+    perm = np.argsort(gv, axis=1, kind="stable")
+    pe = np.array([[-1, 0, 2], [0, -1, 1], [2, 1, -1]])
+    a, b, c = perm[:, 0], perm[:, 1], perm[:, 2]
+    rows = np.arange(len(gv))
+    ce = np.stack([eid[rows, pe[a, b]], eid[rows, pe[b, c]], eid[rows, pe[a, c]]], axis=1)
+    has = ~np.isnan(lam_e[ce])
+    pattern = has[:, 0] * 1 + has[:, 1] * 2 + has[:, 2] * 4
+    # parity of the sorting permutation: odd means canonical order is reversed
+    odd = (perm[:, 0] > perm[:, 1]).astype(int) + (perm[:, 0] > perm[:, 2]) + (
+        perm[:, 1] > perm[:, 2])
+    rev = ((odd % 2) == 1) ^ flip
+    cn = np.stack([nodes[rows, a], nodes[rows, b], nodes[rows, c]], axis=1)
+    cmat = np.stack([mat[rows, a], mat[rows, b], mat[rows, c], mat[:, 3]], axis=1)
+    for pat, tris in FACE_PATTERNS.items():
+        sel = np.flatnonzero(pattern == pat)
+        if not len(sel):
+            continue
+        n0, n1, n2 = cn[sel, 0], cn[sel, 1], cn[sel, 2]
+        keys = [n0, n1, n2,
+                em.emb_key(n0, n1, lam_e[ce[sel, 0]]) if pat & 1 else None,
+                em.emb_key(n1, n2, lam_e[ce[sel, 1]]) if pat & 2 else None,
+                em.emb_key(n0, n2, lam_e[ce[sel, 2]]) if pat & 4 else None]
+        for p0, p1, p2, grp in tris:
+            on = cmat[sel, grp]
+            if not on.any():
+                continue
+            tri = np.stack([keys[p0][on], keys[p1][on], keys[p2][on]], axis=1)
+            r = rev[sel][on]
+            tri[r] = tri[r][:, [0, 2, 1]]
+            em.add(tri, reps[sel][on])
+
+
+def _cancel(faces: np.ndarray, reps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Surface cancellation: a face met with both orientations is removed (pairwise)."""
+    if not len(faces):
+        return faces, reps
+    srt = np.sort(faces, axis=1)
+    p = faces.shape[1]
+    if p == 2:
+        sign = np.where(faces[:, 0] < faces[:, 1], 1, -1)
+    else:
+        perm = np.argsort(faces, axis=1)
+        inv = (perm[:, 0] > perm[:, 1]).astype(int) + (perm[:, 0] > perm[:, 2]) + (
+            perm[:, 1] > perm[:, 2])
+        sign = np.where(inv % 2 == 0, 1, -1)
+    _, grp, = np.unique(srt, axis=0, return_inverse=True)[:2]
+    grp = np.ravel(grp)
+    net = np.bincount(grp, weights=sign).astype(np.int64)
+    # keep, per group, |net| faces of the majority sign
+    order = np.lexsort((-sign * np.sign(net[grp]), grp))
+    g_sorted = grp[order]
+    starts = np.r_[0, np.flatnonzero(g_sorted[1:] != g_sorted[:-1]) + 1]
+    rank = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
+    keep = order[(rank < np.abs(net[g_sorted])) & (sign[order] == np.sign(net[g_sorted]))]
+    keep = np.sort(keep)
+    return faces[keep], reps[keep]
+
+
+def material_surface(topo: SimTopology) -> MaterialSurface:
+    """Build the material surface of a simulation topology.
+
+    Returns:
+        The surface with its map ``W`` (see :class:`MaterialSurface`). Cost: the
+        boundary faces of the parent plus the faces of cut cells.
+    """
+    parent = topo.parent
+    state = topo.state
+    tab = parent.tables
+    k = parent.k
+    em = _Emitter(topo.num_nodes)
+    lam_e = state.lam
+    special_cell = (state.mask != 0) | (state.void != 0)
+    rep_special = special_cell[topo.cell_parent]
+    let = _local_edge_table(k)
+
+    if parent.is_shell:
+        reps = np.arange(topo.num_replicas)
+        cp = topo.cell_parent
+        gv = parent.cells[cp]
+        ce = parent.cell_edges[cp]
+        eid = ce[:, [let[0, 1], let[1, 2], let[0, 2]]]
+        mat = ((topo.cell_material[:, None] >> np.arange(4)) & 1) == 1
+        _face_triangles(em, gv, topo.cells, eid, lam_e, mat, reps,
+                        np.zeros(len(reps), dtype=bool))
+        return _finish(topo, em, cancel=False)
+
+    # Parent facets: boundary facets, and facets next to a cut cell.
+    fc = parent.facet_cells
+    boundary = fc[:, 1] < 0
+    near_cut = special_cell[fc[:, 0]] | np.where(fc[:, 1] >= 0, special_cell[fc[:, 1]], False)
+    f_emit = boundary | near_cut
+    # (replica, local facet) instances to emit
+    cf = parent.cell_facets[topo.cell_parent]  # (n_rep, k)
+    emit = f_emit[cf]
+    rr, ll = np.nonzero(emit)
+    if k == 4:
+        out = _TET_OUT[ll]  # (n, 3) local vertices, outward
+        cp = topo.cell_parent[rr]
+        gv = parent.cells[cp[:, None], out]
+        nodes = topo.cells[rr[:, None], out]
+        ce = parent.cell_edges[cp]
+        eid = np.stack([ce[np.arange(len(rr)), let[out[:, 0], out[:, 1]]],
+                        ce[np.arange(len(rr)), let[out[:, 1], out[:, 2]]],
+                        ce[np.arange(len(rr)), let[out[:, 0], out[:, 2]]]], axis=1)
+        cm = topo.cell_material[rr]
+        mat = np.stack([(cm >> out[:, 0]) & 1, (cm >> out[:, 1]) & 1, (cm >> out[:, 2]) & 1,
+                        (cm >> (8 + ll)) & 1], axis=1) == 1
+        _face_triangles(em, gv, nodes, eid, lam_e, mat, rr, np.zeros(len(rr), dtype=bool))
+    else:
+        out = _TRI_OUT[ll]  # (n, 2)
+        cp = topo.cell_parent[rr]
+        ga, gb = parent.cells[cp, out[:, 0]], parent.cells[cp, out[:, 1]]
+        na, nb = topo.cells[rr, out[:, 0]], topo.cells[rr, out[:, 1]]
+        e = parent.cell_edges[cp, let[out[:, 0], out[:, 1]]]
+        cm = topo.cell_material[rr]
+        ma = ((cm >> out[:, 0]) & 1) == 1
+        mb = ((cm >> out[:, 1]) & 1) == 1
+        has = ~np.isnan(lam_e[e])
+        lo_first = ga < gb
+        n_lo = np.where(lo_first, na, nb)
+        n_hi = np.where(lo_first, nb, na)
+        mid = em.emb_key(n_lo[has], n_hi[has], lam_e[e[has]])
+        whole = ~has & ma
+        em.add(np.stack([na[whole], nb[whole]], axis=1), rr[whole])
+        h = np.flatnonzero(has)
+        s1 = ma[h]
+        em.add(np.stack([na[h][s1], mid[s1]], axis=1), rr[h][s1])
+        s2 = mb[h]
+        em.add(np.stack([mid[s2], nb[h][s2]], axis=1), rr[h][s2])
+
+    # Cut faces inside cut cells.
+    srep = np.flatnonzero(rep_special)
+    if len(srep):
+        cp = topo.cell_parent[srep]
+        mask = state.mask[cp]
+        cm = topo.cell_material[srep]
+        gcell = parent.cells[cp]
+        ce = parent.cell_edges[cp]
+        le = tab.local_edges
+        for row, other in zip(tab.cut_faces, tab.cut_face_other):
+            bit, s1, pts = row[0], row[1], row[2:]
+            on = ((mask >> bit) & 1) == 1
+            m1 = ((cm >> s1) & 1) == 1
+            m2 = ((cm >> other) & 1) == 1
+            sel = np.flatnonzero(on & (m1 != m2))
+            if not len(sel):
+                continue
+            keys = []
+            for p in pts:
+                if p >= k + len(le):  # quad centre
+                    keys.append(em.centre_key(srep[sel]))
+                    continue
+                la, lb = le[p - k]
+                ga, gb = gcell[sel, la], gcell[sel, lb]
+                na, nb = topo.cells[srep[sel], la], topo.cells[srep[sel], lb]
+                lo = ga < gb
+                keys.append(em.emb_key(np.where(lo, na, nb), np.where(lo, nb, na),
+                                       lam_e[ce[sel, p - k]]))
+            f = np.stack(keys, axis=1)
+            flip = ~m1[sel]
+            if f.shape[1] == 3:
+                f[flip] = f[flip][:, [0, 2, 1]]
+            else:
+                f[flip] = f[flip][:, ::-1]
+            em.add(f, srep[sel])
+    return _finish(topo, em, cancel=True)
+
+
+def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
+    parent = topo.parent
+    p = 2 if (parent.k == 3 and not parent.is_shell) else 3
+    faces = np.concatenate(em.faces) if em.faces else np.zeros((0, p), dtype=np.int64)
+    reps = np.concatenate(em.reps) if em.reps else np.zeros(0, dtype=np.int64)
+    if cancel:
+        faces, reps = _cancel(faces, reps)
+    keys, inv = np.unique(faces, return_inverse=True)
+    faces_v = inv.reshape(faces.shape).astype(np.int64)
+    N = em.N
+    nsv = len(keys)
+    kind = np.where(keys < N, KIND_NODE, np.where(keys < N + N * N, KIND_EMBEDDED,
+                                                  KIND_CENTRE))
+    rows, cols, vals = [], [], []
+    iv = np.flatnonzero(kind == KIND_NODE)
+    rows.append(iv), cols.append(keys[iv]), vals.append(np.ones(len(iv)))
+    ie = np.flatnonzero(kind == KIND_EMBEDDED)
+    if len(ie):
+        ek = np.concatenate(em.emb_keys)
+        el = np.concatenate(em.emb_lam)
+        uk, ui = np.unique(ek, return_index=True)
+        lam = el[ui][np.searchsorted(uk, keys[ie])]
+        n_lo, n_hi = (keys[ie] - N) // N, (keys[ie] - N) % N
+        rows += [ie, ie]
+        cols += [n_lo, n_hi]
+        vals += [1.0 - lam, lam]
+    ic = np.flatnonzero(kind == KIND_CENTRE)
+    if len(ic):
+        rep = keys[ic] - N - N * N
+        cp = topo.cell_parent[rep]
+        tab = parent.tables
+        mask = topo.state.mask[cp]
+        quads = (mask >> 4) & 7
+        one = (quads == 1) | (quads == 2) | (quads == 4)
+        q = np.where(quads == 2, 1, np.where(quads == 4, 2, 0))
+        used = np.where(one, tab.cut_edges[4 + q], 63)
+        nused = np.where(one, 4.0, 6.0)
+        ce = parent.cell_edges[cp]
+        gcell = parent.cells[cp]
+        for le_i, (la, lb) in enumerate(tab.local_edges):
+            w = ((used >> le_i) & 1) / nused
+            lamv = np.nan_to_num(topo.state.lam[ce[:, le_i]], nan=0.5)
+            ga, gb = gcell[:, la], gcell[:, lb]
+            t = np.where(ga < gb, lamv, 1.0 - lamv)  # fraction from local a to b
+            rows += [ic, ic]
+            cols += [topo.cells[rep, la], topo.cells[rep, lb]]
+            vals += [w * (1.0 - t), w * t]
+    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(nsv, topo.num_nodes)).tocsr()
+    W.sum_duplicates()
+    W.eliminate_zeros()
+    vnode = np.where(kind == KIND_NODE, keys, -1)
+    return MaterialSurface(topology=topo, faces=faces_v, face_replica=reps, W=W,
+                           vertex_kind=kind.astype(np.int64), vertex_node=vnode)
