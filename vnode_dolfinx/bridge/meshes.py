@@ -1,0 +1,324 @@
+"""Simplex meshes into dolfinx: from NumPy arrays, from a mesh file, from a gmsh model.
+
+All three end in one collective call, :func:`mesh_from_arrays`, which validates the
+arrays on the root rank first (dolfinx 0.5.2 hangs on out-of-range indices and
+accepts NaN coordinates, degenerate cells, repeated vertices and facets shared by
+three cells) and raises the same :class:`ValueError` on every rank.
+
+Shapes: ``x`` is ``(num_nodes, gdim)`` float64, ``cells`` is
+``(num_cells, tdim + 1)`` int64 (triangles: 3 nodes, tetrahedra: 4 nodes).
+"""
+
+from __future__ import annotations
+
+import itertools
+import typing
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import numpy.typing as npt
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx._log import get_logger, timed
+
+__all__ = [
+    "MESH_DIR",
+    "box_simplices",
+    "gmsh_box",
+    "mesh_from_arrays",
+    "mesh_from_file",
+    "mesh_from_gmsh",
+    "read_mesh_arrays",
+    "validate_simplices",
+]
+
+_log = get_logger(__name__)
+
+#: ``meshes/`` of a source checkout (where the shipped meshes live).
+MESH_DIR: Path = Path(__file__).resolve().parents[2] / "meshes"
+
+
+def box_simplices(
+    n: typing.Sequence[int],
+    lower: typing.Sequence[float] | None = None,
+    upper: typing.Sequence[float] | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Structured simplex mesh of a box: triangles in 2D, tetrahedra in 3D.
+
+    Each square is split along its ``(0,0)-(1,1)`` diagonal; each cube into the six
+    Kuhn (Freudenthal) tetrahedra around its main diagonal, which is conforming
+    between neighbouring cubes.
+
+    Args:
+        n: Cells per direction, ``(nx, ny)`` or ``(nx, ny, nz)``.
+        lower: Lower corner (default zeros).
+        upper: Upper corner (default ones).
+
+    Returns:
+        ``x`` with shape ``(prod(n + 1), gdim)`` and ``cells`` with shape
+        ``(2 nx ny, 3)`` or ``(6 nx ny nz, 4)``; node ``(i, j, k)`` has index
+        ``i + (nx + 1) * (j + (ny + 1) * k)``.
+    """
+    n = np.asarray(n, dtype=np.int64)
+    dim = len(n)
+    if dim not in (2, 3) or np.any(n < 1):
+        raise ValueError(f"n must be 2 or 3 positive integers, got {n.tolist()}")
+    lo = np.zeros(dim) if lower is None else np.asarray(lower, dtype=np.float64)
+    hi = np.ones(dim) if upper is None else np.asarray(upper, dtype=np.float64)
+    axes = [np.linspace(lo[d], hi[d], n[d] + 1) for d in range(dim)]
+    grid = np.meshgrid(*axes, indexing="ij")
+    # Fortran order makes the first index run fastest: i + (nx+1) * (j + ...).
+    x = np.stack([g.ravel(order="F") for g in grid], axis=1)
+    strides = np.cumprod(np.concatenate([[1], n[:-1] + 1]))
+    base = np.stack(
+        np.meshgrid(*[np.arange(m) for m in n], indexing="ij"), axis=-1
+    ).reshape(-1, dim, order="F") @ strides  # lowest corner of every box
+    simplices = []
+    for perm in itertools.permutations(range(dim)):
+        # Path from corner 0 to corner (1, ..., 1) adding one unit vector at a time.
+        offsets = np.cumsum([0] + [int(strides[p]) for p in perm])
+        simplices.append(base[:, None] + offsets[None, :])
+    cells = np.stack(simplices, axis=1).reshape(-1, dim + 1)
+    return x, cells.astype(np.int64)
+
+
+def validate_simplices(x: npt.ArrayLike, cells: npt.ArrayLike, rtol: float = 1e-12) -> str | None:
+    """Check a simplex mesh before it goes to dolfinx.
+
+    Vectorized; local to the calling rank.
+
+    Args:
+        x: Shape ``(num_nodes, gdim)``.
+        cells: Shape ``(num_cells, tdim + 1)``, node indices.
+        rtol: A cell is degenerate when its volume is below ``rtol * h**tdim``, ``h``
+            its longest edge.
+
+    Returns:
+        ``None`` if the mesh is valid, else a message naming the first offending
+        node, cell or facet.
+    """
+    x = np.asarray(x)
+    cells = np.asarray(cells)
+    if x.ndim != 2 or x.shape[1] not in (1, 2, 3):
+        return f"x must have shape (num_nodes, gdim) with gdim in 1..3, got {x.shape}"
+    if cells.ndim != 2 or cells.shape[1] not in (3, 4):
+        return f"cells must have shape (num_cells, 3 or 4), got {cells.shape}"
+    if not np.issubdtype(cells.dtype, np.integer):
+        return f"cells must hold integers, got dtype {cells.dtype}"
+    tdim = cells.shape[1] - 1
+    if tdim > x.shape[1]:
+        return f"cells with {tdim + 1} nodes need gdim >= {tdim}, got gdim {x.shape[1]}"
+    if len(cells) == 0:
+        return "the mesh has no cells"
+    bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+    if bad.size:
+        return f"node {bad[0]} has a non-finite coordinate {x[bad[0]].tolist()}"
+    bad = np.flatnonzero(((cells < 0) | (cells >= len(x))).any(axis=1))
+    if bad.size:
+        c = bad[0]
+        return f"cell {c} {cells[c].tolist()} refers to a node outside 0..{len(x) - 1}"
+    srt = np.sort(cells, axis=1)
+    bad = np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1))
+    if bad.size:
+        c = bad[0]
+        return f"cell {c} {cells[c].tolist()} repeats a vertex"
+    # Volume (length, area) of each simplex from its edge vectors (Gram determinant).
+    pts = x[cells]
+    edges = pts[:, 1:] - pts[:, :1]  # (num_cells, tdim, gdim)
+    gram = np.einsum("cid,cjd->cij", edges, edges)
+    vol = np.sqrt(np.clip(np.linalg.det(gram), 0.0, None))
+    all_edges = pts[:, :, None, :] - pts[:, None, :, :]
+    h = np.sqrt((all_edges**2).sum(axis=-1).max(axis=(1, 2)))
+    bad = np.flatnonzero(vol <= rtol * h**tdim)
+    if bad.size:
+        c = bad[0]
+        return f"cell {c} {cells[c].tolist()} is degenerate (measure {vol[c]:.3e})"
+    _, first, counts = np.unique(srt, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        c = first[np.flatnonzero(counts > 1)[0]]
+        return f"cell {c} {cells[c].tolist()} appears more than once"
+    facets = np.concatenate([np.delete(srt, i, axis=1) for i in range(tdim + 1)])
+    owners = np.tile(np.arange(len(cells)), tdim + 1)
+    uniq, inverse, counts = np.unique(facets, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    if np.any(counts > 2):
+        f = np.flatnonzero(counts > 2)[0]
+        sharing = np.sort(owners[inverse == f])
+        return f"facet {uniq[f].tolist()} is shared by {counts[f]} cells {sharing.tolist()}"
+    return None
+
+
+def mesh_from_arrays(
+    comm: MPI.Comm,
+    x: npt.ArrayLike | None,
+    cells: npt.ArrayLike | None,
+    *,
+    root: int = 0,
+    partitioner: typing.Callable | None = None,
+    ghost: str = "none",
+    validate: bool = True,
+) -> typing.Any:
+    """Distributed dolfinx mesh from arrays held on one rank (collective).
+
+    Args:
+        comm: Communicator of the mesh.
+        x: Shape ``(num_nodes, gdim)``, read on ``root`` only (others may pass ``None``).
+        cells: Shape ``(num_cells, 3 | 4)``, node indices, read on ``root`` only.
+        root: Rank that holds the arrays.
+        partitioner: Passed to :func:`vnode_dolfinx._compat.create_mesh` (default:
+            dolfinx's graph partitioner).
+        ghost: Ghost mode (``"none"`` or ``"shared_facet"``).
+        validate: Run :func:`validate_simplices` on ``root`` first.
+
+    Returns:
+        A :class:`dolfinx.mesh.Mesh` distributed over ``comm``. Input node ``i`` is
+        ``_compat.input_global_indices(msh) == i``; input cell ``c`` is
+        ``_compat.original_cell_index(msh) == c``.
+
+    Raises:
+        ValueError: On every rank, when the arrays on ``root`` are invalid.
+    """
+    message = None
+    if comm.rank == root:
+        x = np.asarray(x, dtype=np.float64)
+        cells = np.asarray(cells)
+        if validate:
+            message = validate_simplices(x, cells)
+    message = comm.bcast(message, root=root)
+    if message is not None:
+        raise ValueError(f"invalid mesh: {message}")
+    if comm.rank == root:
+        x_local = np.asarray(x, dtype=np.float64)
+        cells_local = np.asarray(cells, dtype=np.int64)
+    else:
+        x_local = np.empty((0, 0), dtype=np.float64)
+        cells_local = np.empty((0, 0), dtype=np.int64)
+    with timed("vnode: create_mesh", _log):
+        msh = _compat.create_mesh(
+            comm, cells_local, x_local, partitioner=partitioner, ghost=ghost
+        )
+    return msh
+
+
+def read_mesh_arrays(
+    path: str | Path, gdim: int | None = None
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Read the highest-dimensional simplices of a mesh file with meshio.
+
+    Nodes used by no such simplex are dropped (gmsh files also hold nodes of points,
+    curves and surfaces).
+
+    Args:
+        path: Any format meshio reads (``.msh``, ``.xdmf``, ``.vtu``, ...).
+        gdim: Geometric dimension; default 2 for triangles whose z is all 0, else 3.
+
+    Returns:
+        ``x`` with shape ``(num_nodes, gdim)`` and ``cells`` with shape
+        ``(num_cells, 3 | 4)``, nodes numbered in order of first use in the file.
+    """
+    import meshio
+
+    m = meshio.read(str(path))
+    blocks = {name: [] for name in ("tetra", "triangle")}
+    for block in m.cells:
+        if block.type in blocks:
+            blocks[block.type].append(np.asarray(block.data))
+    kind = "tetra" if blocks["tetra"] else "triangle"
+    if not blocks[kind]:
+        raise ValueError(f"{path}: no tetrahedra or triangles")
+    cells = np.concatenate(blocks[kind]).astype(np.int64)
+    used, compact = np.unique(cells, return_inverse=True)
+    cells = compact.reshape(cells.shape).astype(np.int64)
+    x = np.asarray(m.points, dtype=np.float64)[used]
+    if gdim is None:
+        gdim = 2 if kind == "triangle" and np.all(x[:, 2:] == 0.0) else x.shape[1]
+    return np.ascontiguousarray(x[:, :gdim]), cells
+
+
+def mesh_from_file(
+    comm: MPI.Comm,
+    path: str | Path,
+    *,
+    root: int = 0,
+    gdim: int | None = None,
+    partitioner: typing.Callable | None = None,
+    ghost: str = "none",
+) -> typing.Any:
+    """Distributed dolfinx mesh from a mesh file read with meshio on ``root`` (collective).
+
+    Args:
+        comm: Communicator of the mesh.
+        path: Mesh file, e.g. ``MESH_DIR / "box.msh"``.
+        root: Rank that reads the file.
+        gdim: See :func:`read_mesh_arrays`.
+        partitioner: See :func:`mesh_from_arrays`.
+        ghost: See :func:`mesh_from_arrays`.
+
+    Returns:
+        A :class:`dolfinx.mesh.Mesh`.
+    """
+    x = cells = None
+    error = None
+    if comm.rank == root:
+        try:
+            x, cells = read_mesh_arrays(path, gdim)
+        except Exception as exc:  # re-raised on every rank below
+            error = f"cannot read mesh file {path}: {exc}"
+    error = comm.bcast(error, root=root)
+    if error is not None:
+        raise ValueError(error)
+    return mesh_from_arrays(comm, x, cells, root=root, partitioner=partitioner, ghost=ghost)
+
+
+def gmsh_box(
+    gmsh: typing.Any,
+    lengths: typing.Sequence[float] = (2.0, 0.5, 0.5),
+    h: float = 0.125,
+    name: str = "box",
+) -> None:
+    """Build and mesh a box ``[0, L0] x [0, L1] (x [0, L2])`` in the current gmsh model.
+
+    Physical groups: the volume (surface in 2D) is group 1, named ``"solid"``; its
+    boundary surfaces are groups 1..6 (curves 1..4 in 2D) in gmsh's order.
+
+    Args:
+        gmsh: The initialized ``gmsh`` module.
+        lengths: Box edge lengths (2 or 3 of them).
+        h: Target mesh size.
+        name: Model name.
+    """
+    gmsh.model.add(name)
+    dim = len(lengths)
+    if dim == 3:
+        tag = gmsh.model.occ.addBox(0.0, 0.0, 0.0, *lengths)
+    else:
+        tag = gmsh.model.occ.addRectangle(0.0, 0.0, 0.0, *lengths)
+    gmsh.model.occ.synchronize()
+    gmsh.model.addPhysicalGroup(dim, [tag], 1)
+    gmsh.model.setPhysicalName(dim, 1, "solid")
+    for i, (_, btag) in enumerate(gmsh.model.getBoundary([(dim, tag)], oriented=False)):
+        gmsh.model.addPhysicalGroup(dim - 1, [abs(btag)], i + 1)
+    gmsh.option.setNumber("General.NumThreads", 1)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
+    gmsh.model.mesh.generate(dim)
+
+
+def mesh_from_gmsh(
+    comm: MPI.Comm, model: typing.Any = None, *, rank: int = 0, gdim: int = 3
+) -> _compat.GmshMeshData:
+    """Distributed dolfinx mesh from a gmsh model held on ``rank`` (collective).
+
+    Args:
+        comm: Communicator of the mesh.
+        model: ``gmsh.model`` on ``rank`` (with physical groups); ignored elsewhere.
+        rank: Rank that holds the model.
+        gdim: Geometric dimension.
+
+    Returns:
+        ``(mesh, cell_tags, facet_tags)`` as :class:`vnode_dolfinx._compat.GmshMeshData`.
+    """
+    with timed("vnode: gmsh model_to_mesh", _log):
+        return _compat.model_to_mesh(model, comm, rank, gdim=gdim)
