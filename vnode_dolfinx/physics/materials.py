@@ -87,9 +87,7 @@ def _as_parameter(name: str, value: npt.ArrayLike) -> FloatArray:
     return arr
 
 
-def _check_range(
-    name: str, arr: FloatArray, bad: npt.NDArray[np.bool_], what: str
-) -> None:
+def _check_range(name: str, arr: FloatArray, bad: npt.NDArray[np.bool_], what: str) -> None:
     if np.any(bad):
         if arr.ndim == 0:
             raise ValueError(f"{name} must be {what}, got {arr.item()!r}")
@@ -438,11 +436,13 @@ class LinearElastic(Material):
 
         Args:
             F: Deformation gradients, shape ``(num_cells, d, d)``.
-            j_min: Unused (kept for a uniform signature).
+            j_min: Unused (kept for a uniform signature), must still be positive.
 
         Returns:
             Symmetric stress, shape ``(num_cells, d, d)`` (Pa).
         """
+        if not j_min > 0:
+            raise ValueError(f"j_min must be positive, got {j_min!r}")
         return self.P(F)
 
 
@@ -615,10 +615,11 @@ class FixedCorotated(DiagonalizedMaterial):
         return 2.0 * mu[:, None] * (sigma - 1.0) + (lam * (J - 1.0))[:, None] * Ji
 
     def hessian_hat(self, sigma: FloatArray, mu: FloatArray, lam: FloatArray) -> FloatArray:
-        n, d = sigma.shape
+        d = sigma.shape[1]
         J = np.prod(sigma, axis=1)
         Ji, Jij = _cofactors(sigma)
-        H = 2.0 * mu[:, None, None] * np.eye(d) + lam[:, None, None] * Ji[:, :, None] * Ji[:, None, :]
+        H = lam[:, None, None] * Ji[:, :, None] * Ji[:, None, :]
+        H += 2.0 * mu[:, None, None] * np.eye(d)
         for p, (i, j) in enumerate(_pairs(d)):
             extra = lam * (J - 1.0) * Jij[:, p]
             H[:, i, j] += extra
@@ -761,7 +762,7 @@ class RayleighDamping:
         omega = np.asarray(omega, dtype=np.float64)
         return self.alpha / (2.0 * omega) + 0.5 * self.beta * omega
 
-    def damping_matrix(self, M, K):  # noqa: ANN001, ANN201 - any matrix type with + and *
+    def damping_matrix(self, M, K):
         """``alpha M + beta K`` for NumPy arrays, SciPy sparse matrices (or anything with
         ``*`` by a float and ``+``)."""
         return self.alpha * M + self.beta * K
@@ -817,19 +818,21 @@ def membrane_deformation_gradient(
     ``R = [[|f1|, q1.f2], [0, +-|f2 - (q1.f2) q1|]]``. QR rather than a polar
     decomposition (``sqrt(F3^T F3)``, symmetric and always positive) because it is
     cheap, exact, and keeps the orientation: with reference ``normals``, ``q2`` is
-    chosen so that ``q1 x q2`` points along them, and ``det R < 0`` exactly when the
-    deformed normal ``f1 x f2`` points against the reference (the triangle has flipped,
-    the membrane analogue of inversion) so the 2D material sees one negative signed
-    singular value. Without ``normals`` a flip cannot be told from a rotation and
-    ``det R >= 0``. Since ``F3^T F3 = R^T R`` an isotropic energy satisfies
-    ``psi(F3) = psi(R)`` and ``dpsi/dF3 = Q dpsi/dR`` (:meth:`MembraneDeformation.lift`).
+    chosen so that the frame agrees with them, and ``det R < 0`` exactly when the
+    deformed triangle normal ``(x1 - x0) x (x2 - x0)`` points against the reference
+    (the triangle has flipped, the membrane analogue of inversion) so the 2D material
+    sees one negative signed singular value. Without ``normals`` a flip cannot be told
+    from a rotation and ``det R >= 0``. Since ``F3^T F3 = R^T R`` an isotropic energy
+    satisfies ``psi(F3) = psi(R)`` and ``dpsi/dF3 = Q dpsi/dR``
+    (:meth:`MembraneDeformation.lift`).
 
     Args:
         Ds: Deformed edge vectors ``[x1 - x0, x2 - x0]`` as columns, shape
             ``(num_cells, 3, 2)``.
         Dm: Reference edge vectors in a 2D material chart, shape ``(num_cells, 2, 2)``.
-        normals: Optional orientation reference, shape ``(num_cells, 3)`` (e.g. the
-            rest normals, or those of the previous time step).
+        normals: Optional orientation reference, shape ``(num_cells, 3)``: any vector
+            on the side of the triangle normal ``(x1 - x0) x (x2 - x0)`` that counts as
+            uninverted (e.g. the rest normals, or those of the previous time step).
 
     Returns:
         :class:`MembraneDeformation` with ``F`` ``(num_cells, 2, 2)`` and ``Q``
@@ -853,7 +856,8 @@ def membrane_deformation_gradient(
     detm = np.linalg.det(Dm)
     bad = np.abs(detm) <= 1e-14 * np.maximum(np.einsum("nij,nij->n", Dm, Dm), 1e-300)
     if bad.any():
-        raise ValueError(f"Dm is singular (degenerate reference triangle) in cell {_first_bad(bad)}")
+        i = _first_bad(bad)
+        raise ValueError(f"Dm is singular (degenerate reference triangle) in cell {i}")
     if normals is not None:
         normals = np.ascontiguousarray(normals, dtype=np.float64)
         if normals.shape != (n, 3):
@@ -864,6 +868,9 @@ def membrane_deformation_gradient(
 
     F3 = Ds @ np.linalg.inv(Dm)
     f1, f2 = F3[:, :, 0], F3[:, :, 1]
+    if normals is not None:
+        # The triangle normal ds1 x ds2 is det(Dm) (f1 x f2): orient the chart accordingly.
+        normals = normals * np.sign(detm)[:, None]
     tol = 1e-12 * np.linalg.norm(F3, axis=(1, 2))
     q1, n1 = _unit(f1)
     if normals is not None:

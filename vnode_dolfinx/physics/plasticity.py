@@ -79,9 +79,7 @@ class PlasticState:
         Fp = check_deformation_gradient(self.Fp, name="Fp")
         alpha = np.ascontiguousarray(self.plastic_strain, dtype=np.float64)
         if alpha.shape != (Fp.shape[0],):
-            raise ValueError(
-                f"plastic_strain must have shape ({Fp.shape[0]},), got {alpha.shape}"
-            )
+            raise ValueError(f"plastic_strain must have shape ({Fp.shape[0]},), got {alpha.shape}")
         bad = ~(np.isfinite(alpha) & (alpha >= 0))
         if bad.any():
             i = _first_bad(bad)
@@ -267,7 +265,6 @@ class HenckyPlasticity:
         """
         F = check_deformation_gradient(F)
         state._check_against(F)
-        n, d = F.shape[0], F.shape[1]
         Fp = state.Fp
         alpha = state.plastic_strain
         Fe_trial = F @ np.linalg.inv(Fp)
@@ -339,9 +336,7 @@ def energy_density_with_plasticity(
     return material.energy_density(Fe)
 
 
-def stress_with_plasticity(
-    material: Material, F: npt.ArrayLike, Fp: npt.ArrayLike
-) -> FloatArray:
+def stress_with_plasticity(material: Material, F: npt.ArrayLike, Fp: npt.ArrayLike) -> FloatArray:
     """First Piola-Kirchhoff stress at fixed ``Fp``: ``P = P_e(F Fp^{-1}) Fp^{-T}``.
 
     Args:
