@@ -77,3 +77,63 @@ def sheet_triangles(n: tuple[int, int] | int, lengths=(1.0, 1.0), z: float = 0.0
     """A flat sheet of triangles in 3D at height ``z`` (a shell parent mesh)."""
     x2, cells = rectangle_triangles(n, lengths)
     return np.column_stack([x2, np.full(len(x2), z)]), cells
+
+
+def gmsh_box(h: float, lengths=(1.0, 1.0, 1.0), seed: int = 0):
+    """An unstructured tetrahedral mesh of a box made with gmsh.
+
+    Args:
+        h: target element size.
+        seed: ``Mesh.RandomSeed`` of gmsh, for reproducible meshes.
+
+    Returns:
+        ``x (num_vertices, 3)`` and ``cells (num_cells, 4)`` (orientation as gmsh
+        gives it; build the parent with ``reorient=True``).
+    """
+    return _gmsh_mesh(3, h, lengths, seed)
+
+
+def gmsh_rectangle(h: float, lengths=(1.0, 1.0), seed: int = 0):
+    """An unstructured triangle mesh of a rectangle made with gmsh (2D coordinates)."""
+    x, cells = _gmsh_mesh(2, h, lengths, seed)
+    return x[:, :2], cells
+
+
+def _gmsh_mesh(dim: int, h: float, lengths, seed: int):
+    import gmsh
+
+    started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
+    if not started:
+        gmsh.initialize(["-noenv"] if _gmsh_takes_noenv() else [])
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("vnode_box")
+        if dim == 3:
+            gmsh.model.occ.addBox(0, 0, 0, *lengths)
+        else:
+            gmsh.model.occ.addRectangle(0, 0, 0, *lengths)
+        gmsh.model.occ.synchronize()
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
+        gmsh.option.setNumber("Mesh.RandomSeed", seed)
+        gmsh.model.mesh.generate(dim)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        x = coords.reshape(-1, 3)
+        etype = 4 if dim == 3 else 2
+        _, enodes = gmsh.model.mesh.getElementsByType(etype)
+        k = dim + 1
+        order = np.argsort(tags)
+        idx = np.searchsorted(tags[order], enodes)
+        cells = order[idx].reshape(-1, k)
+        used = np.unique(cells)
+        remap = np.full(len(x), -1)
+        remap[used] = np.arange(len(used))
+        gmsh.model.remove()
+        return x[used], remap[cells].astype(np.int64)
+    finally:
+        if not started:
+            gmsh.finalize()
+
+
+def _gmsh_takes_noenv() -> bool:
+    return False

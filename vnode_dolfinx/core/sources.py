@@ -175,7 +175,7 @@ def _segment_triangle(p, d, v0, v1, v2):
         q = np.cross(s, e1)
         v = f * np.einsum("ij,ij->i", d, q)
         t = f * np.einsum("ij,ij->i", e2, q)
-    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
     return np.where(hit, t, np.nan)
 
 
@@ -188,7 +188,7 @@ def _segment_segment(p, d, a, b):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (s[:, 0] * e[:, 1] - s[:, 1] * e[:, 0]) / den
         u = (s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0]) / den
-    hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
     return np.where(hit, t, np.nan)
 
 
@@ -329,6 +329,12 @@ def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
     if la.shape != (len(cells_a), n_le):
         raise CutError(f"lam must have shape ({len(cells_a)}, {n_le}), got {la.shape}")
     given = ~np.isnan(la)
+    bad = given & ~((la > 0) & (la < 1))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise CutError(f"cell {int(cells_a[i])}: fraction {la[i, j]!r} on local edge {int(j)} "
+                       "is not in (0, 1)")
+    la = np.clip(la, state.eps, 1.0 - state.eps)
     cv = parent.cells[cells_a]
     ga, gb = cv[:, tab.local_edges[:, 0]], cv[:, tab.local_edges[:, 1]]
     t = np.where(ga < gb, la, 1.0 - la)
