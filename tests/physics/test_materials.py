@@ -259,8 +259,7 @@ def test_rotation_invariance(model, d: int, kind: str) -> None:
 def test_energy_depends_only_on_signed_singular_values(angle: float, s1: float, s2: float) -> None:
     s1, s2 = max(s1, abs(s2)), min(s1, abs(s2)) * np.sign(s2)
     c, s = np.cos(angle), np.sin(angle)
-    R = np.array([[c, -s], [s, c]])
-    F = R @ np.diag([s1, s2]) @ R.T @ R
+    F = np.array([[c, -s], [s, c]]) @ np.diag([s1, s2])
     for model in ISOTROPIC:
         m = model(1.0, 0.3)
         expected = m.psi_hat(np.array([[s1, s2]]), np.array([m.mu]), np.array([m.lam]))
