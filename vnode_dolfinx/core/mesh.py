@@ -19,6 +19,30 @@ from .tables import CellTables, tables_for
 __all__ = ["ParentMesh", "MeshError", "simplex_measures"]
 
 
+def unique_rows(a: npt.NDArray[np.int64]):
+    """``np.unique(a, axis=0, return_index, return_inverse, return_counts)`` for small
+    non-negative integer rows, fast: rows are packed into one int64 key when they fit.
+
+    Args:
+        a: ``(n, p)`` non-negative integers.
+
+    Returns:
+        ``(uniq (m, p), first (m,), inverse (n,), counts (m,))``.
+    """
+    n, p = a.shape
+    top = int(a.max()) + 1 if n else 1
+    if top ** p < 2 ** 62:
+        key = np.zeros(n, dtype=np.int64)
+        for j in range(p):
+            key = key * top + a[:, j]
+        _, first, inv, counts = np.unique(key, return_index=True, return_inverse=True,
+                                          return_counts=True)
+        return a[first], first, inv.ravel(), counts
+    uniq, first, inv, counts = np.unique(a, axis=0, return_index=True, return_inverse=True,
+                                         return_counts=True)
+    return uniq, first, inv.ravel(), counts
+
+
 class MeshError(ValueError):
     """Bad parent mesh input; the message names the offending cell, edge or node."""
 
@@ -128,7 +152,7 @@ class ParentMesh:
         if bad.any():
             c = int(np.flatnonzero(bad)[0])
             raise MeshError(f"cell {c} repeats a vertex: {cells_a[c].tolist()}")
-        _, first, counts = np.unique(srt, axis=0, return_index=True, return_counts=True)
+        _, first, _, counts = unique_rows(srt)
         if (counts > 1).any():
             c = int(first[np.flatnonzero(counts > 1)[0]])
             raise MeshError(f"cell {c} ({cells_a[c].tolist()}) appears more than once")
@@ -136,8 +160,8 @@ class ParentMesh:
         vol = simplex_measures(x[cells_a])
         tdim = k - 1
         pts = x[cells_a]
-        h = np.max(np.linalg.norm(pts[:, :, None, :] - pts[:, None, :, :], axis=-1),
-                   axis=(1, 2))
+        le = tables_for(k).local_edges
+        h = np.sqrt(np.max(((pts[:, le[:, 0]] - pts[:, le[:, 1]]) ** 2).sum(axis=2), axis=1))
         small = np.abs(vol) <= degenerate_tol * h ** tdim
         if small.any():
             c = int(np.flatnonzero(small)[0])
@@ -153,16 +177,14 @@ class ParentMesh:
                 cells_a[neg, 0], cells_a[neg, 1] = cells_a[neg, 1].copy(), cells_a[neg, 0].copy()
                 vol = np.abs(vol)
 
-        tab = tables_for(k)
-        le = tab.local_edges
         ev = np.sort(cells_a[:, le], axis=2).reshape(-1, 2)
-        edges, inv = np.unique(ev, axis=0, return_inverse=True)
+        edges, _, inv, _ = unique_rows(ev)
         cell_edges = inv.reshape(cells_a.shape[0], len(le)).astype(np.int64)
 
         # Facets: facet opposite local vertex i.
         opp = np.array([[j for j in range(k) if j != i] for i in range(k)])
         fv = np.sort(cells_a[:, opp], axis=2).reshape(-1, k - 1)
-        facets, finv, fcount = np.unique(fv, axis=0, return_inverse=True, return_counts=True)
+        facets, _, finv, fcount = unique_rows(fv)
         finv = finv.reshape(-1)
         if (fcount > 2).any():
             f = int(np.flatnonzero(fcount > 2)[0])
