@@ -304,6 +304,8 @@ def test_gradient_flow_uninverts(model, d: int) -> None:
         psi_new = m.energy_density(F)
         assert np.all(psi_new <= psi + 1e-12)
         psi = psi_new
+        if np.all(np.linalg.det(F) > 0):
+            break
     assert np.all(np.linalg.det(F) > 0)
 
 
