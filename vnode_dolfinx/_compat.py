@@ -692,3 +692,19 @@ def linear_problem(
             prefix = f"vnode_linear_problem_{_problem_counter}_"
         kwargs["petsc_options_prefix"] = prefix
     return fp.LinearProblem(a, L, **kwargs)
+
+
+def same_space(msh: dolfinx.mesh.Mesh, V: dolfinx.fem.FunctionSpace) -> dolfinx.fem.FunctionSpace:
+    """The space of ``V``'s element on another mesh of the same cell type.
+
+    Args:
+        msh: The new mesh.
+        V: A function space on some mesh.
+
+    Returns:
+        A function space with the same element on ``msh``.
+    """
+    element = V.ufl_element()
+    if hasattr(dolfinx.fem, "functionspace"):
+        return dolfinx.fem.functionspace(msh, element)
+    return dolfinx.fem.FunctionSpace(msh, element)

@@ -1,0 +1,590 @@
+"""A cuttable body distributed over MPI ranks, and its dolfinx simulation mesh.
+
+Each topology change (cut, fracture, sculpting) rebuilds the simulation mesh with the
+virtual node algorithm and hands it to dolfinx; state moves to the new mesh by exact
+copy through the new -> old maps (never by interpolation).
+
+Distribution, without a root bottleneck (DESIGN.md section 5):
+
+- Every rank keeps the parent cells dolfinx gave it (*owned*) plus a ghost layer: all
+  cells that share a vertex with an owned cell. So the one ring of every vertex of an
+  owned cell is complete locally, and the virtual node algorithm computes the same
+  components for such a vertex on every rank that holds it.
+- Local numbering follows global (input) numbering: local vertices and cells are
+  sorted by their global ids, so every rank orders shared entities the same way and
+  embedded-node fractions are measured from the lower global vertex id.
+- A sim node belongs to the owner of its parent vertex (the lowest rank with an owned
+  cell at that vertex). Owners number their nodes with an exclusive scan and send
+  each vertex's first node id to the ranks that share it.
+- Each rank hands only its owned replicas to ``create_mesh`` with a partitioner that
+  keeps cells in place, so no rank gathers the mesh and nothing migrates.
+
+Everything the results depend on (cut decisions, node order within a vertex, fragment
+labels) is keyed by global ids, so counts and values do not depend on the number of
+ranks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+import dolfinx
+import dolfinx.fem
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx._log import get_logger, timed
+from vnode_dolfinx.core import (
+    DEFAULT_EPS,
+    CutError,
+    CutState,
+    MeshError,
+    ParentMesh,
+    SimTopology,
+    build_topology,
+    material_surface,
+)
+from vnode_dolfinx.core import sources as _sources
+
+from ._mpi import exchange_rows, exscan, raise_on_all
+
+__all__ = ["CutBody", "LocalParent", "Transfer", "distribute_parent"]
+
+_log = get_logger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class LocalParent:
+    """This rank's part of the parent mesh: owned cells and a vertex ghost layer.
+
+    Attributes:
+        parent: the local parent mesh (local numbering; vertices and cells sorted by
+            global id).
+        vertex_gid: ``(num_local_vertices,)`` global (input) vertex ids.
+        cell_gid: ``(num_local_cells,)`` global (input) cell ids.
+        owned: ``(num_local_cells,)`` True for cells this rank owns.
+        vertex_owner: ``(num_local_vertices,)`` owning rank of each vertex of an owned
+            cell; -1 for vertices only in ghost cells.
+        share_offsets, share_ranks: CSR over local vertices: the ranks other than this
+            one that have an owned cell at the vertex.
+        num_global_vertices, num_global_cells: sizes of the whole parent.
+    """
+
+    parent: ParentMesh
+    vertex_gid: npt.NDArray[np.int64]
+    cell_gid: npt.NDArray[np.int64]
+    owned: npt.NDArray[np.bool_]
+    vertex_owner: npt.NDArray[np.int64]
+    share_offsets: npt.NDArray[np.int64]
+    share_ranks: npt.NDArray[np.int64]
+    num_global_vertices: int
+    num_global_cells: int
+
+
+def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid: npt.ArrayLike,
+                      cell_x: npt.ArrayLike) -> LocalParent:
+    """Build this rank's :class:`LocalParent` from the cells it owns (collective).
+
+    Args:
+        comm: communicator.
+        cells_gid: ``(n_owned,)`` global ids of the owned cells.
+        cell_vertex_gid: ``(n_owned, k)`` global vertex ids of their corners.
+        cell_x: ``(n_owned, k, gdim)`` corner coordinates.
+
+    Raises:
+        MeshError: on every rank, if the parent mesh is invalid anywhere.
+    """
+    cgid = np.asarray(cells_gid, dtype=np.int64).ravel()
+    cv = np.asarray(cell_vertex_gid, dtype=np.int64)
+    cx = np.asarray(cell_x, dtype=np.float64)
+    k = comm.allreduce(cv.shape[1] if len(cv) else 0, op=MPI.MAX)
+    gdim = comm.allreduce(cx.shape[2] if len(cx) else 0, op=MPI.MAX)
+    cv = cv.reshape(-1, k)
+    cx = cx.reshape(-1, k, gdim)
+    size, rank = comm.size, comm.rank
+
+    # 1. Directory of vertex -> ranks with an owned cell there (directory rank gid % size).
+    verts = np.unique(cv)
+    recv, src = exchange_rows(comm, verts % size, verts[:, None])
+    rv = recv[:, 0]
+    o = np.lexsort((src, rv))
+    rv, src = rv[o], src[o]
+    # reply to each requester with every (gid, rank) pair of that gid
+    starts = np.flatnonzero(np.r_[True, rv[1:] != rv[:-1]]) if len(rv) else np.zeros(0, int)
+    counts = np.diff(np.r_[starts, len(rv)])
+    grp = np.repeat(np.arange(len(starts)), counts)
+    # pairs (requester i, member j) within a group
+    gi = np.repeat(np.arange(len(rv)), counts[grp])
+    within = np.arange(len(gi)) - np.repeat(np.cumsum(counts[grp]) - counts[grp], counts[grp])
+    gj = starts[grp[gi]] + within
+    reply, _ = exchange_rows(comm, src[gi], np.column_stack([rv[gi], src[gj]]))
+    # reply rows: (gid, rank having it)
+    o = np.lexsort((reply[:, 1], reply[:, 0]))
+    reply = reply[o]
+
+    # 2. Ghost layer: send every owned cell to the other ranks sharing one of its vertices.
+    vcount = np.bincount(np.searchsorted(verts, reply[:, 0]), minlength=len(verts))
+    vstart = np.r_[0, np.cumsum(vcount)[:-1]]
+    vi = np.searchsorted(verts, cv)  # (n, k) index into verts
+    cell_idx = np.repeat(np.arange(len(cv)), k)
+    vflat = vi.ravel()
+    nrep = vcount[vflat]
+    c_rep = np.repeat(cell_idx, nrep)
+    r_idx = np.repeat(vstart[vflat], nrep) + (
+        np.arange(nrep.sum()) - np.repeat(np.cumsum(nrep) - nrep, nrep))
+    dest = reply[r_idx, 1]
+    keep = dest != rank
+    pairs = np.unique(np.column_stack([c_rep[keep], dest[keep]]), axis=0)
+    payload = np.column_stack([cgid[pairs[:, 0]].astype(np.float64),
+                               cv[pairs[:, 0]].astype(np.float64),
+                               cx[pairs[:, 0]].reshape(len(pairs), k * gdim)])
+    got, _ = exchange_rows(comm, pairs[:, 1], payload.reshape(len(pairs), 1 + k + k * gdim))
+
+    all_gid = np.concatenate([cgid, got[:, 0].astype(np.int64)])
+    all_cv = np.concatenate([cv, got[:, 1:1 + k].astype(np.int64)])
+    all_cx = np.concatenate([cx, got[:, 1 + k:].reshape(-1, k, gdim)])
+    owned_flag = np.r_[np.ones(len(cgid), bool), np.zeros(len(got), bool)]
+    # an owned copy wins over a received one (they are equal anyway)
+    o = np.lexsort((~owned_flag, all_gid))
+    first = o[np.r_[True, all_gid[o][1:] != all_gid[o][:-1]]]
+    cell_gid = all_gid[first]
+    lcv = all_cv[first]
+    lcx = all_cx[first]
+    owned = owned_flag[first]
+    vertex_gid, inv = np.unique(lcv, return_inverse=True)
+    inv = inv.reshape(lcv.shape)
+    x = np.empty((len(vertex_gid), gdim))
+    x[inv.ravel()] = lcx.reshape(-1, gdim)
+
+    error = None
+    parent = None
+    try:
+        parent = ParentMesh.from_arrays(x, inv, reorient=True)
+    except MeshError as e:
+        error = MeshError(_global_message(str(e), cell_gid, vertex_gid))
+    raise_on_all(comm, error)
+
+    # sharing info of local vertices (only vertices of owned cells have it)
+    li = np.searchsorted(vertex_gid, reply[:, 0])
+    vertex_owner = np.full(len(vertex_gid), -1, dtype=np.int64)
+    mins = np.full(len(vertex_gid), np.iinfo(np.int64).max)
+    np.minimum.at(mins, li, reply[:, 1])
+    has = mins < np.iinfo(np.int64).max
+    vertex_owner[has] = mins[has]
+    other = reply[:, 1] != rank
+    sh_v, sh_r = li[other], reply[other, 1]
+    o = np.lexsort((sh_r, sh_v))
+    sh_v, sh_r = sh_v[o], sh_r[o]
+    share_offsets = np.zeros(len(vertex_gid) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(sh_v, minlength=len(vertex_gid)), out=share_offsets[1:])
+    nv_glob = comm.allreduce(int(vertex_gid.max()) + 1 if len(vertex_gid) else 0, op=MPI.MAX)
+    nc_glob = comm.allreduce(len(cgid), op=MPI.SUM)
+    return LocalParent(parent=parent, vertex_gid=vertex_gid, cell_gid=cell_gid, owned=owned,
+                       vertex_owner=vertex_owner, share_offsets=share_offsets,
+                       share_ranks=sh_r.astype(np.int64), num_global_vertices=nv_glob,
+                       num_global_cells=nc_glob)
+
+
+def _global_message(msg: str, cell_gid, vertex_gid) -> str:
+    """Rewrite local cell/node ids in a mesh error into global (input) ids."""
+    import re
+
+    msg = re.sub(r"cell (\d+)", lambda m: f"cell {int(cell_gid[int(m.group(1))])}", msg)
+    msg = re.sub(r"node (\d+)", lambda m: f"node {int(vertex_gid[int(m.group(1))])}", msg)
+    return msg
+
+
+@dataclass(frozen=True, eq=False)
+class Transfer:
+    """Exact maps from the previous simulation mesh to the current one (this rank).
+
+    Attributes:
+        old_mesh, new_mesh: the dolfinx meshes.
+        cell_old: ``(num_new_local_cells,)`` local dolfinx cell of the old mesh each new
+            cell inherits from.
+        vertex_pos: ``(num_new_local_cells, k)`` for each corner of a new cell, the
+            corner of its old cell with the same parent vertex.
+    """
+
+    old_mesh: dolfinx.mesh.Mesh
+    new_mesh: dolfinx.mesh.Mesh
+    cell_old: npt.NDArray[np.int64]
+    vertex_pos: npt.NDArray[np.int64]
+
+    def __call__(self, f_old: dolfinx.fem.Function, name: str | None = None
+                 ) -> dolfinx.fem.Function:
+        """Copy a P1 or DG0 Function (any value shape) to the new mesh, exactly.
+
+        Raises:
+            ValueError: on every rank, for a Function on another mesh or on a space
+                that is not P1 or DG0.
+        """
+        comm = self.new_mesh.comm
+        error = None
+        V = f_old.function_space
+        kind = None
+        try:
+            if V.mesh is not self.old_mesh and _compat.cpp_mesh(V.mesh) is not _compat.cpp_mesh(
+                    self.old_mesh):
+                raise ValueError("the Function lives on another mesh than the previous "
+                                 "simulation mesh")
+            kind = _space_kind(V)
+        except ValueError as e:
+            error = e
+        raise_on_all(comm, error)
+        Vn = _compat.same_space(self.new_mesh, V)
+        f = dolfinx.fem.Function(Vn, name=name or f_old.name)
+        bs = V.dofmap.index_map_bs
+        old = f_old.x.array.reshape(-1, bs)
+        new = f.x.array.reshape(-1, bs)
+        if kind == "P1":
+            dn = _compat.dofmap_array(Vn)
+            do = _compat.dofmap_array(V)
+            src = do[self.cell_old[:, None], self.vertex_pos]
+            new[dn.ravel()] = old[src.ravel()]
+        else:
+            dn = _compat.dofmap_array(Vn)[:, 0]
+            do = _compat.dofmap_array(V)[:, 0]
+            new[dn] = old[do[self.cell_old]]
+        f.x.scatter_forward()
+        return f
+
+
+def _space_kind(V) -> str:
+    layout = V.dofmap.dof_layout
+    tdim = V.mesh.topology.dim
+    n = layout.num_dofs
+    if n == tdim + 1 and layout.num_entity_dofs(0) == 1:
+        return "P1"
+    if n == 1 and layout.num_entity_dofs(tdim) == 1:
+        return "DG0"
+    raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs "
+                     "per cell")
+
+
+class CutBody:
+    """A parent body, its accumulated cuts and its current dolfinx simulation mesh.
+
+    Collective on ``comm``: every method is called on all ranks with the same
+    arguments. Create with :meth:`from_mesh`, :meth:`from_arrays`, :meth:`from_file`
+    or :meth:`from_gmsh`.
+
+    Attributes:
+        comm: the communicator.
+        local: this rank's part of the parent mesh (:class:`LocalParent`).
+        state: the local cut state (owned and ghost cells).
+        topology: the local simulation topology (owned and ghost replicas).
+        mesh: the current dolfinx simulation mesh (owned replicas of every rank).
+        epoch: number of topology changes so far.
+    """
+
+    def __init__(self, comm: MPI.Comm, local: LocalParent, eps: float = DEFAULT_EPS):
+        self.comm = comm
+        self.local = local
+        self.state = CutState.empty(local.parent, eps=eps)
+        self.topology: SimTopology = build_topology(self.state)
+        self.epoch = 0
+        self.mesh = None
+        self._maps: dict = {}
+        self.parent_mesh = None
+        self._make_mesh()
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_mesh(cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS) -> CutBody:
+        """A body whose parent is a (distributed) dolfinx simplex mesh; global ids are
+        its input (original) numbering."""
+        comm = msh.comm
+        tdim = msh.topology.dim
+        n_own = msh.topology.index_map(tdim).size_local
+        gdm = _compat.geometry_dofmap(msh)[:n_own]
+        gid_nodes = _compat.input_global_indices(msh)
+        gdim = msh.geometry.dim
+        x = msh.geometry.x[:, :gdim]
+        cgid = _compat.original_cell_index(msh)[:n_own]
+        local = distribute_parent(comm, cgid, gid_nodes[gdm], x[gdm])
+        body = cls(comm, local, eps)
+        body.parent_mesh = msh  # keeps msh.comm alive (dolfinx 0.5.2 owns it)
+        return body
+
+    @classmethod
+    def from_arrays(cls, comm: MPI.Comm, x: npt.ArrayLike | None, cells: npt.ArrayLike | None,
+                    root: int = 0, eps: float = DEFAULT_EPS) -> CutBody:
+        """A body from arrays held on ``root`` (``x (n, gdim)``, ``cells (m, 3|4)``)."""
+        from .meshes import mesh_from_arrays
+
+        return cls.from_mesh(mesh_from_arrays(comm, x, cells, root=root), eps)
+
+    @classmethod
+    def from_file(cls, comm: MPI.Comm, path: str | Path, eps: float = DEFAULT_EPS,
+                  gdim: int | None = None) -> CutBody:
+        """A body from a mesh file read with meshio (highest-dimensional simplices)."""
+        from .meshes import mesh_from_file
+
+        return cls.from_mesh(mesh_from_file(comm, path, gdim=gdim), eps)
+
+    @classmethod
+    def from_gmsh(cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0,
+                  eps: float = DEFAULT_EPS) -> CutBody:
+        """A body from a gmsh model (the current one by default) on ``root``."""
+        from .meshes import mesh_from_gmsh
+
+        return cls.from_mesh(mesh_from_gmsh(comm, model, gdim=gdim, root=root), eps)
+
+    # ------------------------------------------------------------------ cuts
+    def _apply(self, fn, *args, **kwargs) -> bool:
+        """Apply a core cut source to the local state; collective error handling."""
+        error, new = None, None
+        try:
+            new = fn(self.state, *args, **kwargs)
+        except (CutError, ValueError) as e:
+            error = e
+        raise_on_all(self.comm, error)
+        changed = not new.is_same(self.state)
+        self.state = new
+        return bool(self.comm.allreduce(changed, op=MPI.LOR))
+
+    def _global_phi(self, phi):
+        if callable(phi):
+            return phi
+        a = np.asarray(phi, dtype=np.float64).ravel()
+        if a.shape != (self.local.num_global_vertices,):
+            err = CutError(f"phi must have one value per global parent vertex "
+                           f"({self.local.num_global_vertices}), got {a.shape[0]}")
+            raise_on_all(self.comm, err)
+        return a[self.local.vertex_gid]
+
+    def cut_plane(self, point, normal) -> Transfer | None:
+        """Cut along an infinite plane and rebuild (see :func:`~vnode_dolfinx.core.cut_plane`)."""
+        return self._after(self._apply(_sources.cut_plane, point, normal))
+
+    def cut_level_set(self, phi) -> Transfer | None:
+        """Cut along ``phi = 0``: a callable of rest positions ``(n, gdim) -> (n,)`` or
+        values per global parent vertex."""
+        return self._after(self._apply(_sources.cut_level_set, self._global_phi(phi)))
+
+    def cut_blade(self, blade) -> Transfer | None:
+        """Cut the cells a finite blade crosses completely (partial cuts allowed)."""
+        return self._after(self._apply(_sources.cut_blade, blade))
+
+    def sculpt(self, phi, indelible=None) -> Transfer | None:
+        """Keep the material where ``phi <= 0``; ``indelible`` global vertex ids keep
+        theirs."""
+        ind = None
+        if indelible is not None:
+            g = np.asarray(indelible, dtype=np.int64).ravel()
+            ind = np.flatnonzero(np.isin(self.local.vertex_gid, g))
+        return self._after(self._apply(_sources.sculpt, self._global_phi(phi), indelible=ind))
+
+    def _after(self, changed: bool) -> Transfer | None:
+        return self.rebuild() if changed else None
+
+    # --------------------------------------------------------------- rebuild
+    def rebuild(self) -> Transfer:
+        """Rebuild the topology and the dolfinx mesh from the current cut state.
+
+        Returns:
+            The :class:`Transfer` from the previous mesh to the new one.
+        """
+        old_mesh = self.mesh
+        old_maps = self._maps
+        with timed("vnode: virtual node algorithm", _log):
+            self.topology = build_topology(self.state, previous=self.topology)
+        self._make_mesh()
+        self.epoch += 1
+        topo = self.topology
+        # new local dolfinx cell -> local owned replica -> old replica -> old dolfinx cell
+        rep_new = self._maps["cell_replica"]
+        rep_old = topo.cell_old[rep_new]
+        cell_old = old_maps["replica_cell"][rep_old]
+        # corner correspondence by parent vertex
+        pv_new = self._maps["cell_parent_vertex"]
+        pv_old = old_maps["cell_parent_vertex"][cell_old]
+        match = pv_new[:, :, None] == pv_old[:, None, :]
+        vertex_pos = np.argmax(match, axis=2)
+        return Transfer(old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old,
+                        vertex_pos=vertex_pos)
+
+    def _make_mesh(self) -> None:
+        comm, lp, topo = self.comm, self.local, self.topology
+        rank = comm.rank
+        nv = lp.parent.num_vertices
+        # within-vertex index of every local sim node (real first, then virtual)
+        npar = topo.node_parent
+        order = np.lexsort((np.arange(len(npar)), ~topo.node_is_real, npar))
+        counts = np.bincount(npar, minlength=nv)
+        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        rho = np.empty(len(npar), dtype=np.int64)
+        rho[order] = np.arange(len(npar)) - starts[npar[order]]
+        # number the nodes of the vertices this rank owns
+        mine = lp.vertex_owner == rank
+        my_v = np.flatnonzero(mine)
+        offset, total = exscan(comm, int(counts[my_v].sum()))
+        base = np.full(nv, -1, dtype=np.int64)
+        base[my_v] = offset + np.r_[0, np.cumsum(counts[my_v])[:-1]]
+        # send bases to the other ranks sharing each owned vertex
+        so, sr = lp.share_offsets, lp.share_ranks
+        nshare = np.diff(so)
+        rows_v = np.repeat(np.arange(nv), nshare)
+        sel = mine[rows_v]
+        dest = sr[sel]
+        payload = np.column_stack([lp.vertex_gid[rows_v[sel]], base[rows_v[sel]]])
+        got, _ = exchange_rows(comm, dest, payload.reshape(-1, 2))
+        if len(got):
+            base[np.searchsorted(lp.vertex_gid, got[:, 0])] = got[:, 1]
+        node_gid = np.where(base[npar] >= 0, base[npar] + rho, -1)
+        owned_rep = np.flatnonzero(lp.owned[topo.cell_parent])
+        rep_cells = node_gid[topo.cells[owned_rep]]
+        if (rep_cells < 0).any():  # pragma: no cover - would be a bug in the ghost layer
+            raise RuntimeError("a replica of an owned cell has a node without global id")
+        # this rank's block of nodes, in global order
+        my_nodes = np.flatnonzero(mine[npar])
+        my_nodes = my_nodes[np.argsort(node_gid[my_nodes])]
+        x_block = topo.x[my_nodes]
+        with timed("vnode: create_mesh", _log):
+            msh = _compat.create_mesh(comm, rep_cells, x_block,
+                                      partitioner=_compat.keep_in_place_partitioner())
+        rep_offset, rep_total = exscan(comm, len(owned_rep))
+        oci = _compat.original_cell_index(msh)
+        cell_replica = owned_rep[oci - rep_offset]
+        if (oci - rep_offset < 0).any() or (oci - rep_offset >= len(owned_rep)).any():
+            raise RuntimeError("create_mesh moved cells between ranks")  # pragma: no cover
+        replica_cell = np.full(topo.num_replicas, -1, dtype=np.int64)
+        replica_cell[cell_replica] = np.arange(len(cell_replica))
+        # parent vertex (global id) of each corner of each dolfinx cell, via geometry
+        gdm = _compat.geometry_dofmap(msh)
+        igi = _compat.input_global_indices(msh)
+        valid = np.flatnonzero(node_gid >= 0)
+        o = np.argsort(node_gid[valid])
+        sorted_gid, gid_to_local = node_gid[valid][o], valid[o]
+        geo_local_node = gid_to_local[np.searchsorted(sorted_gid, igi)]
+        cell_parent_vertex = lp.vertex_gid[npar[geo_local_node[gdm]]]
+        self.mesh = msh
+        self._maps = {"cell_replica": cell_replica, "replica_cell": replica_cell,
+                      "cell_parent_vertex": cell_parent_vertex, "node_gid": node_gid,
+                      "geometry_node": geo_local_node, "num_global_nodes": total,
+                      "num_global_replicas": rep_total, "owned_replicas": owned_rep}
+        self._fragments = None
+
+    # --------------------------------------------------------------- queries
+    @property
+    def cell_replica(self) -> npt.NDArray[np.int64]:
+        """``(num_local_cells,)`` local topology replica of each dolfinx cell."""
+        return self._maps["cell_replica"]
+
+    @property
+    def cell_parent_gid(self) -> npt.NDArray[np.int64]:
+        """``(num_local_cells,)`` global parent cell id of each dolfinx cell."""
+        return self.local.cell_gid[self.topology.cell_parent[self.cell_replica]]
+
+    @property
+    def node_sim_gid(self) -> npt.NDArray[np.int64]:
+        """``(num_geometry_nodes,)`` global sim node id of each dolfinx geometry node."""
+        return self._maps["node_gid"][self._maps["geometry_node"]]
+
+    @property
+    def node_parent_gid(self) -> npt.NDArray[np.int64]:
+        """``(num_geometry_nodes,)`` global parent vertex of each dolfinx geometry node."""
+        return self.local.vertex_gid[self.topology.node_parent[self._maps["geometry_node"]]]
+
+    def fragment_labels(self) -> tuple[npt.NDArray[np.int64], int]:
+        """Global fragment label of each local dolfinx cell and the number of fragments
+        (collective). Labels are ordered by the smallest parent cell id of each
+        fragment, so they do not depend on the number of ranks."""
+        if self._fragments is not None:
+            return self._fragments
+        comm, topo = self.comm, self.topology
+        rep = self.cell_replica
+        gnodes = self._maps["node_gid"][topo.cells[rep]]  # (n, k)
+        n = len(rep)
+        un, inv = np.unique(gnodes, return_inverse=True)
+        inv = inv.reshape(gnodes.shape)
+        k = gnodes.shape[1]
+        rows = np.repeat(np.arange(n), k)
+        g = sp.coo_matrix((np.ones(n * k), (rows, n + inv.ravel())), shape=(n + len(un),) * 2)
+        _, lab = connected_components(g.tocsr(), directed=False)
+        _, loc = np.unique(lab[:n], return_inverse=True)
+        loc = loc.ravel()
+        n_loc = int(loc.max()) + 1 if n else 0
+        key = self.cell_parent_gid * 64 + np.log2(
+            (topo.cell_material[rep] & -topo.cell_material[rep]).clip(1)).astype(np.int64)
+        kmin = np.full(n_loc, np.iinfo(np.int64).max)
+        np.minimum.at(kmin, loc, key)
+        # interface nodes: nodes whose parent vertex is shared with another rank
+        lp = self.local
+        shared_v = np.diff(lp.share_offsets) > 0
+        pv_local = topo.node_parent[topo.cells[rep]]
+        on_iface = shared_v[pv_local]
+        iface = np.column_stack([gnodes[on_iface], loc[np.nonzero(on_iface)[0]]])
+        iface = np.unique(iface, axis=0) if len(iface) else iface.reshape(0, 2)
+        all_iface = comm.allgather(iface)
+        all_kmin = comm.allgather(kmin)
+        offs = np.r_[0, np.cumsum([len(a) for a in all_kmin])]
+        node_rows = np.concatenate([np.column_stack([a[:, 0], a[:, 1] + offs[r]])
+                                    for r, a in enumerate(all_iface)]) if any(
+            len(a) for a in all_iface) else np.zeros((0, 2), dtype=np.int64)
+        ntot = int(offs[-1])
+        if len(node_rows):
+            o = np.argsort(node_rows[:, 0], kind="stable")
+            nr = node_rows[o]
+            same = nr[1:, 0] == nr[:-1, 0]
+            a, b = nr[:-1, 1][same], nr[1:, 1][same]
+        else:
+            a = b = np.zeros(0, dtype=np.int64)
+        gg = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(ntot, ntot))
+        _, glab = connected_components(gg.tocsr(), directed=False)
+        keys = np.concatenate(all_kmin) if ntot else np.zeros(0, np.int64)
+        gmin = np.full(int(glab.max()) + 1 if ntot else 0, np.iinfo(np.int64).max)
+        np.minimum.at(gmin, glab, keys)
+        rank_of = np.argsort(np.argsort(gmin))
+        labels = rank_of[glab[offs[comm.rank] + loc]] if n else np.zeros(0, np.int64)
+        self._fragments = (labels.astype(np.int64), int(len(gmin)))
+        return self._fragments
+
+    def volume_fraction(self) -> dolfinx.fem.Function:
+        """DG0 Function: material volume fraction of each simulation cell."""
+        return self._dg0(self.topology.volume_fraction[self.cell_replica], "volume_fraction")
+
+    def fragment(self) -> dolfinx.fem.Function:
+        """DG0 Function: global fragment id of each simulation cell (collective)."""
+        return self._dg0(self.fragment_labels()[0].astype(float), "fragment")
+
+    def _dg0(self, values, name):
+        V = _compat.function_space(self.mesh, "DG", 0)
+        f = dolfinx.fem.Function(V, name=name)
+        dm = _compat.dofmap_array(V)[:, 0]
+        f.x.array[dm] = values
+        f.x.scatter_forward()
+        return f
+
+    def summary(self) -> dict[str, int]:
+        """Global counts (collective), independent of the number of ranks."""
+        comm, topo, lp = self.comm, self.topology, self.local
+        owned_rep = self._maps["owned_replicas"]
+        mine = lp.vertex_owner[topo.node_parent] == comm.rank
+        nvirt = comm.allreduce(int((mine & ~topo.node_is_real).sum()), op=MPI.SUM)
+        ncut = comm.allreduce(int(((self.state.mask != 0) | (self.state.void != 0))[
+            lp.owned].sum()), op=MPI.SUM)
+        return {"nodes": int(self._maps["num_global_nodes"]), "virtual_nodes": nvirt,
+                "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
+                "fragments": self.fragment_labels()[1], "cut_cells": ncut}
+
+    def material_volume(self) -> float:
+        """Total material volume (area) of the body (collective)."""
+        topo = self.topology
+        rep = self._maps["owned_replicas"]
+        return float(self.comm.allreduce(topo.material_volume[rep].sum(), op=MPI.SUM))
+
+    def surface(self):
+        """This rank's part of the material surface: ``(surface, faces_mask)`` where
+        ``faces_mask`` selects the faces of owned replicas (after cancellation)."""
+        surf = material_surface(self.topology)
+        keep = self.local.owned[self.topology.cell_parent[surf.face_replica]]
+        return surf, keep
