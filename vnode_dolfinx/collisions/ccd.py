@@ -62,6 +62,8 @@ _ERR_FACTOR = 1.01 * 18.0 * (7.0 * _U / (1.0 - 7.0 * _U))
 #: ``gamma_10 * 18`` (1 % margin): bound for ``F`` projected on a direction ``n``,
 #: multiplied by ``sum_k |n_k| M_k``.
 _ERR_FACTOR_N = 1.01 * 18.0 * (10.0 * _U / (1.0 - 10.0 * _U))
+#: Largest coordinate magnitude accepted (no overflow anywhere in the bounds).
+_MAX_COORD = 1e150
 #: Smallest box width ever produced by bisection (keeps midpoints exact).
 _MIN_WIDTH = 2.0**-40
 
@@ -127,6 +129,13 @@ def _validate(
                 f"{name}: {label} has NaN or infinite coordinates in {idx.size} queries "
                 f"(first: query {int(idx[0])})"
             )
+        big = (np.abs(arr) > _MAX_COORD).any(axis=(1, 2))
+        if big.any():
+            idx = np.flatnonzero(big)
+            raise ValueError(
+                f"{name}: {label} has coordinates above {_MAX_COORD:g} in magnitude in "
+                f"{idx.size} queries (first: query {int(idx[0])}); rescale the positions"
+            )
     if not (np.isfinite(tolerance) and tolerance >= 0.0):
         raise ValueError(f"{name}: tolerance must be finite and >= 0, got {tolerance}")
     if not (np.isfinite(min_distance) and min_distance >= 0.0):
@@ -139,50 +148,110 @@ def _coefficients(
 ) -> npt.NDArray[np.float64]:
     """Coefficients of ``F(t, u, v) = A(t) + u B(t) + v C(t)`` with linear ``A, B, C``.
 
+    Args:
+        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``.
+        x1: Positions at ``t = 1``, shape ``(n, 4, 3)``.
+        vertex_face: Vertex-face (``True``) or edge-edge (``False``) ordering.
+
     Returns:
-        Array ``K`` of shape ``(n, 2, 3, 3)``: ``K[:, 0]`` holds ``A, B, C`` at ``t = 0``
-        and ``K[:, 1]`` their increments ``X(1) - X(0)``, so ``X(t) = K0 + t K1``.
+        Array ``K`` of shape ``(2, 3, 3, n)`` (component-major, queries last):
+        ``K[0, i, k]`` is coordinate ``k`` of ``A, B, C`` (``i = 0, 1, 2``) at ``t = 0``
+        and ``K[1]`` the increments ``X(1) - X(0)``, so ``X(t) = K[0] + t K[1]``.
     """
-    if vertex_face:
-        # F = (p - f0) + u (f0 - f1) + v (f0 - f2)
-        def abc(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-            return np.stack(
-                (x[:, 0] - x[:, 1], x[:, 1] - x[:, 2], x[:, 1] - x[:, 3]), axis=1
-            )
-
-    else:
-        # F = (ea0 - eb0) + u (ea1 - ea0) + v (eb0 - eb1)
-        def abc(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-            return np.stack(
-                (x[:, 0] - x[:, 2], x[:, 1] - x[:, 0], x[:, 2] - x[:, 3]), axis=1
-            )
-
-    k0 = abc(x0)
-    k1 = abc(x1)
-    return np.stack((k0, k1 - k0), axis=1)
+    # vertex-face: F = (p - f0) + u (f0 - f1) + v (f0 - f2)
+    # edge-edge:   F = (ea0 - eb0) + u (ea1 - ea0) + v (eb0 - eb1)
+    pairs = ((0, 1), (1, 2), (1, 3)) if vertex_face else ((0, 2), (1, 0), (2, 3))
+    p0 = np.moveaxis(x0, 0, -1)  # (4, 3, n)
+    p1 = np.moveaxis(x1, 0, -1)
+    k = np.empty((2, 3, 3, x0.shape[0]))
+    for i, (a, b) in enumerate(pairs):
+        k[0, i] = p0[a] - p0[b]
+        k[1, i] = (p1[a] - p1[b]) - k[0, i]
+    return k
 
 
 def _tolerances(
     coef: npt.NDArray[np.float64], vertex_face: bool, tolerance: float
 ) -> npt.NDArray[np.float64]:
-    """Per-query parameter tolerances ``(n, 3)`` for ``t, u, v``.
+    """Per-query parameter tolerances for ``t, u, v``, shape ``(3, n)``.
 
-    The width of a terminal box in parameter ``s`` is at most ``tolerance / (3 S_s)``,
-    ``S_s`` the largest rate of change of ``F`` (max-norm) along ``s``, so ``F`` varies
-    by at most ``tolerance`` over a terminal box.
+    The width of a box in parameter ``s`` below ``tolerance / (3 S_s)``, ``S_s`` the
+    largest rate of change of ``F`` (max-norm) along ``s``, changes ``F`` by at most
+    ``tolerance / 3``; a box below all three is terminal.
     """
-    k0, dk = coef[:, 0], coef[:, 1]
-    a, b, c = dk[:, 0], dk[:, 1], dk[:, 2]
+    k0, dk = coef[0], coef[1]
+    a, b, c = dk[0], dk[1], dk[2]
     corners = [a, a + b, a + c] if vertex_face else [a, a + b, a + c, a + b + c]
-    s_t = np.max([np.abs(x).max(axis=1) for x in corners], axis=0)
+    s_t = np.max([np.abs(x).max(axis=0) for x in corners], axis=0)
     k1 = k0 + dk
-    s_u = np.maximum(np.abs(k0[:, 1]).max(axis=1), np.abs(k1[:, 1]).max(axis=1))
-    s_v = np.maximum(np.abs(k0[:, 2]).max(axis=1), np.abs(k1[:, 2]).max(axis=1))
-    sens = np.stack((s_t, s_u, s_v), axis=1)
+    s_u = np.maximum(np.abs(k0[1]).max(axis=0), np.abs(k1[1]).max(axis=0))
+    s_v = np.maximum(np.abs(k0[2]).max(axis=0), np.abs(k1[2]).max(axis=0))
+    sens = np.stack((s_t, s_u, s_v))
     with np.errstate(divide="ignore", invalid="ignore"):
         tol = tolerance / (3.0 * sens)
     tol[sens == 0.0] = np.inf
     return np.maximum(tol, _MIN_WIDTH)
+
+
+def _box_ranges(
+    coef: npt.NDArray[np.float64],
+    box: npt.NDArray[np.float64],
+    mag: npt.NDArray[np.float64],
+    eps: npt.NDArray[np.float64],
+    min_distance: float,
+) -> tuple[npt.NDArray[np.float64], ...]:
+    """Conservative range of ``F`` over boxes: its 3 coordinates and a 4th component.
+
+    The 4th component is ``n . F`` for the box's own direction ``n = B x C`` at mid
+    time (the triangle normal, or the common normal of the two edges), normalised.
+    ``n . F`` is multilinear too, so the same corner bound applies, with its own
+    error bound ``gamma_10 * 18 * sum_k |n_k| M_k`` (the value of ``n`` needs no
+    accuracy: any direction gives a valid test).
+
+    Args:
+        coef: Coefficients of each box's query, shape ``(2, 3, 3, w)``.
+        box: Boxes, shape ``(6, w)``: rows ``t_lo, t_hi, u_lo, u_hi, v_lo, v_hi``.
+        mag: Largest coordinate magnitudes of each box's query, shape ``(3, w)``.
+        eps: Error bound plus ``min_distance`` per coordinate, shape ``(3, w)``.
+        min_distance: Minimum separation.
+
+    Returns:
+        ``(xt, lo, hi, e)``: ``A, B, C`` (and their projections) at the box's two times
+        ``(2, 3, 4, w)``; lower and upper bounds of the computed corner values
+        ``(4, w)``; and ``e`` ``(4, w)`` such that the exact range of each component
+        over the box lies in ``[lo - e, hi + e]`` (``min_distance`` added).
+    """
+    w = box.shape[1]
+    xt = np.empty((2, 3, 4, w))
+    for j in range(2):  # t_lo, t_hi
+        np.multiply(box[j], coef[1], out=xt[j, :, :3])
+        xt[j, :, :3] += coef[0]
+    bs = xt[0, 1, :3] + xt[1, 1, :3]
+    cs = xt[0, 2, :3] + xt[1, 2, :3]
+    nrm = np.empty((3, w))
+    nrm[0] = bs[1] * cs[2] - bs[2] * cs[1]
+    nrm[1] = bs[2] * cs[0] - bs[0] * cs[2]
+    nrm[2] = bs[0] * cs[1] - bs[1] * cs[0]
+    nn = np.sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2])
+    nn[nn == 0.0] = np.inf
+    nrm /= nn
+    g = xt[:, :, 3]
+    np.multiply(xt[:, :, 0], nrm[0], out=g)
+    g += xt[:, :, 1] * nrm[1]
+    g += xt[:, :, 2] * nrm[2]
+    e = np.empty((4, w))
+    e[:3] = eps
+    np.abs(nrm, out=nrm)
+    e[3] = (nrm * (_ERR_FACTOR_N * mag + min_distance)).sum(axis=0)
+    e[3] += np.finfo(np.float64).tiny
+
+    av, bv, cv = xt[:, 0], xt[:, 1], xt[:, 2]  # (2[t], 4, w)
+    b_lo, b_hi = box[2] * bv, box[3] * bv
+    c_lo, c_hi = box[4] * cv, box[5] * cv
+    # corner values, in the order of the error bound: (A + u B) + v C
+    lo = (av + np.minimum(b_lo, b_hi)) + np.minimum(c_lo, c_hi)
+    hi = (av + np.maximum(b_lo, b_hi)) + np.maximum(c_lo, c_hi)
+    return xt, np.minimum(lo[0], lo[1]), np.maximum(hi[0], hi[1]), e
 
 
 def _split_dimension(
@@ -190,43 +259,45 @@ def _split_dimension(
     box: npt.NDArray[np.float64],
     lo: npt.NDArray[np.float64],
     hi: npt.NDArray[np.float64],
-    eps: npt.NDArray[np.float64],
+    e: npt.NDArray[np.float64],
     ratio: npt.NDArray[np.float64],
     tolerance: float,
-) -> npt.NDArray[np.int64]:
+) -> npt.NDArray[np.intp]:
     """Parameter (0: t, 1: u, 2: v) to bisect in each box, shape ``(w,)``.
 
-    Greedy: among the coordinates of ``F`` whose range still exceeds ``tolerance``,
-    take the one closest to excluding zero (largest ``|centre| / (half range + eps)``)
+    Greedy: among the components of ``F`` whose range still exceeds ``tolerance``,
+    take the one closest to excluding zero (largest ``|centre| / (half range + e)``)
     and bisect the parameter that contributes most to its range. Parameters already
-    below their tolerance are never chosen; if none is left for that coordinate, the
+    below their tolerance are never chosen; if none is left for that component, the
     parameter widest relative to its tolerance is bisected.
 
     Args:
-        xt: ``A, B, C`` at the box's two times, shape ``(w, 2, 3, 3)``.
-        box: Boxes, shape ``(w, 3, 2)``.
-        lo: Lower bounds of ``F``, shape ``(w, 3)``.
-        hi: Upper bounds of ``F``, shape ``(w, 3)``.
-        eps: Error bound plus minimum distance, shape ``(w, 3)``.
-        ratio: Parameter widths over their tolerances, shape ``(w, 3)``.
+        xt: ``A, B, C`` at the box's two times, shape ``(2, 3, 4, w)``.
+        box: Boxes, shape ``(6, w)``.
+        lo: Lower bounds of the components, shape ``(4, w)``.
+        hi: Upper bounds of the components, shape ``(4, w)``.
+        e: Error bounds of the components, shape ``(4, w)``.
+        ratio: Parameter widths over their tolerances, shape ``(3, w)``.
         tolerance: Spatial tolerance.
     """
-    width = box[:, :, 1] - box[:, :, 0]
-    bmax = np.abs(xt[:, :, 1]).max(axis=1)  # (w, 3) max |B| over the two times
-    cmax = np.abs(xt[:, :, 2]).max(axis=1)
-    diff = np.abs(xt[:, 1] - xt[:, 0])  # (w, 3[ABC], 3)
-    c_t = diff[:, 0] + box[:, 1, 1, None] * diff[:, 1] + box[:, 2, 1, None] * diff[:, 2]
-    contrib = np.stack((c_t, width[:, 1, None] * bmax, width[:, 2, None] * cmax), axis=1)
-    contrib[ratio <= 1.0] = 0.0  # (w, 3[param], 3[coord])
+    w = box.shape[1]
+    contrib = np.empty((3, 4, w))
+    diff = np.abs(xt[1] - xt[0])  # (3[ABC], 4, w)
+    contrib[0] = diff[0] + box[3] * diff[1] + box[5] * diff[2]
+    np.maximum(np.abs(xt[0, 1]), np.abs(xt[1, 1]), out=contrib[1])
+    contrib[1] *= box[3] - box[2]
+    np.maximum(np.abs(xt[0, 2]), np.abs(xt[1, 2]), out=contrib[2])
+    contrib[2] *= box[5] - box[4]
+    contrib *= (ratio > 1.0)[:, None, :]
     half = 0.5 * (hi - lo)
-    gap = np.abs(0.5 * (hi + lo)) / (half + eps)
+    gap = np.abs(0.5 * (hi + lo)) / (half + e)
     gap[2.0 * half <= tolerance] = -1.0
-    axis = np.argmax(gap, axis=1)
-    rows = np.arange(box.shape[0])
-    c = contrib[rows, :, axis]  # (w, 3[param])
-    dim = np.argmax(c, axis=1)
-    none = c[rows, dim] <= 0.0
-    dim[none] = np.argmax(ratio[none], axis=1)
+    cols = np.arange(w)
+    c = contrib[:, np.argmax(gap, axis=0), cols]  # (3, w)
+    dim = np.argmax(c, axis=0)
+    none = c[dim, cols] <= 0.0
+    if none.any():
+        dim[none] = np.argmax(ratio[:, none], axis=0)
     return dim
 
 
@@ -239,110 +310,95 @@ def _solve(
     max_checks: int,
     boxes_per_round: int,
 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.float64], CCDStats]:
-    """Vectorised inclusion-based root finding over all queries (see module docstring)."""
+    """Vectorised inclusion-based root finding over all queries (see module docstring).
+
+    Arrays are component-major (queries or boxes along the last axis) so that every
+    NumPy operation runs over one long contiguous axis.
+    """
     n = x0.shape[0]
-    coef = _coefficients(x0, x1, vertex_face)  # (n, 2, 3, 3)
-    mag = np.maximum(np.abs(x0).max(axis=1), np.abs(x1).max(axis=1))  # (n, 3)
-    eps = _ERR_FACTOR * mag + np.finfo(np.float64).tiny + min_distance  # (n, 3)
-    tol = _tolerances(coef, vertex_face, tolerance)  # (n, 3)
+    coef = _coefficients(x0, x1, vertex_face)  # (2, 3, 3, n)
+    mag = np.maximum(np.abs(x0).max(axis=1), np.abs(x1).max(axis=1)).T.copy()  # (3, n)
+    err = _ERR_FACTOR * mag + np.finfo(np.float64).tiny
+    eps = err + min_distance  # (3, n)
+    # ranges below a few rounding errors cannot shrink further: stop there at least
+    stop = np.maximum(tolerance, 64.0 * err.max(axis=0))  # (n,)
+    tol = _tolerances(coef, vertex_face, tolerance)  # (3, n)
 
     best = np.full(n, np.inf)  # earliest lower time bound of a terminal box
     checks = np.zeros(n, dtype=np.int64)
     exhausted = np.zeros(n, dtype=bool)
 
-    # Worklist: one row per box, boxes (W, 3, 2) = [t|u|v, lo|hi]; kept sorted by (q, tlo).
-    q = np.arange(n, dtype=np.int64)
-    box = np.zeros((n, 3, 2))
-    box[:, :, 1] = 1.0
+    # Worklist, sorted by (query, t_lo, -depth): box rows t_lo, t_hi, u_lo, u_hi, v_lo, v_hi.
+    q = np.arange(n)
+    box = np.zeros((6, n))
+    box[1::2] = 1.0
     depth = np.zeros(n, dtype=np.int64)
     rounds = 0
     while q.size:
         rounds += 1
         # -- earliest-first scheduling: at most boxes_per_round boxes per query.
-        start = np.searchsorted(q, q, side="left")
-        rank = np.arange(q.size) - start
-        active = rank < boxes_per_round
-        qa, ba, da = q[active], box[active], depth[active]
-        waiting_q, waiting_box, waiting_d = q[~active], box[~active], depth[~active]
+        if q.size > boxes_per_round:
+            rank = np.arange(q.size) - np.searchsorted(q, q, side="left")
+            active = rank < boxes_per_round
+            qa, ba, da = q[active], box[:, active], depth[active]
+            idle = ~active
+            wq, wb, wd = q[idle], box[:, idle], depth[idle]
+        else:
+            qa, ba, da = q, box, depth
+            wq, wb, wd = q[:0], box[:, :0], depth[:0]
 
-        # -- evaluate the conservative range of F over each active box.
+        # -- conservative range of F over each active box.
         checks += np.bincount(qa, minlength=n)
-        k = coef[qa]  # (w, 2, 3, 3)
-        tt = ba[:, 0, :]  # (w, 2)
-        xt = k[:, None, 0] + tt[:, :, None, None] * k[:, None, 1]  # (w, 2[t], 3[ABC], 3)
-        # 4th component: F along the box's own separating direction n = B x C (the
-        # triangle normal, or the common normal of the edges) at the box's mid time.
-        nrm = np.cross(xt[:, 0, 1] + xt[:, 1, 1], xt[:, 0, 2] + xt[:, 1, 2])  # (w, 3)
-        nn = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
-        nrm *= np.divide(1.0, nn, out=np.zeros_like(nn), where=nn > 0.0)[:, None]
-        g = xt[..., 0] * nrm[:, None, None, 0] + xt[..., 1] * nrm[:, None, None, 1]
-        g += xt[..., 2] * nrm[:, None, None, 2]
-        xt = np.concatenate((xt, g[..., None]), axis=3)  # (w, 2, 3, 4)
-        an = np.abs(nrm)
-        e = np.empty((qa.size, 4))
-        e[:, :3] = eps[qa]
-        e[:, 3] = _ERR_FACTOR_N * np.einsum("ij,ij->i", an, mag[qa])
-        e[:, 3] += min_distance * an.sum(axis=1) + np.finfo(np.float64).tiny
-
-        av = xt[:, :, 0]  # (w, 2, 4)
-        bu = xt[:, :, 1, None, :] * ba[:, None, 1, :, None]  # (w, 2[t], 2[u], 4)
-        cv = xt[:, :, 2, None, :] * ba[:, None, 2, :, None]  # (w, 2[t], 2[v], 4)
-        lo = (av + bu.min(axis=2)) + cv.min(axis=2)  # corner values, order of the error bound
-        hi = (av + bu.max(axis=2)) + cv.max(axis=2)
-        lo = lo.min(axis=1)  # (w, 4)
-        hi = hi.max(axis=1)
-        keep = np.all((lo <= e) & (hi >= -e), axis=1)
-        lo3, hi3, e3 = lo[:, :3], hi[:, :3], e[:, :3]
-        inside = np.all((lo3 >= -e3) & (hi3 <= e3), axis=1)
-        width = ba[:, :, 1] - ba[:, :, 0]  # (w, 3)
-        ratio = width / tol[qa]
-        small = np.all(ratio <= 1.0, axis=1) | (np.max(hi3 - lo3, axis=1) <= tolerance)
+        xt, lo, hi, e = _box_ranges(coef[..., qa], ba, mag[:, qa], eps[:, qa], min_distance)
+        # refute only on definite evidence (a NaN comparison keeps the box)
+        keep = ~np.any((lo > e) | (hi < -e), axis=0)
+        lo3, hi3, e3 = lo[:3], hi[:3], e[:3]
+        inside = np.all((lo3 >= -e3) & (hi3 <= e3), axis=0)
+        ratio = (ba[1::2] - ba[0::2]) / tol[:, qa]  # (3, w)
+        small = np.all(ratio <= 1.0, axis=0) | (np.max(hi3 - lo3, axis=0) <= stop[qa])
         terminal = keep & (small | inside)
 
         # -- terminal boxes: the query is a hit; the earliest such box bounds the toi.
         if terminal.any():
-            tq = qa[terminal]
-            tlo = ba[terminal, 0, 0]
+            tq, tlo = qa[terminal], ba[0, terminal]
             order = np.lexsort((tlo, tq))
             tq, tlo = tq[order], tlo[order]
             first = np.ones(tq.size, dtype=bool)
             first[1:] = tq[1:] != tq[:-1]
-            best[tq[first]] = np.minimum(best[tq[first]], tlo[first])
+            tq, tlo = tq[first], tlo[first]
+            best[tq] = np.minimum(best[tq], tlo)
 
-        # -- split the other surviving boxes along the relatively widest parameter.
+        # -- bisect the other surviving boxes.
         split = keep & ~terminal
-        sq, sb, sr, sd = qa[split], ba[split], ratio[split], da[split] + 1
+        sq, sb, sd = qa[split], ba[:, split], da[split] + 1
         dim = _split_dimension(
-            xt[split], sb, lo[split], hi[split], e[split], sr, tolerance
+            xt[..., split], sb, lo[:, split], hi[:, split], e[:, split], ratio[:, split],
+            tolerance,
         )
-        rows = np.arange(sq.size)
-        mid = 0.5 * (sb[rows, dim, 0] + sb[rows, dim, 1])
+        cols = np.arange(sq.size)
+        mid = 0.5 * (sb[2 * dim, cols] + sb[2 * dim + 1, cols])  # exact: dyadic bounds
         left = sb.copy()
-        left[rows, dim, 1] = mid
-        right = sb
-        right[rows, dim, 0] = mid
-        cq = np.concatenate((sq, sq, waiting_q))
-        cb = np.concatenate((left, right, waiting_box))
-        cd = np.concatenate((sd, sd, waiting_d))
+        left[2 * dim + 1, cols] = mid
+        sb[2 * dim, cols] = mid
+        cq = np.concatenate((sq, sq, wq))
+        cb = np.concatenate((left, sb, wb), axis=1)
+        cd = np.concatenate((sd, sd, wd))
         # -- drop boxes that start no earlier than a known impact, and for vertex-face
         #    boxes outside the triangle u + v <= 1 (rounding can only keep boxes).
-        ok = cb[:, 0, 0] < best[cq]
+        ok = cb[0] < best[cq]
         if vertex_face:
-            ok &= cb[:, 1, 0] + cb[:, 2, 0] <= 1.0
-        cq, cb, cd = cq[ok], cb[ok], cd[ok]
-
+            ok &= cb[2] + cb[4] <= 1.0
         # -- budget: undecided queries over max_checks become conservative hits.
-        over = checks[cq] >= max_checks
+        over = ok & (checks[cq] >= max_checks)
         if over.any():
-            oq = cq[over]
-            otlo = cb[over, 0, 0]
-            np.minimum.at(best, oq, otlo)
-            exhausted[oq] = True
-            cq, cb, cd = cq[~over], cb[~over], cd[~over]
+            np.minimum.at(best, cq[over], cb[0, over])
+            exhausted[cq[over]] = True
+            ok &= ~over
+        cq, cb, cd = cq[ok], cb[:, ok], cd[ok]
 
         # earliest first; among boxes starting at the same time, deepest first.
-        order = np.lexsort((-cd, cb[:, 0, 0], cq))
-        q, box, depth = cq[order], cb[order], cd[order]
+        order = np.lexsort((-cd, cb[0], cq))
+        q, box, depth = cq[order], cb[:, order], cd[order]
 
     hit = np.isfinite(best)
     return hit, best, CCDStats(checks, exhausted, rounds)
