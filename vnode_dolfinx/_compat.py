@@ -232,6 +232,42 @@ def _destinations(
     return _adjacency_int32(data, offsets.astype(np.int32))
 
 
+def _symmetric_ghosts(
+    comm: MPI.Comm,
+    num_cells: int,
+    ghost_offsets: npt.NDArray[np.integer] | None,
+    ghost_ranks: npt.NDArray[np.integer] | None,
+) -> tuple[npt.NDArray[np.int64] | None, npt.NDArray[np.int32] | None]:
+    """Make the rank-to-rank ghost pattern symmetric (dolfinx 0.5.2 only; collective).
+
+    dolfinx 0.5.2 was seen to hang in ``graph::build::compute_ghost_indices`` under
+    ``mpirun -n 3`` when rank a sends ghost cells to rank b but b sends none to a.
+    For every such pair, b also sends its first cell to a as a ghost.
+    """
+    if ghost_offsets is None or ghost_ranks is None:
+        sends: set[int] = set()
+    else:
+        ghost_offsets = np.asarray(ghost_offsets, dtype=np.int64)
+        ghost_ranks = np.asarray(ghost_ranks, dtype=np.int32)
+        sends = set(np.unique(ghost_ranks[ghost_offsets[0] : ghost_offsets[-1]]).tolist())
+    everyone = comm.allgather(sends)
+    missing = sorted(a for a, targets in enumerate(everyone) if comm.rank in targets
+                     and a not in sends and a != comm.rank)
+    if not missing:
+        return ghost_offsets, ghost_ranks
+    if num_cells == 0:
+        return ghost_offsets, ghost_ranks  # nothing to send (no cells on this rank)
+    if ghost_offsets is None or ghost_ranks is None:
+        ghost_offsets = np.zeros(num_cells + 1, dtype=np.int64)
+        ghost_ranks = np.empty(0, dtype=np.int32)
+    first = ghost_ranks[ghost_offsets[0] : ghost_offsets[1]]
+    rest = ghost_ranks[ghost_offsets[1] : ghost_offsets[-1]]
+    new_ranks = np.concatenate([first, np.asarray(missing, dtype=np.int32), rest])
+    new_offsets = ghost_offsets - ghost_offsets[0]
+    new_offsets[1:] += len(missing)
+    return new_offsets, new_ranks
+
+
 def keep_in_place_partitioner(
     ghost_offsets: npt.NDArray[np.integer] | None = None,
     ghost_ranks: npt.NDArray[np.integer] | None = None,
@@ -243,6 +279,11 @@ def keep_in_place_partitioner(
     a ghost. Without ghost ranks, the mesh has no ghost cells at all (whatever the
     ghost mode), which is fine for assembly but not when a rank needs the full one
     ring of its vertices.
+
+    On dolfinx 0.5.2 the ghost pattern between ranks is made symmetric (if rank a
+    sends ghosts to rank b, b sends at least its first cell to a), because
+    ``create_mesh`` of 0.5.2 was seen to hang with a one-way pattern on 3 ranks; a
+    rank may then hold one ghost cell more than asked for.
 
     Args:
         ghost_offsets: Shape ``(num_local_cells + 1,)``; the ghost ranks of local cell
@@ -272,7 +313,8 @@ def keep_in_place_partitioner(
         return partition
 
     def partition(comm, nparts, tdim, cells, ghost_mode):  # 0.5.2
-        return _destinations(comm.rank, cells.num_nodes, ghost_offsets, ghost_ranks)
+        offsets, ranks = _symmetric_ghosts(comm, cells.num_nodes, ghost_offsets, ghost_ranks)
+        return _destinations(comm.rank, cells.num_nodes, offsets, ranks)
 
     return partition
 

@@ -179,34 +179,38 @@ def plot_deformed(
     if gdim == 3:
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-        ax = fig.add_subplot(projection="3d")
+        ax = fig.add_axes((0.0, 0.0, 0.86, 0.9), projection="3d")
         polys = surf.x[surf.triangles]
         face_values = surf.values[surf.triangles].mean(axis=1)
         coll = Poly3DCollection(
-            polys, facecolors=cmap(norm(face_values)), edgecolors="k", linewidths=0.1
+            polys, facecolors=cmap(norm(face_values)), edgecolors="k", linewidths=0.15
         )
         ax.add_collection3d(coll)
         lo, hi = surf.x.min(axis=0), surf.x.max(axis=0)
-        for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+        span = np.maximum(hi - lo, 1e-3 * (hi - lo).max())
+        for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, lo + span):
             setter(a, b)
-        ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-3 * (hi - lo).max())))
+        try:
+            ax.set_box_aspect(tuple(span), zoom=1.25)
+        except TypeError:  # matplotlib < 3.6
+            ax.set_box_aspect(tuple(span))
         ax.view_init(elev=20.0, azim=-60.0)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
+        ax.locator_params(nbins=4)
+        for axis_label, setter in zip("xyz", (ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)):
+            setter(f"{axis_label} [m]")
     else:
         from matplotlib.tri import Triangulation
 
-        ax = fig.add_subplot()
+        ax = fig.add_axes((0.08, 0.1, 0.76, 0.78))
         tri = Triangulation(surf.x[:, 0], surf.x[:, 1], surf.triangles)
         ax.tripcolor(tri, surf.values, shading="gouraud", cmap=cmap, norm=norm)
-        ax.triplot(tri, color="k", linewidth=0.1)
+        ax.triplot(tri, color="k", linewidth=0.15)
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-    mappable = cm.ScalarMappable(norm=norm, cmap=cmap)
-    fig.colorbar(mappable, ax=ax, shrink=0.7, label="|u| [m]")
-    ax.set_title((title + "\n" if title else "") + f"deformation x {scale:g}")
+    cax = fig.add_axes((0.88, 0.2, 0.025, 0.6))
+    fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax, label="|u| [m]")
+    fig.suptitle((title + "\n" if title else "") + f"displacement magnified x {scale:g}")
     fig.savefig(path)
     return path
 
