@@ -448,18 +448,23 @@ class CutBody:
         my_nodes = np.flatnonzero(mine[npar])
         my_nodes = my_nodes[np.argsort(node_gid[my_nodes])]
         x_block = topo.x[my_nodes]
+        if _compat.KEEP_IN_PLACE_NEEDS_SHARING_RANKS and comm.size > 1:
+            off, ranks = self._sharing_ranks(topo.cells[owned_rep])
+            partitioner = _compat.keep_in_place_partitioner(off, ranks)
+        else:
+            partitioner = _compat.keep_in_place_partitioner()
         with timed("vnode: create_mesh", _log):
-            msh = _compat.create_mesh(comm, rep_cells, x_block,
-                                      partitioner=_compat.keep_in_place_partitioner())
+            msh = _compat.create_mesh(comm, rep_cells, x_block, partitioner=partitioner)
         rep_offset, rep_total = exscan(comm, len(owned_rep))
-        oci = _compat.original_cell_index(msh)
+        n_owned_cells = msh.topology.index_map(msh.topology.dim).size_local
+        oci = _compat.original_cell_index(msh)[:n_owned_cells]
         cell_replica = owned_rep[oci - rep_offset]
         if (oci - rep_offset < 0).any() or (oci - rep_offset >= len(owned_rep)).any():
             raise RuntimeError("create_mesh moved cells between ranks")  # pragma: no cover
         replica_cell = np.full(topo.num_replicas, -1, dtype=np.int64)
         replica_cell[cell_replica] = np.arange(len(cell_replica))
         # parent vertex (global id) of each corner of each dolfinx cell, via geometry
-        gdm = _compat.geometry_dofmap(msh)
+        gdm = _compat.geometry_dofmap(msh)[:n_owned_cells]
         igi = _compat.input_global_indices(msh)
         valid = np.flatnonzero(node_gid >= 0)
         o = np.argsort(node_gid[valid])
@@ -472,6 +477,23 @@ class CutBody:
                       "geometry_node": geo_local_node, "num_global_nodes": total,
                       "num_global_replicas": rep_total, "owned_replicas": owned_rep}
         self._fragments = None
+
+    def _sharing_ranks(self, local_cells):
+        """CSR of the other ranks sharing a vertex of each cell (local node ids)."""
+        lp = self.local
+        so, sr = lp.share_offsets, lp.share_ranks
+        v = self.topology.node_parent[local_cells]  # (n, k) local parent vertices
+        n, k = v.shape
+        cnt = (so[v + 1] - so[v])
+        tot = cnt.ravel()
+        cell_of = np.repeat(np.repeat(np.arange(n), k), tot)
+        start = np.repeat(so[v.ravel()], tot)
+        idx = start + (np.arange(tot.sum()) - np.repeat(np.cumsum(tot) - tot, tot))
+        pairs = np.unique(np.column_stack([cell_of, sr[idx]]), axis=0) if len(idx) else \
+            np.zeros((0, 2), dtype=np.int64)
+        off = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(pairs[:, 0], minlength=n), out=off[1:])
+        return off, pairs[:, 1].astype(np.int32)
 
     # --------------------------------------------------------------- queries
     @property

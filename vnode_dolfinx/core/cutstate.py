@@ -168,7 +168,7 @@ class CutState:
         # Merge duplicate cell entries.
         order = np.argsort(cells_a, kind="stable")
         cs = cells_a[order]
-        starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+        starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]]) if len(cs) else order
         ucells = cs[starts]
         ubits = np.bitwise_or.reduceat(bits_a[order], starts) if len(cs) else bits_a
         uvoid = np.bitwise_or.reduceat(void_a[order], starts) if len(cs) else void_a
