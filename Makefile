@@ -56,7 +56,7 @@ bench: setup
 	$(PY) benchmarks/run_all.py --out out/bench
 
 $(VENV)/bin/ruff: | setup
-	$(PY) -m pip install -q ruff
+	$(PY) -m pip install -q ruff==0.17.7
 
 lint: $(VENV)/bin/ruff
 	$(VENV)/bin/ruff check .

@@ -16,9 +16,9 @@ from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _harness import emit, parse_args, timer  # noqa: E402
+from _harness import emit, parse_args, timer
 
-from vnode_dolfinx.bridge import elasticity, meshes  # noqa: E402
+from vnode_dolfinx.bridge import elasticity, meshes
 
 
 def main() -> None:

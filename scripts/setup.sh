@@ -6,9 +6,11 @@
 # Usage: bash scripts/setup.sh        (VENV=.venv by default)
 set -euo pipefail
 
-cd "$(dirname "${BASH_SOURCE[0]}")/.."
+here=${BASH_SOURCE[0]%/*}
+[[ "$here" == "${BASH_SOURCE[0]}" ]] && here=.
+cd "$here/.."
 VENV=${VENV:-.venv}
-SYS_PY=/usr/bin/python3
+SYS_PY=${SYS_PY:-/usr/bin/python3}  # only overridden by tests of this script
 STAMP="$VENV/.vnode-setup"
 
 # Debian package names; the tests need the last four lines' worth.

@@ -6,7 +6,9 @@
 # Usage: bash scripts/setup_latest.sh   (PYTHON312=/path/to/python3.12 to choose one)
 set -euo pipefail
 
-cd "$(dirname "${BASH_SOURCE[0]}")/.."
+here=${BASH_SOURCE[0]%/*}
+[[ "$here" == "${BASH_SOURCE[0]}" ]] && here=.
+cd "$here/.."
 VENV=${VENV_LATEST:-.venv-latest}
 STAMP="$VENV/.vnode-setup"
 
