@@ -167,7 +167,7 @@ def render_surface_png(path: str | Path, frame: SurfaceFrame, *, title: str | No
         for setter, a, s in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, span):
             setter(a, a + s)
         try:
-            ax.set_box_aspect(tuple(span), zoom=1.2)
+            ax.set_box_aspect(tuple(span), zoom=0.95)
         except TypeError:  # matplotlib < 3.6
             ax.set_box_aspect(tuple(span))
         ax.view_init(elev=view[0], azim=view[1])

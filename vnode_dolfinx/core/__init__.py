@@ -14,6 +14,7 @@ from .cutstate import DEFAULT_EPS, CutError, CutState
 from .mesh import MeshError, ParentMesh
 from .sources import (
     Blade,
+    Scalpel,
     cut_blade,
     cut_cells_with_planes,
     cut_elements,
@@ -35,6 +36,7 @@ __all__ = [
     "MaterialSurface",
     "material_surface",
     "Blade",
+    "Scalpel",
     "swept_blade",
     "cut_plane",
     "cut_level_set",

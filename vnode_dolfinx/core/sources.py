@@ -29,6 +29,7 @@ __all__ = [
     "cut_elements",
     "sculpt",
     "swept_blade",
+    "Scalpel",
     "nodal_values",
 ]
 
@@ -160,6 +161,34 @@ def swept_blade(edge_poses: npt.ArrayLike) -> Blade:
     return Blade(v, f)
 
 
+class Scalpel:
+    """A scalpel whose cutting edge moves through a sequence of poses.
+
+    Cuts accumulate, so the blade to cut with after each move is the whole surface
+    swept since the first pose: cells at the seam between two moves, crossed partly
+    by each, are then cut once the union crosses them completely (cutting again
+    where the surface already cut changes nothing).
+
+    Args:
+        edge: ``(2, 3)`` the ends of the cutting edge at the first pose (3D), or
+            ``(2,)`` the tip of a 2D scalpel.
+    """
+
+    def __init__(self, edge: npt.ArrayLike):
+        e = np.asarray(edge, dtype=np.float64)
+        if e.shape not in ((2, 3), (2,)):
+            raise CutError(f"a scalpel edge has shape (2, 3) (3D) or (2,) (2D), got {e.shape}")
+        self.poses = [e]
+
+    def move_to(self, edge: npt.ArrayLike) -> Blade:
+        """Move the cutting edge to a new pose; returns the surface swept so far."""
+        e = np.asarray(edge, dtype=np.float64)
+        if e.shape != self.poses[0].shape:
+            raise CutError(f"pose has shape {e.shape}, expected {self.poses[0].shape}")
+        self.poses.append(e)
+        return swept_blade(np.stack(self.poses))
+
+
 def _segment_triangle(p, d, v0, v1, v2):
     """Inclusive segment/triangle intersection, vectorized: fraction t along p + t d
     of the hit, NaN where there is none."""
@@ -198,7 +227,9 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
 
     A cell is cut when the set of its edges that the blade crosses is exactly the
     edge set of one cut type (a corner or, for tetrahedra, a quad); cells where the
-    blade ends are left uncut and the crack front runs along their faces.
+    blade ends are left uncut and the crack front runs along their faces. To advance
+    a scalpel in steps, cut with the whole surface swept so far (:class:`Scalpel`),
+    not just the last increment.
 
     Args:
         state: the current cut state.
