@@ -289,10 +289,10 @@ def _split_dimension(
     np.maximum(np.abs(xt[0, 2]), np.abs(xt[1, 2]), out=contrib[2])
     contrib[2] *= box[5] - box[4]
     contrib *= (ratio > 1.0)[:, None, :]
+    cols = np.arange(w)
     half = 0.5 * (hi - lo)
     gap = np.abs(0.5 * (hi + lo)) / (half + e)
     gap[2.0 * half <= tolerance] = -1.0
-    cols = np.arange(w)
     c = contrib[:, np.argmax(gap, axis=0), cols]  # (3, w)
     dim = np.argmax(c, axis=0)
     none = c[dim, cols] <= 0.0
@@ -385,7 +385,10 @@ def _solve(
         cd = np.concatenate((sd, sd, wd))
         # -- drop boxes that start no earlier than a known impact, and for vertex-face
         #    boxes outside the triangle u + v <= 1 (rounding can only keep boxes).
-        ok = cb[0] < best[cq]
+        bq = best[cq]
+        ok = cb[0] < bq
+        # only roots before the best impact so far matter: clip the boxes there
+        np.minimum(cb[1], bq, out=cb[1])
         if vertex_face:
             ok &= cb[2] + cb[4] <= 1.0
         # -- budget: undecided queries over max_checks become conservative hits.
@@ -396,8 +399,8 @@ def _solve(
             ok &= ~over
         cq, cb, cd = cq[ok], cb[:, ok], cd[ok]
 
-        # earliest first; among boxes starting at the same time, deepest first.
-        order = np.lexsort((-cd, cb[0], cq))
+        # depth first (a first impact prunes and clips the rest early), earliest first
+        order = np.lexsort((cb[0], -cd, cq))
         q, box, depth = cq[order], cb[:, order], cd[order]
 
     hit = np.isfinite(best)
