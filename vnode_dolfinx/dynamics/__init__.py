@@ -1,0 +1,49 @@
+"""Dynamics on cut bodies: mass rules, forces from NumPy or UFL materials, loads and
+grips, the paper's Newmark variant, implicit Newmark, backward Euler, quasi-static
+equilibrium, critical time steps, and a scene driver. See docs/dynamics.md.
+"""
+
+from __future__ import annotations
+
+from .forms import CellForms, Kinematics, UFLForms, UFLMaterial, make_forms
+from .integrators import (
+    BackwardEuler,
+    ImplicitNewmark,
+    Integrator,
+    PaperNewmark,
+    QuasiStatic,
+    StepInfo,
+    element_critical_step,
+    lanczos_critical_step,
+)
+from .loads import BodyForce, Gravity, Grip, fixed_grip, moving_grip
+from .mass import MASS_RULES, lumped_mass, nominal_mass, stiffness_weight
+from .system import Energy, Mechanics, check_dt
+
+__all__ = [
+    "MASS_RULES",
+    "BackwardEuler",
+    "BodyForce",
+    "CellForms",
+    "Energy",
+    "Gravity",
+    "Grip",
+    "ImplicitNewmark",
+    "Integrator",
+    "Kinematics",
+    "Mechanics",
+    "PaperNewmark",
+    "QuasiStatic",
+    "StepInfo",
+    "UFLForms",
+    "UFLMaterial",
+    "check_dt",
+    "element_critical_step",
+    "fixed_grip",
+    "lanczos_critical_step",
+    "lumped_mass",
+    "make_forms",
+    "moving_grip",
+    "nominal_mass",
+    "stiffness_weight",
+]

@@ -1,0 +1,466 @@
+"""The mechanical system on a cut body: state, mass, forces, tangent, constraints.
+
+:class:`Mechanics` holds what every integrator needs on the current simulation mesh
+(``body.mesh``), and moves it exactly to the next mesh after a topology change
+(:meth:`Mechanics.on_topology_change`, copy through the :class:`Transfer` maps):
+
+- the state: displacement ``u`` and velocity ``v`` (P1 vector Functions; positions
+  are ``X + u`` with ``X`` the rest positions of the sim nodes), the time ``t``, the
+  plastic state ``Fp`` per cell;
+- the lumped mass ``m`` and the DG0 stiffness weight ``w`` of the mass rule
+  (:mod:`.mass`);
+- internal forces ``f_int(u) = int w P(F) : grad v`` and the tangent
+  ``K = int w (dP/dF : grad du) : grad v`` (:mod:`.forms`, assembled by dolfinx);
+- loads (:mod:`.loads`), Rayleigh damping ``C = alpha M + beta K`` and grips.
+
+Arrays called ``u``, ``v``, ``f`` below have shape ``(num_local_blocks, gdim)``: every
+local dof block of the P1 space (owned first, then ghosts), with ghosts consistent
+with their owners. Scalars that are sums (energies, norms) are global and equal on
+all ranks. Every method is collective.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+import numpy.typing as npt
+
+import dolfinx
+import dolfinx.fem
+import ufl
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.quasistatic import real_node_dofs
+from vnode_dolfinx.physics import materials as _materials
+from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
+
+from . import forms as _forms
+from . import mass as _mass
+from .loads import BodyForce, Gravity, Grip
+
+__all__ = ["Energy", "Mechanics", "check_dt"]
+
+_count = itertools.count()
+
+
+def check_dt(dt: float) -> float:
+    """``dt`` as a float, or ValueError if it is not a finite positive number."""
+    try:
+        val = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"time step must be a positive number, got {dt!r}") from None
+    if not (np.isfinite(val) and val > 0):
+        raise ValueError(f"time step must be positive and finite, got {dt!r}")
+    return val
+
+
+@dataclass(frozen=True)
+class Energy:
+    """Global energies [J] (equal on all ranks).
+
+    Attributes:
+        kinetic: ``1/2 sum m |v|^2``.
+        strain: ``sum w psi |cell|``.
+        potential: gravity potential ``-sum m g . u``.
+    """
+
+    kinetic: float
+    strain: float
+    potential: float
+
+    @property
+    def total(self) -> float:
+        return self.kinetic + self.strain + self.potential
+
+
+def _material_checks(material, d: int) -> None:
+    if isinstance(material, _forms.UFLMaterial):
+        return
+    if not isinstance(material, _materials.Material):
+        raise ValueError(f"material must be a physics Material or a UFLMaterial, got "
+                         f"{type(material).__name__}")
+    for name in ("E", "nu", "density"):
+        if np.ndim(getattr(material, name)) != 0:
+            raise ValueError(f"dynamics needs a scalar {name}: cellwise material parameters "
+                             "do not follow topology changes")
+    if material.plane_stress and d != 2:
+        raise ValueError("plane_stress applies to 2D bodies only")
+
+
+class Mechanics:
+    """State and operators of a deforming cut body (collective on ``body.comm``).
+
+    Args:
+        body: the :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
+        material: a :mod:`vnode_dolfinx.physics` material (scalar parameters) or a
+            :class:`~vnode_dolfinx.dynamics.forms.UFLMaterial`.
+        mass_rule: ``"paper"`` (default) or ``"fraction"`` (:mod:`.mass`).
+        floor: weight floor of the fraction rule.
+        damping: :class:`~vnode_dolfinx.physics.RayleighDamping` or None.
+        plasticity: :class:`~vnode_dolfinx.physics.HenckyPlasticity` or None.
+        loads: :class:`Gravity` and :class:`BodyForce` instances.
+        grips: :class:`Grip` instances (on real nodes).
+        pc: preconditioner of the implicit solves: ``"gamg"`` (CG + GAMG with rigid
+            near-nullspace), ``"jacobi"`` (CG + Jacobi), ``"lu"`` (MUMPS).
+        ksp_rtol: relative tolerance of CG.
+
+    Raises:
+        ValueError: on every rank, before anything is built, for bad parameters.
+    """
+
+    def __init__(self, body, material, *, mass_rule: str = "paper", floor: float = 1e-3,
+                 damping: _materials.RayleighDamping | None = None,
+                 plasticity: HenckyPlasticity | None = None,
+                 loads: Sequence[Gravity | BodyForce] = (), grips: Sequence[Grip] = (),
+                 pc: str = "gamg", ksp_rtol: float = 1e-10, definite: bool = True):
+        comm = body.comm
+        err = None
+        try:
+            d = body.mesh.geometry.dim
+            _material_checks(material, d)
+            _mass.check_rule(mass_rule, floor)
+            if damping is not None and not isinstance(damping, _materials.RayleighDamping):
+                raise ValueError("damping must be a RayleighDamping")
+            if plasticity is not None and not isinstance(plasticity, HenckyPlasticity):
+                raise ValueError("plasticity must be a HenckyPlasticity")
+            if pc not in ("gamg", "jacobi", "lu"):
+                raise ValueError(f"pc must be 'gamg', 'jacobi' or 'lu', got {pc!r}")
+            if not (0 < ksp_rtol < 1):
+                raise ValueError(f"ksp_rtol must lie in (0, 1), got {ksp_rtol!r}")
+            for ld in loads:
+                if isinstance(ld, Gravity):
+                    ld.vector(d)
+                elif not isinstance(ld, BodyForce):
+                    raise ValueError(f"unknown load {ld!r}")
+            for g in grips:
+                if not isinstance(g, Grip):
+                    raise ValueError(f"grips must be Grip instances, got {g!r}")
+        except ValueError as e:
+            err = e
+        raise_on_all(comm, err)
+        self.body = body
+        self.comm = comm
+        self.material = material
+        self.mass_rule = mass_rule
+        self.floor = float(floor)
+        self.damping = damping or _materials.RayleighDamping()
+        self.plasticity = plasticity
+        self.loads = tuple(loads)
+        self.grips = tuple(grips)
+        self.pc = pc
+        self.ksp_rtol = float(ksp_rtol)
+        self.definite = definite
+        self.density = float(material.density)
+        self.t = 0.0
+        self.step_count = 0
+        self.gdim = body.mesh.geometry.dim
+        self.u: dolfinx.fem.Function | None = None
+        self.v: dolfinx.fem.Function | None = None
+        self.plastic: PlasticState | None = None
+        self.embedded = None  # set by EmbeddedNodes when a scene asks for the surface
+        self._ksp = None
+        self._setup(None)
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self, transfer) -> None:
+        body, d = self.body, self.gdim
+        msh = body.mesh
+        V = _compat.vector_function_space(msh)
+        self.V = V
+        if transfer is None:
+            self.u = dolfinx.fem.Function(V, name="displacement")
+            self.v = dolfinx.fem.Function(V, name="velocity")
+        else:
+            self.u = transfer(self.u, name="displacement")
+            self.v = transfer(self.v, name="velocity")
+        self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
+        self.forms = _forms.make_forms(V, self.material, self.weight, self.definite)
+        self.kin = self.forms.kin
+        n_cells = len(self.kin.dofs)
+        if self.plasticity is not None:
+            if transfer is None or self.plastic is None:
+                self.plastic = PlasticState.identity(n_cells, d)
+            else:
+                self.plastic = self.plastic.take(np.asarray(transfer.cell_old, dtype=np.int64))
+        self.mass = _mass.lumped_mass(body, V, self.density, self.mass_rule, self.floor,
+                                      self.weight)
+        self.nominal = (self.mass if self.mass_rule == "fraction"
+                        else _mass.nominal_mass(V, self.weight, self.density))
+        self.n_owned = V.dofmap.index_map.size_local
+        self.num_dofs = V.dofmap.index_map.size_global * d
+        # grips: real nodes in the region, found again on every mesh
+        X = self.kin.X
+        real = real_node_dofs(body, V)
+        self._grip_sel = []
+        held = np.zeros(len(X), dtype=bool)
+        for g in self.grips:
+            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
+            self._grip_sel.append(sel)
+            held[sel] = True
+        self.held = held
+        self._zero = dolfinx.fem.Function(V)
+        blocks = np.flatnonzero(held).astype(np.int32)
+        self.bcs = [dolfinx.fem.dirichletbc(self._zero, blocks)] if self.grips else []
+        # body forces per unit volume: assembled with the stiffness weight
+        self._bf_forms = []
+        vt = ufl.TestFunction(V)
+        for ld in self.loads:
+            if isinstance(ld, BodyForce):
+                bf = dolfinx.fem.Function(V)
+                self._bf_forms.append((ld, bf, _compat.form(
+                    self.weight * ufl.inner(bf, vt) * ufl.dx)))
+        self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)),
+                      np.zeros(d))
+        self._f = dolfinx.fem.Function(V)
+        self._F = None
+        self._destroy_solver()
+        if getattr(self, "_K", None) is not None:
+            self._K.destroy()
+        self._K = None
+
+    def on_topology_change(self, transfer) -> None:
+        """Move the state to ``body.mesh`` after a cut (exact copy) and rebuild mass,
+        forms and grips there (collective)."""
+        if transfer is None:
+            return
+        self._setup(transfer)
+        if self.embedded is not None:
+            self.embedded.rebuild()
+
+    # ------------------------------------------------------------------ views
+    def arr(self, f: dolfinx.fem.Function) -> npt.NDArray[np.float64]:
+        """``(num_local_blocks, gdim)`` view of a P1 vector Function."""
+        return f.x.array.reshape(-1, self.gdim)
+
+    @property
+    def positions(self) -> npt.NDArray[np.float64]:
+        """``(num_local_blocks, gdim)`` current positions ``X + u``."""
+        return self.kin.X + self.arr(self.u)
+
+    def gsum(self, value) -> float:
+        return float(self.comm.allreduce(float(value), op=MPI.SUM))
+
+    def norm(self, a: npt.NDArray[np.float64]) -> float:
+        """Global Euclidean norm of an ``(num_local_blocks, gdim)`` array (owned rows)."""
+        return float(np.sqrt(self.gsum(np.sum(a[:self.n_owned] ** 2))))
+
+    # ------------------------------------------------------------ checks
+    def check_state(self) -> None:
+        """ValueError on every rank if ``u`` or ``v`` has a NaN or inf (naming a node)."""
+        err = None
+        for name, f in (("displacement", self.u), ("velocity", self.v)):
+            bad = ~np.isfinite(self.arr(f)).all(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                gid = int(self.body.node_sim_gid[self._g2geo()[i]]) if self._g2geo()[i] >= 0 \
+                    else -1
+                err = ValueError(f"the state has a NaN or inf {name} at sim node {gid}")
+                break
+        raise_on_all(self.comm, err)
+
+    def _g2geo(self):
+        from vnode_dolfinx.bridge.output import geometry_to_dof
+
+        g2d = geometry_to_dof(self.V)
+        out = np.full(len(self.kin.X), -1, dtype=np.int64)
+        out[g2d] = np.arange(len(g2d))
+        return out
+
+    # ------------------------------------------------------------ forces
+    def internal_force(self, u: npt.NDArray[np.float64], tangent: bool = False
+                       ) -> npt.NDArray[np.float64]:
+        """``f_int(u)``, ``(num_local_blocks, gdim)``; with ``tangent`` also assembles
+        the tangent stiffness (:attr:`K`, grip rows and columns eliminated)."""
+        Fp = self.plastic.Fp if self.plastic is not None else None
+        self._F = self.forms.update(u, Fp, tangent=tangent)
+        f = self._f
+        f.x.array[:] = 0.0
+        dolfinx.fem.assemble_vector(f.x.array, self.forms.residual_form)
+        _compat.scatter_reverse_add(f)
+        f.x.scatter_forward()
+        if tangent:
+            self.assemble_tangent()
+        return self.arr(f).copy()
+
+    def assemble_tangent(self) -> PETSc.Mat:
+        """Assemble the tangent at the last :meth:`internal_force` state into :attr:`K`."""
+        fp = _compat.fem_petsc()
+        if self._K is None:
+            self._K = fp.create_matrix(self.forms.tangent_form)
+        K = self._K
+        K.zeroEntries()
+        fp.assemble_matrix(K, self.forms.tangent_form, bcs=self.bcs)
+        K.assemble()
+        return K
+
+    @property
+    def K(self) -> PETSc.Mat:
+        return self._K
+
+    def external_force(self, t: float) -> npt.NDArray[np.float64]:
+        """Gravity ``m g`` plus body forces at time ``t``, ``(num_local_blocks, gdim)``."""
+        f = self.mass[:, None] * self._g[None, :]
+        for ld, bf, form in self._bf_forms:
+            X = self.kin.X
+            val = ld.f(t, X) if callable(ld.f) else np.broadcast_to(
+                np.asarray(ld.f, dtype=float), X.shape)
+            bf.x.array[:] = np.asarray(val, dtype=float).ravel()
+            g = self._f
+            g.x.array[:] = 0.0
+            dolfinx.fem.assemble_vector(g.x.array, form)
+            _compat.scatter_reverse_add(g)
+            g.x.scatter_forward()
+            f = f + self.arr(g)
+        return f
+
+    def K_mult(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """``K x`` with the last assembled tangent (ghosts updated)."""
+        K = self._K
+        xv, yv = K.createVecs()
+        xv.array[:] = x[:self.n_owned].ravel()
+        K.mult(xv, yv)
+        out = dolfinx.fem.Function(self.V)
+        out.x.array[:self.n_owned * self.gdim] = yv.array
+        out.x.scatter_forward()
+        xv.destroy()
+        yv.destroy()
+        return self.arr(out).copy()
+
+    # ------------------------------------------------------------ grips
+    def prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gripped dof blocks and their displacement and velocity at time ``t``."""
+        sel_all, u_all, v_all = [], [], []
+        X = self.kin.X
+        for g, sel in zip(self.grips, self._grip_sel):
+            ug, vg = g.motion(t, X[sel])
+            sel_all.append(sel)
+            u_all.append(ug)
+            v_all.append(vg)
+        if not sel_all:
+            z = np.zeros((0, self.gdim))
+            return np.zeros(0, dtype=np.int64), z, z
+        return np.concatenate(sel_all), np.concatenate(u_all), np.concatenate(v_all)
+
+    def apply_grips(self, u: np.ndarray | None, v: np.ndarray | None, t: float) -> None:
+        """Overwrite the gripped rows of ``u`` and ``v`` (in place) with the motion at ``t``."""
+        sel, ug, vg = self.prescribed(t)
+        if u is not None:
+            u[sel] = ug
+        if v is not None:
+            v[sel] = vg
+
+    # ------------------------------------------------------------ energy
+    def energy(self) -> Energy:
+        """Kinetic, strain and gravity potential energy of the current state (global)."""
+        u, v = self.arr(self.u), self.arr(self.v)
+        n = self.n_owned
+        ke = 0.5 * np.sum(self.mass[:n, None] * v[:n] ** 2)
+        Fp = self.plastic.Fp if self.plastic is not None else None
+        F = self.forms.update(u, Fp, tangent=False)
+        se = self.forms.strain_energy(F, Fp)
+        pe = -np.sum(self.mass[:n, None] * self._g[None, :] * u[:n])
+        vals = self.comm.allreduce(np.array([ke, se, pe]), op=MPI.SUM)
+        return Energy(float(vals[0]), float(vals[1]), float(vals[2]))
+
+    def deformation_gradient(self) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, d, d)`` ``F`` of the current state."""
+        return self.kin.F(self.arr(self.u))
+
+    # ------------------------------------------------------------ plasticity
+    def plastic_update(self, u: npt.NDArray[np.float64]) -> int:
+        """Return mapping at ``u``; returns the global number of cells that yielded."""
+        if self.plasticity is None:
+            return 0
+        F = self.kin.F(u)
+        upd = self.plasticity.return_mapping(F, self.plastic)
+        self.plastic = upd.state
+        n = self.kin.num_owned_cells
+        return int(self.comm.allreduce(int(upd.yielded[:n].sum()), op=MPI.SUM))
+
+    # ------------------------------------------------------------ linear solves
+    def solver(self) -> PETSc.KSP:
+        """The KSP of the implicit solves (created on first use, per mesh)."""
+        if self._ksp is not None:
+            return self._ksp
+        ksp = PETSc.KSP().create(self.comm)
+        prefix = f"vnode_dyn_{next(_count)}_"
+        ksp.setOptionsPrefix(prefix)
+        opts = PETSc.Options()
+        if self.pc == "lu":
+            settings = {"ksp_type": "preonly", "pc_type": "lu",
+                        "pc_factor_mat_solver_type": "mumps"}
+        else:
+            settings = {"ksp_type": "cg", "ksp_rtol": self.ksp_rtol, "ksp_atol": 1e-300,
+                        "ksp_max_it": 2000}
+            if self.pc == "gamg":
+                settings.update({"pc_type": "gamg", "pc_gamg_type": "agg",
+                                 "mg_levels_ksp_type": "chebyshev",
+                                 "mg_levels_pc_type": "jacobi"})
+            else:
+                settings["pc_type"] = "jacobi"
+        for key, val in settings.items():
+            opts[prefix + key] = val
+        ksp.setFromOptions()
+        for key in settings:
+            del opts[prefix + key]
+        self._ksp = ksp
+        self._near = None
+        return ksp
+
+    def solve(self, A: PETSc.Mat, rhs: npt.NDArray[np.float64]) -> tuple[np.ndarray, int]:
+        """Solve ``A x = rhs`` (owned rows of ``rhs`` used; ghosts of ``x`` updated).
+
+        Returns:
+            ``(x, krylov_iterations)``.
+
+        Raises:
+            RuntimeError: on every rank if the solver diverges.
+        """
+        ksp = self.solver()
+        if self.pc == "gamg" and self._near is None:
+            from vnode_dolfinx.bridge.elasticity import rigid_body_modes
+
+            self._near = rigid_body_modes(self.V)
+        if self.pc == "gamg":
+            A.setNearNullSpace(PETSc.NullSpace().create(vectors=self._near, comm=self.comm))
+        ksp.setOperators(A)
+        b, x = A.createVecs()
+        b.array[:] = rhs[:self.n_owned].ravel()
+        ksp.solve(b, x)
+        reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
+        out = dolfinx.fem.Function(self.V)
+        out.x.array[:self.n_owned * self.gdim] = x.array
+        out.x.scatter_forward()
+        b.destroy()
+        x.destroy()
+        if reason < 0:
+            raise RuntimeError(f"the linear solver did not converge (reason {reason}, {its} "
+                               "iterations)")
+        return self.arr(out).copy(), int(its)
+
+    def system_matrix(self, cK: float, cM: float) -> PETSc.Mat:
+        """``cK K + cM M`` from the last assembled tangent (grip rows keep a positive
+        diagonal)."""
+        K = self._K
+        A = K.copy()
+        A.scale(cK)
+        dvec = A.createVecs()[0]
+        dvec.array[:] = np.repeat(cM * self.mass[:self.n_owned], self.gdim)
+        A.setDiagonal(dvec, addv=PETSc.InsertMode.ADD)
+        dvec.destroy()
+        return A
+
+    def _destroy_solver(self) -> None:
+        if getattr(self, "_ksp", None) is not None:
+            self._ksp.destroy()
+        self._ksp = None
+        for vec in getattr(self, "_near", None) or []:
+            vec.destroy()
+        self._near = None
