@@ -62,6 +62,8 @@ _ERR_FACTOR = 1.01 * 18.0 * (7.0 * _U / (1.0 - 7.0 * _U))
 #: ``gamma_10 * 18`` (1 % margin): bound for ``F`` projected on a direction ``n``,
 #: multiplied by ``sum_k |n_k| M_k``.
 _ERR_FACTOR_N = 1.01 * 18.0 * (10.0 * _U / (1.0 - 10.0 * _U))
+#: Smallest normal float64, added to every error bound (covers underflow).
+_TINY = float(np.finfo(np.float64).tiny)
 #: Largest coordinate magnitude accepted (no overflow anywhere in the bounds).
 _MAX_COORD = 1e150
 #: Smallest box width ever produced by bisection (keeps midpoints exact).
@@ -243,7 +245,7 @@ def _box_ranges(
     e[:3] = eps
     np.abs(nrm, out=nrm)
     e[3] = (nrm * (_ERR_FACTOR_N * mag + min_distance)).sum(axis=0)
-    e[3] += np.finfo(np.float64).tiny
+    e[3] += _TINY
 
     av, bv, cv = xt[:, 0], xt[:, 1], xt[:, 2]  # (2[t], 4, w)
     b_lo, b_hi = box[2] * bv, box[3] * bv
@@ -256,6 +258,7 @@ def _box_ranges(
 
 def _split_dimension(
     xt: npt.NDArray[np.float64],
+    idx: npt.NDArray[np.intp],
     box: npt.NDArray[np.float64],
     lo: npt.NDArray[np.float64],
     hi: npt.NDArray[np.float64],
@@ -272,29 +275,31 @@ def _split_dimension(
     parameter widest relative to its tolerance is bisected.
 
     Args:
-        xt: ``A, B, C`` at the box's two times, shape ``(2, 3, 4, w)``.
-        box: Boxes, shape ``(6, w)``.
-        lo: Lower bounds of the components, shape ``(4, w)``.
-        hi: Upper bounds of the components, shape ``(4, w)``.
-        e: Error bounds of the components, shape ``(4, w)``.
-        ratio: Parameter widths over their tolerances, shape ``(3, w)``.
+        xt: ``A, B, C`` at the two times of all evaluated boxes, ``(2, 3, 4, W)``.
+        idx: Columns of ``xt`` of the boxes to split, shape ``(w,)``.
+        box: The boxes to split, shape ``(6, w)``.
+        lo: Their lower bounds of the components, shape ``(4, w)``.
+        hi: Their upper bounds of the components, shape ``(4, w)``.
+        e: Their error bounds of the components, shape ``(4, w)``.
+        ratio: Their parameter widths over tolerances, shape ``(3, w)``.
         tolerance: Spatial tolerance.
     """
     w = box.shape[1]
-    contrib = np.empty((3, 4, w))
-    diff = np.abs(xt[1] - xt[0])  # (3[ABC], 4, w)
-    contrib[0] = diff[0] + box[3] * diff[1] + box[5] * diff[2]
-    np.maximum(np.abs(xt[0, 1]), np.abs(xt[1, 1]), out=contrib[1])
-    contrib[1] *= box[3] - box[2]
-    np.maximum(np.abs(xt[0, 2]), np.abs(xt[1, 2]), out=contrib[2])
-    contrib[2] *= box[5] - box[4]
-    contrib *= (ratio > 1.0)[:, None, :]
-    cols = np.arange(w)
     half = 0.5 * (hi - lo)
     gap = np.abs(0.5 * (hi + lo)) / (half + e)
     gap[2.0 * half <= tolerance] = -1.0
-    c = contrib[:, np.argmax(gap, axis=0), cols]  # (3, w)
+    x = xt[:, :, np.argmax(gap, axis=0), idx]  # (2[t], 3[ABC], w) of the chosen component
+    c = np.empty((3, w))
+    c[0] = np.abs(x[1, 0] - x[0, 0])
+    c[0] += box[3] * np.abs(x[1, 1] - x[0, 1])
+    c[0] += box[5] * np.abs(x[1, 2] - x[0, 2])
+    np.maximum(np.abs(x[0, 1]), np.abs(x[1, 1]), out=c[1])
+    c[1] *= box[3] - box[2]
+    np.maximum(np.abs(x[0, 2]), np.abs(x[1, 2]), out=c[2])
+    c[2] *= box[5] - box[4]
+    c[ratio <= 1.0] = 0.0
     dim = np.argmax(c, axis=0)
+    cols = np.arange(w)
     none = c[dim, cols] <= 0.0
     if none.any():
         dim[none] = np.argmax(ratio[:, none], axis=0)
@@ -318,7 +323,7 @@ def _solve(
     n = x0.shape[0]
     coef = _coefficients(x0, x1, vertex_face)  # (2, 3, 3, n)
     mag = np.maximum(np.abs(x0).max(axis=1), np.abs(x1).max(axis=1)).T.copy()  # (3, n)
-    err = _ERR_FACTOR * mag + np.finfo(np.float64).tiny
+    err = _ERR_FACTOR * mag + _TINY
     eps = err + min_distance  # (3, n)
     # ranges below a few rounding errors cannot shrink further: stop there at least
     stop = np.maximum(tolerance, 64.0 * err.max(axis=0))  # (n,)
@@ -371,9 +376,9 @@ def _solve(
         # -- bisect the other surviving boxes.
         split = keep & ~terminal
         sq, sb, sd = qa[split], ba[:, split], da[split] + 1
+        idx = np.flatnonzero(split)
         dim = _split_dimension(
-            xt[..., split], sb, lo[:, split], hi[:, split], e[:, split], ratio[:, split],
-            tolerance,
+            xt, idx, sb, lo[:, idx], hi[:, idx], e[:, idx], ratio[:, idx], tolerance
         )
         cols = np.arange(sq.size)
         mid = 0.5 * (sb[2 * dim, cols] + sb[2 * dim + 1, cols])  # exact: dyadic bounds
@@ -400,7 +405,7 @@ def _solve(
         cq, cb, cd = cq[ok], cb[:, ok], cd[ok]
 
         # depth first (a first impact prunes and clips the rest early), earliest first
-        order = np.lexsort((cb[0], -cd, cq))
+        order = np.lexsort((cb[0], (cq << 8) - cd))  # depth < 256 (widths >= 2^-40)
         q, box, depth = cq[order], cb[:, order], cd[order]
 
     hit = np.isfinite(best)
