@@ -1,0 +1,750 @@
+"""Cracked plates under remote tension: geometry, meshes, the two crack
+representations, the solve and the stress intensity factors.
+
+Two ways to put a straight crack into a rectangular plate ``[0, W] x [0, H]``:
+
+- ``method="embedded"``: a background mesh that does not follow the crack, cut with
+  the virtual node algorithm (:func:`cut_crack`): every cell the crack segment
+  crosses completely is cut by the crack line, so the crack opens only there and the
+  discrete tip is the point where the crack leaves the last cut cell.
+  ``tip_placement`` decides where that point lies:
+
+  - ``"mesh"`` (default): the background mesh is made so that each tip lies on an
+    element edge (structured: a grid line through the tip, the crack crossing the
+    middle of a row of cells) or is a vertex (unstructured: the tip is an embedded
+    point of the gmsh surface). The discrete crack then has exactly the given length.
+  - ``"inside"``: a mesh that ignores the tips; only cells the crack crosses
+    completely are cut, so the crack is shorter by up to one cell.
+  - ``"snap"``: the same mesh; the cell holding the tip is cut when more than half
+    of its chord lies on the crack, so the discrete tip is within half a chord.
+
+  K is always extracted at the discrete tip; the JSON reports its position.
+- ``method="conforming"``: the crack is a line of the mesh (a grid line, or a line
+  embedded in the gmsh surface) and its nodes, except the tips, are duplicated: cells
+  on the negative side of the crack line take the copies.
+
+Both go through the same :class:`~vnode_dolfinx.bridge.cutbody.CutBody`, the same
+solver (:func:`~vnode_dolfinx.bridge.quasistatic.solve_quasistatic`, direct LU; the
+plate floats free under balanced tractions, its rigid modes are the solver's null
+space) and the same K extraction (:func:`~vnode_dolfinx.study.sif.interaction_integral`).
+
+Arrays: ``x (num_nodes, 2)``, ``cells (num_cells, 3)``; meshes are built on rank 0
+and distributed by the body, so results do not depend on the number of ranks.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+from mpi4py import MPI
+
+import numpy as np
+import numpy.typing as npt
+
+from vnode_dolfinx._log import get_logger
+
+__all__ = [
+    "CrackedPlate",
+    "SifCase",
+    "check_case",
+    "crack_chords",
+    "cut_crack",
+    "edge_crack",
+    "gmsh_plate",
+    "interior_crack",
+    "plate_mesh",
+    "reference_K",
+    "run_sif",
+    "split_crack_nodes",
+    "tensor_triangles",
+]
+
+_log = get_logger(__name__)
+Array = npt.NDArray[np.float64]
+
+METHODS = ("embedded", "conforming")
+MESHES = ("structured", "unstructured")
+PLACEMENTS = ("mesh", "inside", "snap")
+
+
+# ------------------------------------------------------------------ geometry
+@dataclass(frozen=True)
+class CrackedPlate:
+    """A rectangular plate ``[0, width] x [0, height]`` with one straight crack.
+
+    Attributes:
+        width, height: plate size [m].
+        p0: ``(2,)`` the mouth (edge crack, on the boundary) or the first tip.
+        p1: ``(2,)`` the (second) tip.
+        edge: True for an edge crack (``p0`` on the boundary, one tip).
+    """
+
+    width: float
+    height: float
+    p0: tuple[float, float]
+    p1: tuple[float, float]
+    edge: bool
+
+    @property
+    def length(self) -> float:
+        return float(np.hypot(self.p1[0] - self.p0[0], self.p1[1] - self.p0[1]))
+
+    @property
+    def direction(self) -> Array:
+        """``(2,)`` unit vector from ``p0`` to ``p1``."""
+        d = np.subtract(self.p1, self.p0).astype(np.float64)
+        return d / np.linalg.norm(d)
+
+    @property
+    def normal(self) -> Array:
+        """``(2,)`` unit normal of the crack line (``direction`` turned by +90 deg)."""
+        d = self.direction
+        return np.array([-d[1], d[0]])
+
+    def tips(self) -> list[tuple[Array, Array]]:
+        """``[(tip (2,), growth direction (2,)), ...]``: one tip for an edge crack,
+        two for an interior crack (``p0`` first)."""
+        d = self.direction
+        out = [] if self.edge else [(np.asarray(self.p0, dtype=np.float64), -d)]
+        return out + [(np.asarray(self.p1, dtype=np.float64), d)]
+
+    def as_dict(self) -> dict:
+        return {"width": self.width, "height": self.height, "p0": list(self.p0),
+                "p1": list(self.p1), "edge": self.edge, "length": self.length}
+
+
+def edge_crack(width: float, height: float, length: float, angle: float = 0.0,
+               mouth: float | None = None) -> CrackedPlate:
+    """An edge crack from the left side ``x = 0``.
+
+    Args:
+        width, height: plate size.
+        length: crack length ``a``.
+        angle: angle of the crack to the x axis [degrees], in (-90, 90).
+        mouth: height of the mouth on the left side (default ``height / 2``).
+    """
+    y0 = 0.5 * height if mouth is None else float(mouth)
+    t = np.deg2rad(angle)
+    p1 = (float(length * np.cos(t)), float(y0 + length * np.sin(t)))
+    return CrackedPlate(float(width), float(height), (0.0, y0), p1, True)
+
+
+def interior_crack(width: float, height: float, p0, p1) -> CrackedPlate:
+    """An interior crack between two points (both tips inside the plate)."""
+    p0 = tuple(float(v) for v in np.asarray(p0, dtype=np.float64).ravel())
+    p1 = tuple(float(v) for v in np.asarray(p1, dtype=np.float64).ravel())
+    return CrackedPlate(float(width), float(height), p0, p1, False)
+
+
+def reference_K(plate: CrackedPlate, sigma: float) -> dict | None:
+    """Handbook K_I (REFERENCE.md section 5) when the plate is a case it covers.
+
+    A horizontal edge crack at mid-height is the single edge notch tension strip
+    (Tada, and the Brown-Srawley polynomial for a/W <= 0.6); a horizontal interior
+    crack centred in the plate is the centre crack (Tada/Feddersen). Both assume a
+    long strip (the plates here use ``H >= 2W`` for them).
+
+    Returns:
+        ``{"K_I": ..., "formula": ..., "alt": {...}}`` or None.
+    """
+    from .sif import center_crack_F, sent_F
+
+    W, H = plate.width, plate.height
+    horiz = abs(plate.p1[1] - plate.p0[1]) <= 1e-12 * W
+    mid = abs(plate.p0[1] - 0.5 * H) <= 1e-12 * H
+    if plate.edge and horiz and mid:
+        a = plate.length
+        r = a / W
+        out = {"K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "tada")),
+               "formula": "SENT, Tada", "a_over_W": r}
+        if r <= 0.6:
+            out["alt"] = {"K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "brown_srawley")),
+                          "formula": "SENT, Brown-Srawley"}
+        return out
+    centred = abs(plate.p0[0] + plate.p1[0] - W) <= 1e-12 * W
+    if not plate.edge and horiz and mid and centred:
+        a = 0.5 * plate.length
+        return {"K_I": float(sigma * np.sqrt(np.pi * a) * center_crack_F(2 * a / W)),
+                "formula": "centre crack, Tada/Feddersen", "two_a_over_W": 2 * a / W}
+    return None
+
+
+# --------------------------------------------------------------------- case
+@dataclass(frozen=True)
+class SifCase:
+    """Everything one K computation depends on.
+
+    Attributes:
+        plate: the cracked plate.
+        E, nu: Young's modulus [Pa] and Poisson's ratio.
+        sigma: remote tension on the top and bottom sides [Pa].
+        plane_stress: plane stress instead of plane strain.
+        h: background (or conforming) mesh size [m].
+        mesh: ``"structured"`` or ``"unstructured"`` (gmsh).
+        method: ``"embedded"`` or ``"conforming"``.
+        tip_placement: ``"mesh"``, ``"inside"`` or ``"snap"`` (embedded only; see the
+            module docstring).
+        radius: outer radius of the integration disc (default: half the distance
+            from the tip to the outer boundary or to the other tip).
+        inner: ``q`` is 1 inside ``inner * radius``.
+        seed: gmsh random seed.
+        extra_tips: further tip positions along the crack line (as distances from
+            ``p0``) at which the mesh must also place a tip (compliance check).
+    """
+
+    plate: CrackedPlate
+    E: float = 1.0
+    nu: float = 0.3
+    sigma: float = 1.0
+    plane_stress: bool = False
+    h: float = 0.025
+    mesh: str = "structured"
+    method: str = "embedded"
+    tip_placement: str = "mesh"
+    radius: float | None = None
+    inner: float = 0.3
+    seed: int = 0
+    extra_tips: tuple[float, ...] = ()
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["plate"] = self.plate.as_dict()
+        return d
+
+
+def check_case(case: SifCase) -> None:
+    """Validate a case before anything is built (rank-local, deterministic).
+
+    Raises:
+        ValueError: naming the bad input (crack outside the plate, tip on the
+            boundary, zero length, non-positive modulus, ...).
+    """
+    p = case.plate
+    W, H = p.width, p.height
+    if not (np.isfinite(W) and np.isfinite(H) and W > 0 and H > 0):
+        raise ValueError(f"plate width and height must be positive, got {W!r} x {H!r}")
+    if not (np.isfinite(case.E) and case.E > 0):
+        raise ValueError(f"Young's modulus E must be positive, got {case.E!r}")
+    if not (-1.0 < case.nu < 0.5):
+        raise ValueError(f"Poisson's ratio nu must lie in (-1, 0.5), got {case.nu!r}")
+    if not np.isfinite(case.sigma):
+        raise ValueError(f"the remote tension must be finite, got {case.sigma!r}")
+    if not (np.isfinite(case.h) and 0 < case.h <= 0.5 * min(W, H)):
+        raise ValueError(f"mesh size h must lie in (0, {0.5 * min(W, H):g}], got {case.h!r}")
+    if case.method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {case.method!r}")
+    if case.mesh not in MESHES:
+        raise ValueError(f"mesh must be one of {MESHES}, got {case.mesh!r}")
+    if case.tip_placement not in PLACEMENTS:
+        raise ValueError(f"tip_placement must be one of {PLACEMENTS}, got "
+                         f"{case.tip_placement!r}")
+    if not (0 <= case.inner < 1):
+        raise ValueError(f"inner must lie in [0, 1), got {case.inner!r}")
+    pts = np.array([p.p0, p.p1], dtype=np.float64)
+    if not np.isfinite(pts).all():
+        raise ValueError(f"crack end points must be finite, got {p.p0} and {p.p1}")
+    tol = 1e-9 * max(W, H)
+    if p.length <= tol:
+        raise ValueError(f"the crack has zero length (end points {p.p0} and {p.p1})")
+
+    def where(q):
+        inside = (q[0] > tol) and (q[0] < W - tol) and (q[1] > tol) and (q[1] < H - tol)
+        outside = (q[0] < -tol) or (q[0] > W + tol) or (q[1] < -tol) or (q[1] > H + tol)
+        return "inside" if inside else ("outside" if outside else "boundary")
+
+    box = f"the plate [0, {W:g}] x [0, {H:g}]"
+    if p.edge:
+        if abs(p.p0[0]) > tol or not (tol < p.p0[1] < H - tol):
+            raise ValueError(f"an edge crack's mouth must lie inside the left side x = 0 of "
+                             f"{box}, got {p.p0}")
+        if p.direction[0] <= 1e-12:
+            raise ValueError("an edge crack must point into the plate (angle in (-90, 90) "
+                             "degrees)")
+    tips = [p.p1] if p.edge else [p.p0, p.p1]
+    for q in tips:
+        w = where(q)
+        if w == "outside":
+            raise ValueError(f"crack tip {tuple(q)} lies outside {box}")
+        if w == "boundary":
+            raise ValueError(f"crack tip {tuple(q)} lies on the boundary of {box}; a tip "
+                             "must be inside the plate")
+    if case.method == "conforming" and case.mesh == "structured":
+        d = p.direction
+        if min(abs(d[0]), abs(d[1])) > 1e-12:
+            raise ValueError("a conforming structured mesh needs a crack along x or y; use "
+                             "mesh='unstructured' for an inclined crack")
+    if case.radius is not None and not (np.isfinite(case.radius) and case.radius > 0):
+        raise ValueError(f"the domain radius must be positive, got {case.radius!r}")
+    for r in tips:
+        R = _auto_radius(p, np.asarray(r, dtype=np.float64))
+        if case.radius is not None and case.radius > 2 * R * (1 + 1e-12):
+            raise ValueError(f"the domain radius {case.radius:g} at tip {tuple(r)} reaches "
+                             f"the plate boundary or the other tip (at most {2 * R:g})")
+
+
+def _auto_radius(p: CrackedPlate, tip: Array) -> float:
+    """Half the distance from a tip to the outer boundary and to the other tip."""
+    W, H = p.width, p.height
+    d = min(tip[0], W - tip[0], tip[1], H - tip[1])
+    if not p.edge:
+        d = min(d, p.length)
+    return 0.5 * d
+
+
+# ---------------------------------------------------------------------- meshes
+def tensor_triangles(xs: npt.ArrayLike, ys: npt.ArrayLike) -> tuple[Array, npt.NDArray[np.int64]]:
+    """A tensor grid of rectangles, each split along its (0,0)-(1,1) diagonal.
+
+    Args:
+        xs: ``(nx + 1,)`` increasing grid coordinates in x.
+        ys: ``(ny + 1,)`` in y.
+
+    Returns:
+        ``x (num_nodes, 2)`` and counter-clockwise ``cells (2 nx ny, 3)``.
+    """
+    xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+    nx, ny = len(xs) - 1, len(ys) - 1
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    x = np.column_stack([X.ravel(), Y.ravel()])
+    I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    v00 = (I * (ny + 1) + J).ravel()
+    v10, v01, v11 = v00 + ny + 1, v00 + 1, v00 + ny + 2
+    cells = np.concatenate([np.column_stack([v00, v10, v11]), np.column_stack([v00, v11, v01])])
+    return x, cells.astype(np.int64)
+
+
+def _axis(L: float, fixed, h: float) -> Array:
+    """Grid coordinates on ``[0, L]`` through the ``fixed`` points, spacing about h."""
+    f = np.unique(np.r_[0.0, L, [v for v in fixed if 0 < v < L]])
+    keep = np.r_[True, np.diff(f) > 1e-12 * L]
+    f = f[keep]
+    parts = [f[:1]]
+    for a, b in itertools.pairwise(f):
+        n = max(1, int(round((b - a) / h)))
+        parts.append(np.linspace(a, b, n + 1)[1:])
+    return np.concatenate(parts)
+
+
+def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
+    p, h = case.plate, case.h
+    d = p.direction
+    ax = 0 if abs(d[0]) >= abs(d[1]) else 1  # axis the crack mostly runs along
+    L = (p.width, p.height)
+    tips = [np.asarray(t[0]) for t in p.tips()]
+    extra = [np.asarray(p.p0) + s * d for s in case.extra_tips]
+    fixed_ax: list[float] = []
+    fixed_o: list[float] = []
+    if case.method == "conforming":
+        fixed_ax = [q[ax] for q in tips + extra]
+        fixed_o = [p.p0[1 - ax]]
+    else:
+        if case.tip_placement == "mesh":
+            fixed_ax = [q[ax] for q in tips + extra]
+        # the crack crosses the middle of a row (column) of cells at each tip
+        fixed_o = [q[1 - ax] + s * 0.5 * h for q in tips for s in (-1, 1)]
+    g = [None, None]
+    g[ax] = _axis(L[ax], fixed_ax, h)
+    g[1 - ax] = _axis(L[1 - ax], fixed_o, h)
+    return tensor_triangles(g[0], g[1])
+
+
+def gmsh_plate(width: float, height: float, h: float, *, across=(), crack=None,
+               seed: int = 0) -> tuple[Array, npt.NDArray[np.int64]]:
+    """An unstructured triangle mesh of the plate made with gmsh (on the calling rank).
+
+    Args:
+        width, height: plate size.
+        h: element size.
+        across: ``[(tip (2,), normal (2,)), ...]``: at each, one mesh edge through
+            ``tip`` along ``normal`` (length about ``h``, the tip at its middle), so that
+            an embedded crack can end inside an edge that crosses it.
+        crack: ``(p0, p1, edge, stations)`` to embed the crack as a line of the mesh
+            (``p0`` on the left side when ``edge``; ``stations``, distances from
+            ``p0``, become vertices of that line, which runs to the farthest of them).
+        seed: ``Mesh.RandomSeed``.
+
+    Returns:
+        ``x (num_nodes, 2)`` and ``cells (num_cells, 3)``.
+    """
+    import gmsh
+
+    started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
+    if not started:
+        gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("vnode_plate")
+        geo = gmsh.model.geo
+        W, H = width, height
+        corners = [geo.addPoint(0, 0, 0, h), geo.addPoint(W, 0, 0, h),
+                   geo.addPoint(W, H, 0, h), geo.addPoint(0, H, 0, h)]
+        crack_pts = []
+        mouth = None
+        if crack is not None:
+            p0, p1, edge, stations = crack
+            p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+            d = (p1 - p0) / np.linalg.norm(p1 - p0)
+            ss = sorted({0.0, float(np.linalg.norm(p1 - p0)), *map(float, stations)})
+            crack_pts = [geo.addPoint(*(p0 + s * d), 0, h) for s in ss]
+            if edge:
+                mouth = crack_pts[0]
+        left = [corners[3], corners[0]] if mouth is None else [corners[3], mouth, corners[0]]
+        loop_pts = corners[:4] + left[1:-1]
+        lines = [geo.addLine(loop_pts[i], loop_pts[(i + 1) % len(loop_pts)])
+                 for i in range(len(loop_pts))]
+        surf = geo.addPlaneSurface([geo.addCurveLoop(lines)])
+        crack_lines = [geo.addLine(a, b) for a, b in itertools.pairwise(crack_pts)]
+        cross_lines = []
+        for tip, nrm in across:
+            tip, nrm = np.asarray(tip, float), np.asarray(nrm, float)
+            room = min(tip[0], W - tip[0], tip[1], H - tip[1])
+            half = min(0.5 * h, 0.8 * room)  # the edge stays inside the plate
+            a = geo.addPoint(*(tip - half * nrm), 0, h)
+            b = geo.addPoint(*(tip + half * nrm), 0, h)
+            cross_lines.append(geo.addLine(a, b))
+        geo.synchronize()
+        for ln in cross_lines:
+            gmsh.model.mesh.setTransfiniteCurve(ln, 2)
+        if crack_lines or cross_lines:
+            gmsh.model.mesh.embed(1, crack_lines + cross_lines, 2, surf)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
+        gmsh.option.setNumber("Mesh.RandomSeed", seed)
+        gmsh.model.mesh.generate(2)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        x = coords.reshape(-1, 3)[:, :2]
+        _, enodes = gmsh.model.mesh.getElementsByType(2)
+        order = np.argsort(tags)
+        cells = order[np.searchsorted(tags[order], enodes)].reshape(-1, 3)
+        used = np.unique(cells)
+        remap = np.full(len(x), -1)
+        remap[used] = np.arange(len(used))
+        gmsh.model.remove()
+        return np.ascontiguousarray(x[used]), remap[cells].astype(np.int64)
+    finally:
+        if not started:
+            gmsh.finalize()
+
+
+def plate_mesh(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
+    """The mesh of a case before any crack is put in (rank-local).
+
+    Returns:
+        ``x (num_nodes, 2)``, ``cells (num_cells, 3)``: the background mesh
+        (embedded) or the mesh with the crack as a line of edges (conforming, nodes not
+        yet split).
+    """
+    p = case.plate
+    if case.mesh == "structured":
+        return _structured(case)
+    if case.method == "conforming":
+        return gmsh_plate(p.width, p.height, case.h, seed=case.seed,
+                          crack=(p.p0, p.p1, p.edge, case.extra_tips))
+    across = []
+    if case.tip_placement == "mesh":
+        pts = [t[0] for t in p.tips()] + [np.asarray(p.p0) + s * p.direction
+                                          for s in case.extra_tips]
+        across = [(q, p.normal) for q in pts]
+    return gmsh_plate(p.width, p.height, case.h, across=across, seed=case.seed)
+
+
+# ---------------------------------------------------------------- the crack
+def crack_chords(x: Array, cells: npt.NDArray[np.int64], p0: Array, d: Array,
+                 n: Array) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
+    """Where the crack line crosses each triangle.
+
+    Corners with ``(x - p0) . n > 0`` are on the positive side (as the core's cuts
+    decide it), so a line through a vertex is handled like the core handles it.
+
+    Args:
+        x: ``(num_nodes, 2)``; cells: ``(num_cells, 3)``.
+        p0: ``(2,)`` a point of the line; d, n: ``(2,)`` its unit direction and normal.
+
+    Returns:
+        ``s_min, s_max (num_cells,)``: the chord of the line in the cell, as distances
+        from ``p0`` along ``d`` (NaN where the line misses the cell), and
+        ``crossed (num_cells,)``.
+    """
+    phi = (x - p0) @ n
+    s = (x - p0) @ d
+    le = np.array([(0, 1), (0, 2), (1, 2)])
+    pa, pb = phi[cells[:, le[:, 0]]], phi[cells[:, le[:, 1]]]
+    sa, sb = s[cells[:, le[:, 0]]], s[cells[:, le[:, 1]]]
+    cross = (pa > 0) != (pb > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(cross, pa / (pa - pb), np.nan)
+    se = sa + t * (sb - sa)
+    crossed = cross.any(axis=1)
+    with np.errstate(invalid="ignore"):
+        s_min = np.where(crossed, np.nanmin(np.where(cross, se, np.inf), axis=1), np.nan)
+        s_max = np.where(crossed, np.nanmax(np.where(cross, se, -np.inf), axis=1), np.nan)
+    return s_min, s_max, crossed
+
+
+def _select_cells(x, cells, plate: CrackedPlate, placement: str, h_cell: Array):
+    p0 = np.asarray(plate.p0, dtype=np.float64)
+    d, n = plate.direction, plate.normal
+    L = plate.length
+    s_min, s_max, crossed = crack_chords(x, cells, p0, d, n)
+    chord = np.where(crossed, s_max - s_min, 0.0)
+    tol = 1e-9 * h_cell
+    lo = -np.inf if plate.edge else 0.0
+    # A cell the line only touches at a vertex (zero chord) is cut too when that vertex
+    # lies on the crack before a tip: the core puts the vertex on the negative side,
+    # and the positive cells around it must be cut for the crack to open there (else
+    # the faces stay joined at that vertex). At a tip such cells are left alone.
+    touch = crossed & (chord <= tol) & (s_min > lo + tol) & (s_max < L - tol)
+    ok = (crossed & (chord > tol)) | touch
+    if placement == "snap":
+        mid = 0.5 * (s_min + s_max)
+        sel = ok & (mid >= lo) & (mid <= L)
+    else:
+        sel = ok & (s_min >= lo - tol) & (s_max <= L + tol)
+    return np.flatnonzero(sel), s_min, s_max
+
+
+def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]:
+    """Cut the crack into a body with the virtual node algorithm (collective).
+
+    Every cell whose chord of the crack line lies within the crack (or, with
+    ``placement="snap"``, whose chord midpoint does) is cut by the crack line with
+    :func:`~vnode_dolfinx.core.cut_cells_with_planes`; then the body is rebuilt.
+    Decisions depend only on geometry, so all ranks agree on shared cells.
+
+    Args:
+        body: an uncut :class:`~vnode_dolfinx.bridge.cutbody.CutBody` of the plate.
+        plate: the cracked plate.
+        placement: ``"mesh"``/``"inside"`` (cells completely on the crack) or
+            ``"snap"``.
+
+    Returns:
+        The discrete tips: ``(2,)`` points where the crack leaves its last cut cell,
+        in the order of :meth:`CrackedPlate.tips`, equal on every rank.
+    """
+    from vnode_dolfinx.bridge._mpi import raise_on_all
+    from vnode_dolfinx.core import CutError, cut_cells_with_planes
+
+    comm = body.comm
+    parent = body.local.parent
+    x, cells = parent.x, parent.cells
+    hc = np.linalg.norm(x[cells] - x[cells].mean(axis=1, keepdims=True), axis=2).max(axis=1)
+    sel, s_min, s_max = _select_cells(x, cells, plate, placement, hc)
+    p0 = np.asarray(plate.p0, dtype=np.float64)
+    err = None
+    try:
+        body.state = cut_cells_with_planes(body.state, sel, np.tile(p0, (len(sel), 1)),
+                                           np.tile(plate.normal, (len(sel), 1)))
+    except CutError as e:
+        err = e
+    raise_on_all(comm, err)
+    owned = body.local.owned[sel]
+    hi = comm.allreduce(float(s_max[sel][owned].max()) if owned.any() else -np.inf, op=MPI.MAX)
+    lo = comm.allreduce(float(s_min[sel][owned].min()) if owned.any() else np.inf, op=MPI.MIN)
+    if not np.isfinite(hi):
+        raise_on_all(comm, ValueError("the crack cuts no cell: it is shorter than the mesh "
+                                      "resolves; refine the mesh"))
+    body.rebuild()
+    d = plate.direction
+    tips = [p0 + max(hi, 0.0) * d]
+    if not plate.edge:
+        tips = [p0 + lo * d] + tips
+    return tips
+
+
+def split_crack_nodes(x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlate
+                      ) -> tuple[Array, npt.NDArray[np.int64], int]:
+    """Open a crack that is a line of mesh edges: duplicate its nodes (not the tips).
+
+    Cells on the negative side of the crack line (centroid) that touch a crack node
+    take its copy.
+
+    Args:
+        x: ``(num_nodes, 2)``; cells: ``(num_cells, 3)`` with the crack as edges.
+        plate: the cracked plate.
+
+    Returns:
+        ``x (num_nodes + m, 2)``, ``cells (num_cells, 3)`` and ``m`` (nodes split).
+
+    Raises:
+        ValueError: if the crack is not a line of mesh edges.
+    """
+    p0 = np.asarray(plate.p0, dtype=np.float64)
+    d, n, L = plate.direction, plate.normal, plate.length
+    phi = (x - p0) @ n
+    s = (x - p0) @ d
+    hmin = np.linalg.norm(x[cells[:, 1]] - x[cells[:, 0]], axis=1).min()
+    tol = 1e-8 * hmin
+    on = np.abs(phi) <= tol
+    lo = -tol if plate.edge else tol
+    crack = np.flatnonzero(on & (s >= lo) & (s <= L - tol))
+    # the crack must be covered by mesh edges between crack nodes (and tips)
+    ends = np.flatnonzero(on & (s >= -tol) & (s <= L + tol))
+    e = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [0, 2]], cells[:, [1, 2]]]), axis=1)
+    e = np.unique(e, axis=0)
+    inl = np.isin(e, ends).all(axis=1)
+    covered = np.abs(s[e[inl, 1]] - s[e[inl, 0]]).sum()
+    if len(crack) == 0 or abs(covered - L) > 1e-6 * L:
+        raise ValueError(f"the crack is not a line of mesh edges (edges cover {covered:.6g} of "
+                         f"its length {L:.6g})")
+    new_id = np.full(len(x), -1, dtype=np.int64)
+    new_id[crack] = len(x) + np.arange(len(crack))
+    cen = x[cells].mean(axis=1)
+    below = ((cen - p0) @ n) < 0
+    cells = cells.copy()
+    touch = below[:, None] & (new_id[cells] >= 0)
+    cells[touch] = new_id[cells[touch]]
+    return np.concatenate([x, x[crack]]), cells, int(len(crack))
+
+
+# ----------------------------------------------------------------------- run
+@dataclass
+class SifResult:
+    """What :func:`run_sif` returns (equal on all ranks)."""
+
+    case: SifCase
+    tips: list
+    num_dofs: int
+    num_cells: int
+    energy: float
+    wall_time: float
+    timings: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"case": self.case.as_dict(), "tips": self.tips, "num_dofs": self.num_dofs,
+                "num_cells": self.num_cells, "energy": self.energy,
+                "wall_time": self.wall_time, "timings": self.timings, **self.info}
+
+
+def _build_body(comm: MPI.Comm, case: SifCase):
+    """Mesh on rank 0, split nodes (conforming), distribute, cut (embedded)."""
+    from vnode_dolfinx.bridge._mpi import raise_on_all
+    from vnode_dolfinx.bridge.cutbody import CutBody
+
+    x = cells = None
+    err = None
+    nsplit = 0
+    if comm.rank == 0:
+        try:
+            x, cells = plate_mesh(case)
+            if case.method == "conforming":
+                x, cells, nsplit = split_crack_nodes(x, cells, case.plate)
+        except ValueError as e:
+            err = e
+    raise_on_all(comm, err)
+    body = CutBody.from_arrays(comm, x, cells)
+    if case.method == "embedded":
+        tips = cut_crack(body, case.plate, case.tip_placement)
+    else:
+        tips = [t[0] for t in case.plate.tips()]
+    return body, tips, comm.bcast(nsplit, root=0)
+
+
+def solve_plate(body, case: SifCase):
+    """Remote tension ``sigma`` on the top and bottom sides, direct solver."""
+    from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
+
+    H = case.plate.height
+    tr = [Traction(lambda p: np.isclose(p[1], H), [0.0, case.sigma]),
+          Traction(lambda p: np.isclose(p[1], 0.0), [0.0, -case.sigma])]
+    return solve_quasistatic(body, case.E, case.nu, grips=[], tractions=tr,
+                             plane_stress=case.plane_stress, pc="lu")
+
+
+def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
+    """K_I, K_II, J at every tip of a cracked plate (collective).
+
+    Args:
+        case: the problem and the method.
+        comm: communicator.
+
+    Returns:
+        The result; ``wall_time`` is the whole computation (mesh, crack, solve, K;
+        max over ranks), ``timings`` its stages.
+
+    Raises:
+        ValueError: on every rank, for bad input, before anything is built.
+    """
+    from vnode_dolfinx.bridge._mpi import raise_on_all
+
+    from .sif import effective_modulus, interaction_integral
+
+    err = None
+    try:
+        check_case(case)
+    except ValueError as e:
+        err = e
+    raise_on_all(comm, err)
+    timings = {}
+    comm.barrier()
+    t0 = time.perf_counter()
+    body, tips, nsplit = _build_body(comm, case)
+    t1 = time.perf_counter()
+    res = solve_plate(body, case)
+    t2 = time.perf_counter()
+    plate = case.plate
+    want = plate.tips()
+    radii = [case.radius or _auto_radius(plate, q) for q, _ in want]
+    kt = interaction_integral(body, res.u, [(q, dd) for q, (_, dd) in zip(tips, want)],
+                              case.E, case.nu, plane_stress=case.plane_stress,
+                              radius=radii, inner=case.inner)
+    t3 = time.perf_counter()
+    timings = {"mesh_and_crack": t1 - t0, "solve": t2 - t1, "sif": t3 - t2,
+               **{f"solver_{k}": v for k, v in res.timings.items()}}
+    timings = {k: comm.allreduce(v, op=MPI.MAX) for k, v in timings.items()}
+    wall = comm.allreduce(t3 - t0, op=MPI.MAX)
+    ref = reference_K(plate, case.sigma)
+    Ep = effective_modulus(case.E, case.nu, case.plane_stress)
+    out_tips = []
+    p0 = np.asarray(plate.p0, dtype=np.float64)
+    for t, (q, _) in zip(kt, want):
+        rec = t.as_dict()
+        rec["requested_tip"] = [float(v) for v in q]
+        rec["tip_offset"] = float(np.linalg.norm(t.tip - q))
+        rec["crack_length"] = float(np.linalg.norm(
+            np.asarray(tips[-1]) - (p0 if plate.edge else np.asarray(tips[0]))))
+        rec["K_from_J"] = float(np.sqrt(max(t.J, 0.0) * Ep))
+        if ref is not None:
+            rec["reference_K_I"] = ref["K_I"]
+            rec["reference"] = ref["formula"]
+            rec["error_K_I"] = float(t.K_I / ref["K_I"] - 1.0)
+            if "alt" in ref:
+                rec["error_K_I_alt"] = float(t.K_I / ref["alt"]["K_I"] - 1.0)
+        out_tips.append(rec)
+    summ = body.summary()
+    ncells = int(comm.allreduce(body.mesh.topology.index_map(2).size_local, op=MPI.SUM))
+    info = {"ranks": comm.size, "split_nodes": nsplit, "cut_cells": summ["cut_cells"],
+            "virtual_nodes": summ["virtual_nodes"], "iterations": res.iterations,
+            "free_fragments": len(res.free_fragments),
+            "unbalanced_load": res.unbalanced_load}
+    return SifResult(case=case, tips=out_tips, num_dofs=res.num_dofs, num_cells=ncells,
+                     energy=res.energy, wall_time=wall, timings=timings, info=info)
+
+
+def compliance_G(case: SifCase, delta: float | None = None,
+                 comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Energy release rate at the last tip by compliance: ``G = dU/da`` at fixed load
+    (``U`` the strain energy per unit thickness), central difference over ``a +- delta``
+    on one background mesh that places a tip at all three lengths (collective).
+
+    Args:
+        case: the case (its crack length is the centre of the difference).
+        delta: crack length step (default: the mesh size).
+
+    Returns:
+        ``{"G": ..., "delta": ..., "energies": [U(a - delta), U(a + delta)]}``.
+    """
+    p = case.plate
+    dl = case.h if delta is None else float(delta)
+    L = p.length
+    energies = []
+    for s in (-dl, dl):
+        p1 = tuple(float(v) for v in np.asarray(p.p0) + (L + s) * p.direction)
+        plate = replace(p, p1=p1)
+        c = replace(case, plate=plate, extra_tips=(L - dl, L, L + dl))
+        check_case(c)
+        body, _, _ = _build_body(comm, c)
+        energies.append(solve_plate(body, c).energy)
+    return {"G": (energies[1] - energies[0]) / (2 * dl), "delta": dl, "energies": energies}

@@ -1,0 +1,495 @@
+"""Stress intensity factors from the domain interaction integral, on cut meshes.
+
+The displacement ``u`` is P1 on the simulation mesh of a
+:class:`~vnode_dolfinx.bridge.cutbody.CutBody`: a replica of a cut element carries
+the field of one side of the crack, and its material is the union of sub-simplices
+given by ``topology.cell_material`` (see :mod:`vnode_dolfinx.core.tables`). The
+domain integrals below are evaluated over that material exactly (quadrature on each
+material sub-simplex), so the same code serves embedded cracks (cut elements) and
+conforming crack meshes (no cut: every replica is a whole element).
+
+Domain form of the interaction integral around a tip, in the tip frame
+(``x1`` ahead of the crack, ``x2`` normal to it; Yau, Wang, Corten 1980; Moran and
+Shih 1987):
+
+.. math::
+
+    I = \\int_A \\left(\\sigma_{ij} u^{aux}_{i,1} + \\sigma^{aux}_{ij} u_{i,1}
+        - \\sigma_{ik} \\varepsilon^{aux}_{ik} \\delta_{1j}\\right) q_{,j} \\, dA,
+    \\qquad K = \\tfrac12 E' I,
+
+with the Williams near-tip field of unit ``K_I`` (or ``K_II``) as the auxiliary
+field, ``q = 1`` near the tip and ``0`` outside a disc of radius ``R``, smooth in the
+ring between. ``E' = E`` (plane stress) or ``E / (1 - nu^2)`` (plane strain). The same
+integral with the actual field twice (halved) is the J-integral, ``G = J``.
+
+In 3D the crack front is sampled at stations; at each station the auxiliary field
+is the plane-strain Williams field in the frozen frame of the front point, ``q`` is
+localised in a tube around the front (``q = q_r(r) q_s(s)``), and the integral is
+divided by ``int_front q (e_1 . n) ds`` (the G-theta normalisation; Nikishkov and
+Atluri 1987). The curvature of the front adds an error of order ``R / rho`` (front
+radius ``rho``), not corrected here.
+
+All functions are collective over the body's communicator; every rank sums the
+cells it owns and the sums are reduced, so results do not depend on the number of
+ranks beyond round-off.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from mpi4py import MPI
+
+import numpy as np
+import numpy.typing as npt
+
+import dolfinx
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx.core.algorithm import sub_simplex_points
+
+__all__ = [
+    "CellFields",
+    "MaterialQuadrature",
+    "TipResult",
+    "center_crack_F",
+    "effective_modulus",
+    "kolosov",
+    "cell_fields",
+    "interaction_integral",
+    "material_quadrature",
+    "penny_K",
+    "q_function",
+    "sent_F",
+    "simplex_rule",
+    "tip_frame",
+    "williams_fields",
+]
+
+Array = npt.NDArray[np.float64]
+
+
+# ------------------------------------------------------------------ handbook
+def sent_F(a_over_w: npt.ArrayLike, formula: str = "tada") -> Array:
+    """Geometry factor of the single edge notched tension strip, ``K = sigma sqrt(pi a) F``.
+
+    Args:
+        a_over_w: crack length over width, any shape.
+        formula: ``"tada"`` (about 0.5 % for any a/W) or ``"brown_srawley"`` (the
+            polynomial, a/W <= 0.6).
+
+    Returns:
+        ``F`` with the shape of ``a_over_w``.
+    """
+    r = np.asarray(a_over_w, dtype=np.float64)
+    if formula == "tada":
+        b = np.pi * r / 2
+        return (np.sqrt(2 / (np.pi * r) * np.tan(b))
+                * (0.752 + 2.02 * r + 0.37 * (1 - np.sin(b)) ** 3) / np.cos(b))
+    if formula == "brown_srawley":
+        return 1.12 - 0.231 * r + 10.55 * r**2 - 21.72 * r**3 + 30.39 * r**4
+    raise ValueError(f"formula must be 'tada' or 'brown_srawley', got {formula!r}")
+
+
+def center_crack_F(two_a_over_w: npt.ArrayLike) -> Array:
+    """Geometry factor of a centre crack of length ``2a`` in a strip of width ``W``
+    (Tada/Feddersen), ``K = sigma sqrt(pi a) F``, ``l = 2a/W``."""
+    ell = np.asarray(two_a_over_w, dtype=np.float64)
+    return (1 - 0.025 * ell**2 + 0.06 * ell**4) * np.sqrt(1 / np.cos(np.pi * ell / 2))
+
+
+def penny_K(sigma: float, a: float) -> float:
+    """``K_I = 2 sigma sqrt(a / pi)`` of a penny-shaped crack of radius ``a`` in an
+    infinite solid under remote tension ``sigma`` normal to it."""
+    return 2.0 * sigma * np.sqrt(a / np.pi)
+
+
+# ---------------------------------------------------------------- elasticity
+def effective_modulus(E: float, nu: float, plane_stress: bool = False) -> float:
+    """``E'`` of ``G = K^2 / E'``: ``E`` (plane stress) or ``E / (1 - nu^2)``."""
+    return E if plane_stress else E / (1.0 - nu**2)
+
+
+def kolosov(nu: float, plane_stress: bool = False) -> float:
+    """Kolosov constant ``kappa``: ``3 - 4 nu`` (plane strain) or ``(3 - nu)/(1 + nu)``."""
+    return (3.0 - nu) / (1.0 + nu) if plane_stress else 3.0 - 4.0 * nu
+
+
+def _lame(E: float, nu: float, plane_stress: bool, gdim: int) -> tuple[float, float]:
+    mu = E / (2 * (1 + nu))
+    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
+    if plane_stress and gdim == 2:
+        lam = 2 * mu * lam / (lam + 2 * mu)
+    return mu, lam
+
+
+def _hooke(grad: Array, mu: float, lam: float) -> tuple[Array, Array]:
+    """Strain and stress of displacement gradients ``(..., g, g)``."""
+    eps = 0.5 * (grad + np.swapaxes(grad, -1, -2))
+    tr = np.trace(eps, axis1=-2, axis2=-1)
+    sig = 2 * mu * eps + lam * tr[..., None, None] * np.eye(grad.shape[-1])
+    return eps, sig
+
+
+def williams_fields(xi: Array, mode: int, E: float, nu: float, plane_stress: bool = False,
+                    theta: Array | None = None, gdim: int = 2) -> tuple[Array, Array, Array]:
+    """The Williams near-tip field of unit ``K_I`` (``mode=1``) or ``K_II`` (``mode=2``).
+
+    Args:
+        xi: ``(..., 2+)`` points in the tip frame (``xi[..., 0]`` ahead of the tip,
+            ``xi[..., 1]`` normal to the crack; further components are ignored).
+        mode: 1 or 2.
+        E, nu: elastic constants.
+        plane_stress: 2D plane stress instead of plane strain (ignored in 3D, where
+            the front is locally in plane strain).
+        theta: ``(...)`` polar angles to use instead of ``atan2(xi_2, xi_1)`` (to
+            pick the branch of the angle on one side of the crack).
+        gdim: 2, or 3 for a 3D field (``u_3 = 0``, ``sigma_33 = nu (sigma_11 +
+            sigma_22)``).
+
+    Returns:
+        ``u (..., gdim)``, ``grad u (..., gdim, gdim)`` (``[i, j] = du_i/dx_j``) and
+        ``sigma (..., gdim, gdim)``, in the tip frame.
+    """
+    ps = plane_stress and gdim == 2
+    mu, lam = _lame(E, nu, ps, gdim)
+    kap = kolosov(nu, ps)
+    x1, x2 = xi[..., 0], xi[..., 1]
+    r = np.hypot(x1, x2)
+    th = np.arctan2(x2, x1) if theta is None else theta
+    h = 0.5 * th
+    s, c = np.sin(h), np.cos(h)
+    if mode == 1:
+        f1 = c * (kap - 1 + 2 * s**2)
+        f2 = s * (kap + 1 - 2 * c**2)
+        d1 = 0.5 * (-(kap - 1) * s - 2 * s**3 + 4 * c**2 * s)
+        d2 = 0.5 * ((kap + 1) * c - 2 * c**3 + 4 * s**2 * c)
+    elif mode == 2:
+        f1 = s * (kap + 1 + 2 * c**2)
+        f2 = -c * (kap - 1 - 2 * s**2)
+        d1 = 0.5 * ((kap + 1) * c + 2 * c**3 - 4 * s**2 * c)
+        d2 = 0.5 * ((kap - 1) * s - 2 * s**3 + 4 * c**2 * s)
+    else:
+        raise ValueError(f"mode must be 1 or 2, got {mode!r}")
+    amp = 1.0 / (2 * mu * np.sqrt(2 * np.pi))
+    sr = np.sqrt(r)
+    u = np.zeros(xi.shape[:-1] + (gdim,))
+    u[..., 0] = amp * sr * f1
+    u[..., 1] = amp * sr * f2
+    ur = np.stack([f1, f2], axis=-1) * (amp / (2 * sr))[..., None]  # du/dr
+    ut = np.stack([d1, d2], axis=-1) * (amp / sr)[..., None]  # (1/r) du/dtheta
+    ct, st = np.cos(th)[..., None], np.sin(th)[..., None]
+    grad = np.zeros(xi.shape[:-1] + (gdim, gdim))
+    grad[..., :2, 0] = ct * ur - st * ut
+    grad[..., :2, 1] = st * ur + ct * ut
+    _, sig = _hooke(grad, mu, lam)
+    return u, grad, sig
+
+
+# ----------------------------------------------------------------- quadrature
+def simplex_rule(tdim: int, n: int = 3) -> tuple[Array, Array]:
+    """A Stroud conical product rule on the reference simplex (positive weights,
+    exact to degree ``2n - 1``).
+
+    Args:
+        tdim: 2 (triangle) or 3 (tetrahedron).
+        n: points per direction.
+
+    Returns:
+        Barycentric coordinates ``(nq, tdim + 1)`` and weights ``(nq,)`` summing to
+        ``1 / tdim!`` (the reference measure).
+    """
+    from scipy.special import roots_jacobi
+
+    xl, wl = np.polynomial.legendre.leggauss(n)
+    gl, wgl = (xl + 1) / 2, wl / 2
+    x1, w1 = roots_jacobi(n, 1, 0)
+    j1, wj1 = (x1 + 1) / 2, w1 / 4
+    if tdim == 2:
+        U, V = np.meshgrid(j1, gl, indexing="ij")
+        W = np.outer(wj1, wgl)
+        xi, eta = U.ravel(), (V * (1 - U)).ravel()
+        pts = np.column_stack([xi, eta])
+        w = W.ravel()
+    elif tdim == 3:
+        x2, w2 = roots_jacobi(n, 2, 0)
+        j2, wj2 = (x2 + 1) / 2, w2 / 8
+        U, V, S = np.meshgrid(j2, j1, gl, indexing="ij")
+        W = np.einsum("i,j,k->ijk", wj2, wj1, wgl)
+        a = U.ravel()
+        b = (V * (1 - U)).ravel()
+        c = (S * (1 - U) * (1 - V)).ravel()
+        pts = np.column_stack([a, b, c])
+        w = W.ravel()
+    else:
+        raise ValueError(f"tdim must be 2 or 3, got {tdim!r}")
+    bary = np.column_stack([1 - pts.sum(axis=1), pts])
+    return bary, w
+
+
+@dataclass(frozen=True)
+class MaterialQuadrature:
+    """Quadrature over the material of owned simulation cells (this rank).
+
+    Attributes:
+        cells: ``(m,)`` local dolfinx cells (owned).
+        points: ``(m, nq, gdim)`` quadrature points.
+        weights: ``(m, nq)`` weights (zero outside the cell's material).
+        centroid: ``(m, gdim)`` centroid of each cell's material.
+    """
+
+    cells: npt.NDArray[np.int32]
+    points: Array
+    weights: Array
+    centroid: Array
+
+
+def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadrature:
+    """Quadrature over the material part of simulation cells, exact for the material
+    geometry: the rule of :func:`simplex_rule` on every material sub-simplex.
+
+    Args:
+        body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
+        cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
+        n: points per direction of the rule on each sub-simplex.
+
+    Returns:
+        The quadrature (rank-local).
+    """
+    cells = np.asarray(cells, dtype=np.int32)
+    topo = body.topology
+    parent = body.local.parent
+    tab = parent.tables
+    rep = body.cell_replica[cells]
+    pcell = topo.cell_parent[rep]
+    bits = topo.cell_material[rep]
+    gdim = parent.gdim
+    pts = sub_simplex_points(parent, body.state, pcell)  # (m, npts, gdim)
+    sub = pts[:, tab.sub_points, :]  # (m, nsub, k, gdim)
+    mask = ((bits[:, None] >> np.arange(tab.n_sub)) & 1).astype(np.float64)
+    bary, wref = simplex_rule(parent.tables.k - 1, n)
+    d = sub[:, :, 1:, :] - sub[:, :, :1, :]
+    det = np.abs(np.linalg.det(d)) if gdim == tab.k - 1 else np.zeros(d.shape[:2])
+    qp = np.einsum("qk,mskd->msqd", bary, sub)
+    w = (det * mask)[:, :, None] * wref[None, None, :]
+    m = len(cells)
+    cen_sub = sub.mean(axis=2)
+    cen = np.einsum("ms,msd->md", det * mask, cen_sub) / np.maximum(
+        (det * mask).sum(axis=1), 1e-300)[:, None]
+    return MaterialQuadrature(cells=cells, points=qp.reshape(m, -1, gdim),
+                              weights=w.reshape(m, -1), centroid=cen)
+
+
+@dataclass(frozen=True)
+class CellFields:
+    """Displacement gradient and stress of a P1 solution, constant per cell.
+
+    Attributes:
+        cells: ``(m,)`` local dolfinx cells.
+        grad: ``(m, gdim, gdim)`` ``du_i/dx_j``.
+        sigma: ``(m, gdim, gdim)`` stress [Pa].
+    """
+
+    cells: npt.NDArray[np.int32]
+    grad: Array
+    sigma: Array
+
+
+def cell_fields(u: dolfinx.fem.Function, cells: npt.ArrayLike, E: float, nu: float,
+                plane_stress: bool = False) -> CellFields:
+    """Per-cell gradient and stress of a P1 vector Function (rank-local).
+
+    Args:
+        u: P1 displacement on ``body.mesh``.
+        cells: ``(m,)`` local dolfinx cells.
+        E, nu: elastic constants; ``plane_stress`` for 2D plane stress.
+
+    Returns:
+        The fields (gradients from the dof coordinates, so no assumption on the
+        vertex order of cells).
+    """
+    cells = np.asarray(cells, dtype=np.int32)
+    V = u.function_space
+    gdim = V.mesh.geometry.dim
+    dofs = _compat.dofmap_array(V)[cells]  # (m, k)
+    xd = V.tabulate_dof_coordinates()[:, :gdim]
+    X = xd[dofs]  # (m, k, gdim)
+    U = u.x.array.reshape(-1, gdim)[dofs]  # (m, k, gdim)
+    B = X[:, 1:, :] - X[:, :1, :]  # (m, tdim, gdim), rows = edge vectors
+    dU = U[:, 1:, :] - U[:, :1, :]
+    gradT = np.linalg.solve(B, dU)  # B grad^T = dU
+    grad = np.swapaxes(gradT, 1, 2)
+    mu, lam = _lame(E, nu, plane_stress, gdim)
+    _, sig = _hooke(grad, mu, lam)
+    return CellFields(cells=cells, grad=grad, sigma=sig)
+
+
+# ------------------------------------------------------------- tip geometry
+def tip_frame(direction: npt.ArrayLike, normal: npt.ArrayLike | None = None) -> Array:
+    """Rotation ``R`` (rows ``e1, e2[, e3]``) of a tip frame.
+
+    Args:
+        direction: ``(gdim,)`` direction of crack growth (``e1``).
+        normal: ``(3,)`` crack plane normal (3D only, ``e2``).
+
+    Returns:
+        ``(gdim, gdim)`` orthonormal, ``xi = R (x - tip)``.
+    """
+    e1 = np.asarray(direction, dtype=np.float64)
+    e1 = e1 / np.linalg.norm(e1)
+    if len(e1) == 2:
+        return np.array([e1, [-e1[1], e1[0]]])
+    n = np.asarray(normal, dtype=np.float64)
+    e2 = n - (n @ e1) * e1
+    e2 /= np.linalg.norm(e2)
+    return np.array([e1, e2, np.cross(e1, e2)])
+
+
+def q_function(r: Array, r_in: float, r_out: float) -> tuple[Array, Array]:
+    """Smooth plateau: 1 for ``r <= r_in``, 0 for ``r >= r_out``, ``C^1`` cosine ramp.
+
+    Returns:
+        ``q(r)`` and ``dq/dr``, shapes of ``r``.
+    """
+    t = np.clip((r - r_in) / (r_out - r_in), 0.0, 1.0)
+    q = 0.5 * (1 + np.cos(np.pi * t))
+    dq = np.where((t > 0) & (t < 1), -0.5 * np.pi * np.sin(np.pi * t) / (r_out - r_in), 0.0)
+    return q, dq
+
+
+@dataclass
+class TipResult:
+    """Stress intensity factors at one crack tip (or front station).
+
+    Attributes:
+        tip: ``(gdim,)`` tip position.
+        direction: ``(gdim,)`` direction of growth.
+        K_I, K_II: stress intensity factors [Pa m^0.5].
+        J: J-integral (energy release rate) [J/m^2].
+        G_from_K: ``(K_I^2 + K_II^2) / E'``.
+        radius: outer radius of the integration domain.
+        cells: number of cells in the domain (global).
+    """
+
+    tip: Array
+    direction: Array
+    K_I: float
+    K_II: float
+    J: float
+    G_from_K: float
+    radius: float
+    cells: int
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"tip": [float(v) for v in self.tip],
+                "direction": [float(v) for v in self.direction],
+                "K_I": self.K_I, "K_II": self.K_II, "J": self.J, "G_from_K": self.G_from_K,
+                "domain_radius": self.radius, "domain_cells": self.cells, **self.extra}
+
+
+def _branch_angle(xi: Array, xi_ref: Array) -> Array:
+    """Polar angle of ``xi (m, nq, 2+)`` continuous with the angle of the reference
+    point ``xi_ref (m, 2+)`` of its cell (the cell's material centroid): material of
+    the upper crack face sees angles near +pi, the lower face near -pi, and an uncut
+    cell straddling the crack line (beyond the discrete tip) sees a smooth field."""
+    th = np.arctan2(xi[..., 1], xi[..., 0])
+    t0 = np.arctan2(xi_ref[:, 1], xi_ref[:, 0])[:, None]
+    return t0 + np.angle(np.exp(1j * (th - t0)))
+
+
+def _domain_terms(F: CellFields, Q: MaterialQuadrature, R: Array, origin: Array, E: float,
+                  nu: float, plane_stress: bool, qfun, ) -> tuple[Array, float, int]:
+    """Local sums of the interaction integrals (modes I, II) and J at one tip/station.
+
+    Returns:
+        ``(3,)`` local sums ``[I_1, I_2, J]`` (not yet normalised), and the number of
+        local cells with a non-zero ``grad q``.
+    """
+    gdim = R.shape[0]
+    xi = np.einsum("ij,mqj->mqi", R, Q.points - origin)
+    xi_ref = np.einsum("ij,mj->mi", R, Q.centroid - origin)
+    q, dq = qfun(xi)  # (m, nq), (m, nq, gdim) in the tip frame
+    w = Q.weights
+    active = (np.abs(dq).sum(axis=2) * w).sum(axis=1) > 0
+    if not active.any():
+        return np.zeros(3), 0
+    xi, xi_ref, dq, w = xi[active], xi_ref[active], dq[active], w[active]
+    g = np.einsum("ia,mab,jb->mij", R, F.grad[active], R)  # local frame
+    s = np.einsum("ia,mab,jb->mij", R, F.sigma[active], R)
+    th = _branch_angle(xi, xi_ref)
+    out = np.zeros(3)
+    # J: (sigma_ij u_i,1 - W delta_1j) q_,j
+    Wd = 0.5 * np.einsum("mij,mij->m", s, 0.5 * (g + np.swapaxes(g, 1, 2)))
+    jv = np.einsum("mij,mi->mj", s, g[:, :, 0])
+    jv[:, 0] -= Wd
+    out[2] = np.einsum("mj,mqj,mq->", jv, dq, w)
+    for k, mode in enumerate((1, 2)):
+        _, ga, sa = williams_fields(xi, mode, E, nu, plane_stress, theta=th, gdim=gdim)
+        ea = 0.5 * (ga + np.swapaxes(ga, -1, -2))
+        W12 = np.einsum("mij,mqij->mq", s, ea)
+        v = (np.einsum("mij,mqi->mqj", s, ga[..., :, 0])
+             + np.einsum("mqij,mi->mqj", sa, g[:, :, 0]))
+        v[..., 0] -= W12
+        out[k] = np.einsum("mqj,mqj,mq->", v, dq, w)
+    return out, int(active.sum())
+
+
+def interaction_integral(body, u: dolfinx.fem.Function, tips: Sequence[tuple],
+                         E: float, nu: float, *, plane_stress: bool = False,
+                         radius: float | Sequence[float], inner: float = 0.3,
+                         n_quad: int = 3) -> list[TipResult]:
+    """K_I, K_II and J at 2D crack tips from the domain interaction integral
+    (collective).
+
+    Args:
+        body: the cut body ``u`` lives on.
+        u: P1 displacement on ``body.mesh``.
+        tips: ``[(tip (2,), direction (2,)), ...]``: position of each tip and the
+            direction of crack growth there (from the crack into the material).
+        E, nu, plane_stress: the material (as given to the solver).
+        radius: outer radius ``R`` of the domain (one per tip, or one for all); the
+            disc must hold only this tip's crack and no outer boundary.
+        inner: ``q`` is 1 inside ``inner * R`` and ramps to 0 at ``R``.
+        n_quad: points per direction of the rule on each material sub-simplex.
+
+    Returns:
+        One :class:`TipResult` per tip, equal on every rank.
+    """
+    comm = body.comm
+    msh = body.mesh
+    gdim = msh.geometry.dim
+    if gdim != 2:
+        raise ValueError("interaction_integral is 2D; use front_interaction_integral in 3D")
+    radii = np.broadcast_to(np.asarray(radius, dtype=np.float64), (len(tips),))
+    Ep = effective_modulus(E, nu, plane_stress)
+    n_own = msh.topology.index_map(gdim).size_local
+    gdm = _compat.geometry_dofmap(msh)[:n_own]
+    xc = msh.geometry.x[gdm][:, :, :gdim]
+    cen = xc.mean(axis=1)
+    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
+    results = []
+    for (tip, d), R0 in zip(tips, radii):
+        tip = np.asarray(tip, dtype=np.float64)
+        Rm = tip_frame(d)
+        near = np.flatnonzero(np.linalg.norm(cen - tip, axis=1) <= R0 + hc)
+        Q = material_quadrature(body, near, n_quad)
+        F = cell_fields(u, near, E, nu, plane_stress)
+
+        def qfun(xi, R0=R0):
+            r = np.linalg.norm(xi[..., :2], axis=-1)
+            q, dqr = q_function(r, inner * R0, R0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dq = np.where(r[..., None] > 0, dqr[..., None] * xi / r[..., None], 0.0)
+            return q, dq
+
+        loc, ncell = _domain_terms(F, Q, Rm, tip, E, nu, plane_stress, qfun)
+        tot = comm.allreduce(loc, op=MPI.SUM)
+        ncell = comm.allreduce(ncell, op=MPI.SUM)
+        KI, KII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1]
+        results.append(TipResult(tip=tip, direction=Rm[0], K_I=float(KI), K_II=float(KII),
+                                 J=float(tot[2]), G_from_K=float((KI**2 + KII**2) / Ep),
+                                 radius=float(R0), cells=int(ncell)))
+    return results
