@@ -216,6 +216,10 @@ class PaperNewmark(Integrator):
 
 
 # ------------------------------------------------------------------- implicit
+class _NewtonFailure(Exception):
+    """Newton did not converge (global: every rank raises it together)."""
+
+
 class _Newton(Integrator):
     """Shared Newton machinery of the implicit integrators.
 
@@ -223,11 +227,13 @@ class _Newton(Integrator):
         rtol: residual tolerance relative to the force scale of the step.
         atol: absolute residual tolerance [N].
         max_iterations: Newton iteration limit.
-        line_search: halvings allowed when a step increases the residual.
+        line_search: halvings of a Newton step allowed by the line search.
+        max_halvings: when Newton fails, the step is split in two, recursively, at
+            most this many times (then RuntimeError on every rank).
     """
 
     def __init__(self, rtol: float = 1e-9, atol: float = 1e-12, max_iterations: int = 30,
-                 line_search: int = 8):
+                 line_search: int = 10, max_halvings: int = 6):
         if not (0 < rtol < 1):
             raise ValueError(f"rtol must lie in (0, 1), got {rtol!r}")
         if not atol >= 0:
@@ -235,6 +241,7 @@ class _Newton(Integrator):
         self.rtol, self.atol = float(rtol), float(atol)
         self.max_iterations = int(max_iterations)
         self.line_search = int(line_search)
+        self.max_halvings = int(max_halvings)
 
     # subclasses: kinematics of u_{n+1} and the coefficients of the Jacobian
     def _coefficients(self, dt: float) -> tuple[float, float]:
@@ -253,6 +260,42 @@ class _Newton(Integrator):
     def _solve(self, sys: Mechanics, A, rhs):
         return sys.solve(A, rhs)
 
+    def _merit(self, sys: Mechanics, u_new, t1, dt) -> float:
+        """The incremental potential whose gradient is the residual (no stiffness
+        damping): ``a.M a / (2 ca) + alpha v.M v / (2 cv) + E(u) - f_ext . u``."""
+        ca, cv = self._coefficients(dt)
+        a, v = self._av(sys, u_new, dt)
+        n, m = sys.n_owned, sys.mass[:sys.n_owned, None]
+        val = 0.0
+        if ca > 0:
+            val += np.sum(m * a[:n] ** 2) / (2 * ca)
+        if cv > 0 and sys.damping.alpha > 0:
+            val += sys.damping.alpha * np.sum(m * v[:n] ** 2) / (2 * cv)
+        val -= np.sum(sys.external_force(t1)[:n] * u_new[:n])
+        Fp = sys.plastic.Fp if sys.plastic is not None else None
+        if sys.forms.kind == "ufl":
+            sys.forms.update(u_new, Fp)
+        val += sys.forms.strain_energy(sys.kin.F(u_new), Fp)
+        return sys.gsum(val)
+
+    def _line_search(self, sys, u, du, R, rn, t1, dt):
+        """Backtracking: Armijo on the incremental potential (when there is one and
+        ``du`` descends), else a decrease of the residual norm."""
+        slope = sys.gsum(np.sum(R[:sys.n_owned] * du[:sys.n_owned]))
+        use_merit = sys.damping.beta == 0 and slope < 0
+        pi0 = self._merit(sys, u, t1, dt) if use_merit else 0.0
+        s = 1.0
+        for k in range(self.line_search + 1):
+            trial = u + s * du
+            pi = self._merit(sys, trial, t1, dt) if use_merit else np.inf
+            R_t, scale_t = self._residual(sys, trial, t1, dt, tangent=True)
+            rn_t = sys.norm(R_t)
+            ok = np.isfinite(rn_t) and (
+                (use_merit and pi <= pi0 + 1e-4 * s * slope) or rn_t < (1 - 1e-4 * s) * rn)
+            if ok or k == self.line_search:
+                return trial, R_t, rn_t, scale_t
+            s *= 0.5
+
     def _residual(self, sys: Mechanics, u_new, t1, dt, tangent: bool):
         a, v = self._av(sys, u_new, dt)
         m = sys.mass[:, None]
@@ -268,6 +311,30 @@ class _Newton(Integrator):
         return R, scale
 
     def _step(self, sys: Mechanics, dt: float) -> StepInfo:
+        return self._substep(sys, dt, 0)
+
+    def _substep(self, sys: Mechanics, dt: float, depth: int) -> StepInfo:
+        """One step; if Newton fails, two half steps (at most ``max_halvings`` deep)."""
+        try:
+            return self._newton(sys, dt)
+        except _NewtonFailure as failure:
+            if depth >= self.max_halvings:
+                raise_on_all(sys.comm, RuntimeError(str(failure)))
+        t0 = sys.t
+        first = self._substep(sys, 0.5 * dt, depth + 1)
+        sys.t = t0 + 0.5 * dt
+        try:
+            second = self._substep(sys, 0.5 * dt, depth + 1)
+        finally:
+            sys.t = t0
+        return StepInfo(dt=dt, newton_iterations=first.newton_iterations
+                        + second.newton_iterations,
+                        krylov_iterations=first.krylov_iterations + second.krylov_iterations,
+                        residual=second.residual, yielded=first.yielded + second.yielded,
+                        extra={"substeps": first.extra.get("substeps", 1)
+                               + second.extra.get("substeps", 1)})
+
+    def _newton(self, sys: Mechanics, dt: float) -> StepInfo:
         t1 = sys.t + dt
         u_new = self._predict(sys, dt)
         sys.apply_grips(u_new, None, t1)
@@ -281,24 +348,21 @@ class _Newton(Integrator):
             if rn <= max(self.atol, self.rtol * scale):
                 break
             if it >= self.max_iterations:
-                raise_on_all(sys.comm, RuntimeError(
+                raise _NewtonFailure(
                     f"{self.name}: Newton did not converge in {it} iterations at t = {t1:g} "
-                    f"(residual {rn:.3e}, force scale {scale:.3e})"))
+                    f"(residual {rn:.3e}, force scale {scale:.3e}), even with the step "
+                    f"halved {self.max_halvings} times")
             A = sys.system_matrix(1.0 + cv * be, ca + cv * al)
             du, its = self._solve(sys, A, -R)
             A.destroy()
             krylov += its
             du[sys.held] = 0.0
-            s = 1.0
-            for _ in range(self.line_search + 1):
-                trial = u_new + s * du
-                R_t, scale_t = self._residual(sys, trial, t1, dt, tangent=True)
-                rn_t = sys.norm(R_t)
-                if np.isfinite(rn_t) and (rn_t < rn or s < 2.0 ** -self.line_search):
-                    break
-                s *= 0.5
+            trial, R_t, rn_t, scale_t = self._line_search(sys, u_new, du, R, rn, t1, dt)
+            stalled = not rn_t < rn
             u_new, R, rn, scale = trial, R_t, rn_t, scale_t
             it += 1
+            if stalled and rn <= 1e3 * max(self.atol, self.rtol * scale):
+                break  # at the round-off floor of the linear solver
         self._finish(sys, u_new, dt)
         yielded = sys.plastic_update(sys.arr(sys.u))
         return StepInfo(dt=dt, newton_iterations=it, krylov_iterations=krylov, residual=rn,
