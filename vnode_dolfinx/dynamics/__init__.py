@@ -18,6 +18,7 @@ from .integrators import (
 )
 from .loads import BodyForce, Gravity, Grip, fixed_grip, moving_grip
 from .mass import MASS_RULES, lumped_mass, nominal_mass, stiffness_weight
+from .scene import EmbeddedNodes, EnergyLog, RunReport, Scene, ScheduledCut
 from .system import Energy, Mechanics, check_dt
 
 __all__ = [
@@ -25,6 +26,8 @@ __all__ = [
     "BackwardEuler",
     "BodyForce",
     "CellForms",
+    "EmbeddedNodes",
+    "EnergyLog",
     "Energy",
     "Gravity",
     "Grip",
@@ -34,6 +37,9 @@ __all__ = [
     "Mechanics",
     "PaperNewmark",
     "QuasiStatic",
+    "RunReport",
+    "Scene",
+    "ScheduledCut",
     "StepInfo",
     "UFLForms",
     "UFLMaterial",

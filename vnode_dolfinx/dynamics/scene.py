@@ -1,0 +1,270 @@
+"""A simulation driver that composes a scene from the components it names.
+
+A :class:`Scene` is a body, a material and an integrator, plus only what the scene
+names: loads, grips, damping, plasticity, scheduled cuts, a fracture criterion,
+obstacles, self-collision, outputs, the embedded surface. What it does not name is not
+constructed, not imported and costs nothing per step: this module imports nothing
+beyond the dynamics core, and a component is any object with the small method it is
+called through (duck typing), so later issues plug fracture and collisions in without
+touching the driver:
+
+============== ================================================ =======================
+component      called as                                        when
+============== ================================================ =======================
+cuts           ``ScheduledCut(time, apply)``: ``apply(body)``   before the first step
+               returns a ``Transfer`` or None                   at or after ``time``
+fracture       ``fracture(scene) -> Transfer | None``           after every step
+obstacles      ``obstacle(sys, x, v) -> (x, v) | None``         between the position
+                                                                and velocity updates
+self_collision ``self_collision(sys, x, v) -> (x, v) | None``   after the obstacles
+outputs        ``output(scene)`` (``every`` steps, if set),     after every step;
+               ``output.close()`` if it has one                 at the end
+============== ================================================ =======================
+
+After a topology change (a cut or fracture), the state moves exactly to the new mesh
+(:meth:`Mechanics.on_topology_change`) and the integrator is re-prepared. The driver
+times every stage (``report.timings``, this rank's wall seconds) and shows a progress
+bar on rank 0 for runs of at least ``progress_min_steps`` steps.
+"""
+
+from __future__ import annotations
+
+import sys as _sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .integrators import Integrator, PaperNewmark, StepInfo
+from .system import Mechanics, check_dt
+
+__all__ = ["EmbeddedNodes", "EnergyLog", "RunReport", "Scene", "ScheduledCut"]
+
+
+@dataclass
+class ScheduledCut:
+    """A cut applied once, at the first step at or after ``time`` [s].
+
+    ``apply(body)`` calls a cut method of the body (``body.cut_plane(...)`` etc.) and
+    returns its ``Transfer`` (or None when nothing changed)."""
+
+    time: float
+    apply: Callable
+    done: bool = False
+
+
+class EmbeddedNodes:
+    """Embedded material surface vertices ``x_surf = W (X + u)``, ``v_surf = W v``,
+    re-interpolated after every position and velocity update (this rank's faces).
+
+    Attributes:
+        faces: ``(num_faces, 2|3)`` surface faces of owned replicas (surface numbering).
+        x, v: ``(num_surface_vertices, gdim)`` current positions and velocities.
+    """
+
+    def __init__(self, sys: Mechanics):
+        self.sys = sys
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        import scipy.sparse as sp
+
+        from vnode_dolfinx.bridge.output import geometry_to_dof
+
+        sys = self.sys
+        body = sys.body
+        surf, keep = body.surface()
+        g2d = geometry_to_dof(sys.V)
+        sim2dof = np.full(body.topology.num_nodes, -1, dtype=np.int64)
+        sim2dof[body._maps["geometry_node"]] = g2d
+        W = surf.W.tocoo()
+        col = sim2dof[W.col]
+        ok = col >= 0
+        self.W = sp.csr_matrix((W.data[ok], (W.row[ok], col[ok])),
+                               shape=(W.shape[0], len(sys.kin.X)))
+        self.faces = surf.faces[keep]
+        self.update(sys.arr(sys.u), sys.arr(sys.v))
+
+    def update(self, u, v) -> None:
+        self.x = self.W @ (self.sys.kin.X + u)
+        self.v = self.W @ v
+
+
+class EnergyLog:
+    """An output that records ``(t, kinetic, strain, potential)`` every ``every`` steps."""
+
+    def __init__(self, every: int = 1):
+        self.every = every
+        self.rows: list[tuple[float, float, float, float]] = []
+
+    def __call__(self, scene: Scene) -> None:
+        e = scene.system.energy()
+        self.rows.append((scene.system.t, e.kinetic, e.strain, e.potential))
+
+
+@dataclass
+class RunReport:
+    """What :meth:`Scene.run` did.
+
+    Attributes:
+        steps: steps taken; t: final time [s].
+        timings: wall seconds per stage on this rank.
+        infos: the :class:`StepInfo` of every step.
+        topology_changes: number of rebuilds.
+    """
+
+    steps: int
+    t: float
+    timings: dict[str, float]
+    infos: list[StepInfo] = field(default_factory=list)
+    topology_changes: int = 0
+
+
+class Scene:
+    """A scene: only the named components are used (see the module docstring).
+
+    Args:
+        body: the cut body.
+        material: elastic material (physics or :class:`UFLMaterial`).
+        integrator: an :class:`Integrator` (default :class:`PaperNewmark`).
+        dt: the time step [s]; None: the integrator's :meth:`suggested_dt` each step
+            (CFL-adaptive for the explicit scheme).
+        mass_rule, floor, damping, plasticity, loads, grips, pc: passed to
+            :class:`Mechanics`.
+        cuts: :class:`ScheduledCut` instances.
+        fracture, obstacles, self_collision, outputs: components (duck typed).
+        track_surface: keep the embedded surface (:class:`EmbeddedNodes`) up to date.
+        progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
+    """
+
+    def __init__(self, body, material, integrator: Integrator | None = None, *,
+                 dt: float | None = None, mass_rule: str = "paper", floor: float = 1e-3,
+                 damping=None, plasticity=None, loads: Sequence = (), grips: Sequence = (),
+                 pc: str = "gamg", cuts: Sequence[ScheduledCut] = (), fracture=None,
+                 obstacles: Sequence = (), self_collision=None, outputs: Sequence = (),
+                 track_surface: bool = False, progress_min_steps: int = 200):
+        from vnode_dolfinx.bridge._mpi import raise_on_all
+
+        err = None
+        try:
+            if dt is not None:
+                dt = check_dt(dt)
+        except ValueError as e:
+            err = e
+        raise_on_all(body.comm, err)
+        self.body = body
+        self.dt = dt
+        self.integrator = integrator if integrator is not None else PaperNewmark()
+        self.system = Mechanics(body, material, mass_rule=mass_rule, floor=floor,
+                                damping=damping, plasticity=plasticity, loads=loads,
+                                grips=grips, pc=pc)
+        self.cuts = list(cuts)
+        self.fracture = fracture
+        self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
+        self.outputs = list(outputs)
+        self.progress_min_steps = progress_min_steps
+        if self.colliders and isinstance(self.integrator, PaperNewmark):
+            self.integrator.collision_hook = self._collide
+        if track_surface or self.colliders:
+            self.system.embedded = EmbeddedNodes(self.system)
+        self.integrator.prepare(self.system)
+        self.timings: dict[str, float] = {}
+
+    # ------------------------------------------------------------------
+    def _time(self, stage: str, t0: float) -> None:
+        self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - t0
+
+    def _collide(self, sys: Mechanics, x, v):
+        t0 = time.perf_counter()
+        for c in self.colliders:
+            out = c(sys, x, v)
+            if out is not None:
+                x, v = out
+        self._time("collisions", t0)
+        return x, v
+
+    def _topology(self, transfer) -> bool:
+        if transfer is None:
+            return False
+        t0 = time.perf_counter()
+        self.system.on_topology_change(transfer)
+        self.integrator.prepare(self.system)
+        self._time("transfer", t0)
+        return True
+
+    def _progress(self, k: int, n: int) -> None:
+        if n < self.progress_min_steps or self.body.comm.rank != 0:
+            return
+        if k not in (1, n) and k % max(1, n // 50):
+            return
+        width = 30
+        filled = int(width * k / n)
+        bar = "#" * filled + "." * (width - filled)
+        end = "\n" if k == n else ""
+        print(f"\r[{bar}] {k}/{n} steps, t = {self.system.t:.4g} s", end=end,
+              file=_sys.stderr, flush=True)
+
+    def step(self) -> StepInfo:
+        """One step: due cuts, the integrator (collisions inside), fracture, outputs."""
+        sys = self.system
+        changed = 0
+        t0 = time.perf_counter()
+        for c in self.cuts:
+            if not c.done and sys.t >= c.time - 1e-14:
+                c.done = True
+                changed += self._topology(c.apply(self.body))
+        self._time("cuts", t0)
+        t0 = time.perf_counter()
+        dt = self.dt if self.dt is not None else self.integrator.suggested_dt(sys)
+        self._time("time step estimate", t0)
+        t0 = time.perf_counter()
+        info = self.integrator.step(sys, dt)
+        self._time("integrator", t0)
+        if self.colliders and not isinstance(self.integrator, PaperNewmark):
+            x, v = self._collide(sys, sys.positions, sys.arr(sys.v))
+            sys.arr(sys.u)[:] = np.asarray(x) - sys.kin.X
+            sys.arr(sys.v)[:] = v
+        if self.fracture is not None:
+            t0 = time.perf_counter()
+            tr = self.fracture(self)
+            self._time("fracture", t0)
+            changed += self._topology(tr)
+        t0 = time.perf_counter()
+        for out in self.outputs:
+            every = getattr(out, "every", 1)
+            if every and sys.step_count % every == 0:
+                out(self)
+        self._time("outputs", t0)
+        info.extra["topology_changes"] = changed
+        return info
+
+    def run(self, steps: int | None = None, t_end: float | None = None) -> RunReport:
+        """Run ``steps`` steps, or until ``t_end`` (with a step limit of 10^7).
+
+        Returns:
+            A :class:`RunReport` (collective; timings are this rank's).
+        """
+        if (steps is None) == (t_end is None):
+            raise ValueError("give exactly one of steps and t_end")
+        infos = []
+        changes = 0
+        n = steps if steps is not None else 10 ** 7
+        for k in range(1, n + 1):
+            if t_end is not None and self.system.t >= t_end * (1 - 1e-12):
+                break
+            if t_end is not None and self.dt is not None:
+                self.dt = min(self.dt, t_end - self.system.t) if \
+                    t_end - self.system.t > 1e-12 * t_end else self.dt
+            info = self.step()
+            infos.append(info)
+            changes += info.extra.get("topology_changes", 0)
+            self._progress(k, n if steps is not None else max(k, 1))
+        t0 = time.perf_counter()
+        for out in self.outputs:
+            close = getattr(out, "close", None)
+            if close is not None:
+                close()
+        self._time("outputs", t0)
+        return RunReport(steps=len(infos), t=self.system.t, timings=dict(self.timings),
+                         infos=infos, topology_changes=changes)
