@@ -6,17 +6,23 @@ maxima of the inputs, then widened by ``inflation``). Two primitives can only to
 during the step if their boxes overlap (closed test), so the pairs of overlapping
 boxes are conservative candidates for the narrow phase (:mod:`.ccd`).
 
-Overlapping boxes are found with a uniform spatial hash, vectorised over all boxes:
+Overlapping boxes are found by a uniform grid of columns plus a sweep, vectorised
+over all boxes (``O(N log N)`` in the number of entries ``N``):
 
-1. the cell size ``h`` is a small multiple of the mean box extent, so a box covers a
-   few cells;
-2. every box is entered into each grid cell it covers (``np.repeat`` over the cell
-   counts) and the entries are sorted by cell key, ``O(N log N)``;
-3. pairs of entries in the same cell are expanded with ``searchsorted``; a pair is kept
-   only in the one cell that holds the lower corner of the two boxes' intersection,
-   so no pair is reported twice and no ``unique`` is needed;
-4. the candidates are filtered by the exact box overlap test.
+1. the sweep axis is the one along which the scene is thinnest; the other two axes
+   carry a grid of square columns whose width is a small multiple of the mean box
+   extent, so a box covers a few columns;
+2. every box is entered in each column it covers, with its rank along the sweep axis
+   (``np.repeat`` over the column counts); one ``np.sort`` of packed ``int64`` keys
+   orders the entries by column, then by the sweep coordinate;
+3. within a column, ``searchsorted`` gives each box the range of boxes whose lower
+   sweep coordinate lies within its own sweep interval: exactly the pairs that overlap
+   along the sweep axis; those ranges are expanded into pairs;
+4. a pair is kept only in the one column that holds the lower corner of the two
+   boxes' intersection (two bits per entry), so no pair is reported twice and no
+   ``unique`` is needed; then the exact closed test on the two column axes.
 
+Boxes covering more than a few columns (rare) are tested against all boxes directly.
 The result equals the brute-force ``O(n m)`` test (:func:`brute_force_overlaps`),
 which the tests check on random meshes. All indices are local (``int64``).
 """
@@ -38,10 +44,10 @@ __all__ = [
     "swept_aabbs",
 ]
 
-#: Cell size as a multiple of the mean box extent (largest axis).
-_CELL_FACTOR = 1.0
-#: Boxes covering more cells than this are paired by direct tests instead.
-_MAX_CELLS = 64
+#: Column width as a multiple of the mean box extent (largest column axis).
+_CELL_FACTOR = 1.5
+#: Boxes covering more columns than this are paired by direct tests instead.
+_MAX_COLUMNS = 16
 #: Largest number of (entry, entry) pairs expanded at once (bounds memory).
 _PAIR_CHUNK = 1 << 18
 
@@ -198,39 +204,6 @@ def brute_force_overlaps(
     return np.concatenate(out).astype(np.int64)
 
 
-def _entries(ids, c_lo, c_hi, dims):
-    """Hash entries of boxes ``ids`` over the grid cells they cover, sorted by key.
-
-    Args:
-        ids: Boxes to enter, shape ``(n,)``.
-        c_lo: Lowest cell of every box per axis, shape ``(3, N)``.
-        c_hi: Highest cell of every box per axis, shape ``(3, N)``.
-        dims: Grid dimensions ``(3,)``.
-
-    Returns:
-        ``(box, key, corner)`` per entry: box index, linear cell key, and a 3-bit mask
-        with bit ``k`` set where the cell is the box's lowest along axis ``k``.
-    """
-    lo = c_lo[:, ids]
-    span = c_hi[:, ids] - lo + 1  # (3, n)
-    count = span[0] * span[1] * span[2]
-    base = lo[0] + dims[0] * (lo[1] + dims[1] * lo[2])
-    n_ent = int(count.sum())
-    rep = np.repeat(np.arange(ids.size), count)
-    k = np.arange(n_ent, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-    sx = span[0, rep]
-    sy = span[1, rep]
-    dx = k % sx
-    k //= sx
-    dy = k % sy
-    dz = k // sy
-    key = base[rep] + dx + dims[0] * (dy + dims[1] * dz)
-    corner = (dx == 0).view(np.uint8) | ((dy == 0).view(np.uint8) << 1)
-    corner |= (dz == 0).view(np.uint8) << 2
-    order = np.argsort(key, kind="stable")
-    return ids[rep[order]], key[order], corner[order]
-
-
 def _expand(first, count):
     """For ranges ``[first, first + count)``: (range index, position) of every member."""
     total = int(count.sum())
@@ -249,13 +222,62 @@ def _shared(i, j, verts_a, verts_b):
     return shared
 
 
-def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
-    """Hash-based overlapping pairs; see :func:`aabb_overlaps` (inputs already checked).
+def _column_entries(ids, c_lo, c_hi, dims, rank, n_rank):
+    """Sorted packed entries of boxes ``ids`` in every grid column they cover.
 
-    ``la, ha, lb, hb`` are column-major ``(3, n)``; ``lb`` is ``None`` in self mode.
-    With ``verts_a`` ``(ka, n)`` and ``verts_b`` ``(kb, m)`` (vertex indices of the
-    primitives), pairs sharing a vertex are dropped before the box test.
-    Returns the pairs ``(k, 2)`` in no particular (but deterministic) order.
+    An entry is ``(column * n_rank + rank) * 4 + corner``: the column's linear index,
+    the box's rank along the sweep axis, and two bits telling whether the column is
+    the box's lowest along the first (bit 0) and second (bit 1) column axis. Sorting
+    the packed integers sorts entries by column, then by the sweep coordinate; the
+    box is recovered from its rank.
+    """
+    lo = c_lo[:, ids]
+    span = c_hi[:, ids] - lo + 1  # (2, n)
+    count = span[0] * span[1]
+    rep = np.repeat(np.arange(ids.size), count)
+    k = np.arange(rep.size, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
+    sx = span[0, rep]
+    dx = k % sx
+    dy = k // sx
+    col = (lo[0] + dims[0] * lo[1])[rep] + dx + dims[0] * dy
+    corner = (dx == 0).view(np.uint8) | ((dy == 0).view(np.uint8) << 1)
+    packed = (col * n_rank + rank[ids][rep]) * 4 + corner
+    packed.sort()
+    return packed
+
+
+def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, test):
+    """Expand entry ranges ``[first, last)`` into box pairs and filter them."""
+    count = np.maximum(last - first, 0)
+    out = []
+    if count.size == 0:
+        return out
+    # chunks of about _PAIR_CHUNK entry pairs (bounds memory, stays in cache)
+    csum = np.cumsum(count)
+    n_chunks = int(csum[-1]) // _PAIR_CHUNK + 1
+    cuts = np.searchsorted(csum, np.arange(1, n_chunks) * _PAIR_CHUNK)
+    cuts = np.unique(np.concatenate(([0], cuts, [count.size])))
+    for s, t in zip(cuts[:-1], cuts[1:]):
+        owner, pos = _expand(first[s:t], count[s:t])
+        ep = owner + s
+        # Overlapping boxes share the column max(c_lo_p, c_lo_q) (floor is monotone);
+        # a shared column is that one iff along each axis it is the lowest of p or q:
+        # so every pair is reported exactly once, in that column.
+        sel = np.flatnonzero((cor_p[ep] | cor_q[pos]) == 3)
+        out.append(test(box_p[ep[sel]], box_q[pos[sel]]))
+    return out
+
+
+def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
+    """Overlapping box pairs by columns and sweeps; see :func:`aabb_overlaps`.
+
+    Inputs are already checked and column-major, ``(3, n)``; ``lb`` is ``None`` to
+    pair A with itself. With ``verts_a`` ``(ka, n)`` and ``verts_b`` ``(kb, m)``
+    (vertex indices of the primitives) pairs sharing a vertex are dropped too.
+
+    Returns:
+        Pairs ``(i, j)``, shape ``(k, 2)`` (``i < j`` in self mode), in no particular
+        but deterministic order.
     """
     self_mode = lb is None
     if self_mode:
@@ -264,78 +286,104 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
     n_a, n_b = la.shape[1], lb.shape[1]
     if n_a == 0 or n_b == 0:
         return empty
-    origin = np.minimum(la.min(axis=1), lb.min(axis=1))[:, None]
-    top = np.maximum(ha.max(axis=1), hb.max(axis=1))[:, None]
-    extent = float((top - origin).max())
+    origin = np.minimum(la.min(axis=1), lb.min(axis=1))
+    top = np.maximum(ha.max(axis=1), hb.max(axis=1))
+    # sweep along the axis where the scene is thinnest; grid columns over the others
+    sw = int(np.argmin(top - origin))
+    ax = [k for k in range(3) if k != sw]
+    extent = float((top - origin)[ax].max())
     n_all = n_a + (0 if self_mode else n_b)
     if cell_size is None:
-        ext = (ha - la).max(axis=0).sum() + (0.0 if self_mode else (hb - lb).max(axis=0).sum())
+        ext = (ha[ax] - la[ax]).max(axis=0).sum()
+        if not self_mode:
+            ext += (hb[ax] - lb[ax]).max(axis=0).sum()
         h = _CELL_FACTOR * float(ext) / n_all
-        h = max(h, extent / n_all ** (1.0 / 3.0) / 4.0)  # (near) point boxes
+        h = max(h, extent / n_all**0.5 / 4.0)  # (near) point boxes
     else:
         h = float(cell_size)
-    h = max(h, extent / 2.0**20, np.finfo(np.float64).tiny)  # linear keys fit in int64
-    dims = (np.floor((top - origin) / h).astype(np.int64) + 1)[:, 0]
+    h = max(h, extent / 2.0**16, np.finfo(np.float64).tiny)  # packed keys fit in int64
+    o2 = origin[ax][:, None]
+    dims = np.floor((top[ax] - o2[:, 0]) / h).astype(np.int64) + 1
 
-    # cells of every box; floor is monotone, so overlapping boxes share the cell
-    # max(c_lo_a, c_lo_b), the one of the lower corner of their intersection
-    ca_lo = np.floor((la - origin) / h).astype(np.int64)
-    ca_hi = np.floor((ha - origin) / h).astype(np.int64)
-    if self_mode:
-        cb_lo, cb_hi = ca_lo, ca_hi
-    else:
-        cb_lo = np.floor((lb - origin) / h).astype(np.int64)
-        cb_hi = np.floor((hb - origin) / h).astype(np.int64)
-    big_a = (ca_hi - ca_lo + 1).prod(axis=0) > _MAX_CELLS
-    big_b = big_a if self_mode else (cb_hi - cb_lo + 1).prod(axis=0) > _MAX_CELLS
+    def cells(lo, hi):
+        return (np.floor((lo[ax] - o2) / h).astype(np.int64),
+                np.floor((hi[ax] - o2) / h).astype(np.int64))
+
+    ca_lo, ca_hi = cells(la, ha)
+    cb_lo, cb_hi = (ca_lo, ca_hi) if self_mode else cells(lb, hb)
+    big_a = (ca_hi - ca_lo + 1).prod(axis=0) > _MAX_COLUMNS
+    big_b = big_a if self_mode else (cb_hi - cb_lo + 1).prod(axis=0) > _MAX_COLUMNS
     small_a = np.flatnonzero(~big_a)
 
-    out = []
-    box_a, key_a, cor_a = _entries(small_a, ca_lo, ca_hi, dims)
-    if self_mode:
-        box_b, cor_b = box_a, cor_a
-        first = np.arange(1, key_a.size + 1, dtype=np.int64)  # later entries, same cell
-        last = np.searchsorted(key_a, key_a, side="right")
-    else:
-        box_b, key_b, cor_b = _entries(np.flatnonzero(~big_b), cb_lo, cb_hi, dims)
-        first = np.searchsorted(key_b, key_a, side="left")
-        last = np.searchsorted(key_b, key_a, side="right")
-    count = last - first
-    if key_a.size:
-        # chunks of A entries with about _PAIR_CHUNK entry pairs each (bounds memory)
-        csum = np.cumsum(count)
-        n_chunks = int(csum[-1]) // _PAIR_CHUNK + 1
-        cuts = np.searchsorted(csum, np.arange(1, n_chunks) * _PAIR_CHUNK)
-        cuts = np.unique(np.concatenate(([0], cuts, [key_a.size])))
-        for s, t in zip(cuts[:-1], cuts[1:]):
-            owner, pos = _expand(first[s:t], count[s:t])
-            ea = owner + s
-            # the shared cell is max(c_lo_a, c_lo_b) iff along every axis it is the
-            # lowest cell of box a or of box b: each pair is reported exactly once
-            sel = np.flatnonzero((cor_a[ea] | cor_b[pos]) == 7)
-            i = box_a[ea[sel]]
-            j = box_b[pos[sel]]
-            if verts_a is not None:
-                keep = ~_shared(i, j, verts_a, verts_b)
-                i, j = i[keep], j[keep]
-            for k in range(3):  # exact closed overlap test, one axis at a time
-                keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
-                i, j = i[keep], j[keep]
-            out.append(np.stack((i, j), axis=1))
+    # ranks along the sweep axis over the union of A and B (A first)
+    zlo = la[sw] if self_mode else np.concatenate((la[sw], lb[sw]))
+    perm = np.argsort(zlo, kind="stable")
+    n_rank = perm.size
+    if (int(dims.prod()) * n_rank) >= 2**61:
+        raise ValueError("aabb_overlaps: too many boxes for the packed hash keys")
+    rank = np.empty(n_rank, dtype=np.int64)
+    rank[perm] = np.arange(n_rank)
+    zsorted = zlo[perm]
 
-    # big boxes: test against every box directly
-    for ids, side in ((np.flatnonzero(big_a), 0), (np.flatnonzero(big_b), 1)):
-        if ids.size == 0 or (self_mode and side == 1):
-            continue
-        if side == 0:
-            p = brute_force_overlaps(la[:, ids].T, ha[:, ids].T, lb.T, hb.T)
-            p[:, 0] = ids[p[:, 0]]
-            if self_mode:  # each unordered pair once: big-small, or big-big with i < j
-                p = p[(p[:, 0] != p[:, 1]) & (~big_a[p[:, 1]] | (p[:, 0] < p[:, 1]))]
-        else:  # big boxes of B against the small boxes of A
-            p = brute_force_overlaps(lb[:, ids].T, hb[:, ids].T, la[:, small_a].T, ha[:, small_a].T)
-            p = np.stack((small_a[p[:, 1]], ids[p[:, 0]]), axis=1)
-        if verts_a is not None and p.size:
+    def decode(ent, offset):
+        r = ent >> 2
+        return perm[r % n_rank] - offset, r // n_rank, (ent & 3).astype(np.uint8)
+
+    ent_a = _column_entries(small_a, ca_lo, ca_hi, dims, rank[:n_a], n_rank)
+    box_a, col_a, cor_a = decode(ent_a, 0)
+    if self_mode:
+        ent_b, box_b, cor_b = ent_a, box_a, cor_a
+    else:
+        ent_b = _column_entries(np.flatnonzero(~big_b), cb_lo, cb_hi, dims, rank[n_a:], n_rank)
+        box_b, col_b, cor_b = decode(ent_b, n_a)
+
+    def test(i, j):  # exact closed test on the column axes (the sweep did the third)
+        k = ax[0]
+        keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
+        i, j = i[keep], j[keep]
+        if verts_a is not None:
+            keep = ~_shared(i, j, verts_a, verts_b)
+            i, j = i[keep], j[keep]
+        k = ax[1]
+        keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
+        return np.stack((i[keep], j[keep]), axis=1)
+
+    # Sweep 1: entry p of A pairs with the entries of B in its column whose lower
+    # sweep coordinate lies in [lo_p, hi_p] (in self mode: the later entries).
+    r_hi = np.searchsorted(zsorted, ha[sw], side="right")[box_a]
+    last = np.searchsorted(ent_b, (col_a * n_rank + r_hi) * 4, side="left")
+    if self_mode:
+        first = np.arange(1, ent_a.size + 1, dtype=np.int64)
+    else:
+        r_lo = np.searchsorted(zsorted, la[sw], side="left")[box_a]
+        first = np.searchsorted(ent_b, (col_a * n_rank + r_lo) * 4, side="left")
+    out = _pairs_in_ranges(first, last, box_a, cor_a, box_b, cor_b, test)
+    if not self_mode:
+        # Sweep 2: entry q of B pairs with the entries of A in its column whose lower
+        # sweep coordinate lies in (lo_q, hi_q] (equal lower ends were in sweep 1).
+        r_lo = np.searchsorted(zsorted, lb[sw], side="right")[box_b]
+        r_hi = np.searchsorted(zsorted, hb[sw], side="right")[box_b]
+        first = np.searchsorted(ent_a, (col_b * n_rank + r_lo) * 4, side="left")
+        last = np.searchsorted(ent_a, (col_b * n_rank + r_hi) * 4, side="left")
+        out += _pairs_in_ranges(
+            first, last, box_b, cor_b, box_a, cor_a, lambda q, p: test(p, q)
+        )
+
+    # boxes covering many columns: test them against every box directly
+    direct = []
+    ids = np.flatnonzero(big_a)
+    if ids.size:
+        p = brute_force_overlaps(la[:, ids].T, ha[:, ids].T, lb.T, hb.T)
+        p[:, 0] = ids[p[:, 0]]
+        if self_mode:  # each unordered pair once: big-small, or big-big with i < j
+            p = p[(p[:, 0] != p[:, 1]) & (~big_a[p[:, 1]] | (p[:, 0] < p[:, 1]))]
+        direct.append(p)
+    ids = np.flatnonzero(big_b)
+    if not self_mode and ids.size:
+        p = brute_force_overlaps(lb[:, ids].T, hb[:, ids].T, la[:, small_a].T, ha[:, small_a].T)
+        direct.append(np.stack((small_a[p[:, 1]], ids[p[:, 0]]), axis=1))
+    for p in direct:
+        if verts_a is not None:
             p = p[~_shared(p[:, 0], p[:, 1], verts_a, verts_b)]
         out.append(p)
     if not out:
