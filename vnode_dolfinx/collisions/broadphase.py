@@ -493,7 +493,19 @@ def candidates(
     """
     a, b = _check_positions(x0, x1, "candidates")
     f = _check_faces(faces, a.shape[0], "candidates")
-    e = surface_edges(f) if edges is None else np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if edges is None:
+        e = surface_edges(f)
+    else:
+        e = np.asarray(edges)
+        if e.size == 0:
+            e = np.zeros((0, 2), dtype=np.int64)
+        if e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer):
+            raise ValueError(f"candidates: edges must be integers of shape (num_edges, 2), got {e.shape}")
+        e = e.astype(np.int64)
+        bad = ((e < 0) | (e >= a.shape[0])).any(axis=1) | (e[:, 0] == e[:, 1])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"candidates: edge {i} {e[i].tolist()} is degenerate or out of range")
     if not (np.isfinite(inflation) and inflation >= 0.0):
         raise ValueError(f"candidates: inflation must be finite and >= 0, got {inflation}")
     if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0.0):

@@ -1,0 +1,196 @@
+"""Broad phase against brute force, and the whole-surface CCD."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vnode_dolfinx.collisions import broadphase as bp
+from vnode_dolfinx.collisions import ccd
+from vnode_dolfinx.collisions._meshes import sheet, torus
+from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
+
+
+def lexsorted(p):
+    return p[np.lexsort((p[:, 1], p[:, 0]))]
+
+
+def random_boxes(rng, n, scale, size):
+    c = rng.random((n, 3)) * scale
+    return c, c + rng.random((n, 3)) * size
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_aabb_overlaps_equals_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 400, size=2)
+    la, ha = random_boxes(rng, n, rng.choice([1.0, 10.0]), rng.choice([0.0, 0.05, 0.3, 3.0]))
+    lb, hb = random_boxes(rng, m, 1.0, rng.choice([0.0, 0.05, 0.3]))
+    if seed % 3 == 0:  # snap to a lattice: touching faces, edges and corners
+        la, lb = np.round(la * 8) / 8, np.round(lb * 8) / 8
+        ha, hb = np.maximum(la, np.round(ha * 8) / 8), np.maximum(lb, np.round(hb * 8) / 8)
+    assert np.array_equal(bp.aabb_overlaps(la, ha, lb, hb), bp.brute_force_overlaps(la, ha, lb, hb))
+    assert np.array_equal(bp.aabb_overlaps(la, ha), bp.brute_force_overlaps(la, ha))
+    # any cell size gives the same set
+    for h in (0.01, 0.3, 5.0):
+        assert np.array_equal(bp.aabb_overlaps(la, ha, cell_size=h), bp.brute_force_overlaps(la, ha))
+
+
+def test_aabb_overlaps_degenerate_sets():
+    empty = np.zeros((0, 3))
+    one = np.zeros((1, 3))
+    assert bp.aabb_overlaps(empty, empty).shape == (0, 2)
+    assert bp.aabb_overlaps(one, one).shape == (0, 2)
+    assert bp.aabb_overlaps(one, one, one, one).tolist() == [[0, 0]]
+    same = np.zeros((5, 3))  # five identical points
+    assert len(bp.aabb_overlaps(same, same)) == 10
+    # one huge box among many small ones (tested directly, not hashed)
+    rng = np.random.default_rng(1)
+    lo, hi = random_boxes(rng, 300, 1.0, 0.01)
+    lo[7], hi[7] = -5.0, 5.0
+    assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
+    assert np.array_equal(
+        bp.aabb_overlaps(lo[:50], hi[:50], lo, hi), bp.brute_force_overlaps(lo[:50], hi[:50], lo, hi)
+    )
+
+
+def perturbed_torus(rng, nu, nv, motion):
+    x, f = torus(nu, nv)
+    x = x + 0.02 * rng.standard_normal(x.shape)
+    return f, x, x + motion * rng.standard_normal(x.shape)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_candidates_equal_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    f, x0, x1 = perturbed_torus(rng, rng.integers(6, 30), rng.integers(4, 14), rng.choice([0.0, 0.05, 0.3]))
+    inflation = rng.choice([0.0, 0.01])
+    c = bp.candidates(f, x0, x1, inflation=inflation)
+    r = bp.brute_force_candidates(f, x0, x1, inflation=inflation)
+    assert np.array_equal(lexsorted(c.vf), r.vf)
+    assert np.array_equal(lexsorted(c.ee), r.ee)
+    assert np.array_equal(c.edges, r.edges)
+    # no pair shares a vertex
+    assert not (f[c.vf[:, 1]] == c.vf[:, :1]).any()
+    ea, eb = c.edges[c.ee[:, 0]], c.edges[c.ee[:, 1]]
+    assert not (ea[:, :, None] == eb[:, None, :]).any()
+    assert (c.ee[:, 0] < c.ee[:, 1]).all()
+
+
+def test_candidates_triangle_soup_and_static():
+    rng = np.random.default_rng(5)
+    x0 = rng.random((300, 3))
+    f = rng.permutation(300).reshape(100, 3)  # disjoint triangles
+    x1 = x0 + 0.05 * rng.standard_normal(x0.shape)
+    for b in (x1, None):
+        c = bp.candidates(f, x0, b)
+        r = bp.brute_force_candidates(f, x0, b)
+        assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+
+
+def test_candidates_skip_unused_vertices():
+    x, f = sheet(3)
+    x = np.vstack([x, [[0.5, 0.5, 0.0]]])  # a vertex on the sheet but in no face
+    c = bp.candidates(f, x, x)
+    assert (c.vf[:, 0] < len(x) - 1).all()
+
+
+def test_bad_input():
+    x, f = sheet(2)
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        bp.candidates(f, x[:, :2], x[:, :2])
+    with pytest.raises(ValueError, match="x1 must have the shape"):
+        bp.candidates(f, x, x[:-1])
+    bad = x.copy()
+    bad[4, 1] = np.nan
+    with pytest.raises(ValueError, match="x1 has NaN.*vertex 4"):
+        bp.candidates(f, x, bad)
+    with pytest.raises(ValueError, match="face 3 .* outside"):
+        g = f.copy()
+        g[3, 1] = len(x)
+        bp.candidates(g, x, x)
+    with pytest.raises(ValueError, match="repeats a vertex"):
+        g = f.copy()
+        g[0, 1] = g[0, 0]
+        bp.candidates(g, x, x)
+    with pytest.raises(ValueError, match="integers"):
+        bp.candidates(f.astype(float), x, x)
+    with pytest.raises(ValueError, match="inflation"):
+        bp.candidates(f, x, x, inflation=-1.0)
+    with pytest.raises(ValueError, match="edge 0"):
+        bp.candidates(f, x, x, edges=[[0, 0]])
+    with pytest.raises(ValueError, match="lo > hi"):
+        bp.aabb_overlaps(np.ones((2, 3)), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        bp.aabb_overlaps(np.ones((2, 2)), np.ones((2, 2)))
+    with pytest.raises(ValueError, match="non-finite"):
+        bp.aabb_overlaps(np.full((2, 3), np.nan), np.ones((2, 3)))
+    with pytest.raises(ValueError, match="cell_size"):
+        bp.aabb_overlaps(np.zeros((2, 3)), np.ones((2, 3)), cell_size=0.0)
+
+
+# ------------------------------------------------------------------ surface CCD
+
+
+def test_surface_ccd_falling_sheet():
+    """A sheet falls from z = 1 through a sheet at z = 0 (offset so vertices hit faces)."""
+    xa, fa = sheet(4)
+    xb, fb = sheet(4, z=1.0)
+    xb[:, :2] += 0.1  # offset in the plane
+    x0 = np.vstack([xa, xb])
+    faces = np.vstack([fa, fb + len(xa)])
+    x1 = x0.copy()
+    x1[len(xa):, 2] -= 2.0  # falls to z = -1: crosses z = 0 at t = 1/2
+    res = surface_ccd(faces, x0, x1)
+    assert len(res.vf) > 0 and len(res.ee) > 0
+    assert 0.5 - 1e-6 <= res.toi <= 0.5
+    assert np.all((res.vf_toi >= 0.5 - 1e-6) & (res.vf_toi <= 0.5))
+    # every reported vertex-face pair involves one vertex of each sheet
+    top = res.vf[:, 0] >= len(xa)
+    assert np.array_equal(top, faces[res.vf[:, 1], 0] < len(xa))
+
+
+def test_surface_ccd_no_motion_no_collision():
+    x, f = torus(20, 10)
+    res = surface_ccd(f, x, x)
+    assert res.vf.shape == (0, 2) and res.ee.shape == (0, 2) and res.toi == np.inf
+    assert res.num_candidates[0] > 0  # neighbours overlap as boxes, never as geometry
+
+
+def test_surface_ccd_equals_all_pairs():
+    """On a small self-intersecting motion, the pipeline equals CCD of all pairs."""
+    rng = np.random.default_rng(3)
+    f, x0, x1 = perturbed_torus(rng, 10, 6, 0.3)
+    res = surface_ccd(f, x0, x1)
+    e = bp.surface_edges(f)
+    # all pairs not sharing a vertex
+    nv, nf, ne = len(x0), len(f), len(e)
+    v, fi = np.meshgrid(np.arange(nv), np.arange(nf), indexing="ij")
+    vf = np.stack((v.ravel(), fi.ravel()), axis=1)
+    vf = vf[~(f[vf[:, 1]] == vf[:, :1]).any(axis=1)]
+    i, j = np.triu_indices(ne, 1)
+    ee = np.stack((i, j), axis=1)
+    ee = ee[~(e[i][:, :, None] == e[j][:, None, :]).any(axis=(1, 2))]
+    allc = bp.Candidates(vf=vf, ee=ee, edges=e)
+    q = build_queries(allc, f, x0, x1)
+    hv = ccd.vertex_face(q[0], q[1]).hit
+    he = ccd.edge_edge(q[2], q[3]).hit
+    assert hv.sum() > 0 and he.sum() > 0
+    assert np.array_equal(lexsorted(res.vf), lexsorted(vf[hv]))
+    assert np.array_equal(lexsorted(res.ee), lexsorted(ee[he]))
+
+
+def test_surface_ccd_min_distance_and_bad_input():
+    xa, fa = sheet(2)
+    xb, fb = sheet(2, z=0.05)
+    x0 = np.vstack([xa, xb])
+    faces = np.vstack([fa, fb + len(xa)])
+    assert surface_ccd(faces, x0, x0).toi == np.inf
+    res = surface_ccd(faces, x0, x0, min_distance=0.1)
+    assert res.toi == 0.0
+    with pytest.raises(ValueError, match="min_distance"):
+        surface_ccd(faces, x0, x0, min_distance=-1.0)
+    with pytest.raises(ValueError, match="NaN"):
+        bad = x0.copy()
+        bad[0, 0] = np.nan
+        surface_ccd(faces, bad, x0)

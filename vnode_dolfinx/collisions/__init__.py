@@ -1,0 +1,44 @@
+"""Collisions of the embedded material surface (pure NumPy; no dolfinx import).
+
+- :mod:`.ccd`: continuous collision detection for batches of vertex-face and
+  edge-edge queries (conservative inclusion-based root finding: no false negatives).
+- :mod:`.broadphase`: swept bounding boxes and candidate pairs of a moving triangle
+  surface (columns plus sweep, checked against brute force).
+- :mod:`.continuous`: both together, :func:`surface_ccd`.
+
+See ``docs/collisions.md`` for the method, its guarantees and measured figures.
+"""
+
+from __future__ import annotations
+
+from . import broadphase, ccd, continuous
+from .broadphase import (
+    Candidates,
+    aabb_overlaps,
+    brute_force_candidates,
+    brute_force_overlaps,
+    candidates,
+    surface_edges,
+    swept_aabbs,
+)
+from .ccd import CCDResult, edge_edge, vertex_face
+from .continuous import SurfaceCCDResult, build_queries, surface_ccd
+
+__all__ = [
+    "CCDResult",
+    "Candidates",
+    "SurfaceCCDResult",
+    "aabb_overlaps",
+    "broadphase",
+    "brute_force_candidates",
+    "brute_force_overlaps",
+    "build_queries",
+    "candidates",
+    "ccd",
+    "continuous",
+    "edge_edge",
+    "surface_ccd",
+    "surface_edges",
+    "swept_aabbs",
+    "vertex_face",
+]
