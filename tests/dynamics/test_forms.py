@@ -54,7 +54,7 @@ def test_internal_force_is_the_energy_gradient(body2d, assert_all):
     sys = Mechanics(body2d, Corotated(E=E, nu=NU, density=RHO))
     u = _perturbed(sys, 0.05)
     f = sys.internal_force(u)
-    du = 1e-3 * np.cos(np.arange(u.size)).reshape(u.shape)
+    du = 1e-3 * _start_vector(sys)[:, ::-1]  # consistent on ghosts (keyed by global id)
     h = 1e-6
 
     def energy(w):
