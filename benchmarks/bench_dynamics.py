@@ -23,13 +23,14 @@ from mpi4py import MPI
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import dolfinx.fem  # noqa: E402
-from _harness import emit, parse_args, timer  # noqa: E402
+from _harness import emit, parse_args, timer
 
-from vnode_dolfinx.bridge.cutbody import CutBody  # noqa: E402
-from vnode_dolfinx.bridge.meshes import box_simplices  # noqa: E402
-from vnode_dolfinx.dynamics import Gravity, Mechanics, PaperNewmark  # noqa: E402
-from vnode_dolfinx.physics import NeoHookean  # noqa: E402
+import dolfinx.fem
+
+from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.meshes import box_simplices
+from vnode_dolfinx.dynamics import Gravity, Mechanics, PaperNewmark
+from vnode_dolfinx.physics import NeoHookean
 
 MAT = NeoHookean(E=1e6, nu=0.3, density=1000.0)
 

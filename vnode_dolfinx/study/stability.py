@@ -254,7 +254,8 @@ def case_inverted(comm, quick: bool) -> list[Row]:
         # cell, so Newton converges linearly there: a looser tolerance, more iterations
         integ = BackwardEuler(rtol=1e-8, max_iterations=40)
         steps, err = 0, np.inf
-        for steps in range(1, 201):
+        while steps < 200:
+            steps += 1
             integ.step(sys, dt)
             s = signed_singular_values(sys.deformation_gradient()[:n_own])
             err = comm.allreduce(float(np.abs(s - 1.0).max()) if n_own else 0.0, op=MPI.MAX)
@@ -266,7 +267,8 @@ def case_inverted(comm, quick: bool) -> list[Row]:
         rows.append(Row("inverted", name, {"inverted_before": inv0, "cells": ncell,
                                            "inverted_after": inv1, "max|s-1|": err,
                                            "steps": steps},
-                        ">= 1/3 inverted before; max |s - 1| < 1e-3 and none inverted after", bool(ok),
+                        ">= 1/3 inverted before; max |s - 1| < 1e-3 and none inverted after",
+                        bool(ok),
                         time.perf_counter() - t0))
     return rows
 
