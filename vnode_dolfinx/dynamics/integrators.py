@@ -139,6 +139,7 @@ class PaperNewmark(Integrator):
         self.estimate = estimate
         self.adapt_every = int(adapt_every)
         self._f_int = None
+        self._f_key = None
         self._dt_crit = None
         self._since = 0
 
@@ -176,7 +177,11 @@ class PaperNewmark(Integrator):
         m = sys.mass[:, None]
         beta = sys.damping.beta
         krylov: list[int] = []
-        if self._f_int is None or beta > 0:
+        # the force at x_n is the last step's f(x_{n+1}) unless u, Fp or the mesh changed
+        fresh = (self._f_int is not None and self._f_key is not None and beta == 0
+                 and self._f_key[0] is sys.forms and np.array_equal(self._f_key[1], u)
+                 and self._f_key[2] is (sys.plastic.Fp if sys.plastic is not None else None))
+        if not fresh:
             self._f_int = sys.internal_force(u, tangent=beta > 0)
         f0 = sys.external_force(t) - self._f_int
         # 1. half step, damping implicit
@@ -209,6 +214,7 @@ class PaperNewmark(Integrator):
         u[:] = u_new
         v[:] = v_new
         self._f_int = f_int_new
+        self._f_key = (sys.forms, u.copy(), sys.plastic.Fp if sys.plastic is not None else None)
         if sys.embedded is not None:
             sys.embedded.update(u, v)
         self._since += 1
