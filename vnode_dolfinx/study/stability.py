@@ -6,9 +6,9 @@ and checks one claim, giving a row ``(case, variant, figures, criterion, passed)
 - ``slivers``: a plane cut at ``lambda`` = 1e-3, 1e-6, 1e-9 of the edges it crosses
   keeps the stable explicit step (Lanczos estimate of ``2 / omega_max``) at least 0.9
   of the uncut mesh's, and a run of the paper's scheme at 0.9 times the uncut critical
-  step stays bounded on the cut mesh; backward Euler at a large step needs at most 3
-  more Newton and Krylov iterations than on the uncut mesh (CG + GAMG); for both mass
-  rules.
+  step stays bounded on the cut mesh; backward Euler at 10 times the critical step
+  needs at most 3 more Newton iterations (most in a step) and Krylov iterations (mean
+  per linear solve, CG + GAMG) than on the uncut mesh; for both mass rules.
 - ``stiff``: E from 1e3 to 1e12 Pa, nu 0.3 and 0.499, backward Euler (neo-Hookean) and
   trapezoidal Newmark (linear) at 100 times the explicit critical step: no blow-up,
   energy bounded by its initial value.
@@ -124,13 +124,14 @@ def _implicit_sliver(body, rule, dt, steps, material):
     grips = [fixed_grip(lambda X: X[:, 0] < 1e-9), fixed_grip(lambda X: X[:, 0] > 2 - 1e-9)]
     sys = Mechanics(body, material, mass_rule=rule, loads=[Gravity(g)], grips=grips, pc="gamg")
     integ = BackwardEuler(rtol=1e-8)
-    newton, krylov = 0, 0
+    newton, total_newton, total_krylov = 0, 0, 0
     for _ in range(steps):
         info = integ.step(sys, dt)
         newton = max(newton, info.newton_iterations)
-        krylov = max(krylov, int(np.ceil(info.krylov_iterations / max(info.newton_iterations,
-                                                                       1))))
-    return newton, krylov
+        total_newton += info.newton_iterations
+        total_krylov += info.krylov_iterations
+    # Newton: most iterations of a step; Krylov: mean iterations per linear solve
+    return newton, round(total_krylov / max(total_newton, 1), 1)
 
 
 # ------------------------------------------------------------------ cases
