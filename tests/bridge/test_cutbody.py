@@ -226,3 +226,52 @@ def test_bad_cut_input_raises_on_all_ranks_and_keeps_state(comm, assert_all):
     with pytest.raises(ValueError, match="one value per global parent vertex"):
         body.cut_level_set(np.zeros(3))
     assert_all(body.summary() == before and body.mesh is mesh_before, "state changed")
+
+
+@pytest.mark.mpi(min_size=2)
+def test_inconsistent_cuts_across_ranks_raise_everywhere(comm, assert_all):
+    body = _body(comm, "tet")
+    before = body.summary()
+    p = [0.5 + 0.01 * comm.rank, 0.5, 0.5]
+    with pytest.raises(ValueError, match="arguments differ between ranks"):
+        body.cut_plane(p, [1.0, 0.0, 0.0])
+    assert_all(body.summary() == before, "state changed")
+
+
+def test_user_written_ufl_form_on_a_cut_body(comm, assert_all):
+    """docs/cutting.md: a user writes their own UFL elasticity on the cut mesh."""
+    import ufl
+
+    body = _body(comm, "tet")
+    body.cut_plane([0.5013, 0.5, 0.5], [0.0, 1.0, 0.1])  # two slabs along x
+    msh = body.mesh
+    V = _compat.vector_function_space(msh)
+    w = body.volume_fraction()  # material weight per replica (DG0)
+    mu, lmbda = 1.0, 1.5
+    u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+
+    def eps(a):
+        return ufl.sym(ufl.grad(a))
+
+    a = w * (2 * mu * ufl.inner(eps(u), eps(v)) + lmbda * ufl.div(u) * ufl.div(v)) * ufl.dx
+    L = w * ufl.inner(dolfinx.fem.Constant(msh, np.array([0.0, 0.0, -1.0])), v) * ufl.dx
+    fdim = msh.topology.dim - 1
+    facets = dolfinx.mesh.locate_entities_boundary(msh, fdim, lambda x: np.isclose(x[0], 0.0))
+    bc = dolfinx.fem.dirichletbc(np.zeros(3), dolfinx.fem.locate_dofs_topological(
+        V, fdim, facets), V)
+    problem = _compat.linear_problem(a, L, [bc], petsc_options={
+        "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
+    uh = problem.solve()
+    uh = uh[0] if isinstance(uh, tuple) else uh
+    # both slabs hang from x = 0: each sags like a cantilever, by the same amount
+    frag, _ = body.fragment_labels()
+    dm = _compat.dofmap_array(V)
+    tip = np.full(2, np.inf)
+    z = uh.x.array.reshape(-1, 3)[:, 2]
+    xx = V.tabulate_dof_coordinates()
+    for f in (0, 1):
+        d = dm[frag == f].ravel()
+        at_tip = d[np.isclose(xx[d, 0], 1.0)]
+        tip[f] = z[at_tip].min() if len(at_tip) else np.inf
+    comm.Allreduce(MPI.IN_PLACE, tip, op=MPI.MIN)
+    assert_all(np.all(tip < 0), f"slabs do not sag: {tip}")

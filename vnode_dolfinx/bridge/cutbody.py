@@ -192,6 +192,36 @@ def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid:
                        num_global_cells=nc_glob)
 
 
+def _digest(obj) -> str:
+    """A digest of cut arguments (arrays by content, callables by name)."""
+    import hashlib
+
+    h = hashlib.sha1()
+
+    def feed(o):
+        if isinstance(o, np.ndarray):
+            h.update(str(o.dtype).encode() + str(o.shape).encode())
+            h.update(np.ascontiguousarray(o).tobytes())
+        elif isinstance(o, (list, tuple)):
+            h.update(b"(")
+            for i in o:
+                feed(i)
+            h.update(b")")
+        elif isinstance(o, dict):
+            for key in sorted(o):
+                h.update(str(key).encode())
+                feed(o[key])
+        elif callable(o):
+            h.update(getattr(o, "__qualname__", type(o).__name__).encode())
+        elif hasattr(o, "__dataclass_fields__"):
+            feed({f: getattr(o, f) for f in o.__dataclass_fields__})
+        else:
+            h.update(repr(o).encode())
+
+    feed(obj)
+    return h.hexdigest()
+
+
 def _global_message(msg: str, cell_gid, vertex_gid) -> str:
     """Rewrite local cell/node ids in a mesh error into global (input) ids."""
     import re
@@ -340,8 +370,17 @@ class CutBody:
 
     # ------------------------------------------------------------------ cuts
     def _apply(self, fn, *args, **kwargs) -> bool:
-        """Apply a core cut source to the local state; collective error handling."""
+        """Apply a core cut source to the local state; collective error handling.
+
+        The arguments must be the same on every rank (checked by a digest)."""
         error, new = None, None
+        digest = _digest((fn.__name__, args, kwargs))
+        digests = self.comm.allgather(digest)
+        if len(set(digests)) > 1:
+            bad = [r for r, d in enumerate(digests) if d != digests[0]]
+            raise_on_all(self.comm, CutError(
+                f"{fn.__name__}: the arguments differ between ranks (rank 0 and rank "
+                f"{bad[0]}); every rank must pass the same cut"))
         try:
             new = fn(self.state, *args, **kwargs)
         except (CutError, ValueError) as e:
