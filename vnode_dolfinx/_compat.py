@@ -232,6 +232,98 @@ def _destinations(
     return _adjacency_int32(data, offsets.astype(np.int32))
 
 
+def _sharing_ranks(
+    comm: MPI.Comm, cells: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
+    """Other ranks whose cells use a node of each local cell (collective rendezvous).
+
+    Args:
+        comm: Communicator.
+        cells: Shape ``(num_local_cells, nodes_per_cell)``, global node indices.
+
+    Returns:
+        CSR ``(offsets (num_local_cells + 1,), ranks)``, each cell's ranks sorted and
+        without this rank.
+    """
+    rank, size = comm.rank, comm.size
+    used = np.unique(cells)
+    num_nodes = comm.allreduce(int(used[-1]) + 1 if used.size else 0, op=MPI.MAX)
+    # Rendezvous rank of node n: n * size // num_nodes.
+    post = (used * size) // max(num_nodes, 1)
+    received = comm.alltoall([used[post == r] for r in range(size)])
+    src = np.concatenate([np.full(len(a), r, dtype=np.int32) for r, a in enumerate(received)])
+    nodes = np.concatenate(received) if received else np.empty(0, dtype=np.int64)
+    order = np.lexsort((src, nodes))
+    nodes, src = nodes[order], src[order]
+    # For every entry (node, rank r) of a shared node, the other ranks holding it,
+    # sent back to r as (node, other rank) pairs.
+    nodes = np.append(nodes, -1)  # sentinel: the last group ends before it
+    src = np.append(src, -1)
+    starts = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1]])
+    counts = np.diff(starts)
+    starts = starts[:-1]
+    group = np.repeat(np.arange(len(starts)), counts)
+    cnt = counts[group]
+    sel = np.flatnonzero(cnt > 1)
+    i_idx = np.repeat(sel, cnt[sel])
+    block = np.repeat(np.cumsum(cnt[sel]) - cnt[sel], cnt[sel])
+    j_idx = starts[group[i_idx]] + (np.arange(len(i_idx)) - block)
+    keep = i_idx != j_idx
+    i_idx, j_idx = i_idx[keep], j_idx[keep]
+    dest = src[i_idx]
+    payload = np.column_stack([nodes[i_idx], src[j_idx].astype(np.int64)])
+    order = np.argsort(dest, kind="stable")
+    split = np.searchsorted(dest[order], np.arange(size + 1))
+    replies = [payload[order[split[r] : split[r + 1]]] for r in range(size)]
+    back = comm.alltoall(replies)
+    pairs = np.concatenate(back) if back else np.empty((0, 2), dtype=np.int64)
+    pairs = np.unique(pairs, axis=0)  # (node, other rank)
+    # Cells: union over their nodes.
+    num_cells, npc = cells.shape
+    flat = cells.ravel()
+    pos = np.searchsorted(pairs[:, 0], flat, side="left")
+    end = np.searchsorted(pairs[:, 0], flat, side="right")
+    reps = end - pos
+    cell_of = np.repeat(np.repeat(np.arange(num_cells), npc), reps)
+    idx = np.repeat(pos - (np.cumsum(reps) - reps), reps) + np.arange(reps.sum())
+    cr = np.unique(np.column_stack([cell_of, pairs[idx, 1]]), axis=0) if reps.sum() else (
+        np.empty((0, 2), dtype=np.int64)
+    )
+    cr = cr[cr[:, 1] != rank]
+    offsets = np.zeros(num_cells + 1, dtype=np.int64)
+    np.add.at(offsets, cr[:, 0] + 1, 1)
+    return np.cumsum(offsets), cr[:, 1].astype(np.int32)
+
+
+def _merge_ranks(
+    rank: int,
+    num_cells: int,
+    off_a: npt.NDArray[np.integer] | None,
+    ranks_a: npt.NDArray[np.integer] | None,
+    off_b: npt.NDArray[np.integer],
+    ranks_b: npt.NDArray[np.integer],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
+    """Per-cell union of two CSR rank lists (first list's order kept, no duplicates)."""
+    pieces = []
+    for k, (off, rk) in enumerate(((off_a, ranks_a), (off_b, ranks_b))):
+        if off is None or rk is None:
+            continue
+        off = np.asarray(off, dtype=np.int64)
+        rk = np.asarray(rk, dtype=np.int64)[off[0] : off[-1]]
+        cell = np.repeat(np.arange(num_cells), np.diff(off))
+        pieces.append(np.column_stack([cell, np.full(len(rk), k), np.arange(len(rk)), rk]))
+    if not pieces:
+        return np.zeros(num_cells + 1, dtype=np.int64), np.empty(0, dtype=np.int32)
+    allr = np.concatenate(pieces)
+    allr = allr[allr[:, 3] != rank]
+    allr = allr[np.lexsort((allr[:, 2], allr[:, 1], allr[:, 0]))]
+    _, first = np.unique(allr[:, [0, 3]], axis=0, return_index=True)
+    allr = allr[np.sort(first)]
+    offsets = np.zeros(num_cells + 1, dtype=np.int64)
+    np.add.at(offsets, allr[:, 0] + 1, 1)
+    return np.cumsum(offsets), allr[:, 3].astype(np.int32)
+
+
 def _symmetric_ghosts(
     comm: MPI.Comm,
     num_cells: int,
@@ -280,10 +372,16 @@ def keep_in_place_partitioner(
     ghost mode), which is fine for assembly but not when a rank needs the full one
     ring of its vertices.
 
-    On dolfinx 0.5.2 the ghost pattern between ranks is made symmetric (if rank a
-    sends ghosts to rank b, b sends at least its first cell to a), because
-    ``create_mesh`` of 0.5.2 was seen to hang with a one-way pattern on 3 ranks; a
-    rank may then hold one ghost cell more than asked for.
+    On dolfinx 0.5.2 (collective work inside the partitioner):
+
+    - every cell also lists the other ranks that use one of its nodes: 0.5.2 finds
+      the vertices shared between ranks only through the destinations, and without
+      them each rank's part comes out as a separate, disconnected mesh. With ghost
+      mode ``"none"`` these extra destinations make no ghost cells; with
+      ``"shared_facet"`` they do (a vertex-sharing ghost layer, more than asked).
+    - the ghost pattern between ranks is made symmetric (if rank a sends ghosts to
+      rank b, b sends at least its first cell to a), because 0.5.2's ``create_mesh``
+      was seen to hang with a one-way pattern on 3 ranks.
 
     Args:
         ghost_offsets: Shape ``(num_local_cells + 1,)``; the ghost ranks of local cell
@@ -313,8 +411,16 @@ def keep_in_place_partitioner(
         return partition
 
     def partition(comm, nparts, tdim, cells, ghost_mode):  # 0.5.2
-        offsets, ranks = _symmetric_ghosts(comm, cells.num_nodes, ghost_offsets, ghost_ranks)
-        return _destinations(comm.rank, cells.num_nodes, offsets, ranks)
+        num_cells = cells.num_nodes
+        offsets, ranks = ghost_offsets, ghost_ranks
+        if comm.size > 1:
+            flat = np.asarray(cells.array, dtype=np.int64)
+            nodes = flat.reshape(num_cells, -1) if num_cells else flat.reshape(0, 0)
+            offsets, ranks = _merge_ranks(
+                comm.rank, num_cells, offsets, ranks, *_sharing_ranks(comm, nodes)
+            )
+        offsets, ranks = _symmetric_ghosts(comm, num_cells, offsets, ranks)
+        return _destinations(comm.rank, num_cells, offsets, ranks)
 
     return partition
 

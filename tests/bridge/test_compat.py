@@ -40,6 +40,9 @@ def test_keep_in_place_partitioner(comm, assert_all):
     kept = np.all((oci[:n_owned] >= cell_ranges[r]) & (oci[:n_owned] < cell_ranges[r + 1]))
     assert_all(kept and n_owned == len(my_cells), "cells moved")
     assert_all(len(oci) == n_owned, "no ghost cells without ghost ranks")
+    # One connected mesh (0.5.2 needs the sharing ranks, which the partitioner adds).
+    assert_all(msh.topology.index_map(0).size_global == len(x),
+               f"{msh.topology.index_map(0).size_global} vertices, expected {len(x)}")
 
 
 @pytest.mark.mpi(min_size=2)
@@ -60,12 +63,13 @@ def test_keep_in_place_partitioner_with_ghosts(comm, assert_all):
     ghosts = np.sort(oci[n_owned:])
     expected = np.arange(cell_ranges[prv], cell_ranges[prv + 1])
     assert_all(n_owned == len(my_cells), "owned cells stay")
-    # All of the previous rank's cells; dolfinx 0.5.2 may add one cell of the next rank
-    # (the pattern is made symmetric there, see keep_in_place_partitioner).
+    # Exactly the previous rank's cells; on dolfinx 0.5.2 also the cells that share a
+    # vertex with another rank (see keep_in_place_partitioner).
     extra = np.setdiff1d(ghosts, expected)
-    allowed = 0 if _compat.DOLFINX_VERSION >= (0, 6, 0) or comm.size == 2 else 1
-    assert_all(np.all(np.isin(expected, ghosts)) and len(extra) <= allowed,
-               f"ghosts {ghosts.tolist()[:6]}... expected the previous rank's cells")
+    assert_all(np.all(np.isin(expected, ghosts)), f"ghosts {ghosts.tolist()[:6]}... lack "
+               "the previous rank's cells")
+    assert_all(len(extra) == 0 or _compat.DOLFINX_VERSION < (0, 6, 0), f"extra ghosts {extra}")
+    assert_all(msh.topology.index_map(0).size_global == len(x), "one connected mesh")
 
 
 def test_destinations_validates_offsets():
@@ -120,3 +124,18 @@ def test_linear_problem_p1_poisson():
     uh = problem.solve()
     uh = uh[0] if isinstance(uh, tuple) else uh
     np.testing.assert_allclose(uh.x.array, g.x.array, atol=1e-12)
+
+
+@pytest.mark.mpi(2, 3)
+def test_keep_in_place_with_an_empty_rank(comm, assert_all):
+    """The last rank passes no cells; the others' parts still form one mesh."""
+    x, cells = meshes.box_simplices((3, 2, 2))
+    nparts = max(comm.size - 1, 1)
+    cr = np.linspace(0, len(cells), nparts + 1).astype(int)
+    nr = np.linspace(0, len(x), comm.size + 1).astype(int)
+    r = comm.rank
+    my_cells = cells[cr[r]:cr[r + 1]] if r < nparts else np.empty((0, 4), dtype=np.int64)
+    msh = _compat.create_mesh(comm, my_cells, x[nr[r]:nr[r + 1]],
+                              partitioner=_compat.keep_in_place_partitioner())
+    assert_all(msh.topology.index_map(3).size_local == len(my_cells), "cells moved")
+    assert_all(msh.topology.index_map(0).size_global == len(x), "one connected mesh")
