@@ -296,8 +296,10 @@ class _Newton(Integrator):
             pi = self._merit(sys, trial, t1, dt) if use_merit else np.inf
             R_t, scale_t = self._residual(sys, trial, t1, dt, tangent=True)
             rn_t = sys.norm(R_t)
-            ok = np.isfinite(rn_t) and (
-                (use_merit and pi <= pi0 + 1e-4 * s * slope) or rn_t < (1 - 1e-4 * s) * rn)
+            # a merit decrease below its round-off says nothing: then the residual decides
+            merit_ok = use_merit and pi <= pi0 + 1e-4 * s * slope and \
+                pi0 - pi > 1e-11 * abs(pi0)
+            ok = np.isfinite(rn_t) and (merit_ok or rn_t < (1 - 1e-4 * s) * rn)
             if ok or k == self.line_search:
                 return trial, R_t, rn_t, scale_t
             s *= 0.5
