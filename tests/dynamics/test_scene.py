@@ -33,7 +33,7 @@ def test_scene_with_a_scheduled_cut(body2d, assert_all):
                   grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)], cuts=[cut], outputs=[log],
                   track_surface=True)
     report = scene.run(t_end=0.05)
-    ok = report.topology_changes == 1 and abs(report.t - 0.05) < 1e-9 * 0.05 + 0.05
+    ok = report.topology_changes == 1 and abs(report.t - 0.05) < 1e-12
     ok &= {"integrator", "cuts", "outputs", "transfer"} <= set(report.timings)
     ok &= "collisions" not in report.timings and "fracture" not in report.timings
     ok &= len(log.rows) == report.steps // 5

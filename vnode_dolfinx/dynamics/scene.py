@@ -205,8 +205,13 @@ class Scene:
         print(f"\r[{bar}] {k}/{n} steps, t = {self.system.t:.4g} s", end=end,
               file=_sys.stderr, flush=True)
 
-    def step(self) -> StepInfo:
-        """One step: due cuts, the integrator (collisions inside), fracture, outputs."""
+    def step(self, dt: float | None = None) -> StepInfo:
+        """One step: due cuts, the integrator (collisions inside), fracture, outputs.
+
+        Args:
+            dt: this step's size; default the scene's ``dt`` or the integrator's
+                suggestion.
+        """
         sys = self.system
         changed = 0
         t0 = time.perf_counter()
@@ -216,7 +221,8 @@ class Scene:
                 changed += self._topology(c.apply(self.body))
         self._time("cuts", t0)
         t0 = time.perf_counter()
-        dt = self.dt if self.dt is not None else self.integrator.suggested_dt(sys)
+        if dt is None:
+            dt = self.dt if self.dt is not None else self.integrator.suggested_dt(sys)
         self._time("time step estimate", t0)
         t0 = time.perf_counter()
         info = self.integrator.step(sys, dt)
@@ -253,10 +259,12 @@ class Scene:
         for k in range(1, n + 1):
             if t_end is not None and self.system.t >= t_end * (1 - 1e-12):
                 break
-            if t_end is not None and self.dt is not None:
-                self.dt = min(self.dt, t_end - self.system.t) if \
-                    t_end - self.system.t > 1e-12 * t_end else self.dt
-            info = self.step()
+            dt = None
+            if t_end is not None:
+                dt = self.dt if self.dt is not None else self.integrator.suggested_dt(
+                    self.system)
+                dt = min(dt, t_end - self.system.t)  # land on t_end
+            info = self.step(dt)
             infos.append(info)
             changes += info.extra.get("topology_changes", 0)
             self._progress(k, n if steps is not None else max(k, 1))
