@@ -1,0 +1,252 @@
+"""Narrow-phase CCD throughput on the 7,279 sample queries, next to ipctk's.
+
+    python benchmarks/bench_ccd.py [--quick] [--ipctk-python PATH]
+
+Value: queries per CPU second of :func:`vnode_dolfinx.collisions.ccd.vertex_face` and
+``edge_edge`` over all sample queries (both kinds, one batch each), best of a few
+repeats. Baseline, measured in the same run on the same queries: ipctk's
+``TightInclusionCCD`` (tolerance 1e-6, max_iterations 1e6, one query per call, one
+thread), run in-process
+if ``ipctk`` imports, else through ``--ipctk-python`` (default ``$VNODE_IPCTK_PYTHON``
+or ``/tmp/venv-ipc/bin/python``); without ipctk, a vectorised plain floating-point
+cubic solver (the classic coplanarity-cubic CCD, which misses collisions). False
+negatives and positives of all three are recorded in ``params``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+from _harness import emit  # noqa: E402
+
+from vnode_dolfinx.collisions import ccd  # noqa: E402
+from vnode_dolfinx.collisions._samples import load_sample_queries  # noqa: E402
+
+SAMPLES = ROOT / ".." / "shared" / "data" / "ccd-sample-queries"
+TOLERANCE = 1e-6
+#: Tight-Inclusion's published default (ipctk defaults to 1e7, ~5x slower here, same answers).
+IPCTK_MAX_ITERATIONS = 1_000_000
+
+IPCTK_SCRIPT = r"""
+import json, sys, time
+import numpy as np
+import ipctk
+if hasattr(ipctk, "set_num_threads"):
+    ipctk.set_num_threads(1)
+data = np.load(sys.argv[1])
+out = {"version": getattr(ipctk, "__version__", "?")}
+c = ipctk.TightInclusionCCD(tolerance=float(sys.argv[2]), max_iterations=int(sys.argv[3]),
+                            conservative_rescaling=1.0)
+for kind, fn in (("vertex-face", c.point_triangle_ccd), ("edge-edge", c.edge_edge_ccd)):
+    x0, x1 = data[kind + "_x0"], data[kind + "_x1"]
+    hit = np.zeros(len(x0), bool)
+    toi = np.full(len(x0), np.inf)
+    t = time.process_time()
+    for i in range(len(x0)):
+        a, b = x0[i], x1[i]
+        h, s = fn(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3])
+        hit[i] = h
+        toi[i] = s if h else np.inf
+    out[kind] = {"cpu": time.process_time() - t, "hit": hit.tolist(), "toi": toi.tolist()}
+print(json.dumps(out))
+"""
+
+
+def ipctk_python(arg: str | None) -> str | None:
+    """An interpreter that can import ipctk, or ``None``."""
+    try:
+        import ipctk  # noqa: F401
+
+        return sys.executable
+    except ImportError:
+        pass
+    for cand in (arg, os.environ.get("VNODE_IPCTK_PYTHON"), "/tmp/venv-ipc/bin/python"):
+        if cand and Path(cand).exists():
+            ok = subprocess.run([cand, "-c", "import ipctk"], capture_output=True)
+            if ok.returncode == 0:
+                return cand
+    return None
+
+
+def run_ipctk(python: str, queries: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "queries.npz"
+        np.savez(path, **{f"{k}_x{j}": q[j] for k, q in queries.items() for j in (0, 1)})
+        res = subprocess.run(
+            [python, "-c", IPCTK_SCRIPT, str(path), str(TOLERANCE), str(IPCTK_MAX_ITERATIONS)],
+            capture_output=True, text=True, check=True,
+        )
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def cubic_ccd(x0: np.ndarray, x1: np.ndarray, vertex_face: bool) -> np.ndarray:
+    """Plain floating-point CCD: real roots of the coplanarity cubic, then an inside test.
+
+    The textbook method (Provot 1997; Bridson et al. 2002) with no tolerance: the
+    baseline that misses collisions on degenerate queries.
+    """
+    d = x1 - x0
+    if vertex_face:  # det(f1 - f0, f2 - f0, p - f0)
+        a, b, c = (x0[:, 2] - x0[:, 1], d[:, 2] - d[:, 1]), (x0[:, 3] - x0[:, 1], d[:, 3] - d[:, 1]), \
+            (x0[:, 0] - x0[:, 1], d[:, 0] - d[:, 1])
+    else:  # det(ea1 - ea0, eb1 - eb0, eb0 - ea0)
+        a, b, c = (x0[:, 1] - x0[:, 0], d[:, 1] - d[:, 0]), (x0[:, 3] - x0[:, 2], d[:, 3] - d[:, 2]), \
+            (x0[:, 2] - x0[:, 0], d[:, 2] - d[:, 0])
+    # (a0 + t a1) x (b0 + t b1) . (c0 + t c1): cubic coefficients, highest first
+    k0 = np.cross(a[0], b[0])
+    k1 = np.cross(a[0], b[1]) + np.cross(a[1], b[0])
+    k2 = np.cross(a[1], b[1])
+    dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
+    coef = np.stack((dot(k2, c[1]), dot(k2, c[0]) + dot(k1, c[1]), dot(k1, c[0]) + dot(k0, c[1]),
+                     dot(k0, c[0])), axis=1)
+    n = x0.shape[0]
+    hit = np.zeros(n, dtype=bool)
+    roots = np.full((n, 3), np.nan)
+    lead = np.abs(coef).max(axis=1)
+    for deg in (3, 2, 1):  # companion matrices, degree dropping where leading terms vanish
+        top = 3 - deg
+        sel = np.flatnonzero((np.abs(coef[:, top]) > 1e-14 * lead) & np.isnan(roots[:, 0]))
+        if top:
+            sel = sel[(np.abs(coef[sel, :top]) <= 1e-14 * lead[sel, None]).all(axis=1)]
+        if sel.size == 0:
+            continue
+        cm = np.zeros((sel.size, deg, deg))
+        cm[:, 0, :] = -coef[sel, top + 1:] / coef[sel, top, None]
+        if deg > 1:
+            cm[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+        ev = np.linalg.eigvals(cm)
+        real = np.where(np.abs(ev.imag) < 1e-12, ev.real, np.nan)
+        roots[sel, :deg] = real
+    for r in roots.T:
+        ok = (r >= 0.0) & (r <= 1.0)
+        t = np.where(ok, r, 0.0)[:, None, None]
+        x = x0 + t * d
+        if vertex_face:
+            e1, e2, w = x[:, 2] - x[:, 1], x[:, 3] - x[:, 1], x[:, 0] - x[:, 1]
+            d11, d12, d22 = dot(e1, e1), dot(e1, e2), dot(e2, e2)
+            w1, w2 = dot(w, e1), dot(w, e2)
+            den = d11 * d22 - d12 * d12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = (d22 * w1 - d12 * w2) / den
+                v = (d11 * w2 - d12 * w1) / den
+            inside = (u >= 0) & (v >= 0) & (u + v <= 1)
+        else:
+            e1, e2, w = x[:, 1] - x[:, 0], x[:, 3] - x[:, 2], x[:, 2] - x[:, 0]
+            d11, d12, d22 = dot(e1, e1), dot(e1, e2), dot(e2, e2)
+            w1, w2 = dot(w, e1), dot(w, e2)
+            den = d11 * d22 - d12 * d12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = (d22 * w1 - d12 * w2) / den
+                q = (d12 * w1 - d11 * w2) / den
+            inside = (s >= 0) & (s <= 1) & (q >= 0) & (q <= 1)
+        hit |= ok & inside
+    return hit
+
+
+def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="one repeat, no ipctk")
+    parser.add_argument("--ipctk-python", default=None, help="interpreter with ipctk")
+    args = parser.parse_args()
+    if not SAMPLES.is_dir():
+        print(f"bench_ccd: no sample queries at {SAMPLES.resolve()}; skipped")
+        return
+    data = {k: load_sample_queries(SAMPLES, k) for k in ("vertex-face", "edge-edge")}
+    n_total = sum(d.truth.size for d in data.values())
+    fns = {"vertex-face": ccd.vertex_face, "edge-edge": ccd.edge_edge}
+    repeats = 1 if args.quick else 3
+    params: dict = {"queries": n_total, "tolerance": TOLERANCE, "timer": "process_time (CPU s)",
+                    "load_average": os.getloadavg()[0]}
+
+    ours_cpu = 0.0
+    ours_wall = 0.0
+    for kind, d in data.items():
+        fns[kind](d.x0[:16], d.x1[:16])  # warm up
+        best, best_wall = np.inf, np.inf
+        for _ in range(repeats):
+            t, w = time.process_time(), time.perf_counter()
+            res = fns[kind](d.x0, d.x1, TOLERANCE)
+            best = min(best, time.process_time() - t)
+            best_wall = min(best_wall, time.perf_counter() - w)
+        stats = ccd.ccd_stats()
+        ours_cpu += best
+        ours_wall += best_wall
+        params[f"ours_{kind}"] = {
+            "queries": int(d.truth.size),
+            "collisions": int(d.truth.sum()),
+            "false_negatives": int((d.truth & ~res.hit).sum()),
+            "false_positives": int((~d.truth & res.hit).sum()),
+            "queries_per_s": d.truth.size / best,
+            "box_checks": int(stats.checks.sum()),
+            "rounds": stats.rounds,
+        }
+    value = n_total / ours_cpu
+    params["ours_queries_per_wall_s"] = n_total / ours_wall
+
+    # plain floating-point cubic (always measured: it shows why robustness matters)
+    cubic_cpu = 0.0
+    for kind, d in data.items():
+        t = time.process_time()
+        hit = cubic_ccd(d.x0, d.x1, kind == "vertex-face")
+        cubic_cpu += time.process_time() - t
+        params[f"cubic_{kind}"] = {
+            "false_negatives": int((d.truth & ~hit).sum()),
+            "false_positives": int((~d.truth & hit).sum()),
+        }
+    params["cubic_queries_per_s"] = n_total / cubic_cpu
+
+    py = None if args.quick else ipctk_python(args.ipctk_python)
+    if py is not None:
+        out = run_ipctk(py, {k: (d.x0, d.x1) for k, d in data.items()})
+        cpu = 0.0
+        for kind, d in data.items():
+            r = out[kind]
+            hit = np.asarray(r["hit"], dtype=bool)
+            cpu += r["cpu"]
+            ours = fns[kind](d.x0, d.x1, TOLERANCE)
+            both = ours.hit & hit
+            params[f"ipctk_{kind}"] = {
+                "false_negatives": int((d.truth & ~hit).sum()),
+                "false_positives": int((~d.truth & hit).sum()),
+                "queries_per_s": d.truth.size / r["cpu"],
+                "same_answers": int((ours.hit == hit).sum()),
+                "median_toi_ours_minus_ipctk": float(
+                    np.median(ours.toi[both] - np.asarray(r["toi"])[both])) if both.any() else None,
+            }
+        baseline = n_total / cpu
+        params["baseline"] = (
+            f"ipctk {out['version']} TightInclusionCCD (tolerance {TOLERANCE:g}, max_iterations "
+            f"{IPCTK_MAX_ITERATIONS}, one query per call, 1 thread)"
+        )
+    else:
+        baseline = params["cubic_queries_per_s"]
+        params["baseline"] = "plain float cubic (vectorised; not conservative)"
+    emit(
+        "ccd_throughput",
+        value=value,
+        baseline=baseline,
+        target=1.0,
+        params=params,
+        better="higher",
+        unit="queries/s",
+        notes="CCD queries per CPU second on all sample queries; baseline as in params.",
+    )
+
+
+if __name__ == "__main__":
+    main()
