@@ -19,9 +19,11 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export VNODE_MPIRUN="$MPIRUN" MPLBACKEND=Agg PYTHONDONTWRITEBYTECODE=1
 
 # Open MPI needs --oversubscribe for more ranks than cores; MPICH's hydra allows it.
+# Waiting ranks yield the core instead of spinning (2 cores, up to 3 ranks).
 OVERSUB=()
 if "$MPIRUN" --version 2>&1 | grep -qi "open mpi\|open-mpi\|openrte"; then
   OVERSUB=(--oversubscribe)
+  export OMPI_MCA_mpi_yield_when_idle=1
 fi
 
 status=0

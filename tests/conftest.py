@@ -47,7 +47,10 @@ except ImportError:  # pragma: no cover - hypothesis is a test requirement
 
 if _hyp_settings is not None:
     _hyp_settings.register_profile("vnode", deadline=None)
-    _hyp_settings.register_profile("vnode-mpi", deadline=None, database=None, derandomize=True)
+    # Under mpirun every rank runs every example: the same ones, and fewer of them.
+    _hyp_settings.register_profile(
+        "vnode-mpi", deadline=None, database=None, derandomize=True, max_examples=25
+    )
     _hyp_settings.load_profile("vnode-mpi" if MPI.COMM_WORLD.size > 1 else "vnode")
 
 
