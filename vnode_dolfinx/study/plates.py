@@ -111,12 +111,19 @@ class CrackedPlate:
         return out + [(np.asarray(self.p1, dtype=np.float64), d)]
 
     def as_dict(self) -> dict:
-        return {"width": self.width, "height": self.height, "p0": list(self.p0),
-                "p1": list(self.p1), "edge": self.edge, "length": self.length}
+        return {
+            "width": self.width,
+            "height": self.height,
+            "p0": list(self.p0),
+            "p1": list(self.p1),
+            "edge": self.edge,
+            "length": self.length,
+        }
 
 
-def edge_crack(width: float, height: float, length: float, angle: float = 0.0,
-               mouth: float | None = None) -> CrackedPlate:
+def edge_crack(
+    width: float, height: float, length: float, angle: float = 0.0, mouth: float | None = None
+) -> CrackedPlate:
     """An edge crack from the left side ``x = 0``.
 
     Args:
@@ -157,17 +164,25 @@ def reference_K(plate: CrackedPlate, sigma: float) -> dict | None:
     if plate.edge and horiz and mid:
         a = plate.length
         r = a / W
-        out = {"K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "tada")),
-               "formula": "SENT, Tada", "a_over_W": r}
+        out = {
+            "K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "tada")),
+            "formula": "SENT, Tada",
+            "a_over_W": r,
+        }
         if r <= 0.6:
-            out["alt"] = {"K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "brown_srawley")),
-                          "formula": "SENT, Brown-Srawley"}
+            out["alt"] = {
+                "K_I": float(sigma * np.sqrt(np.pi * a) * sent_F(r, "brown_srawley")),
+                "formula": "SENT, Brown-Srawley",
+            }
         return out
     centred = abs(plate.p0[0] + plate.p1[0] - W) <= 1e-12 * W
     if not plate.edge and horiz and mid and centred:
         a = 0.5 * plate.length
-        return {"K_I": float(sigma * np.sqrt(np.pi * a) * center_crack_F(2 * a / W)),
-                "formula": "centre crack, Tada/Feddersen", "two_a_over_W": 2 * a / W}
+        return {
+            "K_I": float(sigma * np.sqrt(np.pi * a) * center_crack_F(2 * a / W)),
+            "formula": "centre crack, Tada/Feddersen",
+            "two_a_over_W": 2 * a / W,
+        }
     return None
 
 
@@ -238,8 +253,7 @@ def check_case(case: SifCase) -> None:
     if case.mesh not in MESHES:
         raise ValueError(f"mesh must be one of {MESHES}, got {case.mesh!r}")
     if case.tip_placement not in PLACEMENTS:
-        raise ValueError(f"tip_placement must be one of {PLACEMENTS}, got "
-                         f"{case.tip_placement!r}")
+        raise ValueError(f"tip_placement must be one of {PLACEMENTS}, got {case.tip_placement!r}")
     if not (0 <= case.inner < 1):
         raise ValueError(f"inner must lie in [0, 1), got {case.inner!r}")
     pts = np.array([p.p0, p.p1], dtype=np.float64)
@@ -257,31 +271,37 @@ def check_case(case: SifCase) -> None:
     box = f"the plate [0, {W:g}] x [0, {H:g}]"
     if p.edge:
         if abs(p.p0[0]) > tol or not (tol < p.p0[1] < H - tol):
-            raise ValueError(f"an edge crack's mouth must lie inside the left side x = 0 of "
-                             f"{box}, got {p.p0}")
+            raise ValueError(
+                f"an edge crack's mouth must lie inside the left side x = 0 of {box}, got {p.p0}"
+            )
         if p.direction[0] <= 1e-12:
-            raise ValueError("an edge crack must point into the plate (angle in (-90, 90) "
-                             "degrees)")
+            raise ValueError("an edge crack must point into the plate (angle in (-90, 90) degrees)")
     tips = [p.p1] if p.edge else [p.p0, p.p1]
     for q in tips:
         w = where(q)
         if w == "outside":
             raise ValueError(f"crack tip {tuple(q)} lies outside {box}")
         if w == "boundary":
-            raise ValueError(f"crack tip {tuple(q)} lies on the boundary of {box}; a tip "
-                             "must be inside the plate")
+            raise ValueError(
+                f"crack tip {tuple(q)} lies on the boundary of {box}; a tip "
+                "must be inside the plate"
+            )
     if case.method == "conforming" and case.mesh == "structured":
         d = p.direction
         if min(abs(d[0]), abs(d[1])) > 1e-12:
-            raise ValueError("a conforming structured mesh needs a crack along x or y; use "
-                             "mesh='unstructured' for an inclined crack")
+            raise ValueError(
+                "a conforming structured mesh needs a crack along x or y; use "
+                "mesh='unstructured' for an inclined crack"
+            )
     if case.radius is not None and not (np.isfinite(case.radius) and case.radius > 0):
         raise ValueError(f"the domain radius must be positive, got {case.radius!r}")
     for r in tips:
         R = _auto_radius(p, np.asarray(r, dtype=np.float64))
         if case.radius is not None and case.radius > 2 * R * (1 + 1e-12):
-            raise ValueError(f"the domain radius {case.radius:g} at tip {tuple(r)} reaches "
-                             f"the plate boundary or the other tip (at most {2 * R:g})")
+            raise ValueError(
+                f"the domain radius {case.radius:g} at tip {tuple(r)} reaches "
+                f"the plate boundary or the other tip (at most {2 * R:g})"
+            )
 
 
 def _auto_radius(p: CrackedPlate, tip: Array) -> float:
@@ -350,8 +370,9 @@ def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     return tensor_triangles(g[0], g[1])
 
 
-def gmsh_plate(width: float, height: float, h: float, *, across=(), crack=None,
-               seed: int = 0) -> tuple[Array, npt.NDArray[np.int64]]:
+def gmsh_plate(
+    width: float, height: float, h: float, *, across=(), crack=None, seed: int = 0
+) -> tuple[Array, npt.NDArray[np.int64]]:
     """An unstructured triangle mesh of the plate made with gmsh (on the calling rank).
 
     Args:
@@ -378,8 +399,12 @@ def gmsh_plate(width: float, height: float, h: float, *, across=(), crack=None,
         gmsh.model.add("vnode_plate")
         geo = gmsh.model.geo
         W, H = width, height
-        corners = [geo.addPoint(0, 0, 0, h), geo.addPoint(W, 0, 0, h),
-                   geo.addPoint(W, H, 0, h), geo.addPoint(0, H, 0, h)]
+        corners = [
+            geo.addPoint(0, 0, 0, h),
+            geo.addPoint(W, 0, 0, h),
+            geo.addPoint(W, H, 0, h),
+            geo.addPoint(0, H, 0, h),
+        ]
         crack_pts = []
         mouth = None
         if crack is not None:
@@ -392,8 +417,10 @@ def gmsh_plate(width: float, height: float, h: float, *, across=(), crack=None,
                 mouth = crack_pts[0]
         left = [corners[3], corners[0]] if mouth is None else [corners[3], mouth, corners[0]]
         loop_pts = corners[:4] + left[1:-1]
-        lines = [geo.addLine(loop_pts[i], loop_pts[(i + 1) % len(loop_pts)])
-                 for i in range(len(loop_pts))]
+        lines = [
+            geo.addLine(loop_pts[i], loop_pts[(i + 1) % len(loop_pts)])
+            for i in range(len(loop_pts))
+        ]
         surf = geo.addPlaneSurface([geo.addCurveLoop(lines)])
         crack_lines = [geo.addLine(a, b) for a, b in itertools.pairwise(crack_pts)]
         cross_lines = []
@@ -440,19 +467,22 @@ def plate_mesh(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     if case.mesh == "structured":
         return _structured(case)
     if case.method == "conforming":
-        return gmsh_plate(p.width, p.height, case.h, seed=case.seed,
-                          crack=(p.p0, p.p1, p.edge, case.extra_tips))
+        return gmsh_plate(
+            p.width, p.height, case.h, seed=case.seed, crack=(p.p0, p.p1, p.edge, case.extra_tips)
+        )
     across = []
     if case.tip_placement == "mesh":
-        pts = [t[0] for t in p.tips()] + [np.asarray(p.p0) + s * p.direction
-                                          for s in case.extra_tips]
+        pts = [t[0] for t in p.tips()] + [
+            np.asarray(p.p0) + s * p.direction for s in case.extra_tips
+        ]
         across = [(q, p.normal) for q in pts]
     return gmsh_plate(p.width, p.height, case.h, across=across, seed=case.seed)
 
 
 # ---------------------------------------------------------------- the crack
-def crack_chords(x: Array, cells: npt.NDArray[np.int64], p0: Array, d: Array,
-                 n: Array) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
+def crack_chords(
+    x: Array, cells: npt.NDArray[np.int64], p0: Array, d: Array, n: Array
+) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
     """Where the crack line crosses each triangle.
 
     Corners with ``(x - p0) . n > 0`` are on the positive side (as the core's cuts
@@ -534,8 +564,9 @@ def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]
     p0 = np.asarray(plate.p0, dtype=np.float64)
     err = None
     try:
-        body.state = cut_cells_with_planes(body.state, sel, np.tile(p0, (len(sel), 1)),
-                                           np.tile(plate.normal, (len(sel), 1)))
+        body.state = cut_cells_with_planes(
+            body.state, sel, np.tile(p0, (len(sel), 1)), np.tile(plate.normal, (len(sel), 1))
+        )
     except CutError as e:
         err = e
     raise_on_all(comm, err)
@@ -543,8 +574,12 @@ def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]
     hi = comm.allreduce(float(s_max[sel][owned].max()) if owned.any() else -np.inf, op=MPI.MAX)
     lo = comm.allreduce(float(s_min[sel][owned].min()) if owned.any() else np.inf, op=MPI.MIN)
     if not np.isfinite(hi):
-        raise_on_all(comm, ValueError("the crack cuts no cell: it is shorter than the mesh "
-                                      "resolves; refine the mesh"))
+        raise_on_all(
+            comm,
+            ValueError(
+                "the crack cuts no cell: it is shorter than the mesh resolves; refine the mesh"
+            ),
+        )
     body.rebuild()
     d = plate.direction
     tips = [p0 + max(hi, 0.0) * d]
@@ -553,8 +588,9 @@ def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]
     return tips
 
 
-def split_crack_nodes(x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlate
-                      ) -> tuple[Array, npt.NDArray[np.int64], int]:
+def split_crack_nodes(
+    x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlate
+) -> tuple[Array, npt.NDArray[np.int64], int]:
     """Open a crack that is a line of mesh edges: duplicate its nodes (not the tips).
 
     Cells on the negative side of the crack line (centroid) that touch a crack node
@@ -586,8 +622,10 @@ def split_crack_nodes(x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlat
     inl = np.isin(e, ends).all(axis=1)
     covered = np.abs(s[e[inl, 1]] - s[e[inl, 0]]).sum()
     if len(crack) == 0 or abs(covered - L) > 1e-6 * L:
-        raise ValueError(f"the crack is not a line of mesh edges (edges cover {covered:.6g} of "
-                         f"its length {L:.6g})")
+        raise ValueError(
+            f"the crack is not a line of mesh edges (edges cover {covered:.6g} of "
+            f"its length {L:.6g})"
+        )
     new_id = np.full(len(x), -1, dtype=np.int64)
     new_id[crack] = len(x) + np.arange(len(crack))
     cen = x[cells].mean(axis=1)
@@ -613,9 +651,16 @@ class SifResult:
     info: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"case": self.case.as_dict(), "tips": self.tips, "num_dofs": self.num_dofs,
-                "num_cells": self.num_cells, "energy": self.energy,
-                "wall_time": self.wall_time, "timings": self.timings, **self.info}
+        return {
+            "case": self.case.as_dict(),
+            "tips": self.tips,
+            "num_dofs": self.num_dofs,
+            "num_cells": self.num_cells,
+            "energy": self.energy,
+            "wall_time": self.wall_time,
+            "timings": self.timings,
+            **self.info,
+        }
 
 
 def _build_body(comm: MPI.Comm, case: SifCase):
@@ -647,10 +692,13 @@ def solve_plate(body, case: SifCase):
     from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 
     H = case.plate.height
-    tr = [Traction(lambda p: np.isclose(p[1], H), [0.0, case.sigma]),
-          Traction(lambda p: np.isclose(p[1], 0.0), [0.0, -case.sigma])]
-    return solve_quasistatic(body, case.E, case.nu, grips=[], tractions=tr,
-                             plane_stress=case.plane_stress, pc="lu")
+    tr = [
+        Traction(lambda p: np.isclose(p[1], H), [0.0, case.sigma]),
+        Traction(lambda p: np.isclose(p[1], 0.0), [0.0, -case.sigma]),
+    ]
+    return solve_quasistatic(
+        body, case.E, case.nu, grips=[], tractions=tr, plane_stress=case.plane_stress, pc="lu"
+    )
 
 
 def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
@@ -687,12 +735,23 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     plate = case.plate
     want = plate.tips()
     radii = [case.radius or _auto_radius(plate, q) for q, _ in want]
-    kt = interaction_integral(body, res.u, [(q, dd) for q, (_, dd) in zip(tips, want)],
-                              case.E, case.nu, plane_stress=case.plane_stress,
-                              radius=radii, inner=case.inner)
+    kt = interaction_integral(
+        body,
+        res.u,
+        [(q, dd) for q, (_, dd) in zip(tips, want)],
+        case.E,
+        case.nu,
+        plane_stress=case.plane_stress,
+        radius=radii,
+        inner=case.inner,
+    )
     t3 = time.perf_counter()
-    timings = {"mesh_and_crack": t1 - t0, "solve": t2 - t1, "sif": t3 - t2,
-               **{f"solver_{k}": v for k, v in res.timings.items()}}
+    timings = {
+        "mesh_and_crack": t1 - t0,
+        "solve": t2 - t1,
+        "sif": t3 - t2,
+        **{f"solver_{k}": v for k, v in res.timings.items()},
+    }
     timings = {k: comm.allreduce(v, op=MPI.MAX) for k, v in timings.items()}
     wall = comm.allreduce(t3 - t0, op=MPI.MAX)
     ref = reference_K(plate, case.sigma)
@@ -703,8 +762,9 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
         rec = t.as_dict()
         rec["requested_tip"] = [float(v) for v in q]
         rec["tip_offset"] = float(np.linalg.norm(t.tip - q))
-        rec["crack_length"] = float(np.linalg.norm(
-            np.asarray(tips[-1]) - (p0 if plate.edge else np.asarray(tips[0]))))
+        rec["crack_length"] = float(
+            np.linalg.norm(np.asarray(tips[-1]) - (p0 if plate.edge else np.asarray(tips[0])))
+        )
         rec["K_from_J"] = float(np.sqrt(max(t.J, 0.0) * Ep))
         if ref is not None:
             rec["reference_K_I"] = ref["K_I"]
@@ -715,16 +775,30 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
         out_tips.append(rec)
     summ = body.summary()
     ncells = int(comm.allreduce(body.mesh.topology.index_map(2).size_local, op=MPI.SUM))
-    info = {"ranks": comm.size, "split_nodes": nsplit, "cut_cells": summ["cut_cells"],
-            "virtual_nodes": summ["virtual_nodes"], "iterations": res.iterations,
-            "free_fragments": len(res.free_fragments),
-            "unbalanced_load": res.unbalanced_load}
-    return SifResult(case=case, tips=out_tips, num_dofs=res.num_dofs, num_cells=ncells,
-                     energy=res.energy, wall_time=wall, timings=timings, info=info)
+    info = {
+        "ranks": comm.size,
+        "split_nodes": nsplit,
+        "cut_cells": summ["cut_cells"],
+        "virtual_nodes": summ["virtual_nodes"],
+        "iterations": res.iterations,
+        "free_fragments": len(res.free_fragments),
+        "unbalanced_load": res.unbalanced_load,
+    }
+    return SifResult(
+        case=case,
+        tips=out_tips,
+        num_dofs=res.num_dofs,
+        num_cells=ncells,
+        energy=res.energy,
+        wall_time=wall,
+        timings=timings,
+        info=info,
+    )
 
 
-def compliance_G(case: SifCase, delta: float | None = None,
-                 comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+def compliance_G(
+    case: SifCase, delta: float | None = None, comm: MPI.Comm = MPI.COMM_WORLD
+) -> dict:
     """Energy release rate at the last tip by compliance: ``G = dU/da`` at fixed load
     (``U`` the strain energy per unit thickness), central difference over ``a +- delta``
     on one background mesh that places a tip at all three lengths (collective).

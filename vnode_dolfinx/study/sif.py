@@ -55,9 +55,11 @@ __all__ = [
     "MaterialQuadrature",
     "TipResult",
     "center_crack_F",
+    "circular_front_J",
     "effective_modulus",
     "kolosov",
     "cell_fields",
+    "front_interaction_integral",
     "interaction_integral",
     "material_quadrature",
     "penny_K",
@@ -86,8 +88,11 @@ def sent_F(a_over_w: npt.ArrayLike, formula: str = "tada") -> Array:
     r = np.asarray(a_over_w, dtype=np.float64)
     if formula == "tada":
         b = np.pi * r / 2
-        return (np.sqrt(2 / (np.pi * r) * np.tan(b))
-                * (0.752 + 2.02 * r + 0.37 * (1 - np.sin(b)) ** 3) / np.cos(b))
+        return (
+            np.sqrt(2 / (np.pi * r) * np.tan(b))
+            * (0.752 + 2.02 * r + 0.37 * (1 - np.sin(b)) ** 3)
+            / np.cos(b)
+        )
     if formula == "brown_srawley":
         return 1.12 - 0.231 * r + 10.55 * r**2 - 21.72 * r**3 + 30.39 * r**4
     raise ValueError(f"formula must be 'tada' or 'brown_srawley', got {formula!r}")
@@ -133,8 +138,15 @@ def _hooke(grad: Array, mu: float, lam: float) -> tuple[Array, Array]:
     return eps, sig
 
 
-def williams_fields(xi: Array, mode: int, E: float, nu: float, plane_stress: bool = False,
-                    theta: Array | None = None, gdim: int = 2) -> tuple[Array, Array, Array]:
+def williams_fields(
+    xi: Array,
+    mode: int,
+    E: float,
+    nu: float,
+    plane_stress: bool = False,
+    theta: Array | None = None,
+    gdim: int = 2,
+) -> tuple[Array, Array, Array]:
     """The Williams near-tip field of unit ``K_I`` (``mode=1``) or ``K_II`` (``mode=2``).
 
     Args:
@@ -231,29 +243,33 @@ def simplex_rule(tdim: int, n: int = 3) -> tuple[Array, Array]:
 
 @dataclass(frozen=True)
 class MaterialQuadrature:
-    """Quadrature over the material of owned simulation cells (this rank).
+    """Quadrature over the material of owned simulation cells (this rank), as flat
+    arrays of points.
 
     Attributes:
         cells: ``(m,)`` local dolfinx cells (owned).
-        points: ``(m, nq, gdim)`` quadrature points.
-        weights: ``(m, nq)`` weights (zero outside the cell's material).
+        points: ``(P, gdim)`` quadrature points.
+        weights: ``(P,)`` weights.
+        owner: ``(P,)`` position in ``cells`` of the cell each point belongs to.
         centroid: ``(m, gdim)`` centroid of each cell's material.
     """
 
     cells: npt.NDArray[np.int32]
     points: Array
     weights: Array
+    owner: npt.NDArray[np.int64]
     centroid: Array
 
 
 def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadrature:
     """Quadrature over the material part of simulation cells, exact for the material
-    geometry: the rule of :func:`simplex_rule` on every material sub-simplex.
+    geometry: the rule of :func:`simplex_rule` on the whole cell when it is uncut, and
+    on every material sub-simplex of a replica of a cut cell.
 
     Args:
         body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
         cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
-        n: points per direction of the rule on each sub-simplex.
+        n: points per direction of the rule on each (sub-)simplex.
 
     Returns:
         The quadrature (rank-local).
@@ -262,24 +278,55 @@ def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadr
     topo = body.topology
     parent = body.local.parent
     tab = parent.tables
+    k = tab.k
     rep = body.cell_replica[cells]
     pcell = topo.cell_parent[rep]
     bits = topo.cell_material[rep]
     gdim = parent.gdim
-    pts = sub_simplex_points(parent, body.state, pcell)  # (m, npts, gdim)
-    sub = pts[:, tab.sub_points, :]  # (m, nsub, k, gdim)
-    mask = ((bits[:, None] >> np.arange(tab.n_sub)) & 1).astype(np.float64)
-    bary, wref = simplex_rule(parent.tables.k - 1, n)
-    d = sub[:, :, 1:, :] - sub[:, :, :1, :]
-    det = np.abs(np.linalg.det(d)) if gdim == tab.k - 1 else np.zeros(d.shape[:2])
-    qp = np.einsum("qk,mskd->msqd", bary, sub)
-    w = (det * mask)[:, :, None] * wref[None, None, :]
+    bary, wref = simplex_rule(k - 1, n)
     m = len(cells)
-    cen_sub = sub.mean(axis=2)
-    cen = np.einsum("ms,msd->md", det * mask, cen_sub) / np.maximum(
-        (det * mask).sum(axis=1), 1e-300)[:, None]
-    return MaterialQuadrature(cells=cells, points=qp.reshape(m, -1, gdim),
-                              weights=w.reshape(m, -1), centroid=cen)
+    whole = bits == tab.full_sub
+    cut = np.flatnonzero(~whole)
+    # uncut cells: the cell itself
+    iw = np.flatnonzero(whole)
+    sx = parent.x[parent.cells[pcell[iw]]][:, None]  # (mw, 1, k, gdim)
+    sm = np.ones((len(iw), 1))
+    so = iw
+    if len(cut):
+        pts = sub_simplex_points(parent, body.state, pcell[cut])  # (mc, npts, gdim)
+        sub = pts[:, tab.sub_points, :]  # (mc, nsub, k, gdim)
+        mask = ((bits[cut, None] >> np.arange(tab.n_sub)) & 1).astype(np.float64)
+    else:
+        sub = np.zeros((0, tab.n_sub, k, gdim))
+        mask = np.zeros((0, tab.n_sub))
+    # (simplex, owner) pairs with material
+    simp = np.concatenate([sx.reshape(-1, k, gdim), sub.reshape(-1, k, gdim)])
+    own = np.concatenate([so, np.repeat(cut, tab.n_sub)])
+    keep = np.concatenate([sm.ravel(), mask.ravel()]) > 0
+    simp, own = simp[keep], own[keep]
+    d = simp[:, 1:, :] - simp[:, :1, :]
+    det = np.abs(np.linalg.det(d))
+    qp = np.einsum("qk,skd->sqd", bary, simp)
+    w = det[:, None] * wref[None, :]
+    vol = np.bincount(own, weights=det, minlength=m)
+    cen = (
+        np.stack(
+            [
+                np.bincount(own, weights=det * simp[:, :, j].mean(axis=1), minlength=m)
+                for j in range(gdim)
+            ],
+            axis=1,
+        )
+        / np.maximum(vol, 1e-300)[:, None]
+    )
+    nq = len(wref)
+    return MaterialQuadrature(
+        cells=cells,
+        points=qp.reshape(-1, gdim),
+        weights=w.ravel(),
+        owner=np.repeat(own, nq),
+        centroid=cen,
+    )
 
 
 @dataclass(frozen=True)
@@ -297,8 +344,9 @@ class CellFields:
     sigma: Array
 
 
-def cell_fields(u: dolfinx.fem.Function, cells: npt.ArrayLike, E: float, nu: float,
-                plane_stress: bool = False) -> CellFields:
+def cell_fields(
+    u: dolfinx.fem.Function, cells: npt.ArrayLike, E: float, nu: float, plane_stress: bool = False
+) -> CellFields:
     """Per-cell gradient and stress of a P1 vector Function (rank-local).
 
     Args:
@@ -384,63 +432,92 @@ class TipResult:
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"tip": [float(v) for v in self.tip],
-                "direction": [float(v) for v in self.direction],
-                "K_I": self.K_I, "K_II": self.K_II, "J": self.J, "G_from_K": self.G_from_K,
-                "domain_radius": self.radius, "domain_cells": self.cells, **self.extra}
+        return {
+            "tip": [float(v) for v in self.tip],
+            "direction": [float(v) for v in self.direction],
+            "K_I": self.K_I,
+            "K_II": self.K_II,
+            "J": self.J,
+            "G_from_K": self.G_from_K,
+            "domain_radius": self.radius,
+            "domain_cells": self.cells,
+            **self.extra,
+        }
 
 
 def _branch_angle(xi: Array, xi_ref: Array) -> Array:
-    """Polar angle of ``xi (m, nq, 2+)`` continuous with the angle of the reference
-    point ``xi_ref (m, 2+)`` of its cell (the cell's material centroid): material of
+    """Polar angle of points ``xi (P, 2+)`` continuous with the angle of the reference
+    points ``xi_ref (P, 2+)`` (the material centroid of each point's cell): material of
     the upper crack face sees angles near +pi, the lower face near -pi, and an uncut
     cell straddling the crack line (beyond the discrete tip) sees a smooth field."""
     th = np.arctan2(xi[..., 1], xi[..., 0])
-    t0 = np.arctan2(xi_ref[:, 1], xi_ref[:, 0])[:, None]
+    t0 = np.arctan2(xi_ref[..., 1], xi_ref[..., 0])
     return t0 + np.angle(np.exp(1j * (th - t0)))
 
 
-def _domain_terms(F: CellFields, Q: MaterialQuadrature, R: Array, origin: Array, E: float,
-                  nu: float, plane_stress: bool, qfun, ) -> tuple[Array, float, int]:
+def _domain_terms(
+    F: CellFields,
+    Q: MaterialQuadrature,
+    R: Array,
+    origin: Array,
+    E: float,
+    nu: float,
+    plane_stress: bool,
+    qfun,
+) -> tuple[Array, int]:
     """Local sums of the interaction integrals (modes I, II) and J at one tip/station.
+
+    Args:
+        F: per-cell fields of ``Q.cells`` (same order).
+        Q: the quadrature.
+        R: ``(gdim, gdim)`` tip frame; origin: ``(gdim,)`` the tip.
+        qfun: ``xi (P, gdim) -> (q (P,), grad q (P, gdim))`` in the tip frame.
 
     Returns:
         ``(3,)`` local sums ``[I_1, I_2, J]`` (not yet normalised), and the number of
         local cells with a non-zero ``grad q``.
     """
     gdim = R.shape[0]
-    xi = np.einsum("ij,mqj->mqi", R, Q.points - origin)
-    xi_ref = np.einsum("ij,mj->mi", R, Q.centroid - origin)
-    q, dq = qfun(xi)  # (m, nq), (m, nq, gdim) in the tip frame
-    w = Q.weights
-    active = (np.abs(dq).sum(axis=2) * w).sum(axis=1) > 0
-    if not active.any():
+    xi = (Q.points - origin) @ R.T
+    _, dq = qfun(xi)
+    act = np.abs(dq).sum(axis=1) * Q.weights > 0
+    if not act.any():
         return np.zeros(3), 0
-    xi, xi_ref, dq, w = xi[active], xi_ref[active], dq[active], w[active]
-    g = np.einsum("ia,mab,jb->mij", R, F.grad[active], R)  # local frame
-    s = np.einsum("ia,mab,jb->mij", R, F.sigma[active], R)
-    th = _branch_angle(xi, xi_ref)
+    own = Q.owner[act]
+    xi, dq, w = xi[act], dq[act], Q.weights[act]
+    xi_ref = ((Q.centroid - origin) @ R.T)[own]
+    gc = np.einsum("ia,mab,jb->mij", R, F.grad, R)  # local frame, per cell
+    sc = np.einsum("ia,mab,jb->mij", R, F.sigma, R)
     out = np.zeros(3)
     # J: (sigma_ij u_i,1 - W delta_1j) q_,j
-    Wd = 0.5 * np.einsum("mij,mij->m", s, 0.5 * (g + np.swapaxes(g, 1, 2)))
-    jv = np.einsum("mij,mi->mj", s, g[:, :, 0])
+    Wd = 0.5 * np.einsum("mij,mij->m", sc, 0.5 * (gc + np.swapaxes(gc, 1, 2)))
+    jv = np.einsum("mij,mi->mj", sc, gc[:, :, 0])
     jv[:, 0] -= Wd
-    out[2] = np.einsum("mj,mqj,mq->", jv, dq, w)
+    out[2] = np.einsum("pj,pj,p->", jv[own], dq, w)
+    th = _branch_angle(xi, xi_ref)
+    s, g1 = sc[own], gc[own][:, :, 0]
     for k, mode in enumerate((1, 2)):
         _, ga, sa = williams_fields(xi, mode, E, nu, plane_stress, theta=th, gdim=gdim)
         ea = 0.5 * (ga + np.swapaxes(ga, -1, -2))
-        W12 = np.einsum("mij,mqij->mq", s, ea)
-        v = (np.einsum("mij,mqi->mqj", s, ga[..., :, 0])
-             + np.einsum("mqij,mi->mqj", sa, g[:, :, 0]))
-        v[..., 0] -= W12
-        out[k] = np.einsum("mqj,mqj,mq->", v, dq, w)
-    return out, int(active.sum())
+        W12 = np.einsum("pij,pij->p", s, ea)
+        v = np.einsum("pij,pi->pj", s, ga[:, :, 0]) + np.einsum("pij,pi->pj", sa, g1)
+        v[:, 0] -= W12
+        out[k] = np.einsum("pj,pj,p->", v, dq, w)
+    return out, int(len(np.unique(own)))
 
 
-def interaction_integral(body, u: dolfinx.fem.Function, tips: Sequence[tuple],
-                         E: float, nu: float, *, plane_stress: bool = False,
-                         radius: float | Sequence[float], inner: float = 0.3,
-                         n_quad: int = 3) -> list[TipResult]:
+def interaction_integral(
+    body,
+    u: dolfinx.fem.Function,
+    tips: Sequence[tuple],
+    E: float,
+    nu: float,
+    *,
+    plane_stress: bool = False,
+    radius: float | Sequence[float],
+    inner: float = 0.3,
+    n_quad: int = 3,
+) -> list[TipResult]:
     """K_I, K_II and J at 2D crack tips from the domain interaction integral
     (collective).
 
@@ -489,7 +566,239 @@ def interaction_integral(body, u: dolfinx.fem.Function, tips: Sequence[tuple],
         tot = comm.allreduce(loc, op=MPI.SUM)
         ncell = comm.allreduce(ncell, op=MPI.SUM)
         KI, KII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1]
-        results.append(TipResult(tip=tip, direction=Rm[0], K_I=float(KI), K_II=float(KII),
-                                 J=float(tot[2]), G_from_K=float((KI**2 + KII**2) / Ep),
-                                 radius=float(R0), cells=int(ncell)))
+        results.append(
+            TipResult(
+                tip=tip,
+                direction=Rm[0],
+                K_I=float(KI),
+                K_II=float(KII),
+                J=float(tot[2]),
+                G_from_K=float((KI**2 + KII**2) / Ep),
+                radius=float(R0),
+                cells=int(ncell),
+            )
+        )
+    return results
+
+
+def front_interaction_integral(
+    body,
+    u: dolfinx.fem.Function,
+    stations: Sequence[tuple],
+    E: float,
+    nu: float,
+    *,
+    radius: float,
+    curve: npt.ArrayLike,
+    curve_normal: npt.ArrayLike,
+    curve_ds: npt.ArrayLike,
+    inner: float = 0.3,
+    n_quad: int = 2,
+) -> list[TipResult]:
+    """K_I, K_II and J at stations of a 3D crack front (collective).
+
+    At each station the frame is frozen (``e1`` the growth direction, ``e2`` the crack
+    normal), the auxiliary field is the plane-strain Williams field in ``(xi_1,
+    xi_2)``, and the virtual crack extension is ``q e1`` with
+    ``q = q_r(sqrt(xi_1^2 + xi_2^2)) q_r(|xi_3|)`` (a ball-like tube piece of radius
+    ``radius`` around the station). Each integral is divided by
+    ``int_front q (e1 . n) ds``, evaluated on the sampled front ``curve``.
+
+    Args:
+        body, u: the cut body and the P1 displacement on its mesh.
+        stations: ``[(point (3,), e1 (3,), e2 (3,)), ...]``.
+        E, nu: elastic constants.
+        radius: domain radius ``R``.
+        curve: ``(M, 3)`` points sampling the front; curve_normal: ``(M, 3)`` the
+            in-plane outward normals of the front there; curve_ds: ``(M,)`` the arc
+            length each point stands for.
+        inner: ``q_r`` is 1 inside ``inner * R``.
+        n_quad: points per direction of the rule on each material sub-simplex.
+
+    Returns:
+        One :class:`TipResult` per station, equal on every rank (``K_II`` is the
+        in-plane shear mode; mode III is not extracted).
+    """
+    comm = body.comm
+    msh = body.mesh
+    gdim = msh.geometry.dim
+    Ep = effective_modulus(E, nu, False)
+    n_own = msh.topology.index_map(gdim).size_local
+    gdm = _compat.geometry_dofmap(msh)[:n_own]
+    xc = msh.geometry.x[gdm][:, :, :gdim]
+    cen = xc.mean(axis=1)
+    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
+    curve = np.asarray(curve, dtype=np.float64)
+    cn = np.asarray(curve_normal, dtype=np.float64)
+    ds = np.asarray(curve_ds, dtype=np.float64)
+    R0 = float(radius)
+    results = []
+    for point, e1, e2 in stations:
+        point = np.asarray(point, dtype=np.float64)
+        Rm = tip_frame(e1, e2)
+
+        def qfun(xi):
+            rp = np.linalg.norm(xi[..., :2], axis=-1)
+            qa, da = q_function(rp, inner * R0, R0)
+            qb, db = q_function(np.abs(xi[..., 2]), inner * R0, R0)
+            dq = np.zeros(xi.shape)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                radial = np.where(rp[..., None] > 0, xi[..., :2] / rp[..., None], 0.0)
+            dq[..., :2] = (da * qb)[..., None] * radial
+            dq[..., 2] = qa * db * np.sign(xi[..., 2])
+            return qa * qb, dq
+
+        near = np.flatnonzero(np.linalg.norm(cen - point, axis=1) <= np.sqrt(2) * R0 + hc)
+        Q = material_quadrature(body, near, n_quad)
+        F = cell_fields(u, near, E, nu, False)
+        loc, ncell = _domain_terms(F, Q, Rm, point, E, nu, False, qfun)
+        tot = comm.allreduce(loc, op=MPI.SUM)
+        ncell = comm.allreduce(ncell, op=MPI.SUM)
+        xi_c = (curve - point) @ Rm.T
+        qc, _ = qfun(xi_c)
+        Lq = float((qc * (cn @ Rm[0]) * ds).sum())
+        tot = tot / Lq
+        KI, KII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1]
+        results.append(
+            TipResult(
+                tip=point,
+                direction=Rm[0],
+                K_I=float(KI),
+                K_II=float(KII),
+                J=float(tot[2]),
+                G_from_K=float((KI**2 + KII**2) / Ep),
+                radius=R0,
+                cells=int(ncell),
+                extra={"front_weight": Lq},
+            )
+        )
+    return results
+
+
+def circular_front_J(
+    body,
+    u: dolfinx.fem.Function,
+    centre: npt.ArrayLike,
+    normal: npt.ArrayLike,
+    a: float,
+    stations: int,
+    E: float,
+    nu: float,
+    *,
+    radius: float,
+    inner: float = 0.0,
+    n_quad: int = 2,
+) -> list[TipResult]:
+    """Energy release rate along a circular crack front by the domain (G-theta) form of
+    the J-integral, with the exact virtual crack extension of a circle (collective).
+
+    The extension field is ``theta = q(x) rho_hat(x)`` (``rho_hat`` the in-plane radial
+    direction), ``q = q_r(r) w_k(psi)`` with ``r`` the distance to the front circle and
+    ``w_k`` a ``cos^2`` window of half-width ``2 pi / stations`` about station ``k``
+    (the windows sum to one). Then
+
+    .. math::
+
+        \\bar G_k = \\frac{\\int_V \\left(\\sigma_{ij} u_{i,k} \\theta_{k,j}
+            - W \\theta_{k,k}\\right) dV}{\\int_{front} w_k\\, ds},
+        \\qquad \\nabla\\theta = \\hat\\rho \\otimes \\nabla q
+            + \\frac{q}{\\rho}\\, \\hat t \\otimes \\hat t,
+
+    an identity for any such ``theta`` (no auxiliary field, so no curvature error);
+    only the discretisation enters.
+
+    Args:
+        body, u: the cut body and the P1 displacement on its mesh.
+        centre: ``(3,)`` centre of the circle; normal: ``(3,)`` crack plane normal.
+        a: radius of the front.
+        stations: number of stations (equally spaced, the first at angle ``pi/stations``
+            from the first in-plane axis).
+        E, nu: elastic constants.
+        radius: ``q_r`` vanishes at this distance from the front.
+        inner: ``q_r`` is 1 inside ``inner * radius``.
+        n_quad: points per direction of the rule on each material sub-simplex.
+
+    Returns:
+        One :class:`TipResult` per station (``J`` is the windowed mean of G;
+        ``K_I = sqrt(E' J)``, plane strain; ``K_II = nan``), equal on every rank.
+    """
+    comm = body.comm
+    msh = body.mesh
+    n_own = msh.topology.index_map(3).size_local
+    gdm = _compat.geometry_dofmap(msh)[:n_own]
+    xc = msh.geometry.x[gdm][:, :, :3]
+    cen = xc.mean(axis=1)
+    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
+    c = np.asarray(centre, dtype=np.float64)
+    nz = np.asarray(normal, dtype=np.float64)
+    nz = nz / np.linalg.norm(nz)
+    ea = np.cross(nz, [1.0, 0.0, 0.0])
+    if np.linalg.norm(ea) < 1e-8:
+        ea = np.cross(nz, [0.0, 1.0, 0.0])
+    ea /= np.linalg.norm(ea)
+    eb = np.cross(nz, ea)
+    Ep = effective_modulus(E, nu, False)
+
+    def polar(x):
+        d = x - c
+        z = d @ nz
+        p = d - z[..., None] * nz
+        rho = np.linalg.norm(p, axis=-1)
+        return z, p, rho
+
+    z, p, rho = polar(cen)
+    near = np.flatnonzero(np.hypot(rho - a, z) <= radius + hc)
+    Q = material_quadrature(body, near, n_quad)
+    F = cell_fields(u, near, E, nu, False)
+    x = Q.points
+    z, p, rho = polar(x)
+    rh = p / rho[:, None]
+    th = np.cross(nz, rh)
+    xi1 = rho - a
+    r = np.hypot(xi1, z)
+    qr, dqr = q_function(r, inner * radius, radius)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grad_r = np.where(r[:, None] > 0, (xi1[:, None] * rh + z[:, None] * nz) / r[:, None], 0.0)
+    psi = np.arctan2(p @ eb, p @ ea)
+    half = 2 * np.pi / stations
+    W = 0.5 * np.einsum("mij,mij->m", F.sigma, 0.5 * (F.grad + np.swapaxes(F.grad, 1, 2)))
+    sgu = np.einsum("mij,mik->mjk", F.sigma, F.grad)  # sigma_ij u_i,k per cell (j, k)
+    own = Q.owner
+    # sigma_ij u_i,k theta_k,j - W theta_k,k with theta_k,j = rh_k dq_j + q/rho t_k t_j
+    a_rq = np.einsum("pjk,pk->pj", sgu[own], rh)  # contracts with dq_j
+    a_tt = np.einsum("pjk,pk,pj->p", sgu[own], th, th) / rho  # times q
+    Wp = W[own]
+    results = []
+    for k in range(stations):
+        pk = np.pi * (2 * k + 1) / stations
+        dpsi = np.angle(np.exp(1j * (psi - pk)))
+        inw = np.abs(dpsi) < half
+        w = np.where(inw, np.cos(0.5 * np.pi * dpsi / half) ** 2, 0.0)
+        dw = np.where(inw, -0.5 * np.pi / half * np.sin(np.pi * dpsi / half), 0.0)
+        q = qr * w
+        grad_q = (dqr * w)[:, None] * grad_r + (qr * dw / rho)[:, None] * th
+        div = np.einsum("pk,pk->p", rh, grad_q) + q / rho
+        integrand = np.einsum("pj,pj->p", a_rq, grad_q) + a_tt * q - Wp * div
+        loc = float((integrand * Q.weights).sum())
+        on = (np.abs(grad_q).sum(axis=1) + np.abs(q)) * Q.weights > 0
+        ncell = int(len(np.unique(own[on])))
+        tot = comm.allreduce(loc, op=MPI.SUM)
+        ncell = comm.allreduce(ncell, op=MPI.SUM)
+        Jk = tot / (a * half)
+        point = c + a * (np.cos(pk) * ea + np.sin(pk) * eb)
+        e1 = np.cos(pk) * ea + np.sin(pk) * eb
+        KI = float(np.sign(Jk) * np.sqrt(abs(Jk) * Ep))
+        results.append(
+            TipResult(
+                tip=point,
+                direction=e1,
+                K_I=KI,
+                K_II=float("nan"),
+                J=Jk,
+                G_from_K=Jk,
+                radius=float(radius),
+                cells=ncell,
+                extra={"angle_deg": float(np.rad2deg(pk))},
+            )
+        )
     return results

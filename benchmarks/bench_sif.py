@@ -1,0 +1,93 @@
+"""Stress intensity factors: error against run time, embedded cracks vs conforming meshes.
+
+A ladder of mesh sizes ``h = W/n`` on the single edge notch plate (a/W = 0.3,
+H = 2W, plane strain; Tada's K_I as the reference) for both methods on the same
+mesh kind, side by side in one run (one untimed warm-up per method). Records:
+
+1. ``sif_time_to_2pct_<mesh>``: value = wall time at which the embedded method
+   reaches 2 % error in K_I, baseline = the same for the conforming mesh (log-log
+   interpolation between ladder points, extrapolation from the last two when not
+   reached). Target: ratio <= 1 (the issue's goal: at equal run time the embedded
+   method is at least as accurate).
+2. ``sif_error_finest_<mesh>``: value = embedded |error| at the finest mesh,
+   baseline = conforming |error| there. Target: ratio <= 1.5 (informative).
+
+``params`` hold the whole ladder (n, dofs, wall time, K_I, error per method).
+
+Run: ``python benchmarks/bench_sif.py [--quick]`` (``--quick``: n = 20, 40).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _harness import emit, parse_args
+
+from vnode_dolfinx.study.convergence import make_case, run_ladder
+
+
+def time_to(rows: list[dict], tol: float) -> float:
+    """Wall time at which a curve reaches ``tol`` (log-log interpolation, or
+    extrapolation from its last two points)."""
+    pts = sorted((r["wall_time"], r["error"]) for r in rows)
+    t, e = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    for i in range(1, len(pts)):
+        if e[i] <= np.log(tol) < e[i - 1]:
+            s = (np.log(tol) - e[i - 1]) / (e[i] - e[i - 1])
+            return float(np.exp(t[i - 1] + s * (t[i] - t[i - 1])))
+    if e[0] <= np.log(tol):
+        return float(np.exp(t[0]))
+    slope = (e[-1] - e[-2]) / (t[-1] - t[-2])
+    return float(np.exp(t[-1] + (np.log(tol) - e[-1]) / slope)) if slope < 0 else float("inf")
+
+
+def main() -> None:
+    args = parse_args(__doc__.split("\n")[0])
+    comm = MPI.COMM_WORLD
+    ns = [20, 40] if args.quick else [20, 40, 80, 160]
+    meshes = ["structured"] if args.quick else ["structured", "unstructured"]
+    base = make_case("sent", 0.3)
+    for mesh in meshes:
+        rows = run_ladder(base, ns, methods=("embedded", "conforming"), meshes=(mesh,), comm=comm)
+        emb = [r for r in rows if r["method"] == "embedded"]
+        con = [r for r in rows if r["method"] == "conforming"]
+        ladder = {
+            m: [{k: r[k] for k in ("n", "dofs", "wall_time", "K_I", "signed_error")} for r in rr]
+            for m, rr in (("embedded", emb), ("conforming", con))
+        }
+        params = {
+            "case": "SENT a/W = 0.3, H = 2W, plane strain",
+            "mesh": mesh,
+            "n": ns,
+            "K_ref": emb[0]["K_ref"],
+            "ladder": ladder,
+        }
+        emit(
+            f"sif_time_to_2pct_{mesh}",
+            value=time_to(emb, 0.02),
+            baseline=time_to(con, 0.02),
+            target=1.0,
+            params=params,
+            notes="value: wall time [s] at which the embedded crack reaches 2 % error in "
+            "K_I; baseline: the same for the conforming crack mesh",
+        )
+        emit(
+            f"sif_error_finest_{mesh}",
+            value=emb[-1]["error"],
+            baseline=con[-1]["error"],
+            target=1.5,
+            unit="1",
+            params=params,
+            notes=f"value: embedded |K_I error| at n = {ns[-1]}; baseline: conforming",
+        )
+
+
+if __name__ == "__main__":
+    main()

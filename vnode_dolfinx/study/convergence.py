@@ -1,0 +1,248 @@
+"""Error against run time: ladders of mesh sizes for embedded and conforming cracks.
+
+:func:`run_ladder` runs one :class:`~vnode_dolfinx.study.plates.SifCase` per mesh
+size, method, mesh kind and tip placement, on a plate with a handbook K (REFERENCE.md
+section 5), and :func:`write_report` writes
+
+- ``<name>.csv``: one row per run,
+- ``<name>.md``: the table, and the run time at which each curve first reaches 2 % and
+  1 % error,
+- ``<name>.png``: relative error of K_I against wall time, one curve per method.
+
+The wall time of a run is the whole computation (mesh generation, crack, solve, K),
+after one untimed warm-up run per curve (form compilation, imports); the minimum over
+``repeat`` runs is kept.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+
+from .plates import SifCase, edge_crack, interior_crack, run_sif
+
+__all__ = ["CASES", "curve_label", "make_case", "reach_times", "run_ladder", "write_report"]
+
+#: Plates with a handbook K_I: single edge notch (H = 2W) and centre crack (H = 2W).
+CASES = ("sent", "centre")
+
+
+def make_case(name: str, ratio: float | None = None, **kwargs) -> SifCase:
+    """A study case: ``"sent"`` (edge crack, ``ratio = a/W``, default 0.3) or
+    ``"centre"`` (centre crack, ``ratio = 2a/W``, default 0.4), in a plate of width 1
+    and height 2; ``kwargs`` go to :class:`SifCase`."""
+    W, H = 1.0, 2.0
+    if name == "sent":
+        plate = edge_crack(W, H, (0.3 if ratio is None else ratio) * W)
+    elif name == "centre":
+        a = 0.5 * (0.4 if ratio is None else ratio) * W
+        plate = interior_crack(W, H, (0.5 * W - a, 0.5 * H), (0.5 * W + a, 0.5 * H))
+    else:
+        raise ValueError(f"case must be one of {CASES}, got {name!r}")
+    return SifCase(plate=plate, **kwargs)
+
+
+def curve_label(method: str, mesh: str, placement: str = "mesh") -> str:
+    """``"embedded, structured"``, ``"embedded[inside], unstructured"``, ..."""
+    m = method if (method == "conforming" or placement == "mesh") else f"{method}[{placement}]"
+    return f"{m}, {mesh}"
+
+
+def run_ladder(
+    base: SifCase,
+    ns: Sequence[int],
+    *,
+    methods=("embedded", "conforming"),
+    meshes=("structured", "unstructured"),
+    placements=("mesh",),
+    repeat: int = 1,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    log=None,
+) -> list[dict]:
+    """Run a case over mesh sizes ``h = W / n`` (collective).
+
+    Args:
+        base: the case (its ``h``, ``method``, ``mesh``, ``tip_placement`` are varied).
+        ns: cells across the width.
+        methods, meshes: which curves.
+        placements: tip placements of the embedded method.
+        repeat: runs per point; the fastest is kept.
+        log: optional ``callable(str)`` for progress (rank 0).
+
+    Returns:
+        One row (dict) per run, equal on every rank.
+    """
+    W = base.plate.width
+    rows = []
+    for mesh in meshes:
+        for method in methods:
+            for placement in placements if method == "embedded" else ("mesh",):
+                label = curve_label(method, mesh, placement)
+                c0 = replace(base, h=W / min(ns), mesh=mesh, method=method, tip_placement=placement)
+                run_sif(c0, comm)  # warm-up: JIT, gmsh, imports
+                for n in ns:
+                    c = replace(c0, h=W / n)
+                    best = None
+                    for _ in range(max(1, repeat)):
+                        r = run_sif(c, comm)
+                        if best is None or r.wall_time < best.wall_time:
+                            best = r
+                    errs = [t.get("error_K_I", np.nan) for t in best.tips]
+                    row = {
+                        "curve": label,
+                        "method": method,
+                        "mesh": mesh,
+                        "tip_placement": placement,
+                        "n": int(n),
+                        "h": W / n,
+                        "dofs": best.num_dofs,
+                        "wall_time": best.wall_time,
+                        "solve_time": best.timings["solve"],
+                        "K_I": float(np.mean([t["K_I"] for t in best.tips])),
+                        "K_ref": best.tips[0].get("reference_K_I", np.nan),
+                        "error": float(np.max(np.abs(errs))),
+                        "signed_error": float(errs[int(np.argmax(np.abs(errs)))]),
+                        "K_II": float(np.max(np.abs([t["K_II"] for t in best.tips]))),
+                        "J_over_G": float(np.mean([t["J"] / t["G_from_K"] for t in best.tips])),
+                        "ranks": comm.size,
+                    }
+                    rows.append(row)
+                    if log is not None and comm.rank == 0:
+                        log(
+                            f"{label:32s} n={n:4d} dofs={row['dofs']:7d} "
+                            f"t={row['wall_time']:7.2f}s error={row['signed_error']:+.4f}"
+                        )
+    return rows
+
+
+def reach_times(rows: Sequence[dict], tol: float) -> dict[str, dict]:
+    """Per curve, the run time at which the error first drops to ``tol``.
+
+    Returns:
+        ``{curve: {"first_point": t or None, "interpolated": t or None}}``: the wall
+        time of the first ladder point with ``error <= tol``, and a log-log
+        interpolation between the last point above and the first below it.
+    """
+    out = {}
+    for label in dict.fromkeys(r["curve"] for r in rows):
+        pts = sorted((r["wall_time"], r["error"]) for r in rows if r["curve"] == label)
+        first = interp = None
+        for i, (t, e) in enumerate(pts):
+            if e <= tol:
+                first = t
+                if i > 0 and pts[i - 1][1] > tol:
+                    (t0, e0), (t1, e1) = pts[i - 1], pts[i]
+                    s = (np.log(tol) - np.log(e0)) / (np.log(e1) - np.log(e0))
+                    interp = float(np.exp(np.log(t0) + s * (np.log(t1) - np.log(t0))))
+                else:
+                    interp = t
+                break
+        out[label] = {"first_point": first, "interpolated": interp}
+    return out
+
+
+def _fmt_t(t) -> str:
+    return "not reached" if t is None else f"{t:.2f} s"
+
+
+def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
+    """The markdown table of a ladder and its reach times."""
+    buf = io.StringIO()
+    buf.write(f"### {title}\n\n")
+    buf.write("| curve | n = W/h | dofs | wall time [s] | K_I | error |\n")
+    buf.write("|---|---:|---:|---:|---:|---:|\n")
+    for r in rows:
+        buf.write(
+            f"| {r['curve']} | {r['n']} | {r['dofs']} | {r['wall_time']:.2f} | "
+            f"{r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
+        )
+    buf.write(
+        f"\nReference K_I = {rows[0]['K_ref']:.5f}. Run time at which each curve "
+        "first reaches the error (first ladder point; log-log interpolation in "
+        "brackets):\n\n"
+    )
+    buf.write("| curve | " + " | ".join(f"{100 * t:g} %" for t in tols) + " |\n")
+    buf.write("|---|" + "---:|" * len(tols) + "\n")
+    reach = {t: reach_times(rows, t) for t in tols}
+    for label in reach[tols[0]]:
+        cells = []
+        for t in tols:
+            r = reach[t][label]
+            cells.append(
+                _fmt_t(r["first_point"])
+                + (f" ({r['interpolated']:.2f} s)" if r["interpolated"] is not None else "")
+            )
+        buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
+    return buf.getvalue()
+
+
+def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
+    """Log-log plot of error against wall time, one panel per case, one curve each."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.2 * len(panels), 4.2))
+    FigureCanvasAgg(fig)
+    styles = {"embedded": ("tab:blue", "o"), "conforming": ("tab:red", "s")}
+    for i, (title, rows) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), i + 1)
+        for label in dict.fromkeys(r["curve"] for r in rows):
+            rr = sorted((r for r in rows if r["curve"] == label), key=lambda r: r["wall_time"])
+            color, marker = styles.get(rr[0]["method"], ("k", "x"))
+            ls = "-" if rr[0]["mesh"] == "structured" else "--"
+            if rr[0]["tip_placement"] != "mesh":
+                color = "tab:cyan"
+            ax.loglog(
+                [r["wall_time"] for r in rr],
+                [max(r["error"], 1e-5) for r in rr],
+                ls=ls,
+                marker=marker,
+                color=color,
+                label=label,
+            )
+        for tol in (0.02, 0.01):
+            ax.axhline(tol, color="0.6", lw=0.8, ls=":")
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel("|K_I / K_ref - 1|")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(str(path), dpi=110)
+
+
+def write_report(
+    panels: Sequence[tuple[str, str, Sequence[dict]]], out: Path, name: str = "sif_convergence"
+) -> dict[str, Path]:
+    """Write CSV, markdown and PNG of one or more ladders (call on one rank).
+
+    Args:
+        panels: ``(case name, title, rows)`` per case.
+        out: output directory.
+        name: file stem.
+
+    Returns:
+        The paths written.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"csv": out / f"{name}.csv", "md": out / f"{name}.md", "png": out / f"{name}.png"}
+    keys = ["case", *panels[0][2][0].keys()]
+    with open(paths["csv"], "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for case, _, rows in panels:
+            for r in rows:
+                w.writerow({"case": case, **r})
+    text = "".join(markdown(rows, title) + "\n" for _, title, rows in panels)
+    paths["md"].write_text(text)
+    plot([(title, rows) for _, title, rows in panels], paths["png"])
+    return paths
