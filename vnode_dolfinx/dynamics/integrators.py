@@ -231,6 +231,9 @@ class _Newton(Integrator):
 
     Args:
         rtol: residual tolerance relative to the force scale of the step.
+        stol: also converged when a Newton correction is below ``stol`` times the
+            displacement of the step (scale free; robust where the forces pass
+            through zero and the residual sits at its round-off floor).
         atol: absolute residual tolerance [N].
         max_iterations: Newton iteration limit.
         line_search: halvings of a Newton step allowed by the line search.
@@ -239,7 +242,7 @@ class _Newton(Integrator):
     """
 
     def __init__(self, rtol: float = 1e-9, atol: float = 1e-12, max_iterations: int = 30,
-                 line_search: int = 10, max_halvings: int = 6):
+                 line_search: int = 10, max_halvings: int = 6, stol: float = 1e-10):
         if not (0 < rtol < 1):
             raise ValueError(f"rtol must lie in (0, 1), got {rtol!r}")
         if not atol >= 0:
@@ -248,6 +251,7 @@ class _Newton(Integrator):
         self.max_iterations = int(max_iterations)
         self.line_search = int(line_search)
         self.max_halvings = int(max_halvings)
+        self.stol = float(stol)
 
     # subclasses: kinematics of u_{n+1} and the coefficients of the Jacobian
     def _coefficients(self, dt: float) -> tuple[float, float]:
@@ -346,6 +350,7 @@ class _Newton(Integrator):
         t1 = sys.t + dt
         u_new = self._predict(sys, dt)
         sys.apply_grips(u_new, None, t1)
+        u_start = sys.arr(sys.u).copy()
         ca, cv = self._coefficients(dt)
         al, be = sys.damping.alpha, sys.damping.beta
         krylov = 0
@@ -367,10 +372,13 @@ class _Newton(Integrator):
             du[sys.held] = 0.0
             trial, R_t, rn_t, scale_t = self._line_search(sys, u_new, du, R, rn, t1, dt)
             stalled = not rn_t < rn
+            correction = sys.norm(trial - u_new)
             u_new, R, rn, scale = trial, R_t, rn_t, scale_t
             it += 1
             if stalled and rn <= 1e3 * max(self.atol, self.rtol * scale):
                 break  # at the round-off floor of the linear solver
+            if correction <= self.stol * sys.norm(u_new - u_start):
+                break  # the correction is negligible against the step's displacement
         self._finish(sys, u_new, dt)
         yielded = sys.plastic_update(sys.arr(sys.u))
         return StepInfo(dt=dt, newton_iterations=it, krylov_iterations=krylov, residual=rn,
