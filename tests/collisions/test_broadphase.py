@@ -194,3 +194,16 @@ def test_surface_ccd_min_distance_and_bad_input():
         bad = x0.copy()
         bad[0, 0] = np.nan
         surface_ccd(faces, bad, x0)
+
+
+@pytest.mark.parametrize("grid_axes", [2, 3])
+def test_grid_variants_equal_brute_force(monkeypatch, grid_axes):
+    monkeypatch.setattr(bp, "_GRID_AXES", grid_axes)
+    rng = np.random.default_rng(11)
+    la, ha = random_boxes(rng, 500, 1.0, 0.08)
+    lb, hb = random_boxes(rng, 300, 1.0, 0.03)
+    assert np.array_equal(bp.aabb_overlaps(la, ha), bp.brute_force_overlaps(la, ha))
+    assert np.array_equal(bp.aabb_overlaps(la, ha, lb, hb), bp.brute_force_overlaps(la, ha, lb, hb))
+    f, x0, x1 = perturbed_torus(rng, 16, 8, 0.05)
+    c, r = bp.candidates(f, x0, x1), bp.brute_force_candidates(f, x0, x1)
+    assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)

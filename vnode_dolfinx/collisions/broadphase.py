@@ -44,10 +44,13 @@ __all__ = [
     "swept_aabbs",
 ]
 
-#: Column width as a multiple of the mean box extent (largest column axis).
+#: Grid axes: 2 (columns across the sweep axis; measured fastest) or 3 (cells, the
+#: sweep running inside each cell).
+_GRID_AXES = 2
+#: Cell width as a multiple of the mean box extent (largest grid axis).
 _CELL_FACTOR = 1.5
-#: Boxes covering more columns than this are paired by direct tests instead.
-_MAX_COLUMNS = 16
+#: Boxes covering more cells than this are paired by direct tests instead.
+_MAX_CELLS = 16
 #: Largest number of (entry, entry) pairs expanded at once (bounds memory).
 _PAIR_CHUNK = 1 << 18
 
@@ -222,31 +225,50 @@ def _shared(i, j, verts_a, verts_b):
     return shared
 
 
-def _column_entries(ids, c_lo, c_hi, dims, rank, n_rank):
-    """Sorted packed entries of boxes ``ids`` in every grid column they cover.
+def _cell_entries(ids, c_lo, c_hi, dims, rank, n_rank):
+    """Sorted packed entries of boxes ``ids`` in every grid cell they cover.
 
-    An entry is ``(column * n_rank + rank) * 4 + corner``: the column's linear index,
-    the box's rank along the sweep axis, and two bits telling whether the column is
-    the box's lowest along the first (bit 0) and second (bit 1) column axis. Sorting
-    the packed integers sorts entries by column, then by the sweep coordinate; the
-    box is recovered from its rank.
+    An entry is ``(cell * n_rank + rank) << d | corner``: the cell's linear index, the
+    box's rank along the sweep axis, and ``d`` bits (one per grid axis) telling whether
+    the cell is the box's lowest along that axis. Sorting the packed integers sorts the
+    entries by cell, then by the sweep coordinate; the box is recovered from its rank.
+
+    Args:
+        ids: Boxes to enter, shape ``(n,)``.
+        c_lo: Lowest cell of every box along each grid axis, shape ``(d, N)``.
+        c_hi: Highest cell of every box along each grid axis, shape ``(d, N)``.
+        dims: Grid dimensions, shape ``(d,)``.
+        rank: Rank of every box along the sweep axis, shape ``(N,)``.
+        n_rank: Number of ranks.
     """
+    d = c_lo.shape[0]
     lo = c_lo[:, ids]
-    span = c_hi[:, ids] - lo + 1  # (2, n)
-    count = span[0] * span[1]
+    span = c_hi[:, ids] - lo + 1  # (d, n)
+    count = span.prod(axis=0)
     rep = np.repeat(np.arange(ids.size), count)
     k = np.arange(rep.size, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-    sx = span[0, rep]
-    dx = k % sx
-    dy = k // sx
-    col = (lo[0] + dims[0] * lo[1])[rep] + dx + dims[0] * dy
-    corner = (dx == 0).view(np.uint8) | ((dy == 0).view(np.uint8) << 1)
-    packed = (col * n_rank + rank[ids][rep]) * 4 + corner
+    cell = np.zeros(rep.size, dtype=np.int64)
+    corner = np.zeros(rep.size, dtype=np.int64)
+    stride = 1
+    base = np.zeros(ids.size, dtype=np.int64)
+    for a in range(d):
+        base += stride * lo[a]
+        if a < d - 1:
+            s = span[a, rep]
+            off = k % s
+            k //= s
+        else:
+            off = k
+        cell += stride * off
+        corner |= (off == 0).astype(np.int64) << a
+        stride *= int(dims[a])
+    cell += base[rep]
+    packed = ((cell * n_rank + rank[ids][rep]) << d) | corner
     packed.sort()
     return packed
 
 
-def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, test):
+def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, full, test):
     """Expand entry ranges ``[first, last)`` into box pairs and filter them."""
     count = np.maximum(last - first, 0)
     out = []
@@ -260,16 +282,16 @@ def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, test):
     for s, t in zip(cuts[:-1], cuts[1:]):
         owner, pos = _expand(first[s:t], count[s:t])
         ep = owner + s
-        # Overlapping boxes share the column max(c_lo_p, c_lo_q) (floor is monotone);
-        # a shared column is that one iff along each axis it is the lowest of p or q:
-        # so every pair is reported exactly once, in that column.
-        sel = np.flatnonzero((cor_p[ep] | cor_q[pos]) == 3)
+        # Overlapping boxes share the cell max(c_lo_p, c_lo_q) (floor is monotone); a
+        # shared cell is that one iff along each axis it is the lowest of p or of q:
+        # so every pair is reported exactly once, in that cell.
+        sel = np.flatnonzero((cor_p[ep] | cor_q[pos]) == full)
         out.append(test(box_p[ep[sel]], box_q[pos[sel]]))
     return out
 
 
 def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
-    """Overlapping box pairs by columns and sweeps; see :func:`aabb_overlaps`.
+    """Overlapping box pairs by a grid plus a sweep; see :func:`aabb_overlaps`.
 
     Inputs are already checked and column-major, ``(3, n)``; ``lb`` is ``None`` to
     pair A with itself. With ``verts_a`` ``(ka, n)`` and ``verts_b`` ``(kb, m)``
@@ -288,9 +310,12 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
         return empty
     origin = np.minimum(la.min(axis=1), lb.min(axis=1))
     top = np.maximum(ha.max(axis=1), hb.max(axis=1))
-    # sweep along the axis where the scene is thinnest; grid columns over the others
+    # sweep along the axis where the scene is thinnest; the grid over _GRID_AXES axes
     sw = int(np.argmin(top - origin))
-    ax = [k for k in range(3) if k != sw]
+    ax = [k for k in range(3) if k != sw] + ([sw] if _GRID_AXES == 3 else [])
+    other = [k for k in range(3) if k != sw]  # axes left to test after the sweep
+    d = len(ax)
+    full = (1 << d) - 1
     extent = float((top - origin)[ax].max())
     n_all = n_a + (0 if self_mode else n_b)
     if cell_size is None:
@@ -298,78 +323,78 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
         if not self_mode:
             ext += (hb[ax] - lb[ax]).max(axis=0).sum()
         h = _CELL_FACTOR * float(ext) / n_all
-        h = max(h, extent / n_all**0.5 / 4.0)  # (near) point boxes
+        h = max(h, extent / n_all ** (1.0 / d) / 4.0)  # (near) point boxes
     else:
         h = float(cell_size)
-    h = max(h, extent / 2.0**16, np.finfo(np.float64).tiny)  # packed keys fit in int64
-    o2 = origin[ax][:, None]
-    dims = np.floor((top[ax] - o2[:, 0]) / h).astype(np.int64) + 1
+    h = max(h, extent / 2.0 ** (36 // d), np.finfo(np.float64).tiny)
+    og = origin[ax][:, None]
+    dims = np.floor((top[ax] - og[:, 0]) / h).astype(np.int64) + 1
 
     def cells(lo, hi):
-        return (np.floor((lo[ax] - o2) / h).astype(np.int64),
-                np.floor((hi[ax] - o2) / h).astype(np.int64))
+        return (np.floor((lo[ax] - og) / h).astype(np.int64),
+                np.floor((hi[ax] - og) / h).astype(np.int64))
 
     ca_lo, ca_hi = cells(la, ha)
     cb_lo, cb_hi = (ca_lo, ca_hi) if self_mode else cells(lb, hb)
-    big_a = (ca_hi - ca_lo + 1).prod(axis=0) > _MAX_COLUMNS
-    big_b = big_a if self_mode else (cb_hi - cb_lo + 1).prod(axis=0) > _MAX_COLUMNS
+    big_a = (ca_hi - ca_lo + 1).prod(axis=0) > _MAX_CELLS
+    big_b = big_a if self_mode else (cb_hi - cb_lo + 1).prod(axis=0) > _MAX_CELLS
     small_a = np.flatnonzero(~big_a)
 
     # ranks along the sweep axis over the union of A and B (A first)
     zlo = la[sw] if self_mode else np.concatenate((la[sw], lb[sw]))
     perm = np.argsort(zlo, kind="stable")
     n_rank = perm.size
-    if (int(dims.prod()) * n_rank) >= 2**61:
+    if float(np.prod(dims.astype(float))) * n_rank * 2.0**d >= 2.0**62:
         raise ValueError("aabb_overlaps: too many boxes for the packed hash keys")
     rank = np.empty(n_rank, dtype=np.int64)
     rank[perm] = np.arange(n_rank)
     zsorted = zlo[perm]
 
     def decode(ent, offset):
-        r = ent >> 2
-        return perm[r % n_rank] - offset, r // n_rank, (ent & 3).astype(np.uint8)
+        r = ent >> d
+        return perm[r % n_rank] - offset, r // n_rank, (ent & full).astype(np.uint8)
 
-    ent_a = _column_entries(small_a, ca_lo, ca_hi, dims, rank[:n_a], n_rank)
-    box_a, col_a, cor_a = decode(ent_a, 0)
+    ent_a = _cell_entries(small_a, ca_lo, ca_hi, dims, rank[:n_a], n_rank)
+    box_a, cell_a, cor_a = decode(ent_a, 0)
     if self_mode:
         ent_b, box_b, cor_b = ent_a, box_a, cor_a
     else:
-        ent_b = _column_entries(np.flatnonzero(~big_b), cb_lo, cb_hi, dims, rank[n_a:], n_rank)
-        box_b, col_b, cor_b = decode(ent_b, n_a)
+        ent_b = _cell_entries(np.flatnonzero(~big_b), cb_lo, cb_hi, dims, rank[n_a:], n_rank)
+        box_b, cell_b, cor_b = decode(ent_b, n_a)
 
-    def test(i, j):  # exact closed test on the column axes (the sweep did the third)
-        k = ax[0]
+    def test(i, j):  # exact closed test on the other two axes (the sweep did its own)
+        k = other[0]
         keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
         i, j = i[keep], j[keep]
         if verts_a is not None:
             keep = ~_shared(i, j, verts_a, verts_b)
             i, j = i[keep], j[keep]
-        k = ax[1]
+        k = other[1]
         keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
         return np.stack((i[keep], j[keep]), axis=1)
 
-    # Sweep 1: entry p of A pairs with the entries of B in its column whose lower
-    # sweep coordinate lies in [lo_p, hi_p] (in self mode: the later entries).
+    # Sweep 1: entry p of A pairs with the entries of B in its cell whose lower sweep
+    # coordinate lies in [lo_p, hi_p] (in self mode: the later entries).
     r_hi = np.searchsorted(zsorted, ha[sw], side="right")[box_a]
-    last = np.searchsorted(ent_b, (col_a * n_rank + r_hi) * 4, side="left")
+    last = np.searchsorted(ent_b, (cell_a * n_rank + r_hi) << d, side="left")
     if self_mode:
         first = np.arange(1, ent_a.size + 1, dtype=np.int64)
     else:
         r_lo = np.searchsorted(zsorted, la[sw], side="left")[box_a]
-        first = np.searchsorted(ent_b, (col_a * n_rank + r_lo) * 4, side="left")
-    out = _pairs_in_ranges(first, last, box_a, cor_a, box_b, cor_b, test)
+        first = np.searchsorted(ent_b, (cell_a * n_rank + r_lo) << d, side="left")
+    out = _pairs_in_ranges(first, last, box_a, cor_a, box_b, cor_b, full, test)
     if not self_mode:
-        # Sweep 2: entry q of B pairs with the entries of A in its column whose lower
+        # Sweep 2: entry q of B pairs with the entries of A in its cell whose lower
         # sweep coordinate lies in (lo_q, hi_q] (equal lower ends were in sweep 1).
         r_lo = np.searchsorted(zsorted, lb[sw], side="right")[box_b]
         r_hi = np.searchsorted(zsorted, hb[sw], side="right")[box_b]
-        first = np.searchsorted(ent_a, (col_b * n_rank + r_lo) * 4, side="left")
-        last = np.searchsorted(ent_a, (col_b * n_rank + r_hi) * 4, side="left")
+        first = np.searchsorted(ent_a, (cell_b * n_rank + r_lo) << d, side="left")
+        last = np.searchsorted(ent_a, (cell_b * n_rank + r_hi) << d, side="left")
         out += _pairs_in_ranges(
-            first, last, box_b, cor_b, box_a, cor_a, lambda q, p: test(p, q)
+            first, last, box_b, cor_b, box_a, cor_a, full, lambda q, p: test(p, q)
         )
 
-    # boxes covering many columns: test them against every box directly
+    # boxes covering many cells: test them against every box directly
     direct = []
     ids = np.flatnonzero(big_a)
     if ids.size:
@@ -390,7 +415,7 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
         return empty
     pairs = np.concatenate(out)
     if self_mode:
-        pairs.sort(axis=1)
+        pairs = np.stack((pairs.min(axis=1), pairs.max(axis=1)), axis=1)
     return pairs
 
 
