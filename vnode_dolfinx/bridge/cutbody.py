@@ -291,9 +291,9 @@ def _space_kind(V) -> str:
     layout = V.dofmap.dof_layout
     tdim = V.mesh.topology.dim
     n = layout.num_dofs
-    if n == tdim + 1 and layout.num_entity_dofs(0) == 1:
+    if n == tdim + 1 and len(layout.entity_dofs(0, 0)) == 1:
         return "P1"
-    if n == 1 and layout.num_entity_dofs(tdim) == 1:
+    if n == 1 and len(layout.entity_dofs(tdim, 0)) == 1:
         return "DG0"
     raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs "
                      "per cell")

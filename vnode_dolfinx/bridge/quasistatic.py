@@ -54,9 +54,9 @@ _count = itertools.count()
 def lame(E: float, nu: float, plane_stress: bool = False) -> tuple[float, float]:
     """Lamé parameters ``(mu, lambda)``; 2D uses plane strain unless ``plane_stress``."""
     if not (np.isfinite(E) and E > 0):
-        raise ValueError(f"Young's modulus E must be positive, got {E!r}")
+        raise ValueError(f"Young's modulus E must be positive, got {float(E)!r}")
     if not (-1.0 < nu < 0.5):
-        raise ValueError(f"Poisson's ratio nu must lie in (-1, 0.5), got {nu!r}")
+        raise ValueError(f"Poisson's ratio nu must lie in (-1, 0.5), got {float(nu)!r}")
     mu = E / (2 * (1 + nu))
     lam = E * nu / ((1 + nu) * (1 - 2 * nu))
     if plane_stress:

@@ -161,7 +161,7 @@ class CutState:
             bad = ~((l_a > 0) & (l_a < 1))
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                raise CutError(f"edge {int(e_a[i])}: interpolation fraction {l_a[i]!r} "
+                raise CutError(f"edge {int(e_a[i])}: interpolation fraction {float(l_a[i])!r} "
                                "is not in (0, 1)")
             offered[e_a] = np.clip(l_a, self.eps, 1.0 - self.eps)
 
