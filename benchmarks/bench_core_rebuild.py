@@ -17,28 +17,17 @@ Run: ``python benchmarks/bench_core_rebuild.py [--quick]``; JSON goes to stdout 
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _harness import emit, parse_args  # noqa: E402
+
 from vnode_dolfinx.core import CutState, ParentMesh, build_topology, cut_level_set, cut_plane
 from vnode_dolfinx.core.meshgen import box_tetrahedra
-
-
-def emit(name: str, value: float, baseline: float, target: float, **params) -> dict:
-    rec = {"name": name, "value": value, "baseline": baseline,
-           "ratio": value / baseline if baseline else None, "target": target,
-           "pass": None, "params": params}
-    rec["pass"] = bool(rec["ratio"] is not None and rec["ratio"] <= target) if target else None
-    out = Path("out/bench")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{name}.json").write_text(json.dumps(rec, indent=2))
-    print(json.dumps(rec))
-    return rec
 
 
 def best_of(f, repeat: int = 3) -> float:
@@ -56,15 +45,6 @@ def parent_box(n: int) -> ParentMesh:
     return parent
 
 
-def stack() -> str:
-    try:
-        import dolfinx
-
-        return f"dolfinx {dolfinx.__version__}, python {platform.python_version()}"
-    except ImportError:
-        return f"no dolfinx, python {platform.python_version()}"
-
-
 def bench_vs_create_mesh(n: int) -> None:
     from mpi4py import MPI
 
@@ -75,9 +55,11 @@ def bench_vs_create_mesh(n: int) -> None:
     t_vna = best_of(lambda: build_topology(state))
     topo = build_topology(state)
     t_cm = best_of(lambda: _compat.create_mesh(MPI.COMM_SELF, topo.cells, topo.x), repeat=2)
-    emit("vna_vs_create_mesh", t_vna, t_cm, 0.3, num_cells=parent.num_cells,
-         replicas=topo.num_replicas, cut_cells=len(state.cut_cells), ranks=1, stack=stack(),
-         unit="s")
+    emit("vna_vs_create_mesh", t_vna, t_cm, 0.3,
+         {"num_cells": parent.num_cells, "replicas": topo.num_replicas,
+          "cut_cells": len(state.cut_cells)},
+         notes="value: virtual node algorithm after a planar cut; baseline: dolfinx "
+               "create_mesh of the same replica mesh on one rank")
 
 
 def bench_locality(n: int) -> None:
@@ -90,9 +72,12 @@ def bench_locality(n: int) -> None:
                          + 1e-3 * x[:, 1])
     t_small = best_of(lambda: build_topology(small))
     t_half = best_of(lambda: build_topology(half), repeat=2)
-    emit("vna_locality", t_small, t_half, 0.1, num_cells=parent.num_cells,
-         small_fraction=len(small.cut_cells) / parent.num_cells,
-         half_fraction=len(half.cut_cells) / parent.num_cells, stack=stack(), unit="s")
+    emit("vna_locality", t_small, t_half, 0.1,
+         {"num_cells": parent.num_cells,
+          "small_fraction": len(small.cut_cells) / parent.num_cells,
+          "half_fraction": len(half.cut_cells) / parent.num_cells},
+         notes="value: rebuild after a cut touching about 1 % of the cells; baseline: "
+               "one touching about half of them, same mesh")
 
 
 def bench_time_per_cell(sizes: list[int]) -> None:
@@ -108,15 +93,14 @@ def bench_time_per_cell(sizes: list[int]) -> None:
         del parent, state
     per_cell = np.array(per_cell)
     dev = float(np.max(np.abs(per_cell / per_cell.mean() - 1.0)))
-    emit("vna_time_per_cell", dev, 1.0, 0.3, num_cells=cells,
-         seconds_per_cell=per_cell.tolist(), stack=stack(),
-         note="value is the largest relative deviation of time per cell from the mean")
+    emit("vna_time_per_cell", dev, 1.0, 0.3,
+         {"num_cells": cells, "seconds_per_cell": per_cell.tolist()}, unit="1",
+         notes="value: largest relative deviation of the rebuild time per cell from the "
+               "mean over the sizes; baseline 1")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
-    args = ap.parse_args()
+    args = parse_args(__doc__.splitlines()[0])
     if args.quick:
         bench_vs_create_mesh(12)
         bench_locality(16)

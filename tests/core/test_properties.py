@@ -314,3 +314,22 @@ def test_shell_cut_by_plane_and_blade():
     assert topo.num_fragments == 1 and topo.num_virtual > 0
     # the shell's material surface is its sub-triangles: same area, no cancellation
     np.testing.assert_allclose(material_surface(topo).area(), 1.0, rtol=1e-12)
+
+
+@SETTINGS
+@given(normal=normals, offset=st.floats(-0.3, 0.3))
+def test_shell_plane_cuts_conserve_area_and_split_in_two(normal, offset):
+    """Shells (triangles in 3D): the material surface is the material sub-triangles, so
+    its area is the sheet's; one plane across the sheet makes two fragments."""
+    parent = _cache.setdefault("shell", ParentMesh.from_arrays(*sheet_triangles(8)))
+    n = np.array([normal[0], normal[1], normal[2]], dtype=float)
+    n[:2] += 1e-3  # the plane must cross the sheet (not lie in it)
+    n[2] *= 0.5
+    p = np.array([0.5, 0.5, 0.0]) + offset * np.r_[n[:2] / np.linalg.norm(n[:2]), 0.0]
+    topo = build_topology(cut_plane(CutState.empty(parent), p, n))
+    assert topo.num_fragments == 2
+    np.testing.assert_allclose(topo.material_volume.sum(), 1.0, rtol=1e-12)
+    s = material_surface(topo)
+    np.testing.assert_allclose(s.area(), 1.0, rtol=1e-12)
+    vn = s.vertex_node[s.vertex_node >= 0]
+    assert topo.node_is_real[vn].all()
