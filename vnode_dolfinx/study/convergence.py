@@ -105,6 +105,7 @@ def run_ladder(
                         "dofs": best.num_dofs,
                         "wall_time": best.wall_time,
                         "solve_time": best.timings["solve"],
+                        "mesh_time": best.timings["mesh_generation"],
                         "K_I": float(np.mean([t["K_I"] for t in best.tips])),
                         "K_ref": best.tips[0].get("reference_K_I", np.nan),
                         "error": float(np.max(np.abs(errs))),
@@ -156,12 +157,12 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
     """The markdown table of a ladder and its reach times."""
     buf = io.StringIO()
     buf.write(f"### {title}\n\n")
-    buf.write("| curve | n = W/h | dofs | wall time [s] | K_I | error |\n")
-    buf.write("|---|---:|---:|---:|---:|---:|\n")
+    buf.write("| curve | n = W/h | dofs | wall time [s] | of which meshing [s] | K_I | error |\n")
+    buf.write("|---|---:|---:|---:|---:|---:|---:|\n")
     for r in rows:
         buf.write(
             f"| {r['curve']} | {r['n']} | {r['dofs']} | {r['wall_time']:.2f} | "
-            f"{r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
+            f"{r['mesh_time']:.2f} | {r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
         )
     buf.write(
         f"\nReference K_I = {rows[0]['K_ref']:.5f}. Run time at which each curve "

@@ -671,6 +671,7 @@ def _build_body(comm: MPI.Comm, case: SifCase):
     x = cells = None
     err = None
     nsplit = 0
+    t0 = time.perf_counter()
     if comm.rank == 0:
         try:
             x, cells = plate_mesh(case)
@@ -679,12 +680,13 @@ def _build_body(comm: MPI.Comm, case: SifCase):
         except ValueError as e:
             err = e
     raise_on_all(comm, err)
+    t_mesh = comm.bcast(time.perf_counter() - t0, root=0)
     body = CutBody.from_arrays(comm, x, cells)
     if case.method == "embedded":
         tips = cut_crack(body, case.plate, case.tip_placement)
     else:
         tips = [t[0] for t in case.plate.tips()]
-    return body, tips, comm.bcast(nsplit, root=0)
+    return body, tips, {"split_nodes": comm.bcast(nsplit, root=0), "mesh_generation": t_mesh}
 
 
 def solve_plate(body, case: SifCase):
@@ -728,7 +730,7 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     timings = {}
     comm.barrier()
     t0 = time.perf_counter()
-    body, tips, nsplit = _build_body(comm, case)
+    body, tips, built = _build_body(comm, case)
     t1 = time.perf_counter()
     res = solve_plate(body, case)
     t2 = time.perf_counter()
@@ -747,6 +749,7 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     )
     t3 = time.perf_counter()
     timings = {
+        "mesh_generation": built["mesh_generation"],
         "mesh_and_crack": t1 - t0,
         "solve": t2 - t1,
         "sif": t3 - t2,
@@ -777,7 +780,7 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     ncells = int(comm.allreduce(body.mesh.topology.index_map(2).size_local, op=MPI.SUM))
     info = {
         "ranks": comm.size,
-        "split_nodes": nsplit,
+        "split_nodes": built["split_nodes"],
         "cut_cells": summ["cut_cells"],
         "virtual_nodes": summ["virtual_nodes"],
         "iterations": res.iterations,
