@@ -12,38 +12,42 @@ zero of ``F`` in the (closed) domain: contact exactly at ``t = 0`` or ``t = 1``,
 exactly on an edge or a vertex of the face, counts.
 
 Method (an inclusion-based root finder in the manner of Tight-Inclusion CCD, Wang et
-al. 2021, vectorised over all queries at once):
+al. 2021, vectorised over all queries at once; details in ``docs/collisions.md``):
 
-- ``F`` is *multilinear* in ``(t, u, v)`` (degree at most one in each parameter), so
-  over any axis-aligned box its exact range per coordinate is spanned by its values at
-  the eight box corners. Each corner value is computed in ``float64`` with a rigorous
-  forward error bound ``err = gamma_7 * 18 * M`` per coordinate (``gamma_7 = 7u/(1-7u)``,
+- ``F = A(t) + u B(t) + v C(t)`` is *multilinear* in ``(t, u, v)``, so over an
+  axis-aligned box its exact range per coordinate is spanned by its eight corner
+  values. Each corner value is computed in ``float64`` with a rigorous forward error
+  bound ``err = 1.01 gamma_7 18 M`` per coordinate (``gamma_7 = 7u/(1-7u)``,
   ``u = 2^-53``, ``M`` the largest magnitude of that coordinate over the eight input
-  points), derived from the standard bound ``|fl(E) - E| <= gamma_k E_abs`` for an
-  expression of depth ``k`` (here 7) whose absolute-value form ``E_abs`` is at most
-  ``18 M``. Box bounds are dyadic rationals, so bisection midpoints are exact.
-- A box is discarded only if, for some coordinate, the corner values lie entirely above
-  ``+eps`` or entirely below ``-eps`` (``eps = err + min_distance``): then ``F`` has
-  provably no zero (no point closer than ``min_distance`` in the max-norm) in it.
-  For vertex-face, a box is also discarded if it lies entirely outside the triangle
-  ``u + v <= 1`` (tested with rounding that can only keep boxes).
-- Surviving boxes are bisected along the parameter whose width is largest relative
-  to its tolerance; a box becomes *terminal* when every width is below its tolerance
-  (chosen so that ``F`` varies by at most ``tolerance`` over the box) or when its whole
-  range lies inside ``[-eps, eps]``. A terminal box makes the query a hit; its lower
-  time bound is a candidate time of impact, and live boxes starting later are dropped.
-  Boxes are processed earliest-first per query (a bounded number per round) so that
-  sliding or resting contacts, whose zero sets are curves or surfaces, stay cheap.
-- A query that needs more than ``max_checks`` box evaluations is reported as a hit at
-  the earliest time still undecided (conservative; counted in :func:`ccd_stats`).
+  points): every monomial passes through at most 7 roundings and the absolute-value
+  form of the expression is at most ``18 M`` (Higham, ch. 3). Box bounds are floats
+  that enter as exact inputs, and bisection at any float midpoint covers a box exactly.
+- A fourth component ``n . F``, with the box's own direction ``n = B x C`` (triangle
+  normal or common normal of the edges) at mid time, is bounded the same way
+  (``gamma_10``); it refutes near-coplanar boxes that no coordinate can.
+- A box is discarded only if some component's corner values, widened by
+  ``err + min_distance``, exclude zero (NaN comparisons keep it); for vertex-face also
+  if it lies outside the triangle ``u + v <= 1`` (rounding can only keep boxes).
+- Surviving boxes are bisected along the parameter contributing most to the range of
+  the component closest to excluding zero. A box is *terminal* when all coordinate
+  ranges are below ``max(tolerance, 64 err)`` or all widths below their parameter
+  tolerances; it makes the query a hit and its lower time bound is a candidate time of
+  impact ``T``. Boxes are processed depth first, a bounded number per query per round;
+  once ``T`` is known, boxes starting at or after it are dropped and the rest clipped
+  to end at ``T``, so only an earlier contact is searched for (this keeps sliding and
+  resting contacts, whose zero sets are curves or surfaces, cheap).
+- A query needing more than ``max_checks`` box evaluations is reported as a hit at its
+  earliest undecided time (conservative; counted in :func:`ccd_stats`).
 
 Guarantees: no false negatives (a query with a zero of ``F`` in the closed domain is
-always a hit) whatever the rounding, and the reported ``toi`` is a lower bound of the
-earliest time of contact. A hit may be a false positive only if the two primitives come
-within about ``tolerance + min_distance`` (max-norm of ``F``) of each other, or if the
-check budget was exhausted. On the 7,279 sample queries of the Wang et al. benchmark
-(``../shared/data/ccd-sample-queries``) there are no false negatives; see
-``docs/collisions.md`` for the false-positive count.
+always a hit) whatever the rounding; the reported ``toi`` is a lower bound of the
+earliest time of contact. A hit may be a false positive only if the primitives come
+within about ``max(tolerance, 64 err) + min_distance`` (max-norm of ``F``) of each
+other, or if the budget was exhausted. On the 7,279 sample queries of the Wang et al.
+benchmark (``../shared/data/ccd-sample-queries``, 435 collisions) there are 0 false
+negatives and 85 (vertex-face) + 125 (edge-edge) false positives at ``tolerance =
+1e-6``, all of them within about ``1e-11`` of contact (ipctk's Tight-Inclusion: 85 +
+135).
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ _ERR_FACTOR_N = 1.01 * 18.0 * (10.0 * _U / (1.0 - 10.0 * _U))
 _TINY = float(np.finfo(np.float64).tiny)
 #: Largest coordinate magnitude accepted (no overflow anywhere in the bounds).
 _MAX_COORD = 1e150
-#: Smallest box width ever produced by bisection (keeps midpoints exact).
+#: Smallest box width ever bisected (far above rounding resolution in [0, 1]).
 _MIN_WIDTH = 2.0**-40
 
 
@@ -381,7 +385,8 @@ def _solve(
             xt, idx, sb, lo[:, idx], hi[:, idx], e[:, idx], ratio[:, idx], tolerance
         )
         cols = np.arange(sq.size)
-        mid = 0.5 * (sb[2 * dim, cols] + sb[2 * dim + 1, cols])  # exact: dyadic bounds
+        # children [lo, mid] and [mid, hi] cover the box exactly whatever mid's rounding
+        mid = 0.5 * (sb[2 * dim, cols] + sb[2 * dim + 1, cols])
         left = sb.copy()
         left[2 * dim + 1, cols] = mid
         sb[2 * dim, cols] = mid
@@ -455,7 +460,7 @@ def vertex_face(
     *,
     max_checks: int = 100_000,
     boxes_per_round: int = 8,
-    chunk_size: int = 65_536,
+    chunk_size: int = 32_768,
 ) -> CCDResult:
     """Continuous collision detection of points against moving triangles.
 
@@ -502,7 +507,7 @@ def edge_edge(
     *,
     max_checks: int = 100_000,
     boxes_per_round: int = 8,
-    chunk_size: int = 65_536,
+    chunk_size: int = 32_768,
 ) -> CCDResult:
     """Continuous collision detection of moving edge pairs.
 
