@@ -105,9 +105,14 @@ def main() -> None:
     edges = bp.surface_edges(faces)
     n_prim = len(x0) + len(edges) + len(faces)
     params: dict = {
-        "scene": f"two interlocked tori {nu}x{nv}", "vertices": len(x0), "edges": len(edges),
-        "faces": len(faces), "primitives": n_prim, "timer": "process_time (CPU s)",
-        "goal_primitives_per_s": GOAL, "load_average": os.getloadavg()[0],
+        "scene": f"two interlocked tori {nu}x{nv}",
+        "vertices": len(x0),
+        "edges": len(edges),
+        "faces": len(faces),
+        "primitives": n_prim,
+        "timer": "process_time (CPU s)",
+        "goal_primitives_per_s": GOAL,
+        "load_average": os.getloadavg()[0],
     }
 
     bp.candidates(faces[:100], x0, x1)  # warm up
@@ -118,11 +123,15 @@ def main() -> None:
         best = min(best, time.process_time() - t)
         best_wall = min(best_wall, time.perf_counter() - w)
     value = n_prim / best
-    params.update({
-        "ours_seconds": best, "ours_primitives_per_wall_s": n_prim / best_wall,
-        "ours_vf_candidates": len(cand.vf), "ours_ee_candidates": len(cand.ee),
-        "goal_met": bool(value >= GOAL),
-    })
+    params.update(
+        {
+            "ours_seconds": best,
+            "ours_primitives_per_wall_s": n_prim / best_wall,
+            "ours_vf_candidates": len(cand.vf),
+            "ours_ee_candidates": len(cand.ee),
+            "goal_met": bool(value >= GOAL),
+        }
+    )
 
     # brute force on a subset (first faces of the first torus), scaled quadratically
     sub = faces[: max(len(faces) // 64, 200)]
@@ -147,14 +156,21 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "scene.npz"
             np.savez(path, x0=x0, x1=x1, edges=edges, faces=faces)
-            res = subprocess.run([py, "-c", IPCTK_SCRIPT, str(path), str(repeats)],
-                                 capture_output=True, text=True, check=True)
+            res = subprocess.run(
+                [py, "-c", IPCTK_SCRIPT, str(path), str(repeats)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
         out = json.loads(res.stdout.strip().splitlines()[-1])
         for name in ("HashGrid", "LBVH", "SweepAndPrune"):
             if name in out:
                 r = out[name]
-                params[f"ipctk_{name}"] = {"primitives_per_s": n_prim / r["cpu"],
-                                           "vf_candidates": r["vf"], "ee_candidates": r["ee"]}
+                params[f"ipctk_{name}"] = {
+                    "primitives_per_s": n_prim / r["cpu"],
+                    "vf_candidates": r["vf"],
+                    "ee_candidates": r["ee"],
+                }
         if "HashGrid" in out:
             baseline = n_prim / out["HashGrid"]["cpu"]
             base_name = f"ipctk {out['version']} HashGrid, 1 thread"

@@ -87,7 +87,9 @@ def run_ipctk(python: str, queries: dict[str, tuple[np.ndarray, np.ndarray]]) ->
         np.savez(path, **{f"{k}_x{j}": q[j] for k, q in queries.items() for j in (0, 1)})
         res = subprocess.run(
             [python, "-c", IPCTK_SCRIPT, str(path), str(TOLERANCE), str(IPCTK_MAX_ITERATIONS)],
-            capture_output=True, text=True, check=True,
+            capture_output=True,
+            text=True,
+            check=True,
         )
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -99,19 +101,28 @@ def cubic_ccd(x0: np.ndarray, x1: np.ndarray, vertex_face: bool) -> np.ndarray:
     baseline that misses collisions on degenerate queries.
     """
     d = x1 - x0
+
+    def lin(i, j):  # x_i - x_j as a linear polynomial (value at t = 0, slope)
+        return x0[:, i] - x0[:, j], d[:, i] - d[:, j]
+
     if vertex_face:  # det(f1 - f0, f2 - f0, p - f0)
-        a, b, c = (x0[:, 2] - x0[:, 1], d[:, 2] - d[:, 1]), (x0[:, 3] - x0[:, 1], d[:, 3] - d[:, 1]), \
-            (x0[:, 0] - x0[:, 1], d[:, 0] - d[:, 1])
+        a, b, c = lin(2, 1), lin(3, 1), lin(0, 1)
     else:  # det(ea1 - ea0, eb1 - eb0, eb0 - ea0)
-        a, b, c = (x0[:, 1] - x0[:, 0], d[:, 1] - d[:, 0]), (x0[:, 3] - x0[:, 2], d[:, 3] - d[:, 2]), \
-            (x0[:, 2] - x0[:, 0], d[:, 2] - d[:, 0])
+        a, b, c = lin(1, 0), lin(3, 2), lin(2, 0)
     # (a0 + t a1) x (b0 + t b1) . (c0 + t c1): cubic coefficients, highest first
     k0 = np.cross(a[0], b[0])
     k1 = np.cross(a[0], b[1]) + np.cross(a[1], b[0])
     k2 = np.cross(a[1], b[1])
     dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
-    coef = np.stack((dot(k2, c[1]), dot(k2, c[0]) + dot(k1, c[1]), dot(k1, c[0]) + dot(k0, c[1]),
-                     dot(k0, c[0])), axis=1)
+    coef = np.stack(
+        (
+            dot(k2, c[1]),
+            dot(k2, c[0]) + dot(k1, c[1]),
+            dot(k1, c[0]) + dot(k0, c[1]),
+            dot(k0, c[0]),
+        ),
+        axis=1,
+    )
     n = x0.shape[0]
     hit = np.zeros(n, dtype=bool)
     roots = np.full((n, 3), np.nan)
@@ -124,7 +135,7 @@ def cubic_ccd(x0: np.ndarray, x1: np.ndarray, vertex_face: bool) -> np.ndarray:
         if sel.size == 0:
             continue
         cm = np.zeros((sel.size, deg, deg))
-        cm[:, 0, :] = -coef[sel, top + 1:] / coef[sel, top, None]
+        cm[:, 0, :] = -coef[sel, top + 1 :] / coef[sel, top, None]
         if deg > 1:
             cm[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
         ev = np.linalg.eigvals(cm)
@@ -170,8 +181,12 @@ def main() -> None:
     n_total = sum(d.truth.size for d in data.values())
     fns = {"vertex-face": ccd.vertex_face, "edge-edge": ccd.edge_edge}
     repeats = 1 if args.quick else 3
-    params: dict = {"queries": n_total, "tolerance": TOLERANCE, "timer": "process_time (CPU s)",
-                    "load_average": os.getloadavg()[0]}
+    params: dict = {
+        "queries": n_total,
+        "tolerance": TOLERANCE,
+        "timer": "process_time (CPU s)",
+        "load_average": os.getloadavg()[0],
+    }
 
     ours_cpu = 0.0
     ours_wall = 0.0
@@ -226,7 +241,10 @@ def main() -> None:
                 "queries_per_s": d.truth.size / r["cpu"],
                 "same_answers": int((ours.hit == hit).sum()),
                 "median_toi_ours_minus_ipctk": float(
-                    np.median(ours.toi[both] - np.asarray(r["toi"])[both])) if both.any() else None,
+                    np.median(ours.toi[both] - np.asarray(r["toi"])[both])
+                )
+                if both.any()
+                else None,
             }
         baseline = n_total / cpu
         params["baseline"] = (

@@ -29,11 +29,13 @@ def test_aabb_overlaps_equals_brute_force(seed):
     if seed % 3 == 0:  # snap to a lattice: touching faces, edges and corners
         la, lb = np.round(la * 8) / 8, np.round(lb * 8) / 8
         ha, hb = np.maximum(la, np.round(ha * 8) / 8), np.maximum(lb, np.round(hb * 8) / 8)
-    assert np.array_equal(bp.aabb_overlaps(la, ha, lb, hb), bp.brute_force_overlaps(la, ha, lb, hb))
+    ref = bp.brute_force_overlaps(la, ha, lb, hb)
+    assert np.array_equal(bp.aabb_overlaps(la, ha, lb, hb), ref)
     assert np.array_equal(bp.aabb_overlaps(la, ha), bp.brute_force_overlaps(la, ha))
     # any cell size gives the same set
     for h in (0.01, 0.3, 5.0):
-        assert np.array_equal(bp.aabb_overlaps(la, ha, cell_size=h), bp.brute_force_overlaps(la, ha))
+        got = bp.aabb_overlaps(la, ha, cell_size=h)
+        assert np.array_equal(got, bp.brute_force_overlaps(la, ha))
 
 
 def test_aabb_overlaps_degenerate_sets():
@@ -49,9 +51,8 @@ def test_aabb_overlaps_degenerate_sets():
     lo, hi = random_boxes(rng, 300, 1.0, 0.01)
     lo[7], hi[7] = -5.0, 5.0
     assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
-    assert np.array_equal(
-        bp.aabb_overlaps(lo[:50], hi[:50], lo, hi), bp.brute_force_overlaps(lo[:50], hi[:50], lo, hi)
-    )
+    ref = bp.brute_force_overlaps(lo[:50], hi[:50], lo, hi)
+    assert np.array_equal(bp.aabb_overlaps(lo[:50], hi[:50], lo, hi), ref)
 
 
 def perturbed_torus(rng, nu, nv, motion):
@@ -63,7 +64,8 @@ def perturbed_torus(rng, nu, nv, motion):
 @pytest.mark.parametrize("seed", range(8))
 def test_candidates_equal_brute_force(seed):
     rng = np.random.default_rng(seed)
-    f, x0, x1 = perturbed_torus(rng, rng.integers(6, 30), rng.integers(4, 14), rng.choice([0.0, 0.05, 0.3]))
+    nu, nv = rng.integers(6, 30), rng.integers(4, 14)
+    f, x0, x1 = perturbed_torus(rng, nu, nv, rng.choice([0.0, 0.05, 0.3]))
     inflation = rng.choice([0.0, 0.01])
     c = bp.candidates(f, x0, x1, inflation=inflation)
     r = bp.brute_force_candidates(f, x0, x1, inflation=inflation)
@@ -140,7 +142,7 @@ def test_surface_ccd_falling_sheet():
     x0 = np.vstack([xa, xb])
     faces = np.vstack([fa, fb + len(xa)])
     x1 = x0.copy()
-    x1[len(xa):, 2] -= 2.0  # falls to z = -1: crosses z = 0 at t = 1/2
+    x1[len(xa) :, 2] -= 2.0  # falls to z = -1: crosses z = 0 at t = 1/2
     res = surface_ccd(faces, x0, x1)
     assert len(res.vf) > 0 and len(res.ee) > 0
     assert 0.5 - 1e-6 <= res.toi <= 0.5

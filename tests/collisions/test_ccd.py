@@ -57,8 +57,10 @@ def test_sample_queries_no_false_negatives(samples, record_property):
     fn_mask = data.truth & ~res.hit
     fp_mask = ~data.truth & res.hit
     record_property(f"{kind}_false_positives", int(fp_mask.sum()))
-    print(f"{kind}: {data.truth.size} queries, {int(data.truth.sum())} collide, "
-          f"false negatives {int(fn_mask.sum())}, false positives {int(fp_mask.sum())}")
+    print(
+        f"{kind}: {data.truth.size} queries, {int(data.truth.sum())} collide, "
+        f"false negatives {int(fn_mask.sum())}, false positives {int(fp_mask.sum())}"
+    )
     assert not fn_mask.any(), (
         f"{kind}: false negatives in scenes {sorted(set(data.scene[fn_mask]))}, "
         f"queries {np.flatnonzero(fn_mask)[:10]}"
@@ -185,38 +187,93 @@ def test_vertex_face_min_distance():
     "a0, a1, b0, b1, toi",
     [
         # a along x falls through b along y: crossing at the midpoints at t = 1/2
-        ([[0, 0.5, 1], [1, 0.5, 1]], [[0, 0.5, -1], [1, 0.5, -1]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]], 0.5),
+        (
+            [[0, 0.5, 1], [1, 0.5, 1]],
+            [[0, 0.5, -1], [1, 0.5, -1]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            0.5,
+        ),
         # crossing at an endpoint of b
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]], 0.5),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            0.5,
+        ),
         # endpoint meets endpoint
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[1, 0, 0], [1, 1, 0]], [[1, 0, 0], [1, 1, 0]], 0.5),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[1, 0, 0], [1, 1, 0]],
+            [[1, 0, 0], [1, 1, 0]],
+            0.5,
+        ),
         # touching at t = 0, separating
-        ([[0, 0.5, 0], [1, 0.5, 0]], [[0, 0.5, 1], [1, 0.5, 1]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]], 0.0),
+        (
+            [[0, 0.5, 0], [1, 0.5, 0]],
+            [[0, 0.5, 1], [1, 0.5, 1]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            0.0,
+        ),
         # touching exactly at t = 1
-        ([[0, 0.5, 1], [1, 0.5, 1]], [[0, 0.5, 0], [1, 0.5, 0]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]], 1.0),
+        (
+            [[0, 0.5, 1], [1, 0.5, 1]],
+            [[0, 0.5, 0], [1, 0.5, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            1.0,
+        ),
         # parallel edges, overlapping, meet (collinear) at t = 1/2
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[0.5, 0, 0], [1.5, 0, 0]], [[0.5, 0, 0], [1.5, 0, 0]], 0.5),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[0.5, 0, 0], [1.5, 0, 0]],
+            [[0.5, 0, 0], [1.5, 0, 0]],
+            0.5,
+        ),
         # parallel edges meeting end to end
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[1, 0, 0], [2, 0, 0]], [[1, 0, 0], [2, 0, 0]], 0.5),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[1, 0, 0], [2, 0, 0]],
+            [[1, 0, 0], [2, 0, 0]],
+            0.5,
+        ),
         # coplanar (z = 0): a sweeps across b along x
-        ([[-1, 0, 0], [-1, 1, 0]], [[1, 0, 0], [1, 1, 0]],
-         [[0, 0.5, 0], [0, 2, 0]], [[0, 0.5, 0], [0, 2, 0]], 0.5),
+        (
+            [[-1, 0, 0], [-1, 1, 0]],
+            [[1, 0, 0], [1, 1, 0]],
+            [[0, 0.5, 0], [0, 2, 0]],
+            [[0, 0.5, 0], [0, 2, 0]],
+            0.5,
+        ),
         # coplanar and collinear: a slides along its line into b
-        ([[-3, 0, 0], [-2, 0, 0]], [[1, 0, 0], [2, 0, 0]],
-         [[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [1, 0, 0]], 0.5),
+        (
+            [[-3, 0, 0], [-2, 0, 0]],
+            [[1, 0, 0], [2, 0, 0]],
+            [[0, 0, 0], [1, 0, 0]],
+            [[0, 0, 0], [1, 0, 0]],
+            0.5,
+        ),
         # both move: a down, b up, meeting at t = 1/4
-        ([[0, 0.5, 1], [1, 0.5, 1]], [[0, 0.5, -1], [1, 0.5, -1]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 2], [0.5, 1, 2]], 0.25),
+        (
+            [[0, 0.5, 1], [1, 0.5, 1]],
+            [[0, 0.5, -1], [1, 0.5, -1]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 2], [0.5, 1, 2]],
+            0.25,
+        ),
         # a degenerate edge (a point) hits b's interior
-        ([[0.5, 0.5, 1], [0.5, 0.5, 1]], [[0.5, 0.5, -1], [0.5, 0.5, -1]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]], 0.5),
+        (
+            [[0.5, 0.5, 1], [0.5, 0.5, 1]],
+            [[0.5, 0.5, -1], [0.5, 0.5, -1]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            0.5,
+        ),
     ],
 )
 def test_edge_edge_known_toi(a0, a1, b0, b1, toi):
@@ -229,23 +286,47 @@ def test_edge_edge_known_toi(a0, a1, b0, b1, toi):
     "a0, a1, b0, b1",
     [
         # passes just beyond b's endpoint
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[0.5, 1e-4, 0], [0.5, 1, 0]], [[0.5, 1e-4, 0], [0.5, 1, 0]]),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[0.5, 1e-4, 0], [0.5, 1, 0]],
+            [[0.5, 1e-4, 0], [0.5, 1, 0]],
+        ),
         # parallel edges, disjoint along their line
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[1 + 1e-4, 0, 0], [2, 0, 0]], [[1 + 1e-4, 0, 0], [2, 0, 0]]),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[1 + 1e-4, 0, 0], [2, 0, 0]],
+            [[1 + 1e-4, 0, 0], [2, 0, 0]],
+        ),
         # parallel edges passing each other 1e-4 apart
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, -1], [1, 0, -1]],
-         [[0, 1e-4, 0], [1, 1e-4, 0]], [[0, 1e-4, 0], [1, 1e-4, 0]]),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, -1], [1, 0, -1]],
+            [[0, 1e-4, 0], [1, 1e-4, 0]],
+            [[0, 1e-4, 0], [1, 1e-4, 0]],
+        ),
         # stops short
-        ([[0, 0.5, 1], [1, 0.5, 1]], [[0, 0.5, 1e-4], [1, 0.5, 1e-4]],
-         [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]]),
+        (
+            [[0, 0.5, 1], [1, 0.5, 1]],
+            [[0, 0.5, 1e-4], [1, 0.5, 1e-4]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+            [[0.5, 0, 0], [0.5, 1, 0]],
+        ),
         # coplanar, never overlapping
-        ([[-1, 0, 0], [-1, 1, 0]], [[1, 0, 0], [1, 1, 0]],
-         [[0, 1 + 1e-4, 0], [0, 2, 0]], [[0, 1 + 1e-4, 0], [0, 2, 0]]),
+        (
+            [[-1, 0, 0], [-1, 1, 0]],
+            [[1, 0, 0], [1, 1, 0]],
+            [[0, 1 + 1e-4, 0], [0, 2, 0]],
+            [[0, 1 + 1e-4, 0], [0, 2, 0]],
+        ),
         # skew and static
-        ([[0, 0, 1], [1, 0, 1]], [[0, 0, 1], [1, 0, 1]],
-         [[0.5, -1, 0], [0.5, 1, 0]], [[0.5, -1, 0], [0.5, 1, 0]]),
+        (
+            [[0, 0, 1], [1, 0, 1]],
+            [[0, 0, 1], [1, 0, 1]],
+            [[0.5, -1, 0], [0.5, 1, 0]],
+            [[0.5, -1, 0], [0.5, 1, 0]],
+        ),
     ],
 )
 def test_edge_edge_near_misses(a0, a1, b0, b1):
@@ -255,8 +336,12 @@ def test_edge_edge_near_misses(a0, a1, b0, b1):
 
 
 def test_edge_edge_min_distance():
-    q = ee_query([[0, 0.5, 1], [1, 0.5, 1]], [[0, 0.5, 0.01], [1, 0.5, 0.01]],
-                 [[0.5, 0, 0], [0.5, 1, 0]], [[0.5, 0, 0], [0.5, 1, 0]])
+    q = ee_query(
+        [[0, 0.5, 1], [1, 0.5, 1]],
+        [[0, 0.5, 0.01], [1, 0.5, 0.01]],
+        [[0.5, 0, 0], [0.5, 1, 0]],
+        [[0.5, 0, 0], [0.5, 1, 0]],
+    )
     assert not ccd.edge_edge(*q).hit[0]
     res = ccd.edge_edge(*q, min_distance=0.02)
     assert res.hit[0] and 0.98 / 0.99 - 1e-5 <= res.toi[0] <= 0.98 / 0.99
@@ -273,7 +358,9 @@ weights = st.sampled_from([0.0, 0.25, 0.5, 0.75, 1.0])
 @given(
     tri=st.lists(st.lists(dyadic, min_size=3, max_size=3), min_size=3, max_size=3),
     vel=st.lists(st.lists(dyadic, min_size=3, max_size=3), min_size=4, max_size=4),
-    ts=times, u=weights, v=weights,
+    ts=times,
+    u=weights,
+    v=weights,
 )
 def test_vertex_face_constructed_contacts(tri, vel, ts, u, v):
     """Exact dyadic queries with a contact at a known time are hits with toi <= t*."""
@@ -294,7 +381,9 @@ def test_vertex_face_constructed_contacts(tri, vel, ts, u, v):
 @given(
     ends=st.lists(st.lists(dyadic, min_size=3, max_size=3), min_size=3, max_size=3),
     vel=st.lists(st.lists(dyadic, min_size=3, max_size=3), min_size=4, max_size=4),
-    ts=times, u=weights, v=weights,
+    ts=times,
+    u=weights,
+    v=weights,
 )
 def test_edge_edge_constructed_contacts(ends, vel, ts, u, v):
     """Edge b is placed through the point at u on edge a, at time t*."""

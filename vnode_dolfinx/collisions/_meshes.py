@@ -59,7 +59,9 @@ def sheet(
     a = i * (n + 1) + j
     b = a + (n + 1)
     faces = np.concatenate(
-        (np.stack((a, b, b + 1), axis=-1).reshape(-1, 3),
-         np.stack((a, b + 1, a + 1), axis=-1).reshape(-1, 3))
+        (
+            np.stack((a, b, b + 1), axis=-1).reshape(-1, 3),
+            np.stack((a, b + 1, a + 1), axis=-1).reshape(-1, 3),
+        )
     )
     return x, faces.astype(np.int64)

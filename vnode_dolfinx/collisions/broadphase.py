@@ -29,6 +29,7 @@ which the tests check on random meshes. All indices are local (``int64``).
 
 from __future__ import annotations
 
+import itertools
 from typing import NamedTuple
 
 import numpy as np
@@ -100,8 +101,7 @@ def _check_faces(faces: npt.ArrayLike, num_vertices: int, name: str) -> npt.NDAr
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(
-            f"{name}: face {i} {f[i].tolist()} has a vertex index outside "
-            f"[0, {num_vertices})"
+            f"{name}: face {i} {f[i].tolist()} has a vertex index outside [0, {num_vertices})"
         )
     degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     if degenerate.any():
@@ -279,7 +279,7 @@ def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, full, test):
     n_chunks = int(csum[-1]) // _PAIR_CHUNK + 1
     cuts = np.searchsorted(csum, np.arange(1, n_chunks) * _PAIR_CHUNK)
     cuts = np.unique(np.concatenate(([0], cuts, [count.size])))
-    for s, t in zip(cuts[:-1], cuts[1:]):
+    for s, t in itertools.pairwise(cuts):
         owner, pos = _expand(first[s:t], count[s:t])
         ep = owner + s
         # Overlapping boxes share the cell max(c_lo_p, c_lo_q) (floor is monotone); a
@@ -331,8 +331,10 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
     dims = np.floor((top[ax] - og[:, 0]) / h).astype(np.int64) + 1
 
     def cells(lo, hi):
-        return (np.floor((lo[ax] - og) / h).astype(np.int64),
-                np.floor((hi[ax] - og) / h).astype(np.int64))
+        return (
+            np.floor((lo[ax] - og) / h).astype(np.int64),
+            np.floor((hi[ax] - og) / h).astype(np.int64),
+        )
 
     ca_lo, ca_hi = cells(la, ha)
     cb_lo, cb_hi = (ca_lo, ca_hi) if self_mode else cells(lb, hb)
@@ -525,7 +527,9 @@ def candidates(
         if e.size == 0:
             e = np.zeros((0, 2), dtype=np.int64)
         if e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer):
-            raise ValueError(f"candidates: edges must be integers of shape (num_edges, 2), got {e.shape}")
+            raise ValueError(
+                f"candidates: edges must be integers of shape (num_edges, 2), got {e.shape}"
+            )
         e = e.astype(np.int64)
         bad = ((e < 0) | (e >= a.shape[0])).any(axis=1) | (e[:, 0] == e[:, 1])
         if bad.any():
@@ -551,9 +555,7 @@ def candidates(
     used[f.ravel()] = True
     verts = np.flatnonzero(used)  # vertices on the surface only
     lo_f, hi_f = boxes(f)
-    vf = _overlaps(
-        lo[:, verts], hi[:, verts], lo_f, hi_f, cell_size, verts[None, :], f.T.copy()
-    )
+    vf = _overlaps(lo[:, verts], hi[:, verts], lo_f, hi_f, cell_size, verts[None, :], f.T.copy())
     vf[:, 0] = verts[vf[:, 0]]
     lo_e, hi_e = boxes(e)
     ee = _overlaps(lo_e, hi_e, None, None, cell_size, e.T.copy())

@@ -443,8 +443,13 @@ def _run(
     for s in range(0, n, max(int(chunk_size), 1)):
         sl = slice(s, s + int(chunk_size))
         h, t, st = _solve(
-            a[sl], b[sl], vertex_face, float(tolerance), float(min_distance),
-            int(max_checks), int(boxes_per_round),
+            a[sl],
+            b[sl],
+            vertex_face,
+            float(tolerance),
+            float(min_distance),
+            int(max_checks),
+            int(boxes_per_round),
         )
         hit[sl], toi[sl], checks[sl], exhausted[sl] = h, t, st.checks, st.budget_exhausted
         rounds += st.rounds
@@ -494,7 +499,14 @@ def vertex_face(
             or a parameter is negative.
     """
     return _run(
-        x0, x1, True, tolerance, min_distance, max_checks, boxes_per_round, chunk_size,
+        x0,
+        x1,
+        True,
+        tolerance,
+        min_distance,
+        max_checks,
+        boxes_per_round,
+        chunk_size,
         "vertex_face",
     )
 
@@ -541,6 +553,13 @@ def edge_edge(
             or a parameter is negative.
     """
     return _run(
-        x0, x1, False, tolerance, min_distance, max_checks, boxes_per_round, chunk_size,
+        x0,
+        x1,
+        False,
+        tolerance,
+        min_distance,
+        max_checks,
+        boxes_per_round,
+        chunk_size,
         "edge_edge",
     )
