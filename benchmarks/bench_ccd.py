@@ -8,9 +8,10 @@ repeats. Baseline, measured in the same run on the same queries: ipctk's
 ``TightInclusionCCD`` (tolerance 1e-6, max_iterations 1e6, one query per call, one
 thread), run in-process
 if ``ipctk`` imports, else through ``--ipctk-python`` (default ``$VNODE_IPCTK_PYTHON``
-or ``/tmp/venv-ipc/bin/python``); without ipctk, a vectorised plain floating-point
-cubic solver (the classic coplanarity-cubic CCD, which misses collisions). False
-negatives and positives of all three are recorded in ``params``.
+or ``/tmp/venv-ipc/bin/python``); without ipctk (and with ``--quick``), this solver
+called once per query on a subset. A vectorised plain floating-point cubic solver (the
+classic coplanarity-cubic CCD, which misses collisions) is measured too. False
+negatives and positives of all are recorded in ``params``.
 """
 
 from __future__ import annotations
@@ -252,8 +253,17 @@ def main() -> None:
             f"{IPCTK_MAX_ITERATIONS}, one query per call, 1 thread)"
         )
     else:
-        baseline = params["cubic_queries_per_s"]
-        params["baseline"] = "plain float cubic (vectorised; not conservative)"
+        # our own solver called once per query (how a scalar CCD library is used), on
+        # every 20th query
+        cpu, count = 0.0, 0
+        for kind, d in data.items():
+            t = time.process_time()
+            for i in range(0, d.truth.size, 20):
+                fns[kind](d.x0[i : i + 1], d.x1[i : i + 1], TOLERANCE)
+            cpu += time.process_time() - t
+            count += len(range(0, d.truth.size, 20))
+        baseline = count / cpu
+        params["baseline"] = "this solver, one query per call (every 20th query); no ipctk"
     emit(
         "ccd_throughput",
         value=value,
