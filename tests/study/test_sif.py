@@ -337,3 +337,59 @@ def test_cli_convergence_writes_files(mpi_tmp_path, comm, capsys):
         assert (out / f"sif_convergence.{ext}").is_file()
     text = (out / "sif_convergence.md").read_text()
     assert "embedded, structured" in text and "conforming, structured" in text
+
+
+# ------------------------------------------------------------------ 3D penny
+def test_penny_crack_opens_over_the_whole_disc(comm, assert_all):
+    """Every vertex of the crack layer that projects into the disc gets a virtual
+    copy; duplicated vertices stay within a cell of the circle (no solve)."""
+    from vnode_dolfinx.bridge.cutbody import CutBody
+    from vnode_dolfinx.study.penny import PennyCase, cut_penny, effective_radius, penny_mesh
+
+    case = PennyCase(a=0.2, h=0.05, grading=1.6)
+    x, cells = penny_mesh(case)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    c = np.full(3, 0.5)
+    assert_all(cut_penny(body, c, case.a) > 0, "no cut")
+    topo, lp = body.topology, body.local
+    xv = lp.parent.x
+    dz = np.abs(xv[:, 2] - 0.5)
+    layer = dz < case.h  # the two planes bounding the crack layer
+    rho = np.linalg.norm(xv[:, :2] - c[:2], axis=1)
+    dup = np.zeros(len(xv), bool)
+    dup[topo.node_parent[~topo.node_is_real]] = True
+    mine = lp.vertex_owner == comm.rank
+    inside = layer & (rho < case.a) & mine
+    assert_all(dup[inside].all(), "a vertex inside the disc is not duplicated")
+    assert_all((rho[dup & mine] < case.a + 2 * case.h).all(), "duplicated far outside")
+    a_eff, closed = effective_radius(body, 0.5)
+    assert_all(closed == 0 and case.a <= a_eff < case.a + case.h, f"a_eff {a_eff}")
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"a": -0.1}, "radius must be positive"),
+        ({"a": 0.6}, "reaches the boundary"),
+        ({"E": -1.0}, "Young's modulus"),
+        ({"h": 0.2}, "mesh size"),
+    ],
+)
+def test_penny_bad_input(kw, message):
+    from vnode_dolfinx.study.penny import PennyCase, run_penny
+
+    with pytest.raises(ValueError, match=message):
+        run_penny(PennyCase(**kw))
+
+
+@pytest.mark.slow
+def test_penny_K_along_the_front():
+    """K_I = 2 sigma sqrt(a/pi) within 3 % at a/h = 6, uniform along the front."""
+    from vnode_dolfinx.study.penny import PennyCase, run_penny
+
+    d = run_penny(PennyCase(a=0.15, h=0.025)).as_dict()
+    assert abs(d["error_K_I_mean"]) < 0.03, d
+    assert d["K_I_max"] - d["K_I_min"] < 0.03 * d["K_I_mean"]
+    assert all(abs(s["K_II_interaction"]) < 0.02 * s["K_I"] for s in d["stations"])

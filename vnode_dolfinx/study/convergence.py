@@ -210,6 +210,14 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
             )
         for tol in (0.02, 0.01):
             ax.axhline(tol, color="0.6", lw=0.8, ls=":")
+            ax.annotate(
+                f"{100 * tol:g} %",
+                (0.01, tol),
+                xycoords=("axes fraction", "data"),
+                fontsize=7,
+                color="0.4",
+                va="bottom",
+            )
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel("|K_I / K_ref - 1|")
         ax.set_title(title, fontsize=10)

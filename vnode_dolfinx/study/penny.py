@@ -152,12 +152,22 @@ def penny_mesh(case: PennyCase) -> tuple[Array, npt.NDArray[np.int64]]:
     return x, cells
 
 
-def cut_penny(body, centre: Array, a: float, rule: str = "section") -> int:
-    """Cut the disc into the body; returns the number of cut cells (global).
+def cut_penny(body, centre: Array, a: float, rule: str = "any") -> int:
+    """Cut a disc of radius ``a`` in the plane ``z = centre[2]`` into the body and
+    rebuild it (collective).
 
-    ``rule`` decides which crossed cells are cut: ``"section"`` (the centroid of the
-    cell's section lies in the disc), ``"any"`` (a vertex projects into the disc) or
-    ``"all"`` (every vertex does)."""
+    Args:
+        body: the uncut body (the plane must not pass through vertices).
+        centre: ``(3,)`` centre of the disc.
+        a: its radius.
+        rule: which crossed cells are cut: ``"any"`` (default: a vertex projects into
+            the disc, so every vertex inside gets a virtual copy and the crack opens
+            over the whole disc), ``"section"`` (the centroid of the cell's section
+            lies in the disc) or ``"all"`` (every vertex projects into it).
+
+    Returns:
+        The number of cut cells (global).
+    """
     from vnode_dolfinx.bridge._mpi import raise_on_all
     from vnode_dolfinx.core import CutError, cut_cells_with_planes
 
