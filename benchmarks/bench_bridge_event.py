@@ -45,6 +45,7 @@ def event(n: int) -> dict:
     comm = MPI.COMM_WORLD
     x, c = box_tetrahedra(n) if comm.rank == 0 else (None, None)
     body = CutBody.from_arrays(comm, x, c)
+    solve_quasistatic(body, E, NU, GRIPS)  # warm-up: form compilation, caches
     with timer(comm) as t_uncut:
         r0 = solve_quasistatic(body, E, NU, GRIPS)
     with timer(comm) as t_rebuild:
