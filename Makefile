@@ -16,7 +16,7 @@ PY_LATEST := $(VENV_LATEST)/bin/python
 MPIRUN ?= $(shell test -x /usr/bin/mpirun && echo /usr/bin/mpirun || command -v mpirun)
 MPIRUN_LATEST ?= $(VENV_LATEST)/bin/mpirun
 # The main demo; every demo takes --quick and --out DIR.
-DEMO ?= demos/demo_elasticity.py
+DEMO ?= demos/demo_scalpel.py
 DEMO_ARGS ?=
 NP ?= 1
 
