@@ -209,3 +209,22 @@ def test_grid_variants_equal_brute_force(monkeypatch, grid_axes):
     f, x0, x1 = perturbed_torus(rng, 16, 8, 0.05)
     c, r = bp.candidates(f, x0, x1), bp.brute_force_candidates(f, x0, x1)
     assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+
+
+def test_bimodal_box_sizes(monkeypatch):
+    """Many huge boxes among small ones: the coarse-grid path equals brute force."""
+    monkeypatch.setattr(bp, "_DIRECT_MAX", 8)
+    rng = np.random.default_rng(2)
+    lo, hi = random_boxes(rng, 1500, 10.0, 0.01)
+    big = rng.random(1500) < 0.1
+    hi[big] = lo[big] + 5.0 + rng.random((big.sum(), 3)) * 5.0
+    hi[:20] = lo[:20] + 40.0  # a few huge even at the coarse scale
+    calls = []
+    inner = bp._big_pairs
+    monkeypatch.setattr(bp, "_big_pairs", lambda *a: calls.append(a[0].shape[1]) or inner(*a))
+    assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
+    assert np.array_equal(
+        bp.aabb_overlaps(lo[:700], hi[:700], lo[700:], hi[700:]),
+        bp.brute_force_overlaps(lo[:700], hi[:700], lo[700:], hi[700:]),
+    )
+    assert max(calls) > 8  # the coarse grid was used

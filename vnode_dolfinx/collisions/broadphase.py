@@ -22,7 +22,8 @@ over all boxes (``O(N log N)`` in the number of entries ``N``):
    boxes' intersection (two bits per entry), so no pair is reported twice and no
    ``unique`` is needed; then the exact closed test on the two column axes.
 
-Boxes covering more than a few columns (rare) are tested against all boxes directly.
+Boxes covering more than 16 columns (rare) are paired on a coarser grid of their own
+size (recursively), or tested against all boxes directly when there are few.
 The result equals the brute-force ``O(n m)`` test (:func:`brute_force_overlaps`),
 which the tests check on random meshes. All indices are local (``int64``).
 """
@@ -52,6 +53,8 @@ _GRID_AXES = 2
 _CELL_FACTOR = 1.5
 #: Boxes covering more cells than this are paired by direct tests instead.
 _MAX_CELLS = 16
+#: Up to this many large boxes are tested against all boxes directly.
+_DIRECT_MAX = 256
 #: Largest number of (entry, entry) pairs expanded at once (bounds memory).
 _PAIR_CHUNK = 1 << 18
 
@@ -290,6 +293,16 @@ def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, full, test):
     return out
 
 
+def _big_pairs(la, ha, lb, hb):
+    """Overlaps of a few large boxes A with boxes B, all ``(3, n)``; pairs ``(i, j)``."""
+    if la.shape[1] <= _DIRECT_MAX:
+        return brute_force_overlaps(la.T, ha.T, lb.T, hb.T)
+    # a grid sized for the large boxes; smaller boxes of B cover a column or two there
+    # (boxes large even at this scale recurse on a strictly smaller set)
+    h = _CELL_FACTOR * float((ha - la).max(axis=0).mean())
+    return _overlaps(la, ha, lb, hb, cell_size=h)
+
+
 def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
     """Overlapping box pairs by a grid plus a sweep; see :func:`aabb_overlaps`.
 
@@ -396,18 +409,19 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
             first, last, box_b, cor_b, box_a, cor_a, full, lambda q, p: test(p, q)
         )
 
-    # boxes covering many cells: test them against every box directly
+    # boxes covering many cells: paired with every box by a coarser grid at their own
+    # scale (or directly when few), so bimodal box sizes never go quadratic
     direct = []
     ids = np.flatnonzero(big_a)
     if ids.size:
-        p = brute_force_overlaps(la[:, ids].T, ha[:, ids].T, lb.T, hb.T)
+        p = _big_pairs(la[:, ids], ha[:, ids], lb, hb)
         p[:, 0] = ids[p[:, 0]]
         if self_mode:  # each unordered pair once: big-small, or big-big with i < j
             p = p[(p[:, 0] != p[:, 1]) & (~big_a[p[:, 1]] | (p[:, 0] < p[:, 1]))]
         direct.append(p)
     ids = np.flatnonzero(big_b)
     if not self_mode and ids.size:
-        p = brute_force_overlaps(lb[:, ids].T, hb[:, ids].T, la[:, small_a].T, ha[:, small_a].T)
+        p = _big_pairs(lb[:, ids], hb[:, ids], la[:, small_a], ha[:, small_a])
         direct.append(np.stack((small_a[p[:, 1]], ids[p[:, 0]]), axis=1))
     for p in direct:
         if verts_a is not None:
@@ -430,8 +444,8 @@ def aabb_overlaps(
 ) -> npt.NDArray[np.int64]:
     """All pairs of overlapping (closed) axis-aligned boxes, by spatial hashing.
 
-    Boxes that would cover more than a few dozen cells (rare with the default cell
-    size) are tested against all boxes directly instead of being hashed.
+    Boxes that would cover more than 16 columns (rare with the default cell size) are
+    paired on a coarser grid of their own size, or directly when there are few.
 
     Args:
         lo_a: Lower corners of boxes A, shape ``(n, 3)``.
