@@ -165,8 +165,8 @@ def swept_aabbs(
     if inflation:
         if not (np.isfinite(inflation) and inflation >= 0.0):
             raise ValueError(f"swept_aabbs: inflation must be finite and >= 0, got {inflation}")
-        lo = lo - inflation
-        hi = hi + inflation
+        lo = np.nextafter(lo - inflation, -np.inf)  # outwards, rounding included
+        hi = np.nextafter(hi + inflation, np.inf)
     return lo, hi
 
 
@@ -554,9 +554,11 @@ def candidates(
     if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0.0):
         raise ValueError(f"candidates: cell_size must be finite and > 0, got {cell_size}")
     # column-major boxes (3, n) of vertices, faces and edges
-    lo = np.minimum(a, b).T - inflation
-    hi = np.maximum(a, b).T + inflation
-    lo, hi = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+    lo = np.ascontiguousarray(np.minimum(a, b).T)
+    hi = np.ascontiguousarray(np.maximum(a, b).T)
+    if inflation:  # widened outwards, rounding included
+        lo = np.nextafter(lo - inflation, -np.inf)
+        hi = np.nextafter(hi + inflation, np.inf)
 
     def boxes(el):
         l, h = lo[:, el[:, 0]], hi[:, el[:, 0]]
