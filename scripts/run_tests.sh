@@ -15,6 +15,10 @@ PY=${1:?usage: run_tests.sh PYTHON MPIRUN [pytest args...]}
 MPIRUN=${2:?usage: run_tests.sh PYTHON MPIRUN [pytest args...]}
 shift 2
 TESTS=${TESTS:-tests}
+# Absolute paths: tests start mpirun from other working directories.
+abspath() { if [[ "$1" == */* && -e "$1" ]]; then echo "$(cd "${1%/*}" && pwd)/${1##*/}"; else echo "$1"; fi; }
+PY=$(abspath "$PY")
+MPIRUN=$(abspath "$MPIRUN")
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export VNODE_MPIRUN="$MPIRUN" MPLBACKEND=Agg PYTHONDONTWRITEBYTECODE=1
 

@@ -61,6 +61,7 @@ __all__ = [
     "keep_in_place_partitioner",
     "linear_problem",
     "model_to_mesh",
+    "num_entity_dofs",
     "original_cell_index",
     "petsc_vec",
     "scatter_reverse_add",
@@ -545,6 +546,21 @@ def dofmap_array(V: dolfinx.fem.FunctionSpace) -> npt.NDArray[np.int32]:
         n = V.dofmap.dof_layout.num_dofs
         return np.asarray(lst.array, dtype=np.int32).reshape(-1, n)
     return np.asarray(lst, dtype=np.int32)
+
+
+def num_entity_dofs(layout: typing.Any, dim: int) -> int:
+    """Number of dofs on each entity of dimension ``dim`` of a cell.
+
+    Args:
+        layout: ``V.dofmap.dof_layout``.
+        dim: Entity dimension (0: vertices, ..., tdim: the cell).
+
+    Returns:
+        The count (``num_entity_dofs(dim)`` on 0.5.2; ``len(entity_dofs(dim, 0))`` later).
+    """
+    if hasattr(layout, "num_entity_dofs"):
+        return int(layout.num_entity_dofs(dim))
+    return len(layout.entity_dofs(dim, 0))
 
 
 def entities_to_geometry(

@@ -90,6 +90,10 @@ def test_spaces():
     assert T.dofmap.index_map_bs == 4
     assert _compat.dofmap_array(V).shape == (len(cells), 3)
     assert _compat.geometry_dofmap(msh).shape == (len(cells), 3)
+    P1, DG0 = _compat.function_space(msh), _compat.function_space(msh, "DG", 0)
+    assert _compat.num_entity_dofs(P1.dofmap.dof_layout, 0) == 1
+    assert _compat.num_entity_dofs(DG0.dofmap.dof_layout, 0) == 0
+    assert _compat.num_entity_dofs(DG0.dofmap.dof_layout, 2) == 1
     import dolfinx.fem
 
     u = dolfinx.fem.Function(V)
