@@ -19,6 +19,8 @@ MPIRUN_LATEST ?= $(VENV_LATEST)/bin/mpirun
 DEMO ?= demos/demo_scalpel.py
 DEMO_ARGS ?=
 NP ?= 1
+# e.g. BENCH_ARGS='--quick --only elasticity_slice' or '--ranks 2'
+BENCH_ARGS ?=
 
 export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
@@ -53,14 +55,13 @@ test-latest: setup-latest
 	@bash scripts/run_tests.sh $(PY_LATEST) $(MPIRUN_LATEST)
 
 bench: setup
-	$(PY) benchmarks/run_all.py --out out/bench
+	$(PY) benchmarks/run_all.py --out out/bench $(BENCH_ARGS)
 
 $(VENV)/bin/ruff: | setup
 	$(PY) -m pip install -q ruff==0.17.7
 
 lint: $(VENV)/bin/ruff
 	$(VENV)/bin/ruff check .
-
 
 format: $(VENV)/bin/ruff
 	$(VENV)/bin/ruff check --fix .
