@@ -1,0 +1,403 @@
+"""The fracture step: which cells break, and with which cut (paper section 7).
+
+:class:`Fracture` holds the options (validated up front against a parent mesh) and
+turns a cut state plus per-cell Cauchy stresses into a new cut state. Pure NumPy; the
+MPI wrapper is :func:`vnode_dolfinx.fracture.body.fracture_body_step`.
+
+A step, on the state before the step (decisions of one step never see each other):
+
+1. smooth the stress and apply the Rankine condition to the biased tensor
+   (:mod:`~vnode_dolfinx.fracture.criterion`);
+2. for each breaking cell outside the no-crack region, try the candidate cuts allowed
+   with its present cuts (4 corner + 3 quad cuts of a tetrahedron, 3 corner cuts of a
+   triangle). Edges that have an embedded node keep it (snapping to the crack of the
+   neighbours); the other edges are cut by the plane of normal ``n`` (the fracture
+   normal) through the mean of the candidate's existing nodes (the centroid if none).
+   A candidate whose plane misses an edge that needs a new node is dropped.
+   A candidate *extends* a crack when one of its edges already has an embedded node.
+   Quality ``|n_cut . n|`` (minus ``quad_penalty`` for quads) must reach
+   ``min_quality``; the best extending candidate wins. A cell with no extending
+   candidate may start a new crack only if it is an allowed initiation point;
+3. prescored cells (nodal level set ``phi``) use the cut ``phi`` gives them, with
+   fractions from the nodal values;
+4. new embedded nodes proposed for the same edge by two cells: the cell with the
+   smaller key (global id) wins, so the result does not depend on the partition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ..core.cutstate import CutState
+from ..core.mesh import ParentMesh
+from .criterion import (
+    _bit_edge_order,
+    _normals_from_points,
+    edge_points,
+    face_adjacency,
+    local_lam,
+    per_cell,
+    per_cut_threshold,
+    propagation_direction,
+    rankine,
+    smooth_stress,
+    unit_directions,
+)
+
+__all__ = ["Fracture", "Decisions"]
+
+
+@dataclass(frozen=True)
+class Decisions:
+    """The cuts one fracture step wants (parent cell numbering of the mesh).
+
+    Attributes:
+        cells: ``(m,)`` breaking cells.
+        bits: ``(m,)`` the cut type bit mask each one gets.
+        excess: ``(m,)`` Rankine excess (how far above threshold).
+        initiation: ``(m,)`` True where the cut starts a new crack (needs budget).
+        edge_ids: ``(p,)`` parent edges that need a new embedded node.
+        edge_lam: ``(p,)`` fractions from the edge's lower vertex id.
+        edge_cell: ``(p,)`` the cell proposing each node.
+        edge_existing: ``(p,)`` True where the edge already had a node in the state
+            the decision was made on (``edge_lam`` is then that node: ranks that hold
+            the cell but not the cell that made the node get it this way).
+    """
+
+    cells: npt.NDArray[np.int64]
+    bits: npt.NDArray[np.int64]
+    excess: npt.NDArray[np.float64]
+    initiation: npt.NDArray[np.bool_]
+    edge_ids: npt.NDArray[np.int64]
+    edge_lam: npt.NDArray[np.float64]
+    edge_cell: npt.NDArray[np.int64]
+    edge_existing: npt.NDArray[np.bool_]
+
+    def subset(self, keep: npt.NDArray[np.bool_]) -> Decisions:
+        """The decisions of the cells where ``keep`` ``(m,)`` is True."""
+        kc = self.cells[keep]
+        ke = np.isin(self.edge_cell, kc)
+        return Decisions(kc, self.bits[keep], self.excess[keep], self.initiation[keep],
+                         self.edge_ids[ke], self.edge_lam[ke], self.edge_cell[ke],
+                         self.edge_existing[ke])
+
+
+def _popcount(x: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    c = np.zeros_like(x)
+    y = x.copy()
+    while (y != 0).any():
+        c += y & 1
+        y >>= 1
+    return c
+
+
+class Fracture:
+    """Brittle fracture with control (paper section 7).
+
+    Args:
+        parent: the parent mesh; per-cell options are in its cell numbering.
+        tensile_threshold: positive; scalar, per cut number (first, second, third
+            cut: later cuts usually need more) or ``(num_cells, max_cuts)``.
+        compressive_threshold: positive magnitude, same forms; None: never.
+        passes: stress smoothing passes (volume-weighted over face neighbours).
+        beta0, beta1, beta2: scalar or ``(num_cells,)`` weights of the stress, the
+            propagation bias ``p p^T`` and the grain bias ``g g^T``.
+        grain: ``(gdim,)`` or ``(num_cells, gdim)`` grain direction (rest space).
+        bias_adjacency: whose cuts make ``p``: ``"crack"`` (cells sharing an edge
+            with an embedded node) or ``"face"`` (face neighbours, as PhysBAM).
+        min_quality: a candidate cut needs ``|n_cut . n| - penalty >= min_quality``.
+        quad_penalty: subtracted from the quality of quad cuts.
+        lam_clamp: new embedded nodes lie at fractions in ``[lam_clamp, 1 - lam_clamp]``.
+        initiation_budget: how many new cracks may start over the whole run
+            (None: unlimited among the allowed initiation points).
+        initiation_cells: ``(num_cells,)`` bool region where cracks may start.
+        seeds: ``(s, gdim)`` seed points; with ``seed_radii`` (scalar or ``(s,)``),
+            cells whose centroid is within a radius may start a crack. Without
+            ``initiation_cells`` and ``seeds``, every cell may (subject to the budget).
+        no_crack: ``(num_cells,)`` bool region that is never cut.
+        prescore_phi: ``(num_vertices,)`` nodal level set; prescored cells crack
+            along ``phi = 0``.
+        prescored: ``(num_cells,)`` bool prescored cells; default where ``phi``
+            changes sign.
+
+    Raises:
+        ValueError: naming the option, for a threshold that is not positive, a
+            zero-length direction, an array of the wrong size, ...
+    """
+
+    def __init__(self, parent: ParentMesh, tensile_threshold, *,
+                 compressive_threshold=None, passes: int = 4, beta0=1.0, beta1=0.0,
+                 beta2=0.0, grain=None, bias_adjacency: str = "crack", min_quality: float = 0.5,
+                 quad_penalty: float = 0.05, lam_clamp: float = 0.05,
+                 initiation_budget: int | None = 0, initiation_cells=None, seeds=None,
+                 seed_radii=None, no_crack=None, prescore_phi=None, prescored=None):
+        self.parent = parent
+        nc, gdim = parent.num_cells, parent.gdim
+        self.max_cuts = 3 if parent.k == 4 else 2
+        self.tensile = per_cut_threshold("tensile_threshold", tensile_threshold, nc,
+                                         self.max_cuts)
+        self.compressive = per_cut_threshold("compressive_threshold", compressive_threshold,
+                                             nc, self.max_cuts, allow_none=True)
+        if int(passes) != passes or passes < 0:
+            raise ValueError(f"passes: must be a non-negative integer, got {passes!r}")
+        self.passes = int(passes)
+        self.beta0 = per_cell("beta0", beta0, nc)
+        self.beta1 = per_cell("beta1", beta1, nc)
+        self.beta2 = per_cell("beta2", beta2, nc)
+        self.grain = unit_directions("grain", grain, nc, gdim)
+        if bias_adjacency not in ("crack", "face"):
+            raise ValueError(f"bias_adjacency: must be 'crack' or 'face', got "
+                             f"{bias_adjacency!r}")
+        self.bias_adjacency = bias_adjacency
+        if not 0.0 <= min_quality <= 1.0:
+            raise ValueError(f"min_quality: must lie in [0, 1], got {min_quality!r}")
+        self.min_quality = float(min_quality)
+        if not 0.0 <= quad_penalty < 1.0:
+            raise ValueError(f"quad_penalty: must lie in [0, 1), got {quad_penalty!r}")
+        self.quad_penalty = float(quad_penalty)
+        if not 0.0 < lam_clamp < 0.5:
+            raise ValueError(f"lam_clamp: must lie in (0, 0.5), got {lam_clamp!r}")
+        self.lam_clamp = float(lam_clamp)
+        if initiation_budget is not None and (int(initiation_budget) != initiation_budget
+                                              or initiation_budget < 0):
+            raise ValueError("initiation_budget: must be a non-negative integer or None, "
+                             f"got {initiation_budget!r}")
+        self.initiation_budget = None if initiation_budget is None else int(initiation_budget)
+        self.initiations_used = 0
+        self.no_crack = self._mask("no_crack", no_crack)
+        cen = parent.x[parent.cells].mean(axis=1)
+        eligible = None
+        if initiation_cells is not None:
+            eligible = self._mask("initiation_cells", initiation_cells)
+        if seeds is not None:
+            s = np.asarray(seeds, dtype=np.float64)
+            if s.ndim != 2 or s.shape[1] != gdim:
+                raise ValueError(f"seeds: must have shape (s, {gdim}), got {s.shape}")
+            if seed_radii is None:
+                raise ValueError("seed_radii: required with seeds")
+            r = np.asarray(seed_radii, dtype=np.float64)
+            r = np.full(len(s), float(r)) if r.ndim == 0 else r
+            if r.shape != (len(s),) or not (r > 0).all():
+                raise ValueError(f"seed_radii: must be positive, scalar or ({len(s)},)")
+            near = (np.linalg.norm(cen[:, None, :] - s[None], axis=2) <= r[None]).any(axis=1)
+            eligible = near if eligible is None else (eligible | near)
+        elif seed_radii is not None:
+            raise ValueError("seed_radii: given without seeds")
+        self.eligible = np.ones(nc, dtype=bool) if eligible is None else eligible
+        self.phi = None
+        self.prescored = np.zeros(nc, dtype=bool)
+        if prescore_phi is not None:
+            phi = np.asarray(prescore_phi, dtype=np.float64)
+            if phi.shape != (parent.num_vertices,) or not np.isfinite(phi).all():
+                raise ValueError(f"prescore_phi: must be finite with shape "
+                                 f"({parent.num_vertices},) (one value per parent vertex), "
+                                 f"got {phi.shape}")
+            self.phi = phi
+            pv = phi[parent.cells]
+            self.prescored = ((pv > 0).any(axis=1) & (pv <= 0).any(axis=1)
+                              if prescored is None else self._mask("prescored", prescored))
+        elif prescored is not None:
+            raise ValueError("prescored: given without prescore_phi")
+        self._adj = face_adjacency(parent)
+
+    def _mask(self, name, value) -> npt.NDArray[np.bool_]:
+        if value is None:
+            return np.zeros(self.parent.num_cells, dtype=bool)
+        a = np.asarray(value)
+        if a.shape != (self.parent.num_cells,):
+            raise ValueError(f"{name}: must have shape ({self.parent.num_cells},) (one "
+                             f"value per cell), got {a.shape}")
+        return a.astype(bool)
+
+    # ------------------------------------------------------------ criterion
+    def check_state(self, state: CutState) -> None:
+        if state.parent is not self.parent:
+            raise ValueError("state: belongs to a different parent mesh than this Fracture")
+
+    def biased(self, state: CutState, sigma_s: npt.NDArray[np.float64]
+               ) -> npt.NDArray[np.float64]:
+        """``(num_cells, d, d)`` the biased tensor ``beta0 s + beta1 p p^T + beta2 g g^T``."""
+        S = self.beta0[:, None, None] * sigma_s
+        if (self.beta1 != 0).any():
+            p = propagation_direction(state, self.bias_adjacency)
+            S = S + self.beta1[:, None, None] * p[:, :, None] * p[:, None, :]
+        if self.grain is not None and (self.beta2 != 0).any():
+            g = self.grain
+            S = S + self.beta2[:, None, None] * g[:, :, None] * g[:, None, :]
+        return S
+
+    def evaluate(self, state: CutState, sigma_s: npt.NDArray[np.float64],
+                 active: npt.NDArray[np.bool_] | None = None) -> Decisions:
+        """Decisions of every breaking cell (before the initiation budget).
+
+        Args:
+            state: the cut state before the step.
+            sigma_s: ``(num_cells, d, d)`` smoothed stress.
+            active: ``(num_cells,)`` cells to decide for (default all).
+        """
+        parent = self.parent
+        tab = parent.tables
+        nc = parent.num_cells
+        S = self.biased(state, sigma_s)
+        ncut = np.minimum(_popcount(state.mask), self.max_cuts - 1)
+        rows = np.arange(nc)
+        comp = None if self.compressive is None else self.compressive[rows, ncut]
+        excess, normal = rankine(S, self.tensile[rows, ncut], comp)
+        if parent.is_shell:  # project the normal onto the triangle's plane
+            xv = parent.x[parent.cells]
+            tn = np.cross(xv[:, 1] - xv[:, 0], xv[:, 2] - xv[:, 0])
+            tn /= np.linalg.norm(tn, axis=1)[:, None]
+            normal = normal - np.einsum("ij,ij->i", normal, tn)[:, None] * tn
+            ln = np.linalg.norm(normal, axis=1)
+            normal = normal / np.where(ln > 0, ln, 1.0)[:, None]
+        full = _popcount(state.mask) >= self.max_cuts
+        brk = (excess > 0) & ~self.no_crack & ~full
+        if active is not None:
+            brk &= active
+        cells = np.flatnonzero(brk)
+        m = len(cells)
+        n = normal[cells]
+        lamL = local_lam(state, cells)  # (m, n_le) from local vertex le[:,0]
+        has = ~np.isnan(lamL)
+        le = tab.local_edges
+        xv = parent.x[parent.cells[cells]]
+        xa, xb = xv[:, le[:, 0]], xv[:, le[:, 1]]
+        order = _bit_edge_order(tab)
+        mask0, void0 = state.mask[cells], state.void[cells]
+        best_q = np.full(m, -np.inf)
+        best_bit = np.full(m, -1)
+        best_ext = np.zeros(m, dtype=bool)
+        best_lam = np.full((m, len(le)), np.nan)
+        cen = xv.mean(axis=1)
+        P0 = edge_points(parent, cells, np.nan_to_num(lamL))
+        for b in range(tab.n_cut_types):
+            E = order[b]
+            valid = ((mask0 >> b) & 1 == 0) & tab.allowed[mask0 | (1 << b), void0]
+            hb = has[:, E]
+            ext = hb.any(axis=1)
+            Pn = P0[:, E]
+            cnt = hb.sum(axis=1)
+            anchor = np.where((cnt > 0)[:, None],
+                              (Pn * hb[:, :, None]).sum(axis=1) / np.maximum(cnt, 1)[:, None],
+                              cen)
+            den = np.einsum("mjd,md->mj", xb[:, E] - xa[:, E], n)
+            num = np.einsum("mjd,md->mj", anchor[:, None, :] - xa[:, E], n)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = num / den
+            t = np.nan_to_num(t, nan=-1.0)
+            # the plane must really cross every edge that gets a new node
+            crosses = (hb | ((t >= 0) & (t <= 1))).all(axis=1)
+            t = np.where(hb, lamL[:, E], np.clip(t, self.lam_clamp, 1 - self.lam_clamp))
+            P = (1 - t[:, :, None]) * xa[:, E] + t[:, :, None] * xb[:, E]
+            nb = _normals_from_points(parent, cells, b, P)
+            q = np.abs(np.einsum("md,md->m", nb, n)) - (self.quad_penalty if b >= tab.k else 0)
+            ok = valid & crosses & (q >= self.min_quality)
+            # extending candidates beat initiating ones; then the best quality
+            score = q + 10.0 * ext
+            better = ok & (score > np.where(best_ext, best_q + 10.0, best_q))
+            best_q[better], best_bit[better], best_ext[better] = q[better], b, ext[better]
+            lamfull = np.full((m, len(le)), np.nan)
+            lamfull[:, E] = t
+            best_lam[better] = lamfull[better]
+        pre = self.prescored[cells]
+        if self.phi is not None and pre.any():
+            pc = cells[pre]
+            pv = self.phi[parent.cells[pc]]
+            side = ((pv > 0) * (1 << np.arange(tab.k))).sum(axis=1)
+            bits = tab.sign_cut[side]
+            b_idx = np.zeros(len(pc), dtype=np.int64)
+            nz = bits > 0
+            b_idx[nz] = np.log2(bits[nz]).astype(np.int64)
+            valid = nz & ((mask0[pre] & bits) == 0) & tab.allowed[mask0[pre] | bits, void0[pre]]
+            pa, pb = pv[:, le[:, 0]], pv[:, le[:, 1]]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.clip(np.nan_to_num(pa / (pa - pb), nan=0.5), self.lam_clamp,
+                            1 - self.lam_clamp)
+            need = ((tab.cut_edges[b_idx][:, None] >> np.arange(len(le))) & 1 == 1) & nz[:, None]
+            t = np.where(need, np.where(has[pre], lamL[pre], t), np.nan)
+            ext = (has[pre] & need).any(axis=1)
+            best_bit[pre] = np.where(valid, b_idx, -1)
+            best_ext[pre] = ext
+            best_lam[pre] = t
+        keep = best_bit >= 0
+        init = ~best_ext
+        keep &= ~init | self.eligible[cells]
+        cells, bits = cells[keep], (1 << best_bit[keep]).astype(np.int64)
+        lamk, hk = best_lam[keep], has[keep]
+        used = ~np.isnan(lamk)
+        r, j = np.nonzero(used)
+        cv = parent.cells[cells]
+        flip = cv[r, le[j, 0]] > cv[r, le[j, 1]]
+        lam_g = np.where(flip, 1 - lamk[r, j], lamk[r, j])
+        return Decisions(cells=cells, bits=bits, excess=excess[cells],
+                         initiation=init[keep],
+                         edge_ids=parent.cell_edges[cells[r], j].astype(np.int64),
+                         edge_lam=lam_g, edge_cell=cells[r], edge_existing=hk[r, j])
+
+    def select_initiations(self, excess: npt.NDArray[np.float64],
+                           key: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+        """Which initiation candidates get budget: the largest excess first, ties by
+        ``key``; updates :attr:`initiations_used`. Same inputs give the same answer on
+        every rank."""
+        m = len(excess)
+        take = np.ones(m, dtype=bool)
+        if self.initiation_budget is not None:
+            left = max(self.initiation_budget - self.initiations_used, 0)
+            o = np.lexsort((key, -excess))
+            take[:] = False
+            take[o[:left]] = True
+        self.initiations_used += int(take.sum())
+        return take
+
+    @staticmethod
+    def apply(state: CutState, dec: Decisions, key: npt.NDArray[np.int64] | None = None,
+              edge_key: npt.NDArray[np.int64] | None = None) -> CutState:
+        """``state`` with the decided cuts.
+
+        An edge's existing node is kept; a new node proposed for one edge by several
+        cells comes from the cell with the smallest key: ``edge_key`` ``(p,)`` per
+        proposal if given, else ``key[edge_cell]`` (default the cell id)."""
+        if len(dec.cells) == 0:
+            return state
+        if edge_key is not None:
+            k = np.asarray(edge_key, dtype=np.int64)
+        else:
+            k = dec.edge_cell if key is None else np.asarray(key)[dec.edge_cell]
+        k = np.where(dec.edge_existing, -1, k)  # an existing node wins
+        o = np.lexsort((k, dec.edge_ids))
+        e = dec.edge_ids[o]
+        first = np.r_[True, e[1:] != e[:-1]] if len(e) else np.zeros(0, dtype=bool)
+        return state.with_cuts(dec.cells, dec.bits, e[first], dec.edge_lam[o][first],
+                               on_conflict="skip")
+
+    def step(self, state: CutState, sigma_cells: npt.ArrayLike,
+             key: npt.ArrayLike | None = None) -> CutState:
+        """One fracture step.
+
+        Args:
+            state: the cut state (of :attr:`parent`).
+            sigma_cells: ``(num_cells, d, d)`` Cauchy stress per parent cell.
+            key: ``(num_cells,)`` tie-break keys (global ids); default the cell ids.
+
+        Returns:
+            The new state; ``state`` itself when nothing breaks (no rebuild needed).
+        """
+        self.check_state(state)
+        s = np.asarray(sigma_cells, dtype=np.float64)
+        nc, d = self.parent.num_cells, self.parent.gdim
+        if s.shape != (nc, d, d):
+            raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
+        kk = np.arange(nc) if key is None else np.asarray(key, dtype=np.int64)
+        dec = self.evaluate(state, smooth_stress(self.parent, s, self.passes))
+        dec = self._budget(dec, kk)
+        return self.apply(state, dec, kk)
+
+    def _budget(self, dec: Decisions, key) -> Decisions:
+        ini = np.flatnonzero(dec.initiation)
+        take = self.select_initiations(dec.excess[ini], key[dec.cells[ini]])
+        keep = ~dec.initiation
+        keep[ini[take]] = True
+        return dec.subset(keep)
