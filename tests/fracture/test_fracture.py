@@ -225,3 +225,27 @@ def test_bad_step_input_raises(bar):
     other = ParentMesh.from_arrays(x, cells)
     with pytest.raises(ValueError, match="state"):
         fr.step(CutState.empty(other), np.zeros((other.num_cells, 3, 3)))
+
+
+@pytest.mark.parametrize("shell", [False, True])
+def test_triangles_and_shells_crack_through(shell):
+    from vnode_dolfinx.core.meshgen import sheet_triangles
+
+    gen = sheet_triangles if shell else rectangle_triangles
+    x, cells = gen((16, 8), (2.0, 1.0))
+    pm = ParentMesh.from_arrays(x, cells, reorient=True)
+    h = 2.0 / 16
+    x0 = 1.0 + 0.5 * h
+    xv = pm.x[pm.cells]
+    lay = (xv[:, :, 0].min(axis=1) < x0) & (xv[:, :, 0].max(axis=1) > x0)
+    nn = np.flatnonzero(lay & (xv[:, :, 1].mean(axis=1) < 0.3))
+    nrm = np.zeros((len(nn), pm.gdim))
+    nrm[:, 0] = 1.0
+    st = cut_cells_with_planes(CutState.empty(pm), nn, x0 * nrm, nrm)
+    d = np.zeros(pm.gdim)
+    d[:2] = np.cos(0.35), np.sin(0.35)
+    sigma = np.tile(2.0 * np.outer(d, d), (pm.num_cells, 1, 1))
+    st, _ = run(Fracture(pm, (1.0, 10.0), beta1=10.0), st, sigma)
+    dist = np.abs(xv[st.cut_cells].mean(axis=1)[:, 0] - x0)
+    assert dist.max() <= 1.5 * h
+    assert build_topology(st).num_fragments == 2
