@@ -28,11 +28,11 @@ from mpi4py import MPI
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _harness import emit, parse_args, timer  # noqa: E402
+from _harness import emit, parse_args, timer
 
-from vnode_dolfinx.bridge.cutbody import CutBody  # noqa: E402
-from vnode_dolfinx.bridge.quasistatic import Grip, solve_quasistatic  # noqa: E402
-from vnode_dolfinx.core.meshgen import box_tetrahedra  # noqa: E402
+from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.quasistatic import Grip, solve_quasistatic
+from vnode_dolfinx.core.meshgen import box_tetrahedra
 
 E, NU = 1.0e6, 0.3
 GRIPS = [Grip(lambda x: x[:, 0] < 1e-9, 0.0),
@@ -85,7 +85,8 @@ def main() -> None:
     mpirun = os.environ.get("VNODE_MPIRUN", "mpirun").split()
     env = {**os.environ, "VNODE_BENCH_CHILD": "1", "OMPI_ALLOW_RUN_AS_ROOT": "1",
            "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    env = {k: v for k, v in env.items() if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))}
+    env = {k: v for k, v in env.items()
+           if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))}
     venv_mpirun = Path(sys.prefix) / "bin" / "mpirun"
     if venv_mpirun.exists() and "VNODE_MPIRUN" not in os.environ:
         mpirun = [str(venv_mpirun)]

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _harness import emit, parse_args  # noqa: E402
+from _harness import emit, parse_args
 
 from vnode_dolfinx.core import CutState, ParentMesh, build_topology, cut_level_set, cut_plane
 from vnode_dolfinx.core.meshgen import box_tetrahedra
@@ -41,7 +41,7 @@ def best_of(f, repeat: int = 3) -> float:
 
 def parent_box(n: int) -> ParentMesh:
     parent = ParentMesh.from_arrays(*box_tetrahedra(n))
-    parent.vertex_cells, parent.facet_local  # one-time adjacency, part of the parent
+    _ = (parent.vertex_cells, parent.facet_local)  # one-time adjacency, part of the parent
     return parent
 
 
@@ -90,7 +90,6 @@ def bench_time_per_cell(sizes: list[int]) -> None:
         t = best_of(lambda: build_topology(state), repeat=2)
         per_cell.append(t / parent.num_cells)
         cells.append(parent.num_cells)
-        del parent, state
     per_cell = np.array(per_cell)
     dev = float(np.max(np.abs(per_cell / per_cell.mean() - 1.0)))
     emit("vna_time_per_cell", dev, 1.0, 0.3,

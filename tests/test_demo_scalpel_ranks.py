@@ -10,7 +10,6 @@ import sys
 from mpi4py import MPI
 
 import pytest
-
 from test_demos import ROOT, _child_env, mpirun_command
 
 DEMO = ROOT / "demos" / "demo_scalpel.py"

@@ -192,13 +192,14 @@ def test_figure12_centre_subtriangle_split():
     topo = build_topology(state)
     octa = [r for r in range(topo.num_replicas) if topo.cell_material[r] & 0xFF0]
     assert len(octa) == 2
-    f1, f2 = topo.cells[octa[0]], topo.cells[octa[1]]
-    shared = lambda r: {int(n) for n, p in zip(topo.cells[r], topo.node_parent[topo.cells[r]])
-                        if p in (1, 2, 3)}
+
+    def shared(r):
+        return {int(n) for n, p in zip(topo.cells[r], topo.node_parent[topo.cells[r]])
+                if p in (1, 2, 3)}
+
     assert shared(octa[0]).isdisjoint(shared(octa[1]))
     assert topo.fragment[octa[0]] != topo.fragment[octa[1]]
     assert topo.num_fragments == 5  # two octahedra and the cores of 1, 2, 3
-    del f1, f2
     _check_surface(topo)
 
 

@@ -232,7 +232,7 @@ def test_slivers_at_tiny_lambda_are_valid(name, lam):
     assert topo.num_fragments == 2
     check_valid(topo)
     fv = np.sort(topo.fragment_volumes())
-    np.testing.assert_allclose(fv[0], 2 * h * (1.0 if parent.k == 4 else 1.0) + lam * h,
+    np.testing.assert_allclose(fv[0], 2 * h + lam * h,
                                rtol=1e-9)
 
 

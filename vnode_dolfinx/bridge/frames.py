@@ -15,7 +15,7 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-from mpi4py import MPI  # noqa: F401  (before dolfinx on the PyPI stack)
+from mpi4py import MPI
 
 import numpy as np
 import numpy.typing as npt

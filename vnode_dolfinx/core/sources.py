@@ -363,8 +363,8 @@ def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
     bad = given & ~((la > 0) & (la < 1))
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise CutError(f"cell {int(cells_a[i])}: fraction {float(la[i, j])!r} on local edge {int(j)} "
-                       "is not in (0, 1)")
+        raise CutError(f"cell {int(cells_a[i])}: fraction {float(la[i, j])!r} on local "
+                       f"edge {int(j)} is not in (0, 1)")
     la = np.clip(la, state.eps, 1.0 - state.eps)
     cv = parent.cells[cells_a]
     ga, gb = cv[:, tab.local_edges[:, 0]], cv[:, tab.local_edges[:, 1]]

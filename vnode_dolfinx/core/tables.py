@@ -215,7 +215,7 @@ def _build(k: int) -> CellTables:
         for f in faces:
             s1, s2 = internal[f]
             # Orient the face outward of s1: the face with the remaining vertex of s1.
-            rest = [p for p in subs[s1] if p not in f][0]
+            rest = next(p for p in subs[s1] if p not in f)
             fp = sorted(f)
             if _signed_measure(ref[[rest] + fp]) < 0:
                 # det(rest; f) > 0 means the normal of f points away from rest
