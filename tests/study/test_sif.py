@@ -159,6 +159,16 @@ def test_sent_embedded_within_two_percent(a_over_w, n):
     assert res.tips[0]["J"] == pytest.approx(res.tips[0]["G_from_K"], rel=0.02)
 
 
+def test_sent_plane_stress():
+    """K of a traction problem does not depend on plane strain/stress; J/E' does."""
+    strain = run_sif(_sent(0.3, 80))
+    stress = run_sif(_sent(0.3, 80, plane_stress=True))
+    assert abs(_err(stress)) < 0.025
+    assert stress.tips[0]["K_I"] == pytest.approx(strain.tips[0]["K_I"], rel=0.01)
+    ratio = stress.tips[0]["J"] / strain.tips[0]["J"]
+    assert ratio == pytest.approx(1 / (1 - NU**2), rel=0.02)
+
+
 @pytest.mark.slow
 def test_sent_embedded_within_two_percent_deep_crack():
     """Acceptance, the heaviest: a/W = 0.5 needs h = W/160 (about 4 s here)."""
