@@ -333,3 +333,26 @@ def test_shell_plane_cuts_conserve_area_and_split_in_two(normal, offset):
     np.testing.assert_allclose(s.area(), 1.0, rtol=1e-12)
     vn = s.vertex_node[s.vertex_node >= 0]
     assert topo.node_is_real[vn].all()
+
+
+@pytest.mark.parametrize("name", ["tri-structured", "tet-structured"])
+def test_blade_through_vertices_edges_and_faces_cuts_like_a_plane(name):
+    """A blade lying on vertices (a grid line or plane of vertices, or a diagonal
+    through vertices) cuts like the plane it lies in: every vertex on the blade counts
+    on one side, so no cell is left with three crossed edges."""
+    parent = mesh(name)
+    if parent.gdim == 2:
+        cases = [(np.array([[-0.1, 0.2], [1.1, 0.8]]), [0.5, 0.5], [-0.5, 1.0]),
+                 (np.array([[0.5, -0.1], [0.5, 1.1]]), [0.5, 0.5], [1.0, 0.0])]
+        blades = [swept_blade(c[0]) for c in cases]
+    else:
+        e0 = np.array([[0.4, -0.1, 1.1], [0.4, 1.1, 1.1]])
+        cases = [(None, [0.4, 0.5, 0.5], [1.0, 0.0, 0.0])]
+        blades = [swept_blade(np.stack([e0, e0 - [0, 0, 1.2]]))]
+    for blade, (_, p, n) in zip(blades, cases):
+        by_blade = build_topology(cut_blade(CutState.empty(parent), blade))
+        by_plane = build_topology(cut_plane(CutState.empty(parent), p, n))
+        assert by_blade.num_fragments == by_plane.num_fragments == 2
+        np.testing.assert_allclose(np.sort(by_blade.fragment_volumes()),
+                                   np.sort(by_plane.fragment_volumes()), atol=1e-9)
+        check_valid(by_blade)

@@ -161,6 +161,12 @@ def swept_blade(edge_poses: npt.ArrayLike) -> Blade:
     return Blade(v, f)
 
 
+#: Hits closer than this fraction to an edge end count as a vertex on the blade.
+_VERTEX_TOL = 1e-9
+#: Intersection tests are inclusive up to this relative round-off.
+_HIT_TOL = 1e-12
+
+
 class Scalpel:
     """A scalpel whose cutting edge moves through a sequence of poses.
 
@@ -204,8 +210,9 @@ def _segment_triangle(p, d, v0, v1, v2):
         q = np.cross(s, e1)
         v = f * np.einsum("ij,ij->i", d, q)
         t = f * np.einsum("ij,ij->i", e2, q)
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
-    return np.where(hit, t, np.nan)
+        e = _HIT_TOL
+        hit = ok & (u >= -e) & (v >= -e) & (u + v <= 1 + e) & (t >= -e) & (t <= 1 + e)
+    return np.where(hit, np.clip(t, 0.0, 1.0), np.nan)
 
 
 def _segment_segment(p, d, a, b):
@@ -217,8 +224,9 @@ def _segment_segment(p, d, a, b):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (s[:, 0] * e[:, 1] - s[:, 1] * e[:, 0]) / den
         u = (s[:, 0] * d[:, 1] - s[:, 1] * d[:, 0]) / den
-        hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
-    return np.where(hit, t, np.nan)
+        e = _HIT_TOL
+        hit = ok & (t >= -e) & (t <= 1 + e) & (u >= -e) & (u <= 1 + e)
+    return np.where(hit, np.clip(t, 0.0, 1.0), np.nan)
 
 
 def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> CutState:
@@ -229,7 +237,10 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
     edge set of one cut type (a corner or, for tetrahedra, a quad); cells where the
     blade ends are left uncut and the crack front runs along their faces. To advance
     a scalpel in steps, cut with the whole surface swept so far (:class:`Scalpel`),
-    not just the last increment.
+    not just the last increment. A vertex lying on the blade counts as being on the
+    blade's negative side (against the normal of the blade face it touches, faces
+    oriented consistently as :func:`swept_blade` makes them), as ``phi == 0`` does for
+    level sets, so blades through vertices, edges or faces still cut cleanly.
 
     Args:
         state: the current cut state.
@@ -260,9 +271,20 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
         if parent.gdim == 3:
             v = np.broadcast_to(bv[f], (len(ids), 3, 3))
             t = _segment_triangle(p, d, v[:, 0], v[:, 1], v[:, 2])
+            normal = np.cross(bv[f, 1] - bv[f, 0], bv[f, 2] - bv[f, 0])
         else:
             v = np.broadcast_to(bv[f], (len(ids), 2, 2))
             t = _segment_segment(p, d, v[:, 0], v[:, 1])
+            seg = bv[f, 1] - bv[f, 0]
+            normal = np.array([-seg[1], seg[0]])
+        # A hit at an end of the edge means a vertex lies on the blade: that vertex
+        # counts as being on the negative side (as phi == 0 does for level sets), so
+        # the edge is crossed only if its other end is on the positive side.
+        at_a = t <= _VERTEX_TOL
+        at_b = t >= 1.0 - _VERTEX_TOL
+        side_b = (pb[ids] - bv[f, 0]) @ normal > 0
+        side_a = (pa[ids] - bv[f, 0]) @ normal > 0
+        t = np.where((at_a & ~side_b) | (at_b & ~side_a), np.nan, t)
         hit = ~np.isnan(t)
         lam[ids[hit]] = t[hit]
     crossed = ~np.isnan(lam)
