@@ -318,6 +318,8 @@ class CutBody:
     def __init__(self, comm: MPI.Comm, local: LocalParent, eps: float = DEFAULT_EPS):
         self.comm = comm
         self.local = local
+        # one-time parent connectivity (cached on the parent), not paid per event
+        _ = (local.parent.vertex_cells, local.parent.facet_local)
         self.state = CutState.empty(local.parent, eps=eps)
         self.topology: SimTopology = build_topology(self.state)
         self.epoch = 0
