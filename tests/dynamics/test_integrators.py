@@ -107,7 +107,9 @@ def test_backward_euler_dissipates_monotonically(body2d, assert_all):
     for _ in range(15):
         integ.step(sys, dt)
         e.append(sys.energy().total)
-    assert_all(bool(np.all(np.diff(e) <= 1e-12 * e[0])) and e[-1] < 0.9 * e[0], str(e))
+    # Newton stops at rtol 1e-11, and a parallel LU (MUMPS) is not bitwise
+    # reproducible: allow round-off of that size, far below any real energy growth.
+    assert_all(bool(np.all(np.diff(e) <= 1e-9 * e[0])) and e[-1] < 0.9 * e[0], str(e))
 
 
 @pytest.mark.mpi(2, 3)
