@@ -873,10 +873,3 @@ def same_space(msh: dolfinx.mesh.Mesh, V: dolfinx.fem.FunctionSpace) -> dolfinx.
         return dolfinx.fem.functionspace(msh, element)
     return dolfinx.fem.FunctionSpace(msh, element)
 
-
-#: dolfinx 0.5.2 only finds vertices shared between ranks for cells whose partitioner
-#: destinations list those ranks (seen here: with a keep-in-place partitioner that
-#: lists only the owner, the ranks' meshes come out disconnected). With ghost mode
-#: "none" the extra destinations create no ghost cells. Later versions make ghost
-#: cells from extra destinations, so they are not passed there.
-KEEP_IN_PLACE_NEEDS_SHARING_RANKS = not _V010 and not _V06

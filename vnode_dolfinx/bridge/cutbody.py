@@ -248,9 +248,15 @@ class Transfer:
     cell_old: npt.NDArray[np.int64]
     vertex_pos: npt.NDArray[np.int64]
 
-    def __call__(self, f_old: dolfinx.fem.Function, name: str | None = None
-                 ) -> dolfinx.fem.Function:
+    def __call__(self, f_old: dolfinx.fem.Function, name: str | None = None,
+                 space: dolfinx.fem.FunctionSpace | None = None) -> dolfinx.fem.Function:
         """Copy a P1 or DG0 Function (any value shape) to the new mesh, exactly.
+
+        Args:
+            f_old: the Function on the previous mesh.
+            name: name of the new Function (default: the old one's).
+            space: the space on the new mesh to copy into (default: the old space's
+                element on the new mesh); pass it to share one space between fields.
 
         Raises:
             ValueError: on every rank, for a Function on another mesh or on a space
@@ -269,7 +275,7 @@ class Transfer:
         except ValueError as e:
             error = e
         raise_on_all(comm, error)
-        Vn = _compat.same_space(self.new_mesh, V)
+        Vn = _compat.same_space(self.new_mesh, V) if space is None else space
         f = dolfinx.fem.Function(Vn, name=name or f_old.name)
         bs = V.dofmap.index_map_bs
         old = f_old.x.array.reshape(-1, bs)
@@ -291,9 +297,9 @@ def _space_kind(V) -> str:
     layout = V.dofmap.dof_layout
     tdim = V.mesh.topology.dim
     n = layout.num_dofs
-    if n == tdim + 1 and len(layout.entity_dofs(0, 0)) == 1:
+    if n == tdim + 1 and _compat.num_entity_dofs(layout, 0) == 1:
         return "P1"
-    if n == 1 and len(layout.entity_dofs(tdim, 0)) == 1:
+    if n == 1 and _compat.num_entity_dofs(layout, tdim) == 1:
         return "DG0"
     raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs "
                      "per cell")
@@ -489,11 +495,9 @@ class CutBody:
         my_nodes = np.flatnonzero(mine[npar])
         my_nodes = my_nodes[np.argsort(node_gid[my_nodes])]
         x_block = topo.x[my_nodes]
-        if _compat.KEEP_IN_PLACE_NEEDS_SHARING_RANKS and comm.size > 1:
-            off, ranks = self._sharing_ranks(topo.cells[owned_rep])
-            partitioner = _compat.keep_in_place_partitioner(off, ranks)
-        else:
-            partitioner = _compat.keep_in_place_partitioner()
+        # (on 0.5.2 the partitioner also lists the ranks sharing a node of each cell,
+        # without which the ranks' meshes come out disconnected; see _compat)
+        partitioner = _compat.keep_in_place_partitioner()
         with timed("vnode: create_mesh", _log):
             msh = _compat.create_mesh(comm, rep_cells, x_block, partitioner=partitioner)
         rep_offset, rep_total = exscan(comm, len(owned_rep))
@@ -518,23 +522,6 @@ class CutBody:
                       "geometry_node": geo_local_node, "num_global_nodes": total,
                       "num_global_replicas": rep_total, "owned_replicas": owned_rep}
         self._fragments = None
-
-    def _sharing_ranks(self, local_cells):
-        """CSR of the other ranks sharing a vertex of each cell (local node ids)."""
-        lp = self.local
-        so, sr = lp.share_offsets, lp.share_ranks
-        v = self.topology.node_parent[local_cells]  # (n, k) local parent vertices
-        n, k = v.shape
-        cnt = (so[v + 1] - so[v])
-        tot = cnt.ravel()
-        cell_of = np.repeat(np.repeat(np.arange(n), k), tot)
-        start = np.repeat(so[v.ravel()], tot)
-        idx = start + (np.arange(tot.sum()) - np.repeat(np.cumsum(tot) - tot, tot))
-        pairs = np.unique(np.column_stack([cell_of, sr[idx]]), axis=0) if len(idx) else \
-            np.zeros((0, 2), dtype=np.int64)
-        off = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(pairs[:, 0], minlength=n), out=off[1:])
-        return off, pairs[:, 1].astype(np.int32)
 
     # --------------------------------------------------------------- queries
     @property

@@ -94,22 +94,6 @@ def _material_checks(material, d: int) -> None:
         raise ValueError("plane_stress applies to 2D bodies only")
 
 
-def _copy_p1(transfer, f_old: dolfinx.fem.Function, V, name: str) -> dolfinx.fem.Function:
-    """Exact copy of a P1 Function to the new mesh through the Transfer maps.
-
-    The same copy as ``transfer(f_old)``, done here because ``Transfer.__call__``
-    fails on dolfinx 0.11 (``ElementDofLayout.num_entity_dofs`` is gone there).
-    """
-    f = dolfinx.fem.Function(V, name=name)
-    bs = V.dofmap.index_map_bs
-    dn = _compat.dofmap_array(V)
-    do = _compat.dofmap_array(f_old.function_space)
-    src = do[np.asarray(transfer.cell_old)[:, None], transfer.vertex_pos]
-    f.x.array.reshape(-1, bs)[dn.ravel()] = f_old.x.array.reshape(-1, bs)[src.ravel()]
-    f.x.scatter_forward()
-    return f
-
-
 class Mechanics:
     """State and operators of a deforming cut body (collective on ``body.comm``).
 
@@ -194,8 +178,8 @@ class Mechanics:
             self.u = dolfinx.fem.Function(V, name="displacement")
             self.v = dolfinx.fem.Function(V, name="velocity")
         else:
-            self.u = _copy_p1(transfer, self.u, V, "displacement")
-            self.v = _copy_p1(transfer, self.v, V, "velocity")
+            self.u = transfer(self.u, "displacement", space=V)
+            self.v = transfer(self.v, "velocity", space=V)
         self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
         self.forms = _forms.make_forms(V, self.material, self.weight, self.definite)
         self.kin = self.forms.kin
