@@ -373,6 +373,23 @@ class Mechanics:
         """``(num_local_cells, d, d)`` ``F`` of the current state."""
         return self.kin.F(self.arr(self.u))
 
+    def cauchy_stress(self, j_min: float = 1e-6) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, d, d)`` Cauchy stress ``P(Fe) Fe^T / J_e`` of the current
+        state, ``Fe = F Fp^{-1}`` the elastic part (``F`` without plasticity); ``J_e``
+        is clamped below at ``j_min`` (see ``Material.cauchy_stress``). Not collective.
+
+        Raises:
+            ValueError: for a :class:`~vnode_dolfinx.dynamics.forms.UFLMaterial` (its
+                stress lives in UFL only).
+        """
+        if not isinstance(self.material, _materials.Material):
+            raise ValueError("cauchy_stress: needs a physics Material (a UFLMaterial has "
+                             "no NumPy stress)")
+        F = self.deformation_gradient()
+        if self.plastic is not None:
+            F = F @ self.plastic.Fp_inverse()
+        return self.material.cauchy_stress(F, j_min=j_min)
+
     # ------------------------------------------------------------ plasticity
     def plastic_update(self, u: npt.NDArray[np.float64]) -> int:
         """Return mapping at ``u``; returns the global number of cells that yielded."""
