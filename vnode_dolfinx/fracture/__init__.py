@@ -1,21 +1,29 @@
 """Fracture and its control (paper section 7): Rankine criterion on smoothed stress,
-crack extension and initiation rules, propagation and grain bias, level-set
+crack extension and initiation rules (global, per-region and per-seed budgets),
+propagation and grain bias (seeded grain regions, heterogeneous anisotropy), level-set
 prescoring and no-crack regions. :class:`Fracture` is pure NumPy;
 :func:`fracture_body_step` applies it collectively to a
-:class:`~vnode_dolfinx.bridge.cutbody.CutBody`."""
+:class:`~vnode_dolfinx.bridge.cutbody.CutBody`; :class:`SceneFracture` plugs it into
+the dynamics ``Scene``."""
 
 from __future__ import annotations
 
 from .criterion import cut_normals, propagation_direction, rankine, smooth_stress
 from .fracture import Decisions, Fracture
+from .grain import GrainField, grain_regions, seed_cells, world_grain
 
 __all__ = ["Fracture", "Decisions", "smooth_stress", "rankine", "cut_normals",
-           "propagation_direction", "fracture_body_step"]
+           "propagation_direction", "GrainField", "grain_regions", "seed_cells",
+           "world_grain", "fracture_body_step", "SceneFracture", "FractureEvent",
+           "replicas_to_parent", "small_strain_parent_stress"]
+
+_LAZY = {"fracture_body_step": "body", "SceneFracture": "scene", "FractureEvent": "scene",
+         "replicas_to_parent": "stress", "small_strain_parent_stress": "stress"}
 
 
 def __getattr__(name):
-    if name == "fracture_body_step":
-        from .body import fracture_body_step
+    if name in _LAZY:
+        import importlib
 
-        return fracture_body_step
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(name)

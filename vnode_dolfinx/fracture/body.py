@@ -77,7 +77,8 @@ def _apply_global(state: CutState, cell_gid, vertex_gid, cgid, bits, e_vgid, e_l
     return Fracture.apply(state, dec, edge_key=e_key[eok])
 
 
-def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike):
+def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike,
+                       deformation_gradient: npt.ArrayLike | None = None):
     """One fracture step on a distributed body (collective).
 
     Args:
@@ -86,6 +87,8 @@ def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike):
             in the local numbering, identical for a cell on every rank that holds it).
         sigma_cells: ``(num_local_cells, d, d)`` Cauchy stress per local parent cell;
             only owned rows are read.
+        deformation_gradient: optional ``(num_local_cells, d, d)`` per local parent
+            cell (owned rows read), for the grain in world space.
 
     Returns:
         The :class:`~vnode_dolfinx.bridge.cutbody.Transfer` of the rebuild, or None
@@ -101,23 +104,34 @@ def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike):
         error = ValueError("fracture: must be built on body.local.parent")
     elif s.shape != (nc, d, d):
         error = ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
+    F = None
+    if error is None:
+        try:
+            F = fracture.check_deformation_gradient(deformation_gradient)
+        except ValueError as e:
+            error = e
     raise_on_all(body.comm, error)
+    if F is not None:
+        F = owner_to_ghost(body, F.reshape(nc, -1)).reshape(nc, d, d)
 
     def exch(flat):
         return owner_to_ghost(body, flat)
 
     s = owner_to_ghost(body, s.reshape(nc, -1)).reshape(nc, d, d)
     ss = smooth_stress(loc.parent, s, fracture.passes, exchange=exch)
-    dec = fracture.evaluate(body.state, ss, active=loc.owned)
+    dec = fracture.evaluate(body.state, ss, active=loc.owned, deformation_gradient=F)
 
     # initiation budget, the same choice on every rank
     ini = np.flatnonzero(dec.initiation)
-    parts = body.comm.allgather((loc.cell_gid[dec.cells[ini]], dec.excess[ini]))
+    reg = (np.zeros(len(ini), dtype=np.int64) if fracture.region is None
+           else fracture.region[dec.cells[ini]])
+    parts = body.comm.allgather((loc.cell_gid[dec.cells[ini]], dec.excess[ini], reg))
     g = np.concatenate([p[0] for p in parts]).astype(np.int64)
     ex = np.concatenate([p[1] for p in parts])
+    rg = np.concatenate([p[2] for p in parts]).astype(np.int64)
     o = np.argsort(g)
-    g, ex = g[o], ex[o]
-    take = fracture.select_initiations(ex, g)
+    g, ex, rg = g[o], ex[o], rg[o]
+    take = fracture.select_initiations(ex, g, rg if fracture.region is not None else None)
     chosen = g[take]
     keep = ~dec.initiation
     keep[ini[np.isin(loc.cell_gid[dec.cells[ini]], chosen)]] = True

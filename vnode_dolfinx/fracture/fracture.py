@@ -46,8 +46,45 @@ from .criterion import (
     smooth_stress,
     unit_directions,
 )
+from .grain import GrainField, world_grain
 
 __all__ = ["Fracture", "Decisions"]
+
+
+def _grain_tensor(grain, nc: int, gdim: int) -> npt.NDArray[np.float64] | None:
+    """The grain option as ``(nc, gdim, gdim)`` tensors (directions: ``g g^T``)."""
+    if grain is None:
+        return None
+    if isinstance(grain, GrainField):
+        grain = grain.tensor
+    a = np.asarray(grain, dtype=np.float64)
+    if a.ndim == 3:
+        if a.shape != (nc, gdim, gdim) or not np.isfinite(a).all():
+            raise ValueError(f"grain: a tensor field must be finite with shape ({nc}, "
+                             f"{gdim}, {gdim}), got {a.shape}")
+        return 0.5 * (a + np.swapaxes(a, 1, 2))
+    g = unit_directions("grain", a, nc, gdim)
+    return g[:, :, None] * g[:, None, :]
+
+
+def _regions(labels, budgets, nc: int):
+    """Validated ``(nc,)`` region labels and ``(r,)`` budgets."""
+    lab = np.asarray(labels)
+    if lab.shape != (nc,) or not np.issubdtype(lab.dtype, np.integer):
+        raise ValueError(f"initiation_regions: must be integer labels of shape ({nc},) (one "
+                         f"per cell, -1 for none), got {lab.dtype} {lab.shape}")
+    if (lab < -1).any():
+        raise ValueError(f"initiation_regions: labels must be >= -1, got {int(lab.min())}")
+    nr = int(lab.max()) + 1 if nc else 0
+    if budgets is None:
+        raise ValueError("region_budgets: required with initiation_regions")
+    b = np.asarray(budgets)
+    if b.ndim == 0:
+        b = np.full(nr, b)
+    if b.shape != (nr,) or (b.size and (not np.all(np.mod(b, 1) == 0) or (b < 0).any())):
+        raise ValueError(f"region_budgets: must be non-negative integers, a scalar or shape "
+                         f"({nr},) (one per region label), got {b.tolist()!r}")
+    return lab.astype(np.int64), b.astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -105,7 +142,11 @@ class Fracture:
         passes: stress smoothing passes (volume-weighted over face neighbours).
         beta0, beta1, beta2: scalar or ``(num_cells,)`` weights of the stress, the
             propagation bias ``p p^T`` and the grain bias ``g g^T``.
-        grain: ``(gdim,)`` or ``(num_cells, gdim)`` grain direction (rest space).
+        grain: grain directions (rest space): ``(gdim,)``, ``(num_cells, gdim)``, a
+            blended tensor ``(num_cells, gdim, gdim)`` used for ``g g^T`` as it is,
+            or a :class:`~vnode_dolfinx.fracture.grain.GrainField`.
+        grain_world: when the step gets deformation gradients, map the grain to the
+            deformed body (``F^{-T} g``, :func:`~vnode_dolfinx.fracture.grain.world_grain`).
         bias_adjacency: whose cuts make ``p``: ``"crack"`` (cells sharing an edge
             with an embedded node) or ``"face"`` (face neighbours, as PhysBAM).
         min_quality: a candidate cut needs ``|n_cut . n| - penalty >= min_quality``.
@@ -117,6 +158,12 @@ class Fracture:
         seeds: ``(s, gdim)`` seed points; with ``seed_radii`` (scalar or ``(s,)``),
             cells whose centroid is within a radius may start a crack. Without
             ``initiation_cells`` and ``seeds``, every cell may (subject to the budget).
+        initiation_regions: ``(num_cells,)`` integer region label of each cell (-1:
+            none, no crack starts there); with ``region_budgets`` ``(r,)`` (or a
+            scalar for every label), at most ``region_budgets[j]`` cracks start in
+            region ``j`` over the run, on top of the global budget.
+        seed_budget: with ``seeds``: each seed's ball is its own region with this
+            budget (a cell in several balls belongs to the first seed).
         no_crack: ``(num_cells,)`` bool region that is never cut.
         prescore_phi: ``(num_vertices,)`` nodal level set; prescored cells crack
             along ``phi = 0``.
@@ -130,10 +177,13 @@ class Fracture:
 
     def __init__(self, parent: ParentMesh, tensile_threshold, *,
                  compressive_threshold=None, passes: int = 4, beta0=1.0, beta1=0.0,
-                 beta2=0.0, grain=None, bias_adjacency: str = "crack", min_quality: float = 0.5,
+                 beta2=0.0, grain=None, grain_world: bool = True,
+                 bias_adjacency: str = "crack", min_quality: float = 0.5,
                  quad_penalty: float = 0.05, lam_clamp: float = 0.05,
                  initiation_budget: int | None = 0, initiation_cells=None, seeds=None,
-                 seed_radii=None, no_crack=None, prescore_phi=None, prescored=None):
+                 seed_radii=None, initiation_regions=None, region_budgets=None,
+                 seed_budget: int | None = None, no_crack=None, prescore_phi=None,
+                 prescored=None):
         self.parent = parent
         nc, gdim = parent.num_cells, parent.gdim
         self.max_cuts = 3 if parent.k == 4 else 2
@@ -147,7 +197,8 @@ class Fracture:
         self.beta0 = per_cell("beta0", beta0, nc)
         self.beta1 = per_cell("beta1", beta1, nc)
         self.beta2 = per_cell("beta2", beta2, nc)
-        self.grain = unit_directions("grain", grain, nc, gdim)
+        self.grain = _grain_tensor(grain, nc, gdim)
+        self.grain_world = bool(grain_world)
         if bias_adjacency not in ("crack", "face"):
             raise ValueError(f"bias_adjacency: must be 'crack' or 'face', got "
                              f"{bias_adjacency!r}")
@@ -182,11 +233,30 @@ class Fracture:
             r = np.full(len(s), float(r)) if r.ndim == 0 else r
             if r.shape != (len(s),) or not (r > 0).all():
                 raise ValueError(f"seed_radii: must be positive, scalar or ({len(s)},)")
-            near = (np.linalg.norm(cen[:, None, :] - s[None], axis=2) <= r[None]).any(axis=1)
+            inball = np.linalg.norm(cen[:, None, :] - s[None], axis=2) <= r[None]
+            near = inball.any(axis=1)
             eligible = near if eligible is None else (eligible | near)
         elif seed_radii is not None:
             raise ValueError("seed_radii: given without seeds")
         self.eligible = np.ones(nc, dtype=bool) if eligible is None else eligible
+        self.region = None
+        self.region_budget = None
+        if seed_budget is not None:
+            if seeds is None:
+                raise ValueError("seed_budget: given without seeds")
+            if initiation_regions is not None:
+                raise ValueError("seed_budget: give either seed_budget or "
+                                 "initiation_regions, not both")
+            initiation_regions = np.where(near, np.argmax(inball, axis=1), -1)
+            region_budgets = seed_budget
+        if initiation_regions is not None:
+            self.region, self.region_budget = _regions(initiation_regions, region_budgets,
+                                                       nc)
+            self.eligible = self.eligible & (self.region >= 0)
+        elif region_budgets is not None:
+            raise ValueError("region_budgets: given without initiation_regions")
+        self.region_used = (None if self.region_budget is None
+                            else np.zeros(len(self.region_budget), dtype=np.int64))
         self.phi = None
         self.prescored = np.zeros(nc, dtype=bool)
         if prescore_phi is not None:
@@ -217,31 +287,39 @@ class Fracture:
         if state.parent is not self.parent:
             raise ValueError("state: belongs to a different parent mesh than this Fracture")
 
-    def biased(self, state: CutState, sigma_s: npt.NDArray[np.float64]
+    def biased(self, state: CutState, sigma_s: npt.NDArray[np.float64],
+               deformation_gradient: npt.NDArray[np.float64] | None = None
                ) -> npt.NDArray[np.float64]:
-        """``(num_cells, d, d)`` the biased tensor ``beta0 s + beta1 p p^T + beta2 g g^T``."""
+        """``(num_cells, d, d)`` the biased tensor ``beta0 s + beta1 p p^T + beta2 G``
+        (``G = g g^T`` or the blended grain tensor, mapped by ``F^{-T} . F^{-1}`` when
+        ``deformation_gradient`` ``(num_cells, d, d)`` is given and ``grain_world``)."""
         S = self.beta0[:, None, None] * sigma_s
         if (self.beta1 != 0).any():
             p = propagation_direction(state, self.bias_adjacency)
             S = S + self.beta1[:, None, None] * p[:, :, None] * p[:, None, :]
         if self.grain is not None and (self.beta2 != 0).any():
-            g = self.grain
-            S = S + self.beta2[:, None, None] * g[:, :, None] * g[:, None, :]
+            G = self.grain
+            if deformation_gradient is not None and self.grain_world:
+                G = world_grain(G, deformation_gradient)
+            S = S + self.beta2[:, None, None] * G
         return S
 
     def evaluate(self, state: CutState, sigma_s: npt.NDArray[np.float64],
-                 active: npt.NDArray[np.bool_] | None = None) -> Decisions:
+                 active: npt.NDArray[np.bool_] | None = None,
+                 deformation_gradient: npt.NDArray[np.float64] | None = None) -> Decisions:
         """Decisions of every breaking cell (before the initiation budget).
 
         Args:
             state: the cut state before the step.
             sigma_s: ``(num_cells, d, d)`` smoothed stress.
             active: ``(num_cells,)`` cells to decide for (default all).
+            deformation_gradient: ``(num_cells, d, d)`` per cell, for the grain in
+                world space (optional).
         """
         parent = self.parent
         tab = parent.tables
         nc = parent.num_cells
-        S = self.biased(state, sigma_s)
+        S = self.biased(state, sigma_s, deformation_gradient)
         ncut = np.minimum(_popcount(state.mask), self.max_cuts - 1)
         rows = np.arange(nc)
         comp = None if self.compressive is None else self.compressive[rows, ncut]
@@ -338,18 +416,36 @@ class Fracture:
                          edge_lam=lam_g, edge_cell=cells[r], edge_existing=hk[r, j])
 
     def select_initiations(self, excess: npt.NDArray[np.float64],
-                           key: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+                           key: npt.NDArray[np.int64],
+                           region: npt.NDArray[np.int64] | None = None
+                           ) -> npt.NDArray[np.bool_]:
         """Which initiation candidates get budget: the largest excess first, ties by
-        ``key``; updates :attr:`initiations_used`. Same inputs give the same answer on
-        every rank."""
+        ``key``, while their region's budget (``region`` ``(m,)`` labels, with
+        ``initiation_regions``) and the global budget last; updates
+        :attr:`initiations_used` and :attr:`region_used`. Same inputs give the same
+        answer on every rank."""
         m = len(excess)
-        take = np.ones(m, dtype=bool)
+        o = np.lexsort((key, -excess))
+        ok = np.ones(m, dtype=bool)
+        if self.region_budget is not None and m:
+            lab = np.asarray(region, dtype=np.int64)[o]
+            # rank of each candidate within its region, in the global order
+            oo = np.argsort(lab, kind="stable")
+            ls = lab[oo]
+            start = np.r_[0, np.flatnonzero(ls[1:] != ls[:-1]) + 1]
+            rank = np.empty(m, dtype=np.int64)
+            rank[oo] = np.arange(m) - np.repeat(start, np.diff(np.r_[start, m]))
+            left_r = self.region_budget - self.region_used
+            ok = rank < left_r[lab]
+        sel = o[ok]
         if self.initiation_budget is not None:
             left = max(self.initiation_budget - self.initiations_used, 0)
-            o = np.lexsort((key, -excess))
-            take[:] = False
-            take[o[:left]] = True
+            sel = sel[:left]
+        take = np.zeros(m, dtype=bool)
+        take[sel] = True
         self.initiations_used += int(take.sum())
+        if self.region_budget is not None and m:
+            np.add.at(self.region_used, np.asarray(region, dtype=np.int64)[take], 1)
         return take
 
     @staticmethod
@@ -374,13 +470,16 @@ class Fracture:
                                on_conflict="skip")
 
     def step(self, state: CutState, sigma_cells: npt.ArrayLike,
-             key: npt.ArrayLike | None = None) -> CutState:
+             key: npt.ArrayLike | None = None,
+             deformation_gradient: npt.ArrayLike | None = None) -> CutState:
         """One fracture step.
 
         Args:
             state: the cut state (of :attr:`parent`).
             sigma_cells: ``(num_cells, d, d)`` Cauchy stress per parent cell.
             key: ``(num_cells,)`` tie-break keys (global ids); default the cell ids.
+            deformation_gradient: ``(num_cells, d, d)`` per parent cell (optional; maps
+                the grain to the deformed body).
 
         Returns:
             The new state; ``state`` itself when nothing breaks (no rebuild needed).
@@ -390,14 +489,28 @@ class Fracture:
         nc, d = self.parent.num_cells, self.parent.gdim
         if s.shape != (nc, d, d):
             raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
+        F = self.check_deformation_gradient(deformation_gradient)
         kk = np.arange(nc) if key is None else np.asarray(key, dtype=np.int64)
-        dec = self.evaluate(state, smooth_stress(self.parent, s, self.passes))
+        dec = self.evaluate(state, smooth_stress(self.parent, s, self.passes),
+                            deformation_gradient=F)
         dec = self._budget(dec, kk)
         return self.apply(state, dec, kk)
 
+    def check_deformation_gradient(self, F) -> npt.NDArray[np.float64] | None:
+        """``F`` as ``(num_cells, d, d)`` floats (None passes), or ValueError."""
+        if F is None:
+            return None
+        nc, d = self.parent.num_cells, self.parent.gdim
+        F = np.asarray(F, dtype=np.float64)
+        if F.shape != (nc, d, d) or not np.isfinite(F).all():
+            raise ValueError(f"deformation_gradient: must be finite with shape ({nc}, {d}, "
+                             f"{d}), got {F.shape}")
+        return F
+
     def _budget(self, dec: Decisions, key) -> Decisions:
         ini = np.flatnonzero(dec.initiation)
-        take = self.select_initiations(dec.excess[ini], key[dec.cells[ini]])
+        reg = None if self.region is None else self.region[dec.cells[ini]]
+        take = self.select_initiations(dec.excess[ini], key[dec.cells[ini]], reg)
         keep = ~dec.initiation
         keep[ini[take]] = True
         return dec.subset(keep)

@@ -11,7 +11,39 @@ import numpy.typing as npt
 
 from .. import _compat
 
-__all__ = ["small_strain_parent_stress"]
+__all__ = ["small_strain_parent_stress", "replicas_to_parent"]
+
+
+def replicas_to_parent(body, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Per owned simulation cell values combined per local parent cell, weighted by
+    the replicas' material volume fractions (not collective).
+
+    Args:
+        body: the :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
+        values: ``(num_owned_sim_cells, ...)`` (rows in ``body.mesh`` local cell order;
+            extra rows beyond the owned cells are ignored).
+
+    Returns:
+        ``(num_local_parent_cells, ...)`` in ``body.local`` numbering; rows of parent
+        cells without an owned replica here (ghosts) are zero.
+    """
+    msh = body.mesh
+    nloc = msh.topology.index_map(msh.topology.dim).size_local
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape[0] < nloc:
+        raise ValueError(f"values: need a row per owned simulation cell ({nloc}), got "
+                         f"{v.shape[0]}")
+    tail = v.shape[1:]
+    flat = v[:nloc].reshape(nloc, -1)
+    rep = body.cell_replica[:nloc]
+    par = body.topology.cell_parent[rep]
+    w = body.topology.volume_fraction[rep]
+    npc = body.local.parent.num_cells
+    acc = np.zeros((npc, flat.shape[1]))
+    ws = np.zeros(npc)
+    np.add.at(acc, par, w[:, None] * flat)
+    np.add.at(ws, par, w)
+    return (acc / np.where(ws > 0, ws, 1.0)[:, None]).reshape((npc, *tail))
 
 
 def small_strain_parent_stress(body, u, E: float, nu: float, plane_stress: bool = False
@@ -49,13 +81,4 @@ def small_strain_parent_stress(body, u, E: float, nu: float, plane_stress: bool 
     G = dU @ np.linalg.inv(J)
     eps = 0.5 * (G + np.swapaxes(G, 1, 2))
     sig = 2 * mu * eps + lam * np.trace(eps, axis1=1, axis2=2)[:, None, None] * np.eye(gdim)
-    rep = body.cell_replica[:nloc]
-    par = body.topology.cell_parent[rep]
-    w = body.topology.volume_fraction[rep]
-    npc = body.local.parent.num_cells
-    acc = np.zeros((npc, gdim * gdim))
-    ws = np.zeros(npc)
-    np.add.at(acc, par, w[:, None] * sig.reshape(-1, gdim * gdim))
-    np.add.at(ws, par, w)
-    out = acc / np.where(ws > 0, ws, 1.0)[:, None]
-    return out.reshape(npc, gdim, gdim)
+    return replicas_to_parent(body, sig)
