@@ -265,6 +265,24 @@ class Mechanics:
                 break
         raise_on_all(self.comm, err)
 
+    def block_keys(self) -> npt.NDArray[np.int64]:
+        """``(num_local_blocks,)`` a key of each dof block's sim node that does not
+        depend on the number of ranks: ``parent_vertex_gid * stride + rho``, with
+        ``rho`` the node's index among the nodes of its parent vertex (real node
+        first) and ``stride`` the global maximum of ``rho`` plus one (collective).
+        Sim node ids themselves are numbered rank by rank, so they do not qualify."""
+        body = self.body
+        topo = body.topology
+        gid = np.asarray(body._maps["node_gid"], dtype=np.int64)
+        npar = topo.node_parent
+        has = gid >= 0
+        base = np.full(topo.parent.num_vertices, np.iinfo(np.int64).max)
+        np.minimum.at(base, npar[has], gid[has])
+        rho = np.where(has, gid - base[npar], 0)
+        stride = int(self.comm.allreduce(int(rho.max()) + 1 if len(rho) else 1, op=MPI.MAX))
+        node = body._maps["geometry_node"][self._g2geo()]
+        return body.local.vertex_gid[npar[node]].astype(np.int64) * stride + rho[node]
+
     def _g2geo(self):
         from vnode_dolfinx.bridge.output import geometry_to_dof
 
