@@ -225,6 +225,7 @@ class Scene:
             dt = self.dt if self.dt is not None else self.integrator.suggested_dt(sys)
         self._time("time step estimate", t0)
         t0 = time.perf_counter()
+        sys.t_next = sys.t + dt  # colliders evaluate moving obstacles at the step's end
         info = self.integrator.step(sys, dt)
         self._time("integrator", t0)
         if self.colliders and not isinstance(self.integrator, PaperNewmark):
