@@ -1,0 +1,175 @@
+"""Helpers shared by the shell demos (``demo_shell_*.py``) and their tests.
+
+Not a demo itself (the demo tests glob ``demo_*.py``). Everything here is collective
+where it says so, and its results do not depend on the number of ranks.
+
+- :func:`crack_segments`: the cut boundary of a shell body, as segments between
+  embedded nodes (this rank's owned replicas).
+- :func:`cut_cell_gids`, :func:`fragment_areas`: rank-independent fingerprints of a
+  cut body (which parent cells are cut; the material area of each fragment).
+- :func:`render_shell`: a PNG of a gathered shell surface with its crack drawn on top.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "crack_segments",
+    "cut_cell_gids",
+    "fragment_areas",
+    "gather_crack",
+    "render_shell",
+    "write_summary",
+]
+
+
+def crack_segments(body) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The cut boundary of a shell body: this rank's crack segments.
+
+    A shell's material surface is its material sub-triangles. A crack segment is a
+    boundary edge of that surface (an edge of exactly one face) whose two ends are
+    embedded nodes: such an edge runs inside a parent triangle, from one cut edge to
+    another, so it is never part of the sheet's own boundary (which runs along parent
+    edges). A crack that has not opened (both sides sharing their nodes) has its two
+    sides' edges cancel and is not reported.
+
+    Args:
+        body: a shell :class:`~vnode_dolfinx.bridge.cutbody.CutBody` (triangles in 3D).
+
+    Returns:
+        ``(rest, ends)``: ``rest (m, 2, 3)`` rest positions of the segment ends, and
+        ``ends (m, 2)`` their vertex ids in this rank's surface (``body.surface()``),
+        to look up deformed positions.
+    """
+    surf, keep = body.surface()
+    faces = surf.faces[keep]
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = np.sort(edges, axis=1)
+    uniq, counts = np.unique(key, axis=0, return_counts=True)
+    once = uniq[counts == 1]
+    embedded = (surf.vertex_kind[once] == 1).all(axis=1) if len(once) else np.zeros(0, bool)
+    ends = once[embedded]
+    x_rest = np.asarray(surf.W @ body.topology.x)
+    return x_rest[ends], ends
+
+
+def gather_crack(body, u=None, root: int = 0) -> npt.NDArray[np.float64] | None:
+    """Crack segments of all ranks on ``root`` (collective).
+
+    Args:
+        body: the shell body.
+        u: P1 displacement on ``body.mesh`` (None: rest positions).
+
+    Returns:
+        ``(m, 2, 3)`` segment end positions on ``root``, None elsewhere.
+    """
+    from vnode_dolfinx.bridge.frames import _sim_displacement
+
+    rest, ends = crack_segments(body)
+    if u is not None:
+        surf, _ = body.surface()
+        x = np.asarray(surf.W @ (body.topology.x + _sim_displacement(body, u)))
+        rest = x[ends]
+    parts = body.comm.gather(rest.reshape(-1, 2, 3), root=root)
+    return None if parts is None else np.concatenate(parts)
+
+
+def cut_cell_gids(body) -> npt.NDArray[np.int64]:
+    """Sorted global ids of all cut parent cells (collective, same on every rank)."""
+    lp = body.local
+    mine = lp.cell_gid[((body.state.mask != 0) | (body.state.void != 0)) & lp.owned]
+    return np.sort(np.concatenate(body.comm.allgather(mine))).astype(np.int64)
+
+
+def fragment_areas(body) -> npt.NDArray[np.float64]:
+    """Material area (rest) of each fragment, by global fragment label (collective)."""
+    labels, n = body.fragment_labels()
+    area = body.topology.material_volume[body.cell_replica]
+    local = np.bincount(labels, weights=area, minlength=n) if len(labels) else np.zeros(n)
+    return body.comm.allreduce(local, op=MPI.SUM)
+
+
+def render_shell(
+    path: str | Path,
+    frame,
+    crack: npt.NDArray[np.float64] | None = None,
+    *,
+    title: str | None = None,
+    view=(22.0, -58.0),
+    bounds=None,
+    crack_color=(0.85, 0.05, 0.05),
+    edges: bool = True,
+    dpi: int = 120,
+) -> Path:
+    """A PNG of a gathered shell surface (faces coloured by fragment, shaded), with the
+    crack segments drawn over it (call on the root rank only).
+
+    Args:
+        frame: a :class:`~vnode_dolfinx.bridge.frames.SurfaceFrame`.
+        crack: ``(m, 2, 3)`` crack segments (deformed positions) or None.
+        bounds: ``(2, 3)`` fixed axis limits (frames of one film line up).
+        edges: draw the element edges (off for very fine meshes).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    from vnode_dolfinx.bridge.output import _colormap
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(8, 6), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 0.92), projection="3d")
+    x, f = frame.x, frame.faces
+    tri = x[f]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    light = np.array([0.4, -0.5, 0.75]) / np.linalg.norm([0.4, -0.5, 0.75])
+    shade = 0.35 + 0.65 * np.abs(nrm @ light)  # both sides of a shell are lit
+    base = _colormap("tab10")(frame.fragment % 10)[:, :3]
+    colors = np.column_stack([base * shade[:, None], np.ones(len(f))])
+    polys = Poly3DCollection(
+        tri,
+        facecolors=colors,
+        edgecolors=(0, 0, 0, 0.2) if edges else "none",
+        linewidths=0.1 if edges else 0.0,
+    )
+    ax.add_collection3d(polys)
+    if crack is not None and len(crack):
+        # the crack lies on the surface: draw it over the faces, not depth-sorted
+        ax.computed_zorder = False
+        polys.set_zorder(1)
+        lines = Line3DCollection(crack, colors=[crack_color], linewidths=1.6)
+        lines.set_zorder(5)
+        ax.add_collection3d(lines)
+    lo, hi = (x.min(axis=0), x.max(axis=0)) if bounds is None else np.asarray(bounds)
+    span = np.maximum(hi - lo, 1e-3 * float(np.max(hi - lo)))
+    ax.set_xlim(lo[0], lo[0] + span[0])
+    ax.set_ylim(lo[1], lo[1] + span[1])
+    ax.set_zlim(lo[2], lo[2] + span[2])
+    try:
+        ax.set_box_aspect(tuple(span), zoom=0.95)
+    except TypeError:  # matplotlib < 3.6
+        ax.set_box_aspect(tuple(span))
+    ax.view_init(elev=view[0], azim=view[1])
+    ax.set_axis_off()
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path)
+    return path
+
+
+def write_summary(out: Path, name: str, summary: dict, comm) -> None:
+    """Write ``summary.json`` (rank 0) and print it as one JSON line."""
+    if comm.rank == 0:
+        text = json.dumps(summary)
+        (Path(out) / f"{name}.json").write_text(json.dumps(summary, indent=2) + "\n")
+        print(text, flush=True)
