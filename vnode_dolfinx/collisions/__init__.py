@@ -5,13 +5,15 @@
 - :mod:`.broadphase`: swept bounding boxes and candidate pairs of a moving triangle
   surface (columns plus sweep, checked against brute force).
 - :mod:`.continuous`: both together, :func:`surface_ccd`.
+- :mod:`.surface_map`: the material surface of a dynamics system and the map of
+  corrections back to the sim nodes (:class:`SurfaceMap`, paper sections 6.1, 6.2).
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
 """
 
 from __future__ import annotations
 
-from . import broadphase, ccd, continuous
+from . import broadphase, ccd, continuous, surface_map
 from .broadphase import (
     Candidates,
     aabb_overlaps,
@@ -23,11 +25,14 @@ from .broadphase import (
 )
 from .ccd import CCDResult, edge_edge, vertex_face
 from .continuous import SurfaceCCDResult, build_queries, surface_ccd
+from .surface_map import GlobalSurface, SurfaceMap
 
 __all__ = [
     "CCDResult",
     "Candidates",
+    "GlobalSurface",
     "SurfaceCCDResult",
+    "SurfaceMap",
     "aabb_overlaps",
     "broadphase",
     "brute_force_candidates",
@@ -39,6 +44,7 @@ __all__ = [
     "edge_edge",
     "surface_ccd",
     "surface_edges",
+    "surface_map",
     "swept_aabbs",
     "vertex_face",
 ]
