@@ -321,12 +321,18 @@ class CutBody:
         epoch: number of topology changes so far.
     """
 
-    def __init__(self, comm: MPI.Comm, local: LocalParent, eps: float = DEFAULT_EPS):
+    def __init__(self, comm: MPI.Comm, local: LocalParent, eps: float = DEFAULT_EPS,
+                 cuts: tuple | None = None):
+        """``cuts``: optional initial cuts ``(cells, points, normals)`` as in
+        :meth:`cut_cells`, applied before the first simulation mesh is made (one
+        ``create_mesh`` instead of two)."""
         self.comm = comm
         self.local = local
         # one-time parent connectivity (cached on the parent), not paid per event
         _ = (local.parent.vertex_cells, local.parent.facet_local)
         self.state = CutState.empty(local.parent, eps=eps)
+        if cuts is not None:
+            self._cut_cells(*cuts)
         self.topology: SimTopology = build_topology(self.state)
         self.epoch = 0
         self.mesh = None
@@ -336,9 +342,10 @@ class CutBody:
 
     # ------------------------------------------------------------ construction
     @classmethod
-    def from_mesh(cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS) -> CutBody:
+    def from_mesh(cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS,
+                  cuts: tuple | None = None) -> CutBody:
         """A body whose parent is a (distributed) dolfinx simplex mesh; global ids are
-        its input (original) numbering."""
+        its input (original) numbering. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
         comm = msh.comm
         tdim = msh.topology.dim
         n_own = msh.topology.index_map(tdim).size_local
@@ -348,17 +355,19 @@ class CutBody:
         x = msh.geometry.x[:, :gdim]
         cgid = _compat.original_cell_index(msh)[:n_own]
         local = distribute_parent(comm, cgid, gid_nodes[gdm], x[gdm])
-        body = cls(comm, local, eps)
+        body = cls(comm, local, eps, cuts=cuts)
         body.parent_mesh = msh  # keeps msh.comm alive (dolfinx 0.5.2 owns it)
         return body
 
     @classmethod
     def from_arrays(cls, comm: MPI.Comm, x: npt.ArrayLike | None, cells: npt.ArrayLike | None,
-                    root: int = 0, eps: float = DEFAULT_EPS) -> CutBody:
-        """A body from arrays held on ``root`` (``x (n, gdim)``, ``cells (m, 3|4)``)."""
+                    root: int = 0, eps: float = DEFAULT_EPS,
+                    cuts: tuple | None = None) -> CutBody:
+        """A body from arrays held on ``root`` (``x (n, gdim)``, ``cells (m, 3|4)``);
+        global ids are row numbers. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
         from .meshes import mesh_from_arrays
 
-        return cls.from_mesh(mesh_from_arrays(comm, x, cells, root=root), eps)
+        return cls.from_mesh(mesh_from_arrays(comm, x, cells, root=root), eps, cuts=cuts)
 
     @classmethod
     def from_file(cls, comm: MPI.Comm, path: str | Path, eps: float = DEFAULT_EPS,
@@ -377,18 +386,20 @@ class CutBody:
         return cls.from_mesh(mesh_from_gmsh(comm, model, gdim=gdim, root=root), eps)
 
     # ------------------------------------------------------------------ cuts
+    def _same_on_all_ranks(self, name: str, args) -> None:
+        digests = self.comm.allgather(_digest((name, args)))
+        if len(set(digests)) > 1:
+            bad = [r for r, d in enumerate(digests) if d != digests[0]]
+            raise_on_all(self.comm, CutError(
+                f"{name}: the arguments differ between ranks (rank 0 and rank "
+                f"{bad[0]}); every rank must pass the same cut"))
+
     def _apply(self, fn, *args, **kwargs) -> bool:
         """Apply a core cut source to the local state; collective error handling.
 
         The arguments must be the same on every rank (checked by a digest)."""
         error, new = None, None
-        digest = _digest((fn.__name__, args, kwargs))
-        digests = self.comm.allgather(digest)
-        if len(set(digests)) > 1:
-            bad = [r for r, d in enumerate(digests) if d != digests[0]]
-            raise_on_all(self.comm, CutError(
-                f"{fn.__name__}: the arguments differ between ranks (rank 0 and rank "
-                f"{bad[0]}); every rank must pass the same cut"))
+        self._same_on_all_ranks(fn.__name__, (args, kwargs))
         try:
             new = fn(self.state, *args, **kwargs)
         except (CutError, ValueError) as e:
@@ -407,6 +418,55 @@ class CutBody:
                            f"({self.local.num_global_vertices}), got {a.shape[0]}")
             raise_on_all(self.comm, err)
         return a[self.local.vertex_gid]
+
+    def cut_cells(self, cells, points, normals) -> Transfer | None:
+        """Cut given parent cells, each by its own plane, and rebuild (see
+        :func:`~vnode_dolfinx.core.cut_cells_with_planes`).
+
+        Args:
+            cells: ``(m,)`` global parent cell ids (the same on every rank; a rank
+                cuts those it holds).
+            points: ``(m, gdim)`` a point of each cell's plane.
+            normals: ``(m, gdim)`` the plane normals.
+
+        Raises:
+            CutError: on every rank, for an id out of range, a bad shape, a zero
+                normal or a plane that does not separate its cell's corners (the
+                message names the global cell), before the state changes.
+        """
+        return self._after(self._cut_cells(cells, points, normals))
+
+    def _cut_cells(self, cells, points, normals) -> bool:
+        lp = self.local
+        gdim = lp.parent.gdim
+        err, gid, pts, nrm = None, None, None, None
+        try:
+            gid = np.asarray(cells).astype(np.int64).ravel()
+            m = len(gid)
+            pts = np.asarray(points, dtype=np.float64)
+            nrm = np.asarray(normals, dtype=np.float64)
+            if pts.shape != (m, gdim) or nrm.shape != (m, gdim):
+                raise CutError(f"cut_cells: points and normals must have shape ({m}, {gdim}), "
+                               f"got {pts.shape} and {nrm.shape}")
+            out = (gid < 0) | (gid >= lp.num_global_cells)
+            if out.any():
+                raise CutError(f"cut_cells: cell {int(gid[out][0])} out of range "
+                               f"[0, {lp.num_global_cells})")
+        except (CutError, ValueError, TypeError) as e:
+            err = CutError(str(e))
+        raise_on_all(self.comm, err)
+        self._same_on_all_ranks("cut_cells", (gid, pts, nrm))
+        pos = np.minimum(np.searchsorted(lp.cell_gid, gid), max(len(lp.cell_gid) - 1, 0))
+        here = np.flatnonzero(lp.cell_gid[pos] == gid) if len(lp.cell_gid) else pos[:0]
+        new = None
+        try:
+            new = _sources.cut_cells_with_planes(self.state, pos[here], pts[here], nrm[here])
+        except CutError as e:
+            err = CutError(_global_message(str(e), lp.cell_gid, lp.vertex_gid))
+        raise_on_all(self.comm, err)
+        changed = not new.is_same(self.state)
+        self.state = new
+        return bool(self.comm.allreduce(changed, op=MPI.LOR))
 
     def cut_plane(self, point, normal) -> Transfer | None:
         """Cut along an infinite plane and rebuild (see :func:`~vnode_dolfinx.core.cut_plane`)."""
