@@ -50,6 +50,7 @@ __all__ = [
     "SifCase",
     "check_case",
     "crack_chords",
+    "crack_cuts",
     "cut_crack",
     "edge_crack",
     "gmsh_plate",
@@ -207,6 +208,10 @@ class SifCase:
         seed: gmsh random seed.
         extra_tips: further tip positions along the crack line (as distances from
             ``p0``) at which the mesh must also place a tip (compliance check).
+        refine: mesh grading towards the tips: the cell size is ``h / refine`` at a
+            tip and grows by ``growth`` per cell up to ``h`` (1: a uniform mesh).
+            The same grading for both methods and both mesh kinds.
+        growth: growth factor of the graded cell size, > 1.
     """
 
     plate: CrackedPlate
@@ -222,6 +227,13 @@ class SifCase:
     inner: float = 0.3
     seed: int = 0
     extra_tips: tuple[float, ...] = ()
+    refine: float = 1.0
+    growth: float = 1.2
+
+    @property
+    def tip_h(self) -> float:
+        """Cell size at the tips, ``h / refine``."""
+        return self.h / self.refine
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -248,6 +260,10 @@ def check_case(case: SifCase) -> None:
         raise ValueError(f"the remote tension must be finite, got {case.sigma!r}")
     if not (np.isfinite(case.h) and 0 < case.h <= 0.5 * min(W, H)):
         raise ValueError(f"mesh size h must lie in (0, {0.5 * min(W, H):g}], got {case.h!r}")
+    if not (np.isfinite(case.refine) and case.refine >= 1):
+        raise ValueError(f"refine must be a number >= 1, got {case.refine!r}")
+    if not (np.isfinite(case.growth) and 1 < case.growth <= 3):
+        raise ValueError(f"growth must lie in (1, 3], got {case.growth!r}")
     if case.method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {case.method!r}")
     if case.mesh not in MESHES:
@@ -335,20 +351,40 @@ def tensor_triangles(xs: npt.ArrayLike, ys: npt.ArrayLike) -> tuple[Array, npt.N
     return x, cells.astype(np.int64)
 
 
-def _axis(L: float, fixed, h: float) -> Array:
-    """Grid coordinates on ``[0, L]`` through the ``fixed`` points, spacing about h."""
+def _axis(
+    L: float, fixed, h: float, focus=(), h_tip: float | None = None, growth: float = 1.2
+) -> Array:
+    """Grid coordinates on ``[0, L]`` through the ``fixed`` points.
+
+    The spacing is ``h``, or, with ``focus`` points and ``h_tip < h``, the graded size
+    ``s(x) = min(h, h_tip + (growth - 1) dist(x, focus))`` (cells grow by about
+    ``growth`` per cell away from the focus). Returns ``(num_lines,)`` increasing.
+    """
     f = np.unique(np.r_[0.0, L, [v for v in fixed if 0 < v < L]])
     keep = np.r_[True, np.diff(f) > 1e-12 * L]
     f = f[keep]
+    graded = len(focus) > 0 and h_tip is not None and h_tip < h
+    foc = np.asarray(list(focus), dtype=np.float64)
     parts = [f[:1]]
     for a, b in itertools.pairwise(f):
-        n = max(1, int(round((b - a) / h)))
-        parts.append(np.linspace(a, b, n + 1)[1:])
+        if not graded:
+            n = max(1, int(round((b - a) / h)))
+            parts.append(np.linspace(a, b, n + 1)[1:])
+            continue
+        m = max(64, int(8 * (b - a) / h_tip))
+        xs = np.linspace(a, b, m + 1)
+        dist = np.abs(xs[:, None] - foc[None, :]).min(axis=1)
+        inv = 1.0 / np.minimum(h, h_tip + (growth - 1.0) * dist)
+        cum = np.r_[0.0, np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(xs))]
+        n = max(1, int(round(cum[-1])))
+        parts.append(np.interp(np.linspace(0.0, cum[-1], n + 1)[1:], cum, xs))
+        parts[-1][-1] = b
     return np.concatenate(parts)
 
 
 def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     p, h = case.plate, case.h
+    ht = case.tip_h
     d = p.direction
     ax = 0 if abs(d[0]) >= abs(d[1]) else 1  # axis the crack mostly runs along
     L = (p.width, p.height)
@@ -363,15 +399,27 @@ def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
         if case.tip_placement == "mesh":
             fixed_ax = [q[ax] for q in tips + extra]
         # the crack crosses the middle of a row (column) of cells at each tip
-        fixed_o = [q[1 - ax] + s * 0.5 * h for q in tips for s in (-1, 1)]
+        fixed_o = [q[1 - ax] + s * 0.5 * ht for q in tips for s in (-1, 1)]
+    # grading: towards the tips along the crack, towards the crack line across it
+    focus_ax = [q[ax] for q in tips]
+    focus_o = [q[1 - ax] for q in tips]
     g = [None, None]
-    g[ax] = _axis(L[ax], fixed_ax, h)
-    g[1 - ax] = _axis(L[1 - ax], fixed_o, h)
+    g[ax] = _axis(L[ax], fixed_ax, h, focus_ax, ht, case.growth)
+    g[1 - ax] = _axis(L[1 - ax], fixed_o, h, focus_o, ht, case.growth)
     return tensor_triangles(g[0], g[1])
 
 
 def gmsh_plate(
-    width: float, height: float, h: float, *, across=(), crack=None, seed: int = 0
+    width: float,
+    height: float,
+    h: float,
+    *,
+    across=(),
+    crack=None,
+    seed: int = 0,
+    focus=(),
+    h_tip: float | None = None,
+    growth: float = 1.2,
 ) -> tuple[Array, npt.NDArray[np.int64]]:
     """An unstructured triangle mesh of the plate made with gmsh (on the calling rank).
 
@@ -385,6 +433,9 @@ def gmsh_plate(
             (``p0`` on the left side when ``edge``; ``stations``, distances from
             ``p0``, become vertices of that line, which runs to the farthest of them).
         seed: ``Mesh.RandomSeed``.
+        focus: ``[(2,), ...]`` points (the tips) towards which the mesh is graded when
+            ``h_tip < h``: element size ``min(h, h_tip + (growth - 1) r)`` at distance
+            ``r`` from the nearest focus (a gmsh threshold field).
 
     Returns:
         ``x (num_nodes, 2)`` and ``cells (num_cells, 3)``.
@@ -427,7 +478,7 @@ def gmsh_plate(
         for tip, nrm in across:
             tip, nrm = np.asarray(tip, float), np.asarray(nrm, float)
             room = min(tip[0], W - tip[0], tip[1], H - tip[1])
-            half = min(0.5 * h, 0.8 * room)  # the edge stays inside the plate
+            half = min(0.5 * (h if h_tip is None else min(h, h_tip)), 0.8 * room)
             a = geo.addPoint(*(tip - half * nrm), 0, h)
             b = geo.addPoint(*(tip + half * nrm), 0, h)
             cross_lines.append(geo.addLine(a, b))
@@ -436,7 +487,32 @@ def gmsh_plate(
             gmsh.model.mesh.setTransfiniteCurve(ln, 2)
         if crack_lines or cross_lines:
             gmsh.model.mesh.embed(1, crack_lines + cross_lines, 2, surf)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
+        if len(focus) and h_tip is not None and h_tip < h:
+            fld = gmsh.model.mesh.field
+            ramps = []
+            for q in focus:
+                dist = fld.add("MathEval")
+                qx, qy = float(q[0]), float(q[1])
+                fld.setString(dist, "F", f"Sqrt((x - ({qx:.17g}))^2 + (y - ({qy:.17g}))^2)")
+                ramp = fld.add("Threshold")
+                fld.setNumber(ramp, "InField", dist)
+                fld.setNumber(ramp, "SizeMin", h_tip)
+                fld.setNumber(ramp, "SizeMax", h)
+                fld.setNumber(ramp, "DistMin", 0.0)
+                fld.setNumber(ramp, "DistMax", (h - h_tip) / (growth - 1.0))
+                ramps.append(ramp)
+            smallest = fld.add("Min")
+            fld.setNumbers(smallest, "FieldsList", ramps)
+            fld.setAsBackgroundMesh(smallest)
+            for opt in (
+                "MeshSizeFromPoints",
+                "MeshSizeFromCurvature",
+                "MeshSizeExtendFromBoundary",
+            ):
+                gmsh.option.setNumber(f"Mesh.{opt}", 0)
+            gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h_tip)
+        else:
+            gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
         gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
         gmsh.option.setNumber("Mesh.RandomSeed", seed)
         gmsh.model.mesh.generate(2)
@@ -466,9 +542,15 @@ def plate_mesh(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     p = case.plate
     if case.mesh == "structured":
         return _structured(case)
+    grading = {
+        "focus": [t[0] for t in p.tips()],
+        "h_tip": case.tip_h,
+        "growth": case.growth,
+        "seed": case.seed,
+    }
     if case.method == "conforming":
         return gmsh_plate(
-            p.width, p.height, case.h, seed=case.seed, crack=(p.p0, p.p1, p.edge, case.extra_tips)
+            p.width, p.height, case.h, crack=(p.p0, p.p1, p.edge, case.extra_tips), **grading
         )
     across = []
     if case.tip_placement == "mesh":
@@ -476,7 +558,7 @@ def plate_mesh(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
             np.asarray(p.p0) + s * p.direction for s in case.extra_tips
         ]
         across = [(q, p.normal) for q in pts]
-    return gmsh_plate(p.width, p.height, case.h, across=across, seed=case.seed)
+    return gmsh_plate(p.width, p.height, case.h, across=across, **grading)
 
 
 # ---------------------------------------------------------------- the crack
@@ -535,56 +617,79 @@ def _select_cells(x, cells, plate: CrackedPlate, placement: str, h_cell: Array):
     return np.flatnonzero(sel), s_min, s_max
 
 
-def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]:
-    """Cut the crack into a body with the virtual node algorithm (collective).
+def crack_cuts(
+    x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlate, placement: str = "mesh"
+) -> tuple[npt.NDArray[np.int64], Array, Array, list[Array]]:
+    """The cell cuts of an embedded crack and its discrete tips (rank-local).
 
     Every cell whose chord of the crack line lies within the crack (or, with
-    ``placement="snap"``, whose chord midpoint does) is cut by the crack line with
-    :func:`~vnode_dolfinx.core.cut_cells_with_planes`; then the body is rebuilt.
-    Decisions depend only on geometry, so all ranks agree on shared cells.
+    ``placement="snap"``, whose chord midpoint does) is cut by the crack line.
 
     Args:
-        body: an uncut :class:`~vnode_dolfinx.bridge.cutbody.CutBody` of the plate.
+        x: ``(num_nodes, 2)``; cells: ``(num_cells, 3)`` (the whole background mesh,
+            or a rank's part of it).
         plate: the cracked plate.
         placement: ``"mesh"``/``"inside"`` (cells completely on the crack) or
             ``"snap"``.
 
     Returns:
-        The discrete tips: ``(2,)`` points where the crack leaves its last cut cell,
-        in the order of :meth:`CrackedPlate.tips`, equal on every rank.
+        ``sel (m,)`` the cells to cut (rows of ``cells``), ``points (m, 2)`` and
+        ``normals (m, 2)`` of their planes, and the discrete tips: ``(2,)`` points where
+        the crack leaves its last cut cell, in the order of :meth:`CrackedPlate.tips`
+        (empty when no cell is cut).
     """
-    from vnode_dolfinx.bridge._mpi import raise_on_all
-    from vnode_dolfinx.core import CutError, cut_cells_with_planes
-
-    comm = body.comm
-    parent = body.local.parent
-    x, cells = parent.x, parent.cells
     hc = np.linalg.norm(x[cells] - x[cells].mean(axis=1, keepdims=True), axis=2).max(axis=1)
     sel, s_min, s_max = _select_cells(x, cells, plate, placement, hc)
     p0 = np.asarray(plate.p0, dtype=np.float64)
-    err = None
-    try:
-        body.state = cut_cells_with_planes(
-            body.state, sel, np.tile(p0, (len(sel), 1)), np.tile(plate.normal, (len(sel), 1))
-        )
-    except CutError as e:
-        err = e
-    raise_on_all(comm, err)
-    owned = body.local.owned[sel]
-    hi = comm.allreduce(float(s_max[sel][owned].max()) if owned.any() else -np.inf, op=MPI.MAX)
-    lo = comm.allreduce(float(s_min[sel][owned].min()) if owned.any() else np.inf, op=MPI.MIN)
-    if not np.isfinite(hi):
-        raise_on_all(
-            comm,
-            ValueError(
-                "the crack cuts no cell: it is shorter than the mesh resolves; refine the mesh"
-            ),
-        )
-    body.rebuild()
+    pts = np.tile(p0, (len(sel), 1))
+    nrm = np.tile(plate.normal, (len(sel), 1))
+    if len(sel) == 0:
+        return sel, pts, nrm, []
     d = plate.direction
-    tips = [p0 + max(hi, 0.0) * d]
+    tips = [p0 + max(float(s_max[sel].max()), 0.0) * d]
     if not plate.edge:
-        tips = [p0 + lo * d] + tips
+        tips = [p0 + float(s_min[sel].min()) * d] + tips
+    return sel, pts, nrm, tips
+
+
+_NO_CUT = "the crack cuts no cell: it is shorter than the mesh resolves; refine the mesh"
+
+
+def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]:
+    """Cut the crack into an uncut body with the virtual node algorithm (collective).
+
+    The cells of :func:`crack_cuts`, chosen on each rank's part of the parent (owned
+    and ghost cells; decisions depend only on geometry, so ranks agree), are gathered
+    by global id and cut with
+    :meth:`~vnode_dolfinx.bridge.cutbody.CutBody.cut_cells`, which rebuilds the body.
+    (:func:`run_sif` instead passes the cuts to the body's constructor, which saves one
+    simulation mesh.)
+
+    Args:
+        body: an uncut :class:`~vnode_dolfinx.bridge.cutbody.CutBody` of the plate.
+        plate: the cracked plate.
+        placement: ``"mesh"``/``"inside"`` or ``"snap"``.
+
+    Returns:
+        The discrete tips (see :func:`crack_cuts`), equal on every rank.
+    """
+    from vnode_dolfinx.bridge._mpi import raise_on_all
+
+    comm = body.comm
+    lp = body.local
+    sel, _, _, _ = crack_cuts(lp.parent.x, lp.parent.cells, plate, placement)
+    sel = sel[lp.owned[sel]]
+    gid = np.concatenate(comm.allgather(lp.cell_gid[sel]))
+    order = np.argsort(gid)
+    gid = gid[order]
+    if len(gid) == 0:
+        raise_on_all(comm, ValueError(_NO_CUT))
+    # the tips from the gathered cells' own geometry (the same on every rank)
+    cx = np.concatenate(comm.allgather(lp.parent.x[lp.parent.cells[sel]]))[order]
+    x = cx.reshape(-1, 2)
+    cells = np.arange(len(x)).reshape(-1, 3)
+    _, pts, nrm, tips = crack_cuts(x, cells, plate, placement)
+    body.cut_cells(gid, pts, nrm)
     return tips
 
 
@@ -668,24 +773,29 @@ def _build_body(comm: MPI.Comm, case: SifCase):
     from vnode_dolfinx.bridge._mpi import raise_on_all
     from vnode_dolfinx.bridge.cutbody import CutBody
 
-    x = cells = None
+    x = cells = cuts = None
     err = None
     nsplit = 0
+    tips = [t[0] for t in case.plate.tips()]
     t0 = time.perf_counter()
     if comm.rank == 0:
         try:
             x, cells = plate_mesh(case)
             if case.method == "conforming":
                 x, cells, nsplit = split_crack_nodes(x, cells, case.plate)
+            else:
+                sel, pts, nrm, tips = crack_cuts(x, cells, case.plate, case.tip_placement)
+                if len(sel) == 0:
+                    raise ValueError(_NO_CUT)
+                cuts = (sel, pts, nrm)
         except ValueError as e:
             err = e
     raise_on_all(comm, err)
     t_mesh = comm.bcast(time.perf_counter() - t0, root=0)
-    body = CutBody.from_arrays(comm, x, cells)
     if case.method == "embedded":
-        tips = cut_crack(body, case.plate, case.tip_placement)
-    else:
-        tips = [t[0] for t in case.plate.tips()]
+        # the cuts go into the body's constructor: one simulation mesh, already cut
+        cuts, tips = comm.bcast((cuts, tips), root=0)
+    body = CutBody.from_arrays(comm, x, cells, cuts=cuts)
     return body, tips, {"split_nodes": comm.bcast(nsplit, root=0), "mesh_generation": t_mesh}
 
 
