@@ -23,9 +23,11 @@ import numpy.typing as npt
 __all__ = [
     "crack_segments",
     "cut_cell_gids",
+    "explode",
     "fragment_areas",
     "gather_crack",
     "render_shell",
+    "sphere_membrane_stress",
     "write_summary",
 ]
 
@@ -96,6 +98,68 @@ def fragment_areas(body) -> npt.NDArray[np.float64]:
     return body.comm.allreduce(local, op=MPI.SUM)
 
 
+def sphere_membrane_stress(
+    x: npt.NDArray[np.float64],
+    cells: npt.NDArray[np.int64],
+    centre: npt.ArrayLike,
+    pressure: float,
+    pole_force: float,
+    thickness: float,
+) -> npt.NDArray[np.float64]:
+    """Equilibrium membrane stress of an intact spherical shell under internal pressure
+    and two opposite forces pulling its poles apart (along ``z``).
+
+    Membrane theory of a sphere of radius ``R`` (stress resultants, N/m), colatitude
+    ``phi``: equilibrium of the cap above ``phi`` gives the meridional resultant
+    ``N_phi = p R / 2 + F / (2 pi R sin^2 phi)`` and the normal equilibrium
+    ``N_phi + N_theta = p R`` the hoop resultant. The Cauchy stress is ``N / t`` in the
+    tangent plane: ``sigma = (N_theta P + (N_phi - N_theta) m m^T) / t`` with ``P``
+    the tangent projector and ``m`` the meridian direction. ``sin phi`` is limited to
+    0.25 near the poles (where the point forces act).
+
+    Args:
+        x: ``(num_vertices, 3)`` rest positions; cells: ``(num_cells, 3)`` triangles.
+        centre: ``(3,)`` sphere centre; pressure ``p`` [Pa]; pole_force ``F`` [N];
+        thickness ``t`` [m].
+
+    Returns:
+        ``(num_cells, 3, 3)`` Cauchy stress [Pa] at each triangle's centroid.
+    """
+    c = x[cells].mean(axis=1) - np.asarray(centre, float)
+    radius = np.linalg.norm(c, axis=1)
+    n = c / radius[:, None]
+    ez = np.array([0.0, 0.0, 1.0])
+    m = ez - (n @ ez)[:, None] * n
+    sin_phi = np.linalg.norm(m, axis=1)
+    m = m / np.maximum(sin_phi, 1e-12)[:, None]
+    n_phi = pressure * radius / 2 + pole_force / (
+        2 * np.pi * radius * np.maximum(sin_phi, 0.25) ** 2
+    )
+    n_theta = pressure * radius - n_phi
+    P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    mm = m[:, :, None] * m[:, None, :]
+    return (n_theta[:, None, None] * P + (n_phi - n_theta)[:, None, None] * mm) / thickness
+
+
+def explode(frame, centre: npt.ArrayLike, distance: float):
+    """A copy of a gathered frame with each fragment moved ``distance`` away from
+    ``centre`` along the direction to its centroid (the largest one stays)."""
+    import copy
+
+    out = copy.copy(frame)
+    x = frame.x.copy()
+    labels, counts = np.unique(frame.fragment, return_counts=True)
+    biggest = labels[np.argmax(counts)]
+    for f in labels:
+        if f == biggest:
+            continue
+        v = np.unique(frame.faces[frame.fragment == f])
+        d = x[v].mean(axis=0) - np.asarray(centre, float)
+        x[v] += distance * d / max(np.linalg.norm(d), 1e-300)
+    out.x = x
+    return out
+
+
 def render_shell(
     path: str | Path,
     frame,
@@ -106,6 +170,7 @@ def render_shell(
     bounds=None,
     crack_color=(0.85, 0.05, 0.05),
     edges: bool = True,
+    front_of: npt.ArrayLike | None = None,
     dpi: int = 120,
 ) -> Path:
     """A PNG of a gathered shell surface (faces coloured by fragment, shaded), with the
@@ -116,6 +181,8 @@ def render_shell(
         crack: ``(m, 2, 3)`` crack segments (deformed positions) or None.
         bounds: ``(2, 3)`` fixed axis limits (frames of one film line up).
         edges: draw the element edges (off for very fine meshes).
+        front_of: ``(3,)`` centre of a convex shell: crack segments on its far side
+            (seen from the camera) are not drawn.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -143,6 +210,10 @@ def render_shell(
         linewidths=0.1 if edges else 0.0,
     )
     ax.add_collection3d(polys)
+    if crack is not None and len(crack) and front_of is not None:
+        el, az = np.deg2rad(view[0]), np.deg2rad(view[1])
+        eye = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        crack = crack[(crack.mean(axis=1) - np.asarray(front_of, float)) @ eye > 0]
     if crack is not None and len(crack):
         # the crack lies on the surface: draw it over the faces, not depth-sorted
         ax.computed_zorder = False

@@ -192,3 +192,39 @@ def test_sphere_triangles_by_edge_length_and_bad_input():
         sphere_triangles(3, radius=0.0)
     with pytest.raises(ValueError, match="radius"):
         curved_sheet_triangles(4, radius=-1.0)
+
+
+# ------------------------------------------------- sphere demos: 1 rank vs N ranks
+def _fingerprint(result):
+    return (
+        result["fragments"],
+        result["cut_cells"],
+        result["cut_cell_gid_digest"],
+        result["steps"],
+    )
+
+
+@pytest.mark.mpi(2, 3)
+@pytest.mark.parametrize("name", ["demo_shell_crack", "demo_shell_prescored"])
+def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_all, mpi_tmp_path):
+    """The short version of each spherical shell demo on all ranks and, on every rank
+    alone, serially: the same steps, cut triangles (by global id), fragments and
+    fragment areas."""
+    import importlib
+
+    demo = importlib.import_module(name)
+    dist = demo.main(["--quick", "--out", str(mpi_tmp_path / "world")], comm=comm)
+    serial = demo.main(
+        ["--quick", "--out", str(mpi_tmp_path / f"self{comm.rank}")], comm=MPI.COMM_SELF
+    )
+    assert_all(dist["fragments"] == 2, f"{dist['fragments']} fragments")
+    assert_all(
+        _fingerprint(dist) == _fingerprint(serial),
+        f"{_fingerprint(dist)} != serial {_fingerprint(serial)}",
+    )
+    assert_all(
+        np.allclose(dist["fragment_areas"], serial["fragment_areas"], rtol=1e-12),
+        f"areas {dist['fragment_areas']} != {serial['fragment_areas']}",
+    )
+    if comm.rank == 0:
+        assert (mpi_tmp_path / "world" / "exploded.png").stat().st_size > 10_000
