@@ -60,6 +60,19 @@ CollisionHook = Callable[[Mechanics, npt.NDArray[np.float64], npt.NDArray[np.flo
                          "tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None"]
 
 
+def _extra_damping(sys) -> bool:
+    """True when the system has a damping matrix beyond Rayleigh's (shell bending
+    damping: ``sys.extra_damping_force(v)`` and ``sys.system_matrix(..., cC=...)``)."""
+    return bool(getattr(sys, "has_extra_damping", False))
+
+
+def _matrix(sys, cK: float, cM: float, cC: float):
+    """``cK K + cM M (+ cC C_extra)``."""
+    if _extra_damping(sys):
+        return sys.system_matrix(cK, cM, cC=cC)
+    return sys.system_matrix(cK, cM)
+
+
 @dataclass
 class StepInfo:
     """What one step did (global values, equal on all ranks).
@@ -162,9 +175,9 @@ class PaperNewmark(Integrator):
         """Solve ``(M + h C) v = rhs`` with ``C = alpha M + beta K``."""
         a, b = sys.damping.alpha, sys.damping.beta
         m = sys.mass[:, None]
-        if b == 0.0:
+        if b == 0.0 and not _extra_damping(sys):
             return rhs / (m * (1.0 + h * a))
-        A = sys.system_matrix(h * b, 1.0 + h * a)
+        A = _matrix(sys, h * b, 1.0 + h * a, h)
         v, its = sys.solve(A, rhs)
         A.destroy()
         krylov.append(its)
@@ -176,13 +189,15 @@ class PaperNewmark(Integrator):
         v = sys.arr(sys.v)
         m = sys.mass[:, None]
         beta = sys.damping.beta
+        extra = _extra_damping(sys)
         krylov: list[int] = []
         # the force at x_n is the last step's f(x_{n+1}) unless u, Fp or the mesh changed
         fresh = (self._f_int is not None and self._f_key is not None and beta == 0
+                 and not extra
                  and self._f_key[0] is sys.forms and np.array_equal(self._f_key[1], u)
                  and self._f_key[2] is (sys.plastic.Fp if sys.plastic is not None else None))
         if not fresh:
-            self._f_int = sys.internal_force(u, tangent=beta > 0)
+            self._f_int = sys.internal_force(u, tangent=beta > 0 or extra)
         f0 = sys.external_force(t) - self._f_int
         # 1. half step, damping implicit
         v_half = self._damped_velocity(sys, m * v + 0.5 * dt * f0, 0.5 * dt, krylov)
@@ -206,6 +221,8 @@ class PaperNewmark(Integrator):
         damp0 = sys.damping.alpha * m * v_tilde
         if beta > 0:
             damp0 = damp0 + beta * sys.K_mult(v_tilde)
+        if extra:
+            damp0 = damp0 + sys.extra_damping_force(v_tilde)
         f_int_new = sys.internal_force(u_new, tangent=False)
         f1 = sys.external_force(t + dt) - f_int_new
         rhs = m * v_tilde + 0.5 * dt * (f0 - damp0) + 0.5 * dt * f1
@@ -283,7 +300,7 @@ class _Newton(Integrator):
             val += sys.damping.alpha * np.sum(m * v[:n] ** 2) / (2 * cv)
         val -= np.sum(sys.external_force(t1)[:n] * u_new[:n])
         Fp = sys.plastic.Fp if sys.plastic is not None else None
-        if sys.forms.kind == "ufl":
+        if sys.forms.kind != "numpy":  # UFL and shell forms evaluate at the given u
             sys.forms.update(u_new, Fp)
         val += sys.forms.strain_energy(sys.kin.F(u_new), Fp)
         return sys.gsum(val)
@@ -292,7 +309,7 @@ class _Newton(Integrator):
         """Backtracking: Armijo on the incremental potential (when there is one and
         ``du`` descends), else a decrease of the residual norm."""
         slope = sys.gsum(np.sum(R[:sys.n_owned] * du[:sys.n_owned]))
-        use_merit = sys.damping.beta == 0 and slope < 0
+        use_merit = sys.damping.beta == 0 and not _extra_damping(sys) and slope < 0
         pi0 = self._merit(sys, u, t1, dt) if use_merit else 0.0
         s = 1.0
         for k in range(self.line_search + 1):
@@ -311,11 +328,14 @@ class _Newton(Integrator):
     def _residual(self, sys: Mechanics, u_new, t1, dt, tangent: bool):
         a, v = self._av(sys, u_new, dt)
         m = sys.mass[:, None]
-        f_int = sys.internal_force(u_new, tangent=tangent or sys.damping.beta > 0)
+        extra = _extra_damping(sys)
+        f_int = sys.internal_force(u_new, tangent=tangent or sys.damping.beta > 0 or extra)
         f_ext = sys.external_force(t1)
         damp = sys.damping.alpha * m * v
         if sys.damping.beta > 0:
             damp = damp + sys.damping.beta * sys.K_mult(v)
+        if extra:
+            damp = damp + sys.extra_damping_force(v)
         inertia = m * a
         R = inertia + damp + f_int - f_ext
         R[sys.held] = 0.0
@@ -365,7 +385,7 @@ class _Newton(Integrator):
                     f"{self.name}: Newton did not converge in {it} iterations at t = {t1:g} "
                     f"(residual {rn:.3e}, force scale {scale:.3e}), even with the step "
                     f"halved {self.max_halvings} times")
-            A = sys.system_matrix(1.0 + cv * be, ca + cv * al)
+            A = _matrix(sys, 1.0 + cv * be, ca + cv * al, cv)
             du, its = self._solve(sys, A, -R)
             A.destroy()
             krylov += its
@@ -411,10 +431,14 @@ class ImplicitNewmark(_Newton):
     def _acceleration(self, sys: Mechanics) -> np.ndarray:
         u, v = sys.arr(sys.u), sys.arr(sys.v)
         m = sys.mass[:, None]
-        f = sys.external_force(sys.t) - sys.internal_force(u, tangent=sys.damping.beta > 0)
+        extra = _extra_damping(sys)
+        f = sys.external_force(sys.t) - sys.internal_force(
+            u, tangent=sys.damping.beta > 0 or extra)
         f = f - sys.damping.alpha * m * v
         if sys.damping.beta > 0:
             f = f - sys.damping.beta * sys.K_mult(v)
+        if extra:
+            f = f - sys.extra_damping_force(v)
         a = f / m
         a[sys.held] = 0.0
         return a
@@ -554,9 +578,14 @@ def element_critical_step(sys: Mechanics, F: npt.NDArray[np.float64] | None = No
     do not change it because every replica keeps its parent's geometry and ratio of
     stiffness to mass.
 
+    A system with its own bound (``sys.element_critical_step(F)``, shells) uses it.
+
     Returns:
         The estimated critical step [s] (global, equal on all ranks).
     """
+    custom = getattr(sys, "element_critical_step", None)
+    if custom is not None:
+        return float(custom(F))
     kin = sys.kin
     n, d = len(kin.dofs), kin.d
     k = d + 1

@@ -135,6 +135,9 @@ class Scene:
         cuts: :class:`ScheduledCut` instances.
         fracture, obstacles, self_collision, outputs: components (duck typed).
         track_surface: keep the embedded surface (:class:`EmbeddedNodes`) up to date.
+        shell: a :class:`~vnode_dolfinx.shells.ShellModel`: run the body (triangles in
+            3D) as a thin shell (:class:`~vnode_dolfinx.shells.ShellMechanics`; the
+            default ``pc`` becomes MUMPS LU, bending makes CG + GAMG slow).
         progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
     """
 
@@ -143,7 +146,8 @@ class Scene:
                  damping=None, plasticity=None, loads: Sequence = (), grips: Sequence = (),
                  pc: str = "gamg", cuts: Sequence[ScheduledCut] = (), fracture=None,
                  obstacles: Sequence = (), self_collision=None, outputs: Sequence = (),
-                 track_surface: bool = False, progress_min_steps: int = 200):
+                 track_surface: bool = False, progress_min_steps: int = 200,
+                 shell=None):
         from vnode_dolfinx.bridge._mpi import raise_on_all
 
         err = None
@@ -156,9 +160,17 @@ class Scene:
         self.body = body
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()
-        self.system = Mechanics(body, material, mass_rule=mass_rule, floor=floor,
-                                damping=damping, plasticity=plasticity, loads=loads,
-                                grips=grips, pc=pc)
+        if shell is None:
+            self.system = Mechanics(body, material, mass_rule=mass_rule, floor=floor,
+                                    damping=damping, plasticity=plasticity, loads=loads,
+                                    grips=grips, pc=pc)
+        else:  # a thin shell (triangles in 3D): imported only when a scene names one
+            from vnode_dolfinx.shells.mechanics import ShellMechanics
+
+            self.system = ShellMechanics(body, material, shell, mass_rule=mass_rule,
+                                         floor=floor, damping=damping, plasticity=plasticity,
+                                         loads=loads, grips=grips,
+                                         pc="lu" if pc == "gamg" else pc)
         self.cuts = list(cuts)
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]

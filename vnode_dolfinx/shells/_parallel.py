@@ -1,0 +1,124 @@
+"""Distributed sums and gathers by global dof index (NumPy + mpi4py, both dolfinx stacks).
+
+Shell hinges couple nodes of two triangles that may live on different ranks, so their
+contributions are assembled by *global* index: :class:`RowSum` sends each entry to the
+owner of its row once (the pattern), then only the values, and sums them into owned
+rows (a vector) or into the CSR of the owned rows (a PETSc matrix);
+:class:`BlockGather` fetches the values of arbitrary global dof blocks from their
+owners. Exchanges keep a fixed order, so the pattern is built once per mesh.
+"""
+
+from __future__ import annotations
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+import numpy.typing as npt
+
+from vnode_dolfinx.bridge._mpi import exchange_rows
+
+__all__ = ["BlockGather", "RowSum", "ownership_ranges"]
+
+
+def ownership_ranges(comm: MPI.Comm, n_local: int) -> npt.NDArray[np.int64]:
+    """``(size + 1,)`` offsets of each rank's contiguous block of a global numbering."""
+    sizes = np.array(comm.allgather(int(n_local)), dtype=np.int64)
+    return np.r_[0, np.cumsum(sizes)].astype(np.int64)
+
+
+class RowSum:
+    """Sum contributions into the owned rows of a distributed vector or matrix.
+
+    Args:
+        comm: communicator.
+        ranges: ``(size + 1,)`` scalar ownership offsets (PETSc layout).
+        rows: ``(m,)`` global scalar row of each contribution.
+        cols: ``(m,)`` global scalar column (a matrix), or None (a vector).
+    """
+
+    def __init__(self, comm: MPI.Comm, ranges, rows, cols=None):
+        self.comm = comm
+        rank = comm.rank
+        rows = np.asarray(rows, dtype=np.int64)
+        owner = np.searchsorted(ranges, rows, side="right") - 1
+        self.local = owner == rank
+        self.dest = owner[~self.local]
+        self.rstart = int(ranges[rank])
+        self.n = int(ranges[rank + 1] - ranges[rank])
+        self.N = int(ranges[-1])
+        got, _ = exchange_rows(comm, self.dest, rows[~self.local][:, None])
+        r_all = np.concatenate([rows[self.local], got[:, 0]]) - self.rstart
+        self.mat = None
+        if cols is None:
+            self.pos = r_all
+            self.nnz = self.n
+            return
+        cols = np.asarray(cols, dtype=np.int64)
+        gotc, _ = exchange_rows(comm, self.dest, cols[~self.local][:, None])
+        c_all = np.concatenate([cols[self.local], gotc[:, 0]])
+        key = r_all * max(self.N, 1) + c_all
+        uk, inv = np.unique(key, return_inverse=True)
+        self.pos = inv.ravel()
+        self.nnz = len(uk)
+        rr, cc = uk // max(self.N, 1), uk % max(self.N, 1)
+        self.indptr = np.r_[0, np.cumsum(np.bincount(rr, minlength=self.n))].astype(PETSc.IntType)
+        self.indices = cc.astype(PETSc.IntType)
+        self.row_of = rr
+        self.col_of = cc
+
+    def sum(self, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Summed values: ``(n_owned_rows,)`` (vector) or ``(nnz,)`` CSR data (matrix)
+        (collective)."""
+        values = np.asarray(values, dtype=np.float64)
+        got, _ = exchange_rows(self.comm, self.dest, values[~self.local][:, None])
+        v = np.concatenate([values[self.local], got[:, 0]])
+        return np.bincount(self.pos, weights=v, minlength=self.nnz)
+
+    def matrix(self, values: npt.ArrayLike, bsize: int = 3) -> PETSc.Mat:
+        """The PETSc AIJ matrix with these summed values (created once, then updated in
+        place; collective)."""
+        data = self.sum(values)
+        if self.mat is None:
+            self.mat = PETSc.Mat().createAIJ(
+                ((self.n, self.N), (self.n, self.N)),
+                bsize=bsize,
+                csr=(self.indptr, self.indices, data),
+                comm=self.comm,
+            )
+        else:
+            self.mat.setValuesCSR(self.indptr, self.indices, data)
+        self.mat.assemble()
+        return self.mat
+
+
+class BlockGather:
+    """Values of global dof blocks, wherever they are owned.
+
+    Args:
+        comm: communicator.
+        block_ranges: ``(size + 1,)`` block ownership offsets.
+        blocks: ``(m,)`` global block ids wanted on this rank.
+    """
+
+    def __init__(self, comm: MPI.Comm, block_ranges, blocks):
+        self.comm = comm
+        blocks = np.asarray(blocks, dtype=np.int64)
+        ub, inv = np.unique(blocks, return_inverse=True)
+        self.inv = inv.ravel()
+        self.num_unique = len(ub)
+        owner = np.searchsorted(block_ranges, ub, side="right") - 1
+        self.order = np.argsort(owner, kind="stable")
+        req, src = exchange_rows(comm, owner, ub[:, None])
+        self.req_local = req[:, 0] - int(block_ranges[comm.rank])
+        self.src = src
+
+    def __call__(self, owned: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Gather rows of ``owned`` (``(num_owned_blocks, q)``, this rank's owned
+        blocks) for the wanted blocks: ``(m, q)`` (collective)."""
+        owned = np.asarray(owned, dtype=np.float64)
+        q = owned.shape[1]
+        got, _ = exchange_rows(self.comm, self.src, owned[self.req_local].reshape(-1, q))
+        out = np.empty((self.num_unique, q))
+        out[self.order] = got
+        return out[self.inv]

@@ -1,0 +1,676 @@
+"""Thin-shell mechanics on a cut triangle surface in 3D: membrane plus hinge bending.
+
+:class:`ShellMechanics` has the interface of :class:`~vnode_dolfinx.dynamics.Mechanics`
+(state ``u``, ``v``, lumped mass, ``internal_force``, tangent ``K``, grips, energy,
+KSP), so every integrator (:class:`~vnode_dolfinx.dynamics.PaperNewmark`,
+:class:`~vnode_dolfinx.dynamics.ImplicitNewmark`,
+:class:`~vnode_dolfinx.dynamics.BackwardEuler`) and the
+:class:`~vnode_dolfinx.dynamics.Scene` (``shell=ShellModel(...)``) run shells.
+
+- Membrane (:mod:`.membrane`): per replica triangle, ``h w A psi(F)`` with the
+  plane-stress invertible model, ``w`` the stiffness weight of the mass rule.
+- Bending (:mod:`.bending`): per hinge, ``k_b w_h |e|^2 / (A_A + A_B) (theta -
+  theta_rest)^2``.
+- Hinges are pairs of replica triangles of *different* parent cells that share both
+  sim nodes of an edge **and whose material meets across it**: some end node ``u`` of
+  the edge has its corner piece in the material of both replicas (the rule by which
+  the virtual node algorithm links material, so a crack — which gives each side its
+  own virtual nodes — never carries a hinge, and a replica whose material does not
+  reach the edge never bends about it). Under the ``"fraction"`` rule the hinge is
+  weighted by the fraction of the edge length where both sides are material
+  (``max(f, floor)``), under ``"paper"`` by 1.
+- MPI: a hinge whose two parent cells are owned by one rank is handled there;
+  otherwise its two half-edges are sent to a directory rank chosen from the parent
+  edge's global vertex ids, which pairs them. Each hinge is counted once; its
+  contributions are summed by global dof index (:mod:`._parallel`), so results do not
+  depend on the number of ranks (to round-off).
+
+Numbering: ``(num_local_blocks, 3)`` arrays follow the P1 space of ``body.mesh``
+(owned blocks first, then ghosts); per-cell arrays follow the local dolfinx cells, the
+corners in the *parent's* orientation (not dolfinx's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+import numpy.typing as npt
+
+import dolfinx
+import dolfinx.fem
+import ufl
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
+from vnode_dolfinx.bridge.output import geometry_to_dof
+from vnode_dolfinx.bridge.quasistatic import real_node_dofs
+from vnode_dolfinx.dynamics import mass as _mass
+from vnode_dolfinx.dynamics.loads import BodyForce, Gravity, Grip
+from vnode_dolfinx.dynamics.system import Mechanics
+from vnode_dolfinx.physics import materials as _materials
+
+from . import bending as _bending
+from . import membrane as _membrane
+from ._parallel import BlockGather, RowSum, ownership_ranges
+
+__all__ = ["ShellMechanics", "ShellModel", "check_shell_orientation"]
+
+
+@dataclass(frozen=True)
+class ShellModel:
+    """Shell parameters.
+
+    Attributes:
+        thickness: ``h`` [m], positive.
+        bending_stiffness: ``k_b`` [J]; default the plate rigidity
+            ``D = E h^3 / (12 (1 - nu^2))`` (with this default a cylindrical bend of
+            an equilateral mesh has the plate's energy ``D/2 kappa^2`` per area).
+        bending_damping: ``c_b`` [J s]: hinge damping force ``-2 c_h (dtheta/dt)
+            grad theta`` with ``c_h = c_b w_h |e|^2/(A_A + A_B)`` (Bridson et al. 2003).
+        bending_yield: yield angle [rad] of bending plasticity, or None (elastic): the
+            rest angle follows the angle wherever they differ by more than this.
+
+    Raises:
+        ValueError: zero, negative or non-finite thickness; negative stiffness,
+            damping or yield angle.
+    """
+
+    thickness: float
+    bending_stiffness: float | None = None
+    bending_damping: float = 0.0
+    bending_yield: float | None = None
+
+    def __post_init__(self) -> None:
+        h = self.thickness
+        if not (isinstance(h, (int, float, np.floating)) and np.isfinite(h) and h > 0):
+            raise ValueError(f"shell thickness must be a positive number, got {h!r}")
+        kb = self.bending_stiffness
+        if kb is not None and not (np.isfinite(kb) and kb >= 0):
+            raise ValueError(f"bending_stiffness must be >= 0, got {kb!r}")
+        if not (np.isfinite(self.bending_damping) and self.bending_damping >= 0):
+            raise ValueError(f"bending_damping must be >= 0, got {self.bending_damping!r}")
+        y = self.bending_yield
+        if y is not None and not (np.isfinite(y) and y > 0):
+            raise ValueError(f"bending_yield must be a positive angle [rad], got {y!r}")
+
+    def stiffness(self, material) -> float:
+        """``k_b`` [J] for a material (the plate rigidity unless given)."""
+        if self.bending_stiffness is not None:
+            return float(self.bending_stiffness)
+        E, nu = float(material.E), float(material.nu)
+        return E * self.thickness**3 / (12.0 * (1.0 - nu * nu))
+
+
+def check_shell_orientation(body) -> None:
+    """ValueError on every rank if two parent triangles sharing an edge traverse it in
+    the same direction (the surface is not consistently oriented, which the signed
+    hinge angle needs); names the edge and cells by global ids (collective)."""
+    err = None
+    lp = body.local
+    parent = lp.parent
+    fc = parent.facet_cells
+    inner = np.flatnonzero(
+        (fc[:, 1] >= 0) & (lp.owned[fc[:, 0]] | lp.owned[np.maximum(fc[:, 1], 0)])
+    )
+    if len(inner):
+        loc = parent.facet_local[inner]  # (m, 2 sides, 2 facet vertices)
+        forward = (loc[:, :, 0] + 1) % 3 == loc[:, :, 1]  # side traverses v0 -> v1
+        bad = forward[:, 0] == forward[:, 1]
+        if bad.any():
+            f = inner[np.flatnonzero(bad)[0]]
+            ev = lp.vertex_gid[parent.facets[f]].tolist()
+            cg = lp.cell_gid[fc[f]].tolist()
+            err = ValueError(
+                f"inconsistent orientation: triangles {cg[0]} and {cg[1]} "
+                f"traverse their common edge {ev} in the same direction; "
+                "orient the surface consistently (bending needs it)"
+            )
+    raise_on_all(body.comm, err)
+
+
+class _ShellForms:
+    """Membrane and bending energy of a :class:`ShellMechanics` (the ``forms`` role)."""
+
+    kind = "shell"
+
+    def __init__(self, sys: ShellMechanics):
+        self.sys = sys
+        self.kin = sys.kin
+        self._u = None
+
+    def update(self, u, Fp=None, tangent: bool = False):
+        self._u = u
+        return self.kin.F(u)
+
+    def strain_energy(self, F, Fp=None) -> float:
+        """This rank's membrane energy (owned cells) plus its hinges' energy [J]
+        (collective: hinge nodes are gathered)."""
+        sys = self.sys
+        n = self.kin.num_owned_cells
+        psi, _ = _membrane.membrane_stress(sys.membrane_material, F[:n])
+        e = float(np.sum(sys._cell_scale[:n] * psi))
+        if sys.hinges.num > 0 or sys.comm.size > 1:
+            x = sys._hinge_positions(self._u)
+            e += float(np.sum(_bending.bending_energy(x, sys.hinges.k, sys.hinges.rest)))
+        return e
+
+
+class _ShellKinematics:
+    """Per-cell kinematics of the shell mesh (corners in parent orientation).
+
+    Attributes:
+        dofs: ``(num_local_cells, 3)`` dof block of each corner.
+        X: ``(num_local_blocks, 3)`` rest positions.
+        frame: :class:`~vnode_dolfinx.shells.membrane.MembraneFrame` of the cells.
+        volume: ``(num_local_cells,)`` rest areas.
+    """
+
+    d = 3
+
+    def __init__(self, V, body):
+        msh = V.mesh
+        g2d = geometry_to_dof(V)
+        sim2dof = np.full(body.topology.num_nodes, -1, dtype=np.int64)
+        sim2dof[body._maps["geometry_node"]] = g2d
+        self.sim2dof = sim2dof
+        rep = body.cell_replica
+        self.dofs = sim2dof[body.topology.cells[rep]]
+        if (self.dofs < 0).any():  # pragma: no cover - a bridge bug
+            raise RuntimeError("a shell cell corner has no dof")
+        self.X = V.tabulate_dof_coordinates()[:, :3].copy()
+        self.frame = _membrane.MembraneFrame(self.X[self.dofs])
+        self.volume = self.frame.area
+        self.num_owned_cells = msh.topology.index_map(msh.topology.dim).size_local
+
+    def F(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, 3, 2)`` membrane deformation gradients."""
+        return self.frame.F(self.X[self.dofs] + u[self.dofs])
+
+
+@dataclass
+class _Hinges:
+    """This rank's hinges: ``blocks (h, 4)`` global dof blocks (x0, x1 edge, x2, x3
+    flaps), ``X (h, 4, 3)`` rest positions, ``k (h,)``, ``rest (h,)`` rest angles,
+    ``key (h,)`` parent-pair key, ``damp (h,)`` damping coefficients."""
+
+    blocks: np.ndarray
+    X: np.ndarray
+    k: np.ndarray
+    rest: np.ndarray
+    key: np.ndarray
+    damp: np.ndarray
+
+    @property
+    def num(self) -> int:
+        return len(self.k)
+
+
+# half-edge record columns (float64 payload)
+_LO, _HI, _FLAP, _BLO, _BHI, _BFLAP, _SIGN, _PCELL, _HLO, _HHI, _FLO, _W = range(12)
+_XLO, _XHI, _XFLAP = 12, 15, 18
+_NREC = 21
+
+
+class ShellMechanics(Mechanics):
+    """State and operators of a cut thin shell (collective on ``body.comm``).
+
+    Args:
+        body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody` of triangles in 3D.
+        material: a :class:`~vnode_dolfinx.physics.DiagonalizedMaterial` (used in plane
+            stress for the membrane; ``E``, ``nu`` also give the default bending
+            stiffness); ``density`` per volume [kg/m^3].
+        shell: the :class:`ShellModel`.
+        mass_rule, floor, damping, loads, grips, pc, ksp_rtol, definite: as for
+            :class:`~vnode_dolfinx.dynamics.Mechanics` (Rayleigh ``beta`` uses the
+            whole shell tangent).
+
+    Raises:
+        ValueError: on every rank, before anything is built: not a shell mesh, a bad
+            shell model or material, inconsistent orientation, membrane plasticity.
+    """
+
+    def __init__(
+        self,
+        body,
+        material,
+        shell: ShellModel,
+        *,
+        mass_rule: str = "paper",
+        floor: float = 1e-3,
+        damping: _materials.RayleighDamping | None = None,
+        plasticity=None,
+        loads: Sequence[Gravity | BodyForce] = (),
+        grips: Sequence[Grip] = (),
+        pc: str = "lu",
+        ksp_rtol: float = 1e-10,
+        definite: bool = True,
+    ):
+        err = None
+        try:
+            msh = body.mesh
+            if not (msh.topology.dim == 2 and msh.geometry.dim == 3):
+                raise ValueError(
+                    "ShellMechanics needs a triangle mesh in 3D (tdim 2, gdim 3), "
+                    f"got tdim {msh.topology.dim}, gdim {msh.geometry.dim}"
+                )
+            if not isinstance(shell, ShellModel):
+                raise ValueError(f"shell must be a ShellModel, got {type(shell).__name__}")
+            self.membrane_material = _membrane.membrane_material(material)
+            if plasticity is not None:
+                raise ValueError(
+                    "shells have no membrane plasticity; use "
+                    "ShellModel(bending_yield=...) for bending plasticity"
+                )
+        except ValueError as e:
+            err = e
+        raise_on_all(body.comm, err)
+        check_shell_orientation(body)
+        self.shell = shell
+        self.bending_stiffness = shell.stiffness(material)
+        self._hinges_old = None
+        super().__init__(
+            body,
+            material,
+            mass_rule=mass_rule,
+            floor=floor,
+            damping=damping,
+            plasticity=None,
+            loads=loads,
+            grips=grips,
+            pc=pc,
+            ksp_rtol=ksp_rtol,
+            definite=definite,
+        )
+
+    # ------------------------------------------------------------------ setup
+    def _setup(self, transfer) -> None:
+        body, d = self.body, 3
+        msh = body.mesh
+        h = float(self.shell.thickness)
+        V = _compat.vector_function_space(msh)
+        self.V = V
+        if transfer is None:
+            self.u = dolfinx.fem.Function(V, name="displacement")
+            self.v = dolfinx.fem.Function(V, name="velocity")
+        else:
+            self.u = transfer(self.u, "displacement", space=V)
+            self.v = transfer(self.v, "velocity", space=V)
+        self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
+        self.kin = _ShellKinematics(V, body)
+        self.forms = _ShellForms(self)
+        wd = _compat.dofmap_array(self.weight.function_space)[:, 0]
+        self._cell_weight = self.weight.x.array[wd]
+        self._cell_scale = h * self._cell_weight * self.kin.volume
+        self.plastic = None
+        self.mass = h * _mass.lumped_mass(
+            body, V, self.density, self.mass_rule, self.floor, self.weight
+        )
+        self.nominal = (
+            self.mass
+            if self.mass_rule == "fraction"
+            else h * _mass.nominal_mass(V, self.weight, self.density)
+        )
+        im = V.dofmap.index_map
+        self.n_owned = im.size_local
+        self.num_dofs = im.size_global * d
+        n_local = im.size_local + im.num_ghosts
+        self._l2g = np.asarray(
+            im.local_to_global(np.arange(n_local, dtype=np.int32)), dtype=np.int64
+        )
+        self._block_ranges = ownership_ranges(self.comm, im.size_local)
+        # grips: real nodes in the region, found again on every mesh
+        X = self.kin.X
+        real = real_node_dofs(body, V)
+        self._grip_sel = []
+        held = np.zeros(len(X), dtype=bool)
+        for g in self.grips:
+            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
+            self._grip_sel.append(sel)
+            held[sel] = True
+        self.held = held
+        self._zero = dolfinx.fem.Function(V)
+        self.bcs = []
+        self._bf_forms = []
+        vt = ufl.TestFunction(V)
+        for ld in self.loads:
+            if isinstance(ld, BodyForce):
+                bf = dolfinx.fem.Function(V)
+                self._bf_forms.append(
+                    (ld, bf, _compat.form(h * self.weight * ufl.inner(bf, vt) * ufl.dx))
+                )
+        self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
+        self._f = dolfinx.fem.Function(V)
+        self._F = None
+        self._destroy_solver()
+        for name in ("_mat_sum", "_damp_sum"):
+            old = getattr(self, name, None)
+            if old is not None and old.mat is not None:
+                old.mat.destroy()
+        self._damp_sum = None
+        self._K = None
+        self._C = None
+        self._build_hinges()
+        self._build_patterns()
+
+    # ------------------------------------------------------------------ hinges
+    def _half_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Records of the 3 half-edges of every local cell and, per record, the
+        destination: this rank (-1) when the parent cell across is owned here, else a
+        directory rank; boundary half-edges are dropped."""
+        body, kin = self.body, self.kin
+        topo, lp = body.topology, body.local
+        parent = lp.parent
+        rep = body.cell_replica
+        pc = topo.cell_parent[rep]
+        n = len(rep)
+        gid = np.asarray(body._maps["node_gid"], dtype=np.int64)[topo.cells[rep]]  # (n, 3)
+        pvg = lp.vertex_gid[parent.cells[pc]]  # (n, 3) parent vertex gids
+        gblk = self._l2g[kin.dofs]  # (n, 3)
+        Xc = kin.X[kin.dofs]  # (n, 3, 3)
+        held = (topo.cell_material[rep][:, None] >> np.arange(3)[None, :]) & 1
+        le = np.array([[0, 1], [0, 2], [1, 2]])
+        recs, dests = [], []
+        size = self.comm.size
+        for j in range(3):  # the 3 local edges (a loop over 3, not over cells)
+            a, b, f = j, (j + 1) % 3, (j + 2) % 3
+            nb_facet = parent.cell_facets[pc, f]
+            fcells = parent.facet_cells[nb_facet]
+            other = np.where(fcells[:, 0] == pc, fcells[:, 1], fcells[:, 0])
+            lo_is_a = pvg[:, a] < pvg[:, b]
+            lo = np.where(lo_is_a, a, b)
+            hi = np.where(lo_is_a, b, a)
+            rows = np.arange(n)
+            # embedded node fraction measured from the lower parent vertex (local ids
+            # follow global ids, so lam is measured from the lower id on every rank)
+            k_edge = np.flatnonzero((le[:, 0] == min(a, b)) & (le[:, 1] == max(a, b)))[0]
+            lam = body.state.lam[parent.cell_edges[pc, k_edge]]
+            flo = np.where(np.isnan(lam), 0.5, lam)
+            rec = np.empty((n, _NREC))
+            rec[:, _LO] = gid[rows, lo]
+            rec[:, _HI] = gid[rows, hi]
+            rec[:, _FLAP] = gid[:, f]
+            rec[:, _BLO] = gblk[rows, lo]
+            rec[:, _BHI] = gblk[rows, hi]
+            rec[:, _BFLAP] = gblk[:, f]
+            rec[:, _SIGN] = np.where(lo_is_a, 1.0, -1.0)
+            rec[:, _PCELL] = lp.cell_gid[pc]
+            rec[:, _HLO] = held[rows, lo]
+            rec[:, _HHI] = held[rows, hi]
+            rec[:, _FLO] = flo
+            rec[:, _W] = self._cell_weight
+            rec[:, _XLO : _XLO + 3] = Xc[rows, lo]
+            rec[:, _XHI : _XHI + 3] = Xc[rows, hi]
+            rec[:, _XFLAP : _XFLAP + 3] = Xc[:, f]
+            keep = other >= 0
+            plo = np.minimum(pvg[:, a], pvg[:, b])
+            phi = np.maximum(pvg[:, a], pvg[:, b])
+            here = lp.owned[np.maximum(other, 0)]
+            dest = np.where(here, -1, (plo * 7919 + phi) % size)
+            recs.append(rec[keep])
+            dests.append(dest[keep])
+        return np.concatenate(recs), np.concatenate(dests)
+
+    def _build_hinges(self) -> None:
+        recs, dest = self._half_edges()
+        local = recs[dest < 0]
+        got, _ = exchange_rows(self.comm, dest[dest >= 0], recs[dest >= 0])
+        allr = np.concatenate([local, got]) if len(got) else local
+        err = None
+        try:
+            pairs = self._pair(allr)
+        except ValueError as e:
+            err, pairs = e, (np.zeros(0, int), np.zeros(0, int))
+        raise_on_all(self.comm, err)
+        ia, ib = pairs
+        A, B = allr[ia], allr[ib]
+        blocks = np.column_stack([A[:, _BLO], A[:, _BHI], A[:, _BFLAP], B[:, _BFLAP]]).astype(
+            np.int64
+        )
+        X = np.stack(
+            [
+                A[:, _XLO : _XLO + 3],
+                A[:, _XHI : _XHI + 3],
+                A[:, _XFLAP : _XFLAP + 3],
+                B[:, _XFLAP : _XFLAP + 3],
+            ],
+            axis=1,
+        )
+        both_lo = A[:, _HLO] * B[:, _HLO]
+        both_hi = A[:, _HHI] * B[:, _HHI]
+        frac = both_lo * A[:, _FLO] + both_hi * (1.0 - A[:, _FLO])
+        w = np.ones(len(A)) if self.mass_rule == "paper" else np.maximum(frac, self.floor)
+        k = _bending.hinge_stiffness(X, self.bending_stiffness, w) if len(A) else np.zeros(0)
+        damp = _bending.hinge_stiffness(X, self.shell.bending_damping, w) if len(A) else np.zeros(0)
+        key = A[:, _PCELL].astype(np.int64) * (2**31) + B[:, _PCELL].astype(np.int64)
+        rest = _bending.dihedral_angle(X) if len(A) else np.zeros(0)
+        old = self._hinges_old
+        if old is not None and old.num and len(key):
+            # plastic rest angles follow the parent pair (handled on the same rank)
+            uk, first = np.unique(old.key, return_index=True)
+            pos = np.searchsorted(uk, key)
+            pos = np.minimum(pos, len(uk) - 1)
+            hit = uk[pos] == key
+            rest = np.where(hit, old.rest[first[pos]], rest)
+        self.hinges = _Hinges(blocks=blocks, X=X, k=k, rest=rest, key=key, damp=damp)
+        self._gather = BlockGather(self.comm, self._block_ranges, blocks.ravel())
+        self.num_hinges = int(self.comm.allreduce(len(k), op=MPI.SUM))
+
+    @staticmethod
+    def _pair(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hinges among half-edge records: same sim edge, different parent cells,
+        material meeting across the edge; opposite traversal required."""
+        if len(r) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        o = np.lexsort((r[:, _PCELL], r[:, _HI], r[:, _LO]))
+        r_s = r[o]
+        start = np.r_[True, (r_s[1:, _LO] != r_s[:-1, _LO]) | (r_s[1:, _HI] != r_s[:-1, _HI])]
+        grp = np.cumsum(start) - 1
+        largest = int(np.bincount(grp).max())
+        ia, ib = [], []
+        for gap in range(1, largest):  # group sizes are 1-4: a loop over gaps only
+            i = np.flatnonzero(grp[:-gap] == grp[gap:])
+            j = i + gap
+            a, b = r_s[i], r_s[j]
+            ok = (a[:, _PCELL] != b[:, _PCELL]) & (
+                (a[:, _HLO] * b[:, _HLO] + a[:, _HHI] * b[:, _HHI]) > 0
+            )
+            same_dir = ok & (a[:, _SIGN] == b[:, _SIGN])
+            if same_dir.any():
+                t = np.flatnonzero(same_dir)[0]
+                raise ValueError(
+                    f"inconsistent orientation: parent triangles {int(a[t, _PCELL])} and "
+                    f"{int(b[t, _PCELL])} traverse a common edge in the same direction"
+                )
+            ia.append(np.where(a[:, _SIGN] > 0, i, j)[ok])
+            ib.append(np.where(a[:, _SIGN] > 0, j, i)[ok])
+        ia = np.concatenate(ia) if ia else np.zeros(0, np.int64)
+        ib = np.concatenate(ib) if ib else np.zeros(0, np.int64)
+        return o[ia], o[ib]
+
+    def _build_patterns(self) -> None:
+        """Global scalar rows/cols of membrane, hinge and diagonal entries (once per
+        mesh), and the row sums that assemble them."""
+        d = 3
+        comp = np.arange(d)
+        cell_rows = (self._l2g[self.kin.dofs][:, :, None] * d + comp).reshape(-1, 9)
+        hinge_rows = (self.hinges.blocks[:, :, None] * d + comp).reshape(-1, 12)
+        self._cell_rows, self._hinge_rows = cell_rows, hinge_rows
+        ranges = self._block_ranges * d
+        self._vec_sum = RowSum(
+            self.comm, ranges, np.concatenate([cell_rows.ravel(), hinge_rows.ravel()])
+        )
+        own = np.arange(
+            self._block_ranges[self.comm.rank] * d,
+            self._block_ranges[self.comm.rank + 1] * d,
+            dtype=np.int64,
+        )
+        rows = np.concatenate(
+            [
+                np.repeat(cell_rows, 9, axis=1).ravel(),
+                np.repeat(hinge_rows, 12, axis=1).ravel(),
+                own,
+            ]
+        )
+        cols = np.concatenate(
+            [np.tile(cell_rows, (1, 9)).ravel(), np.tile(hinge_rows, (1, 12)).ravel(), own]
+        )
+        self._pattern = (rows, cols)
+        self._mat_sum = RowSum(self.comm, ranges, rows, cols)
+        # held flags of the hinge nodes (grips act on owned and ghost blocks alike)
+        held_owned = self.held[: self.n_owned].astype(np.float64)[:, None]
+        self._hinge_held = self._gather(held_owned)[:, 0].reshape(-1, 4) > 0.5
+        self._own_rows = own
+
+    # ------------------------------------------------------------------ forces
+    def _hinge_positions(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """``(num_hinges, 4, 3)`` current positions of this rank's hinge nodes
+        (collective)."""
+        uh = self._gather(u[: self.n_owned])
+        return self.hinges.X + uh.reshape(-1, 4, 3)
+
+    def _to_local(self, owned_values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        f = self._f
+        f.x.array[:] = 0.0
+        f.x.array[: self.n_owned * 3] = owned_values
+        f.x.scatter_forward()
+        return self.arr(f).copy()
+
+    def internal_force(
+        self, u: npt.NDArray[np.float64], tangent: bool = False
+    ) -> npt.NDArray[np.float64]:
+        """``f_int(u) = dE/du`` (membrane + bending), ``(num_local_blocks, 3)``; with
+        ``tangent`` also assembles :attr:`K` (grip rows and columns eliminated)."""
+        F = self.kin.F(u)
+        self._F = F
+        self.forms._u = u
+        mm, fr = self.membrane_material, self.kin.frame
+        if tangent:
+            _, P, C = _membrane.membrane_stress_and_tangent(mm, F, self.definite)
+        else:
+            _, P = _membrane.membrane_stress(mm, F)
+        fc = _membrane.element_force(P, fr.grad_N, self._cell_scale)
+        xh = self._hinge_positions(u)
+        hg = self.hinges
+        _, gh, Hh = _bending.bending_force_and_hessian(
+            xh, hg.k, hg.rest, hessian=tangent, definite=self.definite
+        )
+        f_owned = self._vec_sum.sum(np.concatenate([fc.ravel(), gh.ravel()]))
+        if tangent:
+            Kc = _membrane.element_stiffness(C, fr.grad_N, self._cell_scale)
+            self._assemble(Kc, Hh)
+            if self.shell.bending_damping > 0:
+                self._assemble_damping(xh)
+        return self._to_local(f_owned)
+
+    def _eliminate(self, Kc, Hh, diag_value: float):
+        held_c = np.repeat(self.held[self.kin.dofs], 3, axis=1)  # (n, 9)
+        Kc = np.where(held_c[:, :, None] | held_c[:, None, :], 0.0, Kc)
+        held_h = np.repeat(self._hinge_held, 3, axis=1)  # (h, 12)
+        Hh = np.where(held_h[:, :, None] | held_h[:, None, :], 0.0, Hh)
+        diag = np.repeat(self.held[: self.n_owned], 3).astype(np.float64) * diag_value
+        return np.concatenate([Kc.ravel(), Hh.ravel(), diag])
+
+    def _assemble(self, Kc, Hh) -> None:
+        self._K = self._mat_sum.matrix(self._eliminate(Kc, Hh, 1.0))
+
+    def assemble_tangent(self) -> PETSc.Mat:
+        """Assemble the tangent at the last :meth:`internal_force` state into :attr:`K`."""
+        self.internal_force(self.forms._u, tangent=True)
+        return self._K
+
+    # ------------------------------------------------------------ damping
+    def _assemble_damping(self, xh) -> None:
+        """``C_b = sum_h 2 c_h grad theta grad theta^T`` at ``xh`` into :attr:`C`."""
+        _, g, _ = _bending.dihedral_angle_derivatives(xh, hessian=False)
+        Ch = (2 * self.hinges.damp)[:, None, None] * np.einsum("ni,nj->nij", g, g)
+        Kc = np.zeros((len(self.kin.dofs), 9, 9))
+        if self._damp_sum is None:
+            self._damp_sum = RowSum(self.comm, self._block_ranges * 3, *self._pattern)
+        self._C = self._damp_sum.matrix(self._eliminate(Kc, Ch, 0.0))
+
+    @property
+    def has_extra_damping(self) -> bool:
+        return self.shell.bending_damping > 0
+
+    def extra_damping_force(self, v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Bending damping ``C_b v`` with the hinge modes at the last tangent
+        assembly, ``(num_local_blocks, 3)``."""
+        if self._C is None:
+            self.internal_force(self.forms._u, tangent=True)
+        xv, yv = self._C.createVecs()
+        xv.array[:] = v[: self.n_owned].ravel()
+        self._C.mult(xv, yv)
+        out = self._to_local(yv.array)
+        xv.destroy()
+        yv.destroy()
+        return out
+
+    def system_matrix(self, cK: float, cM: float, cC: float = 0.0) -> PETSc.Mat:
+        """``cK K + cM M + cC C_b`` (grip rows keep a positive diagonal)."""
+        A = super().system_matrix(cK, cM)
+        if cC and self._C is not None:
+            A.axpy(cC, self._C, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        return A
+
+    # ------------------------------------------------------------ plasticity
+    def plastic_update(self, u: npt.NDArray[np.float64]) -> int:
+        """Bending plasticity at ``u``: rest angles follow past the yield angle;
+        returns the global number of hinges that yielded."""
+        y = self.shell.bending_yield
+        if y is None:
+            return 0
+        theta = _bending.dihedral_angle(self._hinge_positions(u))
+        rest, yielded = _bending.plastic_rest_angle(theta, self.hinges.rest, y)
+        self.hinges.rest = rest
+        return int(self.comm.allreduce(int(yielded.sum()), op=MPI.SUM))
+
+    def on_topology_change(self, transfer) -> None:
+        """Move the state to ``body.mesh`` after a cut (exact copy); hinges are
+        rebuilt (none across the cut) and keep their plastic rest angles."""
+        if transfer is None:
+            return
+        self._hinges_old = self.hinges
+        super().on_topology_change(transfer)
+        self._hinges_old = None
+
+    # ------------------------------------------------------------ queries
+    def cauchy_stress(self, j_min: float = 1e-6) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, 3, 3)`` in-plane membrane Cauchy stress in world
+        coordinates, ``P F^T / J`` with ``J = s1 s2`` the area ratio (guarded by
+        ``j_min``) [Pa]."""
+        F = self.kin.F(self.arr(self.u))
+        _, P = _membrane.membrane_stress(self.membrane_material, F)
+        J = np.maximum(np.sqrt(np.maximum(np.linalg.det(np.swapaxes(F, 1, 2) @ F), 0.0)), j_min)
+        return P @ np.swapaxes(F, 1, 2) / J[:, None, None]
+
+    def deformation_gradient(self) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, 3, 2)`` membrane ``F`` of the current state."""
+        return self.kin.F(self.arr(self.u))
+
+    def element_critical_step(self, F=None) -> float:
+        """A bound of the critical explicit step, ``2 / sqrt(lambda)`` with
+        ``lambda`` the largest Gershgorin row sum of ``M^-1/2 K M^-1/2`` (membrane and
+        bending tangent at the current state, grip rows excluded); global."""
+        self.internal_force(self.arr(self.u), tangent=True)
+        ai, aj, av = self._K.getValuesCSR()  # the owned rows
+        rows = np.repeat(np.arange(len(ai) - 1), np.diff(ai))
+        mcol = self._mass_of_cols(aj)
+        mrow = np.repeat(self.mass[: self.n_owned], 3)[rows]
+        held_row = np.repeat(self.held[: self.n_owned], 3)[rows]
+        vals = np.where(held_row, 0.0, np.abs(av) / np.sqrt(mrow * mcol))
+        lam = np.bincount(rows, weights=vals, minlength=len(ai) - 1)
+        lam_max = float(lam.max()) if len(lam) else 0.0
+        lam_max = self.comm.allreduce(lam_max, op=MPI.MAX)
+        return 2.0 / np.sqrt(lam_max) if lam_max > 0 else np.inf
+
+    def _mass_of_cols(self, cols) -> npt.NDArray[np.float64]:
+        blocks = np.asarray(cols, dtype=np.int64) // 3
+        gather = BlockGather(self.comm, self._block_ranges, blocks)
+        m = gather(self.mass[: self.n_owned, None])[:, 0]
+        held = gather(self.held[: self.n_owned, None].astype(np.float64))[:, 0] > 0.5
+        return np.where(held, np.inf, np.where(m > 0, m, np.inf))

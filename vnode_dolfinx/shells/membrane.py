@@ -1,0 +1,185 @@
+"""In-plane (membrane) elasticity of triangles in 3D with the invertible volume models.
+
+Each triangle has a rest tangent frame ``T`` (``3 x 2``, orthonormal, ``t1`` along its
+first edge) and the rest edge matrix in that chart, ``Dm = T^T [X1 - X0, X2 - X0]``
+(``2 x 2``). The deformation gradient is the ``3 x 2`` matrix ``F = Ds Dm^-1`` with
+``Ds = [x1 - x0, x2 - x0]``. Its thin SVD ``F = U S V^T`` (``U`` a proper ``3 x 3``
+rotation whose third column is the deformed normal, ``S = [diag(s1, s2); 0]``, ``V`` a
+proper ``2 x 2`` rotation) gives the two stretches ``s1, s2 >= 0``, fed to the 2D
+*plane stress* version of a :class:`~vnode_dolfinx.physics.materials.DiagonalizedMaterial`
+(neo-Hookean with its invertible extrapolation, fixed corotated, corotated):
+
+    psi(F) = psi_hat(s1, s2),   P = dpsi/dF = U[:, :2] diag(P_hat) V^T   (3 x 2).
+
+A triangle in 3D cannot invert: passing through zero area it comes out rotated, so
+``s2 >= 0`` and the models' extrapolation below their compression threshold keeps
+``psi`` finite and restoring through collapse. The tangent ``dP/dF`` (``6 x 6``, row
+``i*2 + j``, column ``k*2 + l``) is the 2D tangent of the model in the SVD frame plus
+the out-of-plane (geometric) stiffness ``P_hat_j / s_j`` of the perturbations
+``u3 v_j^T`` (the limit ``s3 = 0`` of the 3D divided differences: a stretched membrane
+resists transverse motion, a compressed one does not); with ``definite`` every block is
+clamped to positive semi-definite like the volume models (Teran et al. 2005).
+
+Energy ``h w A psi``, forces and ``9 x 9`` element stiffnesses are returned per cell
+(``h`` thickness, ``w`` stiffness weight, ``A`` rest area), vectorized over cells.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import numpy.typing as npt
+
+from vnode_dolfinx.physics import materials as _materials
+
+__all__ = ["MembraneFrame", "membrane_material", "membrane_stress", "membrane_stress_and_tangent"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def membrane_material(material: _materials.Material) -> _materials.DiagonalizedMaterial:
+    """The plane-stress copy of a diagonalized material (ValueError for others)."""
+    if not isinstance(material, _materials.DiagonalizedMaterial):
+        raise ValueError(
+            f"shells need an isotropic DiagonalizedMaterial (NeoHookean, "
+            f"FixedCorotated, Corotated), got {type(material).__name__}"
+        )
+    for name in ("E", "nu", "density"):
+        if np.ndim(getattr(material, name)) != 0:
+            raise ValueError(f"shells need a scalar {name}")
+    return dataclasses.replace(material, plane_stress=True)
+
+
+class MembraneFrame:
+    """Rest geometry of triangles in 3D.
+
+    Args:
+        X: ``(num_cells, 3, 3)`` rest corner positions (corner, coordinate).
+
+    Attributes:
+        T: ``(num_cells, 3, 2)`` rest tangent frame.
+        normal: ``(num_cells, 3)`` rest unit normal ``(X1 - X0) x (X2 - X0)``.
+        Dm_inv: ``(num_cells, 2, 2)`` inverse rest edge matrix in the chart.
+        area: ``(num_cells,)`` rest areas.
+        grad_N: ``(num_cells, 3, 2)`` chart gradients of the P1 shape functions.
+    """
+
+    def __init__(self, X: npt.ArrayLike):
+        X = np.asarray(X, dtype=np.float64)
+        d1, d2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
+        n = np.cross(d1, d2)
+        nn = np.linalg.norm(n, axis=1)
+        bad = nn <= 1e-14 * np.maximum(np.einsum("ni,ni->n", d1, d1), 1e-300)
+        if bad.any():
+            raise ValueError(
+                f"degenerate rest triangle (zero area) in cell {int(np.flatnonzero(bad)[0])}"
+            )
+        self.normal = n / nn[:, None]
+        t1 = d1 / np.linalg.norm(d1, axis=1)[:, None]
+        t2 = np.cross(self.normal, t1)
+        self.T = np.stack([t1, t2], axis=2)
+        Dm = np.einsum("nia,nib->nab", self.T, np.stack([d1, d2], axis=2))
+        self.Dm_inv = np.linalg.inv(Dm)
+        self.area = 0.5 * nn
+        gN = np.empty((len(X), 3, 2))
+        gN[:, 1:, :] = self.Dm_inv
+        gN[:, 0, :] = -self.Dm_inv.sum(axis=1)
+        self.grad_N = gN
+
+    def F(self, x: npt.ArrayLike) -> FloatArray:
+        """``(num_cells, 3, 2)`` deformation gradients of corner positions ``x``
+        ``(num_cells, 3, 3)``."""
+        x = np.asarray(x, dtype=np.float64)
+        Ds = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
+        return Ds @ self.Dm_inv
+
+
+def _svd(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``F (n, 3, 2) = U[:, :, :2] diag(s) V^T`` with proper rotations ``U (n, 3, 3)``,
+    ``V (n, 2, 2)`` and ``s >= 0`` sorted decreasing."""
+    U, s, Vh = np.linalg.svd(F, full_matrices=True)
+    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
+    flipV = np.linalg.det(V) < 0
+    V[flipV, :, 1] *= -1.0
+    U[flipV, :, 1] *= -1.0
+    flipU = np.linalg.det(U) < 0
+    U[flipU, :, 2] *= -1.0
+    return U, s, V
+
+
+def membrane_stress(
+    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Energy density and stress of a plane-stress material on ``3 x 2`` gradients.
+
+    Args:
+        material: from :func:`membrane_material`.
+        F: ``(num_cells, 3, 2)``.
+
+    Returns:
+        ``psi (n,)`` [J/m^3] and ``P (n, 3, 2)`` [Pa].
+    """
+    F = np.asarray(F, dtype=np.float64)
+    U, s, V = _svd(F)
+    mu, lam = material._lame(len(s), 2)
+    psi = material.psi_hat(s, mu, lam)
+    Ph = material.P_hat(s, mu, lam)
+    P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
+    return psi, P
+
+
+def membrane_stress_and_tangent(
+    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike, definite: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Energy density, stress and tangent on ``3 x 2`` gradients.
+
+    Returns:
+        ``psi (n,)``, ``P (n, 3, 2)`` and ``C (n, 6, 6)`` with
+        ``C[c, i*2 + j, k*2 + l] = dP_ij / dF_kl``.
+    """
+    F = np.asarray(F, dtype=np.float64)
+    n = F.shape[0]
+    U, s, V = _svd(F)
+    mu, lam = material._lame(n, 2)
+    psi = material.psi_hat(s, mu, lam)
+    Ph = material.P_hat(s, mu, lam)
+    P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
+    H = material.hessian_hat(s, mu, lam)
+    A, B = material.pair_terms(s, mu, lam)
+    A, B = A[:, 0], B[:, 0]
+    # out of plane: the s3 = 0 limit of the 3D divided differences, P_hat_j / s_j
+    tiny = 1e-12
+    kout = Ph / np.maximum(s, tiny)
+    if definite:
+        w, Q = np.linalg.eigh(H)
+        H = (Q * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(Q, 1, 2)
+        A, B, kout = np.maximum(A, 0.0), np.maximum(B, 0.0), np.maximum(kout, 0.0)
+    T = np.zeros((n, 3, 2, 3, 2))
+    for i in range(2):
+        for k in range(2):
+            T[:, i, i, k, k] = H[:, i, k]
+    a, b = 0.5 * (A + B), 0.5 * (A - B)
+    T[:, 0, 1, 0, 1] = a
+    T[:, 1, 0, 1, 0] = a
+    T[:, 0, 1, 1, 0] = b
+    T[:, 1, 0, 0, 1] = b
+    T[:, 2, 0, 2, 0] = kout[:, 0]
+    T[:, 2, 1, 2, 1] = kout[:, 1]
+    # M[c, (i, j), (p, q)] = U[c, p, i] V[c, q, j]: the SVD-frame basis u_i v_j^T
+    M = np.einsum("npi,nqj->nijpq", U, V).reshape(n, 6, 6)
+    C = np.swapaxes(M, 1, 2) @ T.reshape(n, 6, 6) @ M
+    return psi, P, C
+
+
+def element_force(P: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
+    """Nodal internal forces ``scale * P @ grad N_a``, ``(num_cells, 3 nodes, 3)``."""
+    return scale[:, None, None] * np.einsum("nij,naj->nai", P, grad_N)
+
+
+def element_stiffness(C: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
+    """Element stiffness ``(num_cells, 9, 9)``, rows ``3 a + i``, columns ``3 b + k``."""
+    n = C.shape[0]
+    C4 = C.reshape(n, 3, 2, 3, 2)
+    K = np.einsum("nijkl,naj,nbl->naibk", C4, grad_N, grad_N, optimize=True)
+    return scale[:, None, None] * K.reshape(n, 9, 9)
