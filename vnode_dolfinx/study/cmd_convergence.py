@@ -5,6 +5,7 @@ a handbook K (single edge notch, centre crack) and writes CSV, a markdown table 
 PNG plot (error against wall time, one curve per method) into ``--out``. Example::
 
     vnode-study convergence --cases sent centre --n 20 40 80 160 --out docs/sif
+    vnode-study convergence --cases sent --n 10 20 40 80 --refine 16   # graded meshes
     mpirun -n 2 vnode-study convergence --cases sent --n 20 40 --meshes structured
 """
 
@@ -57,6 +58,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=["mesh"],
         help="tip placements of the embedded method",
     )
+    parser.add_argument(
+        "--refine",
+        type=float,
+        nargs="+",
+        default=[1.0],
+        help="mesh grading towards the tips, h/h_tip, one set of curves each (default 1: "
+        "uniform); the same grading for both methods",
+    )
+    parser.add_argument(
+        "--growth", type=float, default=1.2, help="graded meshes: size growth per cell (1.2)"
+    )
     parser.add_argument("--nu", type=float, default=0.3, help="Poisson's ratio (default 0.3)")
     parser.add_argument("--plane-stress", action="store_true")
     parser.add_argument("--repeat", type=int, default=1, help="runs per point (fastest kept)")
@@ -74,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         for name in args.cases:
             ratio = args.a_over_w if name == "sent" else args.two_a_over_w
-            base = make_case(name, ratio, nu=args.nu, plane_stress=args.plane_stress)
+            base = make_case(
+                name, ratio, nu=args.nu, plane_stress=args.plane_stress, growth=args.growth
+            )
             title = (
                 (f"SENT a/W = {ratio:g}" if name == "sent" else f"centre crack 2a/W = {ratio:g}")
                 + f" (H = 2W, nu = {args.nu:g}, "
@@ -86,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
                 methods=args.methods,
                 meshes=args.meshes,
                 placements=args.placements,
+                refines=args.refine,
                 repeat=args.repeat,
                 comm=comm,
                 log=lambda s: print(s, file=sys.stderr, flush=True),

@@ -5,6 +5,7 @@ Examples::
     vnode-study sif --edge-crack 0.3                      # SENT a/W = 0.3, embedded
     vnode-study sif --edge-crack 0.3 --method conforming --mesh unstructured
     vnode-study sif --crack 0.3 1.0 0.7 1.2 --plane-stress --h 0.01
+    vnode-study sif --edge-crack 0.3 --h 0.1 --refine 16      # graded towards the tip
     vnode-study sif --penny 0.15                          # 3D penny-shaped crack
     mpirun -n 2 vnode-study sif --edge-crack 0.5
 
@@ -86,6 +87,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="outer radius of the integration domain (default: half the "
         "distance to the boundary or the other tip)",
     )
+    n.add_argument(
+        "--refine",
+        type=float,
+        default=1.0,
+        help="grade the mesh towards the tips: cell size h/REFINE at a tip (default 1: uniform)",
+    )
+    n.add_argument(
+        "--growth",
+        type=float,
+        default=1.2,
+        help="graded mesh: cell size growth per cell away from a tip (default 1.2)",
+    )
     n.add_argument("--seed", type=int, default=0, help="gmsh random seed")
     n.add_argument(
         "--compliance",
@@ -125,6 +138,8 @@ def case_from_args(args: argparse.Namespace):
         tip_placement=args.tip_placement,
         radius=args.radius,
         seed=args.seed,
+        refine=args.refine,
+        growth=args.growth,
     )
 
 

@@ -49,10 +49,11 @@ def make_case(name: str, ratio: float | None = None, **kwargs) -> SifCase:
     return SifCase(plate=plate, **kwargs)
 
 
-def curve_label(method: str, mesh: str, placement: str = "mesh") -> str:
-    """``"embedded, structured"``, ``"embedded[inside], unstructured"``, ..."""
+def curve_label(method: str, mesh: str, placement: str = "mesh", refine: float = 1.0) -> str:
+    """``"embedded, structured"``, ``"embedded[inside], unstructured"``,
+    ``"conforming, structured, graded 16"``, ..."""
     m = method if (method == "conforming" or placement == "mesh") else f"{method}[{placement}]"
-    return f"{m}, {mesh}"
+    return f"{m}, {mesh}" + (f", graded {refine:g}" if refine != 1 else "")
 
 
 def run_ladder(
@@ -62,6 +63,7 @@ def run_ladder(
     methods=("embedded", "conforming"),
     meshes=("structured", "unstructured"),
     placements=("mesh",),
+    refines=(1.0,),
     repeat: int = 1,
     comm: MPI.Comm = MPI.COMM_WORLD,
     log=None,
@@ -73,7 +75,9 @@ def run_ladder(
         ns: cells across the width.
         methods, meshes: which curves.
         placements: tip placements of the embedded method.
-        repeat: runs per point; the fastest is kept.
+        refines: mesh gradings (``SifCase.refine``), the same for both methods.
+        repeat: runs per point; the fastest is kept. The curves run interleaved
+            (all curves at one size, then the next size).
         log: optional ``callable(str)`` for progress (rank 0).
 
     Returns:
@@ -81,45 +85,67 @@ def run_ladder(
     """
     W = base.plate.width
     rows = []
-    for mesh in meshes:
-        for method in methods:
-            for placement in placements if method == "embedded" else ("mesh",):
-                label = curve_label(method, mesh, placement)
-                c0 = replace(base, h=W / min(ns), mesh=mesh, method=method, tip_placement=placement)
-                run_sif(c0, comm)  # warm-up: JIT, gmsh, imports
-                for n in ns:
-                    c = replace(c0, h=W / n)
-                    best = None
-                    for _ in range(max(1, repeat)):
-                        r = run_sif(c, comm)
-                        if best is None or r.wall_time < best.wall_time:
-                            best = r
-                    errs = [t.get("error_K_I", np.nan) for t in best.tips]
-                    row = {
-                        "curve": label,
-                        "method": method,
-                        "mesh": mesh,
-                        "tip_placement": placement,
-                        "n": int(n),
-                        "h": W / n,
-                        "dofs": best.num_dofs,
-                        "wall_time": best.wall_time,
-                        "solve_time": best.timings["solve"],
-                        "mesh_time": best.timings["mesh_generation"],
-                        "K_I": float(np.mean([t["K_I"] for t in best.tips])),
-                        "K_ref": best.tips[0].get("reference_K_I", np.nan),
-                        "error": float(np.max(np.abs(errs))),
-                        "signed_error": float(errs[int(np.argmax(np.abs(errs)))]),
-                        "K_II": float(np.max(np.abs([t["K_II"] for t in best.tips]))),
-                        "J_over_G": float(np.mean([t["J"] / t["G_from_K"] for t in best.tips])),
-                        "ranks": comm.size,
-                    }
-                    rows.append(row)
-                    if log is not None and comm.rank == 0:
-                        log(
-                            f"{label:32s} n={n:4d} dofs={row['dofs']:7d} "
-                            f"t={row['wall_time']:7.2f}s error={row['signed_error']:+.4f}"
-                        )
+    curves = [
+        (refine, mesh, method, placement)
+        for refine in refines
+        for mesh in meshes
+        for method in methods
+        for placement in (placements if method == "embedded" else ("mesh",))
+    ]
+    bases = []
+    for refine, mesh, method, placement in curves:
+        c0 = replace(
+            base,
+            h=W / min(ns),
+            mesh=mesh,
+            method=method,
+            tip_placement=placement,
+            refine=float(refine),
+        )
+        run_sif(c0, comm)  # warm-up: JIT, gmsh, imports
+        bases.append(c0)
+    best: dict = {}
+    # interleaved: every curve runs at each size (and repeat) before the next, so load
+    # changes on a shared machine hit all curves alike
+    for n in ns:
+        for _ in range(max(1, repeat)):
+            for i, c0 in enumerate(bases):
+                r = run_sif(replace(c0, h=W / n), comm)
+                if (i, n) not in best or r.wall_time < best[i, n].wall_time:
+                    best[i, n] = r
+    for i, (refine, mesh, method, placement) in enumerate(curves):
+        label = curve_label(method, mesh, placement, refine)
+        for n in ns:
+            b = best[i, n]
+            errs = [t.get("error_K_I", np.nan) for t in b.tips]
+            row = {
+                "curve": label,
+                "method": method,
+                "mesh": mesh,
+                "tip_placement": placement,
+                "refine": float(refine),
+                "n": int(n),
+                "h": W / n,
+                "dofs": b.num_dofs,
+                "wall_time": b.wall_time,
+                "solve_time": b.timings["solve"],
+                "mesh_time": b.timings["mesh_generation"],
+                "body_time": b.timings["mesh_and_crack"] - b.timings["mesh_generation"],
+                "sif_time": b.timings["sif"],
+                "K_I": float(np.mean([t["K_I"] for t in b.tips])),
+                "K_ref": b.tips[0].get("reference_K_I", np.nan),
+                "error": float(np.max(np.abs(errs))),
+                "signed_error": float(errs[int(np.argmax(np.abs(errs)))]),
+                "K_II": float(np.max(np.abs([t["K_II"] for t in b.tips]))),
+                "J_over_G": float(np.mean([t["J"] / t["G_from_K"] for t in b.tips])),
+                "ranks": comm.size,
+            }
+            rows.append(row)
+            if log is not None and comm.rank == 0:
+                log(
+                    f"{label:40s} n={n:4d} dofs={row['dofs']:7d} "
+                    f"t={row['wall_time']:7.2f}s error={row['signed_error']:+.4f}"
+                )
     return rows
 
 
@@ -157,12 +183,17 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
     """The markdown table of a ladder and its reach times."""
     buf = io.StringIO()
     buf.write(f"### {title}\n\n")
-    buf.write("| curve | n = W/h | dofs | wall time [s] | of which meshing [s] | K_I | error |\n")
-    buf.write("|---|---:|---:|---:|---:|---:|---:|\n")
+    buf.write(
+        "| curve | n = W/h | dofs | wall time [s] | meshing | body + crack | solve | K "
+        "| K_I | error |\n"
+    )
+    buf.write("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")
     for r in rows:
         buf.write(
-            f"| {r['curve']} | {r['n']} | {r['dofs']} | {r['wall_time']:.2f} | "
-            f"{r['mesh_time']:.2f} | {r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
+            f"| {r['curve']} | {r['n']} | {r['dofs']} | {r['wall_time']:.3f} | "
+            f"{r['mesh_time']:.3f} | {r.get('body_time', np.nan):.3f} | "
+            f"{r['solve_time']:.3f} | {r.get('sif_time', np.nan):.3f} | "
+            f"{r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
         )
     buf.write(
         f"\nReference K_I = {rows[0]['K_ref']:.5f}. Run time at which each curve "
@@ -198,6 +229,9 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
             rr = sorted((r for r in rows if r["curve"] == label), key=lambda r: r["wall_time"])
             color, marker = styles.get(rr[0]["method"], ("k", "x"))
             ls = "-" if rr[0]["mesh"] == "structured" else "--"
+            if rr[0].get("refine", 1.0) != 1.0:
+                marker = "^" if rr[0]["method"] == "embedded" else "D"
+                color = "tab:green" if rr[0]["method"] == "embedded" else "tab:orange"
             if rr[0]["tip_placement"] != "mesh":
                 color = "tab:cyan"
             ax.loglog(

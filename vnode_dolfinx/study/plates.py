@@ -638,17 +638,23 @@ def crack_cuts(
         the crack leaves its last cut cell, in the order of :meth:`CrackedPlate.tips`
         (empty when no cell is cut).
     """
-    hc = np.linalg.norm(x[cells] - x[cells].mean(axis=1, keepdims=True), axis=2).max(axis=1)
-    sel, s_min, s_max = _select_cells(x, cells, plate, placement, hc)
     p0 = np.asarray(plate.p0, dtype=np.float64)
+    # only cells with corners on both sides of the crack line can be cut
+    pos = ((x - p0) @ plate.normal > 0)[cells]
+    cand = np.flatnonzero(pos.any(axis=1) & ~pos.all(axis=1))
+    cx = x[cells[cand]]
+    hc = np.linalg.norm(cx - cx.mean(axis=1, keepdims=True), axis=2).max(axis=1)
+    sub, s_min, s_max = _select_cells(x, cells[cand], plate, placement, hc)
+    sel = cand[sub]
+    s_min, s_max = s_min[sub], s_max[sub]
     pts = np.tile(p0, (len(sel), 1))
     nrm = np.tile(plate.normal, (len(sel), 1))
     if len(sel) == 0:
         return sel, pts, nrm, []
     d = plate.direction
-    tips = [p0 + max(float(s_max[sel].max()), 0.0) * d]
+    tips = [p0 + max(float(s_max.max()), 0.0) * d]
     if not plate.edge:
-        tips = [p0 + float(s_min[sel].min()) * d] + tips
+        tips = [p0 + float(s_min.min()) * d] + tips
     return sel, pts, nrm, tips
 
 

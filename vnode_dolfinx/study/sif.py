@@ -551,7 +551,9 @@ def interaction_integral(
     for (tip, d), R0 in zip(tips, radii):
         tip = np.asarray(tip, dtype=np.float64)
         Rm = tip_frame(d)
-        near = np.flatnonzero(np.linalg.norm(cen - tip, axis=1) <= R0 + hc)
+        # only the ring inner * R0 < r < R0 has grad q != 0
+        dist = np.linalg.norm(cen - tip, axis=1)
+        near = np.flatnonzero((dist <= R0 + hc) & (dist >= inner * R0 - hc))
         Q = material_quadrature(body, near, n_quad)
         F = cell_fields(u, near, E, nu, plane_stress)
 
