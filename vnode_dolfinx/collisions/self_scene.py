@@ -1,0 +1,243 @@
+"""Self-collision of the embedded material surface of a simulation: the Scene adapter.
+
+Paper, section 6.2. :class:`SelfCollider` is called as ``collider(sys, x, v) -> (x, v)``
+(``Scene(..., self_collision=SelfCollider(...))``; after the obstacles, between the
+position and the velocity update of the paper's Newmark scheme) and per call:
+
+1. gathers the whole material surface on every rank (:meth:`.SurfaceMap.gather`,
+   numbered independently of the number of ranks), with the target positions
+   ``x1 = W x`` of the step and the vertex masses ``W m``;
+2. runs :func:`.selfcollision.resolve` from the *saved* collision-free surface ``x0``
+   to ``x1`` (repulsions, CCD impulses, impact zones), identically on every rank;
+3. maps the corrections ``x1_new - x1`` to the dof blocks with the ``"average"`` map
+   (a real surface node takes its own correction, any other node the average of its
+   embedded children's) and changes the velocities by the same amount over ``dt``;
+4. saves ``x1_new`` as the collision-free state, *not* the re-interpolated surface:
+   re-interpolating can introduce self-interference, so the saved mesh stays unsynced
+   and returns to the synced one in the following steps when nothing collides.
+
+After a topology change (a cut or fracture: a new surface) the state is saved again
+from the surface at the start of the step. Fracture cracks material in place, so that
+surface may interfere: faces that intersect or come within ``margin`` of another
+primitive are *ignored* by the collision loop, the target is pushed apart by penalty
+untangling (:func:`.untangle.untangle_displacements`) until the ignored faces no longer
+interfere, and they then rejoin the loop (a version of Bridson et al. that ignores
+interfering triangles, with untangling in the manner of Baraff et al. 2003 and
+O'Brien-Hodgins 1999).
+
+Only 3D triangle surfaces are handled (volumes and shells).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from .intersect import surface_self_intersections
+from .selfcollision import SelfCollisionInfo, resolve
+from .surface_map import SurfaceMap, _raise_on_all
+from .untangle import interfering_faces, untangle_displacements
+
+__all__ = ["SelfCollider", "SelfStats"]
+
+
+@dataclass
+class SelfStats:
+    """What the last call did (equal on all ranks).
+
+    Attributes:
+        info: the :class:`.SelfCollisionInfo` of :func:`.selfcollision.resolve`.
+        ignored: faces ignored by the collision loop (interfering after fracture).
+        untangle_pairs: intersecting face pairs pushed apart by untangling.
+        rebuilt: the saved state was created in this call (first call or new surface).
+        num_faces, num_vertices: size of the gathered surface.
+        gather_bytes, gather_seconds: cost of gathering the surface on this rank.
+        seconds: wall seconds of the whole call on this rank.
+    """
+
+    info: SelfCollisionInfo | None = None
+    ignored: int = 0
+    untangle_pairs: int = 0
+    rebuilt: bool = False
+    num_faces: int = 0
+    num_vertices: int = 0
+    gather_bytes: int = 0
+    gather_seconds: float = 0.0
+    seconds: float = 0.0
+    history: list = field(default_factory=list)
+
+
+class SelfCollider:
+    """Collides the material surface of a ``Mechanics`` with itself (section 6.2).
+
+    Args:
+        thickness: proximity distance of the repulsions [m] (0: none).
+        friction: Coulomb coefficient of repulsions and impulses.
+        repulsion: separation rate of close pairs (fraction of the overlap per step).
+        margin: faces closer than this to another primitive at a new surface are
+            ignored until they separate; default ``max(thickness, 1e-4 L)`` (``L`` the
+            diagonal of the surface's bounding box).
+        untangle_thickness: separation the untangling pushes aim for; default
+            ``2 margin``.
+        max_impulse_passes, max_zone_passes: limits of :func:`.selfcollision.resolve`.
+        dt: step length used when the system has no ``t_next`` (set by ``Scene``).
+    """
+
+    def __init__(
+        self,
+        thickness: float = 0.0,
+        friction: float = 0.0,
+        repulsion: float = 0.1,
+        margin: float | None = None,
+        untangle_thickness: float | None = None,
+        max_impulse_passes: int = 20,
+        max_zone_passes: int = 200,
+        dt: float | None = None,
+    ):
+        for name, val in (
+            ("thickness", thickness),
+            ("friction", friction),
+            ("repulsion", repulsion),
+        ):
+            if not (np.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+        for name, val in (
+            ("margin", margin),
+            ("untangle_thickness", untangle_thickness),
+            ("dt", dt),
+        ):
+            if val is not None and not (np.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+        if int(max_impulse_passes) < 0 or int(max_zone_passes) < 1:
+            raise ValueError("max_impulse_passes must be >= 0 and max_zone_passes >= 1")
+        self.thickness = float(thickness)
+        self.friction = float(friction)
+        self.repulsion = float(repulsion)
+        self.margin = margin
+        self.untangle_thickness = untangle_thickness
+        self.max_impulse_passes = int(max_impulse_passes)
+        self.max_zone_passes = int(max_zone_passes)
+        self.dt = dt
+        self.stats = SelfStats()
+        self._map: SurfaceMap | None = None
+        self._key = None
+        self._faces: npt.NDArray[np.int64] | None = None
+        self._saved: npt.NDArray[np.float64] | None = None
+        self._ignore: npt.NDArray[np.bool_] | None = None
+        self._margin = 0.0
+
+    # ------------------------------------------------------------ state
+    def surface_map(self, sys) -> SurfaceMap:
+        """The :class:`SurfaceMap` of ``sys``; a new surface resets the saved state."""
+        key = (
+            id(getattr(sys, "V", None)),
+            id(getattr(sys.embedded, "W", None)) if sys.embedded is not None else None,
+            getattr(sys.body, "epoch", None),
+        )
+        if self._map is None or self._key != key:
+            self._map = SurfaceMap.from_system(sys)
+            self._key = (
+                id(getattr(sys, "V", None)),
+                id(getattr(sys.embedded, "W", None)),
+                getattr(sys.body, "epoch", None),
+            )
+            self._saved = None
+        return self._map
+
+    @property
+    def saved_surface(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+        """``(faces (num_faces, 3), x (num_vertices, 3))`` of the saved collision-free
+        surface in the global numbering (the same on every rank), or None before the
+        first call."""
+        if self._saved is None:
+            return None
+        return self._faces, self._saved
+
+    @property
+    def ignored_faces(self) -> npt.NDArray[np.bool_] | None:
+        """``(num_faces,)`` faces currently ignored by the collision loop."""
+        return self._ignore
+
+    def _start(self, faces, x_start):
+        """Save the state of a new surface: interfering faces are ignored."""
+        lo, hi = x_start.min(axis=0), x_start.max(axis=0)
+        diag = float(np.linalg.norm(hi - lo)) if len(x_start) else 1.0
+        self._margin = (
+            float(self.margin) if self.margin is not None else max(self.thickness, 1e-4 * diag)
+        )
+        self._faces = faces
+        self._saved = x_start.copy()
+        self._ignore = interfering_faces(faces, x_start, self._margin)
+
+    # ------------------------------------------------------------ scene hook
+    def __call__(self, sys, x: npt.ArrayLike, v: npt.ArrayLike):
+        t0 = time.perf_counter()
+        smap = self.surface_map(sys)
+        x, v = smap.check_all((x, "positions"), (v, "velocities"))
+        err = None
+        dt = float(getattr(sys, "t_next", np.nan)) - float(sys.t)
+        if not (np.isfinite(dt) and dt > 0):
+            dt = self.dt
+        if x.shape[1] != 3 or smap.faces.shape[1] != 3:
+            err = ValueError(
+                f"SelfCollider handles 3D triangle surfaces; got positions {x.shape} and "
+                f"faces {smap.faces.shape}"
+            )
+        elif dt is None:
+            err = ValueError("SelfCollider: no step length (sys.t_next unset; pass dt=...)")
+        _raise_on_all(smap.comm, err)
+        mass = np.asarray(sys.mass, dtype=np.float64).reshape(-1, 1)
+        g = smap.gather(x, mass)
+        st = SelfStats(history=self.stats.history)
+        st.gather_bytes, st.gather_seconds = g.nbytes, g.seconds
+        faces, x1, m = g.faces, g.x, g.v[:, 0]
+        st.num_faces, st.num_vertices = len(faces), len(x1)
+        if self._saved is None:
+            st.rebuilt = True
+            self._start(faces, smap.gather(sys.positions).x)
+        x_target = x1
+        ignore = self._ignore
+        if ignore.any():
+            pairs = surface_self_intersections(faces, x1)
+            st.untangle_pairs = len(pairs)
+            ut = self.untangle_thickness or 2.0 * self._margin
+            x_target = x1 + untangle_displacements(faces, x1, pairs, ut)
+        x_new, _, info = resolve(
+            faces,
+            self._saved,
+            x_target,
+            m,
+            dt,
+            thickness=self.thickness,
+            friction=self.friction,
+            repulsion=self.repulsion,
+            ignore=ignore,
+            max_impulse_passes=self.max_impulse_passes,
+            max_zone_passes=self.max_zone_passes,
+        )
+        if ignore.any():  # ignored faces rejoin once they no longer interfere
+            self._ignore = ignore & interfering_faces(faces, x_new, self._margin)
+        self._saved = x_new
+        st.info = info
+        st.ignored = int(self._ignore.sum())
+        dxs = smap.scatter(x_new - x1)
+        dp = smap.to_parents(dxs, "average")
+        x_out = x + dp
+        v_out = v + dp / dt
+        st.seconds = time.perf_counter() - t0
+        st.history.append(
+            {
+                "t": float(sys.t),
+                "proximity": info.proximity,
+                "ccd_pairs": info.ccd_pairs,
+                "zones": info.zones,
+                "collision_free": info.collision_free,
+                "ignored": st.ignored,
+                "seconds": st.seconds,
+            }
+        )
+        self.stats = st
+        return x_out, v_out

@@ -1,0 +1,238 @@
+"""Interfering surfaces after fracture: detection, perturbation and untangling.
+
+The virtual node algorithm cracks material in place, so right after a cut the two new
+faces of a crack coincide (distinct vertices at equal positions): there is no
+collision-free state to start the self-collision loop from (paper, section 6.2).
+This module provides what the paper uses then:
+
+- :func:`interfering_faces`: faces in an intersecting pair (exact test,
+  :mod:`.intersect`), optionally also faces closer than a margin to a primitive
+  they do not share a vertex with; these are ignored by the collision loop.
+- :func:`perturb`: moves the vertices of the given faces inwards along their vertex
+  normals by a small amount (each piece shrinks, coincident crack faces separate); the
+  result is checked with the exact test, so it is collision free exactly when
+  reported so.
+- :func:`untangle_displacements` and :func:`untangle`: penalty displacements in the
+  manner of O'Brien and Hodgins 1999 (pushing the vertices of each intersecting face
+  out of the other face's side, up to a thickness, with the opposite push on the
+  other face), iterated until the surface no longer interferes (Baraff et al. 2003
+  untangle until the intersection disappears). Each push acts on four points with
+  weights summing to zero, so the displacements have no mass-weighted net motion for
+  equal masses.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from .broadphase import _check_faces, _check_positions, candidates
+from .intersect import surface_self_intersections
+from .selfcollision import _ee_contacts, _vf_contacts, closest_point_triangle
+
+__all__ = [
+    "UntangleInfo",
+    "interfering_faces",
+    "perturb",
+    "untangle",
+    "untangle_displacements",
+    "vertex_normals",
+]
+
+
+class UntangleInfo(NamedTuple):
+    """What :func:`untangle` did.
+
+    Attributes:
+        iterations: Penalty iterations run.
+        pairs_before: Intersecting face pairs at the start.
+        pairs_after: Intersecting face pairs at the end (0: untangled).
+    """
+
+    iterations: int
+    pairs_before: int
+    pairs_after: int
+
+
+def _incidence(faces, n_vert):
+    nf = faces.shape[0]
+    return sp.csr_matrix(
+        (np.ones(3 * nf), (faces.ravel(), np.repeat(np.arange(nf), 3))), shape=(n_vert, nf)
+    )
+
+
+def interfering_faces(
+    faces: npt.ArrayLike, x: npt.ArrayLike, margin: float = 0.0
+) -> npt.NDArray[np.bool_]:
+    """Faces that intersect another face, or come closer than ``margin`` to a primitive.
+
+    Args:
+        faces: Triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        margin: Also flag the faces of vertex-face and edge-edge pairs (not sharing a
+            vertex) closer than this (Euclidean); 0: intersections only.
+
+    Returns:
+        ``(num_faces,)`` bool.
+    """
+    a, _ = _check_positions(x, None, "interfering_faces")
+    f = _check_faces(faces, a.shape[0], "interfering_faces")
+    out = np.zeros(f.shape[0], dtype=bool)
+    pairs = surface_self_intersections(f, a)
+    out[pairs.ravel()] = True
+    if margin > 0.0 and f.shape[0]:
+        cand = candidates(f, a, None, inflation=margin)
+        _, _, _, dv = _vf_contacts(cand.vf, f, a)
+        _, _, _, de = _ee_contacts(cand.ee, cand.edges, a)
+        close_vf = cand.vf[dv < margin]
+        out[close_vf[:, 1]] = True
+        verts = np.zeros(a.shape[0])
+        verts[close_vf[:, 0]] = 1.0
+        close_e = cand.edges[cand.ee[de < margin].ravel()]
+        verts[close_e.ravel()] = 1.0
+        inc = _incidence(f, a.shape[0])
+        if close_e.size:  # faces holding a close edge: both of its ends are theirs
+            both = np.asarray(inc[close_e[:, 0]].multiply(inc[close_e[:, 1]]).sum(axis=0)).ravel()
+            out |= both > 0
+        vf_faces = np.asarray(inc[close_vf[:, 0]].sum(axis=0)).ravel() if len(close_vf) else 0
+        out |= np.asarray(vf_faces) > 0
+    return out
+
+
+def vertex_normals(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Area-weighted unit vertex normals ``(num_vertices, 3)`` (zero where unused)."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    fn = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+    vn = np.zeros_like(x)
+    for k in range(3):
+        np.add.at(vn, f[:, k], fn)
+    nrm = np.linalg.norm(vn, axis=1)
+    ok = nrm > 0
+    vn[ok] /= nrm[ok, None]
+    return vn
+
+
+def perturb(
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    amount: float,
+    mask: npt.ArrayLike | None = None,
+) -> tuple[npt.NDArray[np.float64], bool]:
+    """Move the vertices of the masked faces inwards by ``amount`` along vertex normals.
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        amount: Distance (> 0).
+        mask: Faces whose vertices move, bool ``(num_faces,)``; default all.
+
+    Returns:
+        ``(x_new, free)``: new positions and whether the surface is free of
+        intersections afterwards (exact test).
+    """
+    a, _ = _check_positions(x, None, "perturb")
+    f = _check_faces(faces, a.shape[0], "perturb")
+    if not (np.isfinite(amount) and amount > 0.0):
+        raise ValueError(f"perturb: amount must be finite and > 0, got {amount}")
+    sel = f if mask is None else f[np.asarray(mask, dtype=bool)]
+    move = np.zeros(a.shape[0], dtype=bool)
+    move[sel.ravel()] = True
+    vn = vertex_normals(f, a)
+    out = a.copy()
+    out[move] -= amount * vn[move]
+    return out, not len(surface_self_intersections(f, out))
+
+
+def untangle_displacements(
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    pairs: npt.ArrayLike,
+    thickness: float,
+) -> npt.NDArray[np.float64]:
+    """Penalty displacements that push intersecting faces apart.
+
+    For each intersecting pair ``(f, g)`` and each vertex ``p`` of one face (not a
+    vertex of the other), with ``n`` the other face's unit outward normal and ``d`` the
+    signed distance of ``p`` from its plane: if ``d < thickness`` and ``p`` lies within
+    ``2 thickness`` plus the face size of the face's closest point, ``p`` moves by
+    ``+(thickness - d) n / 2`` and the closest point of the other face by
+    ``-(thickness - d) n / 2`` (spread with its barycentric weights). Displacements of
+    a vertex from several pushes are averaged.
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        pairs: Intersecting face pairs, shape ``(k, 2)``.
+        thickness: Target separation (> 0).
+
+    Returns:
+        Displacements ``(num_vertices, 3)``.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    pr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    dx = np.zeros_like(x)
+    cnt = np.zeros(len(x))
+    if not len(pr):
+        return dx
+    src = np.concatenate((pr[:, 0], pr[:, 1]))  # face whose vertices are pushed
+    dst = np.concatenate((pr[:, 1], pr[:, 0]))  # face pushing them
+    v = f[src].ravel()
+    g = np.repeat(dst, 3)
+    keep = ~(f[g] == v[:, None]).any(axis=1)
+    v, g = v[keep], g[keep]
+    tri = x[f[g]]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    size = np.linalg.norm(nrm, axis=1)
+    ok = size > 0
+    v, g, tri, nrm, size = v[ok], g[ok], tri[ok], nrm[ok] / size[ok, None], size[ok]
+    d = np.einsum("ij,ij->i", x[v] - tri[:, 0], nrm)
+    bary, dist = closest_point_triangle(x[v], tri[:, 0], tri[:, 1], tri[:, 2])
+    reach = 2.0 * thickness + np.sqrt(size)
+    push = (d < thickness) & (dist <= reach)
+    v, g, bary, nrm = v[push], g[push], bary[push], nrm[push]
+    amt = 0.5 * (thickness - d[push])[:, None] * nrm
+    np.add.at(dx, v, amt)
+    np.add.at(cnt, v, 1.0)
+    for k in range(3):
+        np.add.at(dx, f[g, k], -bary[:, k : k + 1] * amt)
+        np.add.at(cnt, f[g, k], bary[:, k])
+    moved = cnt > 0
+    dx[moved] /= np.maximum(cnt[moved], 1.0)[:, None]
+    return dx
+
+
+def untangle(
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    thickness: float,
+    max_iterations: int = 50,
+) -> tuple[npt.NDArray[np.float64], UntangleInfo]:
+    """Iterate :func:`untangle_displacements` until no face pair intersects.
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        thickness: Separation the pushes aim for (> 0).
+        max_iterations: Iteration limit.
+
+    Returns:
+        ``(x_new, info)``.
+    """
+    a, _ = _check_positions(x, None, "untangle")
+    f = _check_faces(faces, a.shape[0], "untangle")
+    if not (np.isfinite(thickness) and thickness > 0.0):
+        raise ValueError(f"untangle: thickness must be finite and > 0, got {thickness}")
+    out = a.copy()
+    pairs = surface_self_intersections(f, out)
+    before = len(pairs)
+    it = 0
+    while len(pairs) and it < int(max_iterations):
+        it += 1
+        out += untangle_displacements(f, out, pairs, thickness)
+        pairs = surface_self_intersections(f, out)
+    return out, UntangleInfo(it, before, len(pairs))
