@@ -93,6 +93,11 @@ def test_keep_boundary_parents():
     hit[0] = True
     dp2 = m.to_parents(dx, collided=hit)
     np.testing.assert_allclose(dp2[0, 2], (1 - LAM) / s, rtol=1e-12)
+    # exact: the correction is reproduced by the free parent alone, A stays
+    dp3 = m.to_parents(dx, exact=True)
+    np.testing.assert_allclose(dp3[0], 0.0)
+    np.testing.assert_allclose(dp3[1, 2], 1.0 / LAM, rtol=1e-12)
+    np.testing.assert_allclose((W @ dp3)[1], dx[1], rtol=1e-12)
 
 
 def test_average_mode():

@@ -7,13 +7,18 @@
 - :mod:`.continuous`: both together, :func:`surface_ccd`.
 - :mod:`.surface_map`: the material surface of a dynamics system and the map of
   corrections back to the sim nodes (:class:`SurfaceMap`, paper sections 6.1, 6.2).
+- :mod:`.obstacles`: rigid obstacles as signed distances (plane, sphere, box, cylinder,
+  capsule, sampled grid, moving ones) and the contact response (projection,
+  restitution, Coulomb friction).
+- :mod:`.rigid`: :class:`RigidCollider`, the Scene adapter colliding the material
+  surface with obstacles in the order of section 6.1.
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
 """
 
 from __future__ import annotations
 
-from . import broadphase, ccd, continuous, surface_map
+from . import broadphase, ccd, continuous, obstacles, rigid, surface_map
 from .broadphase import (
     Candidates,
     aabb_overlaps,
@@ -25,12 +30,38 @@ from .broadphase import (
 )
 from .ccd import CCDResult, edge_edge, vertex_face
 from .continuous import SurfaceCCDResult, build_queries, surface_ccd
+from .obstacles import (
+    Box,
+    Capsule,
+    ContactResult,
+    Cylinder,
+    Moving,
+    Obstacle,
+    Plane,
+    SDFGrid,
+    Sphere,
+    contact_response,
+    linear_motion,
+    spin_motion,
+)
+from .rigid import RigidCollider, RigidStats
 from .surface_map import GlobalSurface, SurfaceMap
 
 __all__ = [
+    "Box",
     "CCDResult",
     "Candidates",
+    "Capsule",
+    "ContactResult",
+    "Cylinder",
     "GlobalSurface",
+    "Moving",
+    "Obstacle",
+    "Plane",
+    "RigidCollider",
+    "RigidStats",
+    "SDFGrid",
+    "Sphere",
     "SurfaceCCDResult",
     "SurfaceMap",
     "aabb_overlaps",
@@ -40,8 +71,13 @@ __all__ = [
     "build_queries",
     "candidates",
     "ccd",
+    "contact_response",
     "continuous",
     "edge_edge",
+    "linear_motion",
+    "obstacles",
+    "rigid",
+    "spin_motion",
     "surface_ccd",
     "surface_edges",
     "surface_map",

@@ -429,6 +429,7 @@ class SurfaceMap:
         mode: str = "least_norm",
         collided: npt.ArrayLike | None = None,
         keep_boundary_parents: bool = True,
+        exact: bool = False,
     ) -> npt.NDArray[np.float64]:
         """Map corrections of surface vertices to the dof blocks (collective).
 
@@ -440,6 +441,10 @@ class SurfaceMap:
                 (used by ``keep_boundary_parents``); vertices with a nonzero row count too.
             keep_boundary_parents: ``least_norm`` only, the paper's refinement: a parent
                 that is a real surface vertex is not moved unless it collided itself.
+            exact: with ``keep_boundary_parents``, solve for the other parents only (the
+                kept ones held at zero), so the corrections are reproduced without moving
+                the kept parents where that is possible; default False (the paper: solve,
+                then reset the kept parents, leaving the embedded nodes partly corrected).
 
         ``least_norm``: the minimum-norm parent corrections ``dp`` with ``W_c dp = dx_c``
         on the corrected vertices ``c``. Real vertices take exactly their own correction;
@@ -511,7 +516,7 @@ class SurfaceMap:
             # one row per global vertex: the lowest rank's (values agree to round-off)
             u, first = np.unique(gi, return_index=True)
             gdx = gdx[first]
-            out_p = self._solve(g, u, gdx, ghit, mode, keep_boundary_parents)
+            out_p = self._solve(g, u, gdx, ghit, mode, keep_boundary_parents, exact)
         bp = g["block_parent"]
         res = np.zeros((self.num_blocks, m))
         ok = bp >= 0
@@ -519,7 +524,7 @@ class SurfaceMap:
         return res
 
     @staticmethod
-    def _solve(g, rows, dx, hit_global, mode, keep):
+    def _solve(g, rows, dx, hit_global, mode, keep, exact):
         """Parent corrections ``(num_parents, m)`` from unique global rows ``dx``."""
         Wg, real = g["W"], g["is_real"]
         npar = Wg.shape[1]
@@ -546,19 +551,21 @@ class SurfaceMap:
             cnt = np.maximum(g["n_children"], 1)[:, None]
             out[free] = s[free] / cnt[free]
             return out
-        resid = edx - np.asarray(We @ out)
-        Wf = sp.csr_matrix(We @ sp.diags((~fixed).astype(np.float64)))
-        Wf.eliminate_zeros()
-        dp = np.zeros((npar, m))
-        cols = np.unique(Wf.indices)
-        if len(cols):
-            dp[cols] = _min_norm_lstsq(Wf[:, cols], resid)
+        kept = np.zeros(npar, dtype=bool)
         if keep:
             hit_parent = np.zeros(npar, dtype=bool)
             hr = np.flatnonzero(hit_global & real)
             if len(hr):
                 hit_parent[Wg.indices[Wg.indptr[hr]]] = True
             kept = g["real_parent"] & ~fixed & ~hit_parent
-            dp[kept] = 0.0
+        resid = edx - np.asarray(We @ out)
+        solve_on = ~fixed & ~kept if exact else ~fixed
+        Wf = sp.csr_matrix(We @ sp.diags(solve_on.astype(np.float64)))
+        Wf.eliminate_zeros()
+        dp = np.zeros((npar, m))
+        cols = np.unique(Wf.indices)
+        if len(cols):
+            dp[cols] = _min_norm_lstsq(Wf[:, cols], resid)
+        dp[kept] = 0.0
         out[~fixed] = dp[~fixed]
         return out
