@@ -483,6 +483,7 @@ def resolve(
     max_impulse_passes: int = 20,
     max_zone_passes: int = 200,
     max_checks: int = 2000,
+    max_repulsion_passes: int = 20,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], SelfCollisionInfo]:
     """Collision-free end positions of a surface moving from ``x0`` towards ``x1``.
 
@@ -501,6 +502,7 @@ def resolve(
         tolerance: CCD tolerance; default ``1e-6`` times the bounding-box diagonal.
         max_impulse_passes: CCD impulse passes before impact zones take over.
         max_zone_passes: Limit of impact zone passes (each one merges zones).
+        max_repulsion_passes: Jacobi passes of the repulsion stage.
         max_checks: CCD box checks per query before it counts as a collision
             (conservative; degenerate sliding contacts can need very many).
 
@@ -529,7 +531,11 @@ def resolve(
     if thickness > 0.0:
         con = proximity_contacts(fa, a, thickness)
         target = repulsion * (thickness - con.gap) / dt
-        n_prox = apply_impulses(v, m_safe, con, target, friction)
+        for k in range(max_repulsion_passes):  # Jacobi passes until every pair complies
+            active = apply_impulses(v, m_safe, con, target, friction if k == 0 else 0.0)
+            n_prox = max(n_prox, active)
+            if not active:
+                break
 
     # 2. CCD impulses
     passes = pairs = 0
