@@ -159,8 +159,9 @@ def untangle_displacements(
     vertex of the other), with ``n`` the other face's unit outward normal and ``d`` the
     signed distance of ``p`` from its plane: if ``d < thickness`` and ``p`` lies within
     ``2 thickness`` plus the face size of the face's closest point, ``p`` moves by
-    ``+(thickness - d) n / 2`` and the closest point of the other face by
-    ``-(thickness - d) n / 2`` (spread with its barycentric weights). Displacements of
+    ``+s n / 2`` and the closest point of the other face by ``-s n / 2`` (spread with
+    its barycentric weights), ``s = min(thickness - d, 4 thickness)`` (small steps:
+    iterate). Displacements of
     a vertex from several pushes are averaged.
 
     Args:
@@ -195,7 +196,7 @@ def untangle_displacements(
     reach = 2.0 * thickness + np.sqrt(size)
     push = (d < thickness) & (dist <= reach)
     v, g, bary, nrm = v[push], g[push], bary[push], nrm[push]
-    amt = 0.5 * (thickness - d[push])[:, None] * nrm
+    amt = 0.5 * np.minimum(thickness - d[push], 4.0 * thickness)[:, None] * nrm
     np.add.at(dx, v, amt)
     np.add.at(cnt, v, 1.0)
     for k in range(3):
