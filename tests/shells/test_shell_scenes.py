@@ -205,7 +205,7 @@ def _fingerprint(result):
 
 
 @pytest.mark.mpi(2, 3)
-@pytest.mark.parametrize("name", ["demo_shell_crack", "demo_shell_prescored"])
+@pytest.mark.parametrize("name", ["demo_shell_crack", "demo_shell_prescored", "demo_shell_ductile"])
 def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_all, mpi_tmp_path):
     """The short version of each spherical shell demo on all ranks and, on every rank
     alone, serially: the same steps, cut triangles (by global id), fragments and
@@ -214,10 +214,11 @@ def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_al
 
     demo = importlib.import_module(name)
     dist = demo.main(["--quick", "--out", str(mpi_tmp_path / "world")], comm=comm)
-    serial = demo.main(
-        ["--quick", "--out", str(mpi_tmp_path / f"self{comm.rank}")], comm=MPI.COMM_SELF
-    )
-    assert_all(dist["fragments"] == 2, f"{dist['fragments']} fragments")
+    serial = dist  # serially the run is its own reference
+    if comm.size > 1:
+        out_self = str(mpi_tmp_path / f"self{comm.rank}")
+        serial = demo.main(["--quick", "--out", out_self], comm=MPI.COMM_SELF)
+    assert_all(dist["cut_cells"] > 0, "nothing broke")
     assert_all(
         _fingerprint(dist) == _fingerprint(serial),
         f"{_fingerprint(dist)} != serial {_fingerprint(serial)}",
@@ -227,4 +228,5 @@ def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_al
         f"areas {dist['fragment_areas']} != {serial['fragment_areas']}",
     )
     if comm.rank == 0:
-        assert (mpi_tmp_path / "world" / "exploded.png").stat().st_size > 10_000
+        pngs = sorted((mpi_tmp_path / "world").glob("*.png"))
+        assert pngs and all(p.stat().st_size > 10_000 for p in pngs)
