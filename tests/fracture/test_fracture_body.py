@@ -101,3 +101,42 @@ def test_bad_sigma_raises_on_every_rank(comm):
     with pytest.raises(ValueError, match="fracture"):
         fracture_body_step(body, other, np.zeros((body.local.parent.num_cells, 2, 2)))
     assert comm.allreduce(1) == comm.size
+
+
+@pytest.mark.mpi(2, 3)
+def test_grain_regions_and_seed_budgets_same_on_any_number_of_ranks(comm, assert_all):
+    from vnode_dolfinx.fracture import grain_regions
+
+    x, c = rectangle_triangles((16, 16), (1.0, 1.0))
+    pm = ParentMesh.from_arrays(x, c, reorient=True)
+    seeds = np.array([[0.25, 0.5], [0.75, 0.5]])
+    a = np.deg2rad(35.0)
+    field = grain_regions(pm, seeds, [[np.cos(a), np.sin(a)], [np.cos(a), -np.sin(a)]])
+    F = np.tile([[1.0, 0.2], [0.0, 1.0]], (pm.num_cells, 1, 1))
+
+    def opts(tensor):
+        return dict(tensile_threshold=(1.0, 10.0), beta2=2.0, grain=tensor, seeds=seeds,
+                    seed_radii=0.07, seed_budget=1, initiation_budget=None)
+
+    sig = np.tile(0.5 * np.eye(2), (pm.num_cells, 1, 1))
+    fr = Fracture(pm, **opts(field.tensor))
+    state = CutState.empty(pm)
+    for _ in range(30):
+        new = fr.step(state, sig, deformation_gradient=F)
+        if new is state:
+            break
+        state = new
+    ref_cells = set(state.cut_cells.tolist())
+    assert len(ref_cells) > 10 and fr.region_used.tolist() == [1, 1]
+
+    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
+                               c if comm.rank == 0 else None)
+    lp = body.local.parent
+    gid = body.local.cell_gid  # per-cell options: the global field, by global id
+    fb = Fracture(lp, **opts(field.tensor[gid]))
+    for _ in range(30):
+        if fracture_body_step(body, fb, sig[gid], deformation_gradient=F[gid]) is None:
+            break
+    got = set(gid[body.state.cut_cells].tolist())
+    assert_all(got == (ref_cells & set(gid.tolist())), "cut cells differ from the serial core")
+    assert_all(fb.region_used.tolist() == [1, 1], f"region use {fb.region_used}")

@@ -75,15 +75,14 @@ def _regions(labels, budgets, nc: int):
                          f"per cell, -1 for none), got {lab.dtype} {lab.shape}")
     if (lab < -1).any():
         raise ValueError(f"initiation_regions: labels must be >= -1, got {int(lab.min())}")
-    nr = int(lab.max()) + 1 if nc else 0
     if budgets is None:
         raise ValueError("region_budgets: required with initiation_regions")
     b = np.asarray(budgets)
-    if b.ndim == 0:
-        b = np.full(nr, b)
-    if b.shape != (nr,) or (b.size and (not np.all(np.mod(b, 1) == 0) or (b < 0).any())):
-        raise ValueError(f"region_budgets: must be non-negative integers, a scalar or shape "
-                         f"({nr},) (one per region label), got {b.tolist()!r}")
+    nr = int(lab.max()) + 1 if nc else 0
+    if b.ndim > 1 or (b.ndim == 1 and len(b) < nr) or (
+            b.size and (not np.all(np.mod(b, 1) == 0) or (b < 0).any())):
+        raise ValueError(f"region_budgets: must be non-negative integers, a scalar or one "
+                         f"per region label (at least {nr}), got {b.tolist()!r}")
     return lab.astype(np.int64), b.astype(np.int64)
 
 
@@ -241,6 +240,7 @@ class Fracture:
         self.eligible = np.ones(nc, dtype=bool) if eligible is None else eligible
         self.region = None
         self.region_budget = None
+        self._region_scalar = None
         if seed_budget is not None:
             if seeds is None:
                 raise ValueError("seed_budget: given without seeds")
@@ -248,15 +248,19 @@ class Fracture:
                 raise ValueError("seed_budget: give either seed_budget or "
                                  "initiation_regions, not both")
             initiation_regions = np.where(near, np.argmax(inball, axis=1), -1)
-            region_budgets = seed_budget
+            region_budgets = np.full(len(s), seed_budget)
         if initiation_regions is not None:
             self.region, self.region_budget = _regions(initiation_regions, region_budgets,
                                                        nc)
+            if self.region_budget.ndim == 0:  # the same budget for every label
+                self._region_scalar = int(self.region_budget)
+                self.region_budget = np.full(int(self.region.max()) + 1 if nc else 0,
+                                             self._region_scalar)
             self.eligible = self.eligible & (self.region >= 0)
         elif region_budgets is not None:
             raise ValueError("region_budgets: given without initiation_regions")
         self.region_used = (None if self.region_budget is None
-                            else np.zeros(len(self.region_budget), dtype=np.int64))
+                            else np.zeros(self.region_budget.size, dtype=np.int64))
         self.phi = None
         self.prescored = np.zeros(nc, dtype=bool)
         if prescore_phi is not None:
@@ -435,6 +439,7 @@ class Fracture:
             start = np.r_[0, np.flatnonzero(ls[1:] != ls[:-1]) + 1]
             rank = np.empty(m, dtype=np.int64)
             rank[oo] = np.arange(m) - np.repeat(start, np.diff(np.r_[start, m]))
+            self._grow_regions(int(lab.max()) + 1)
             left_r = self.region_budget - self.region_used
             ok = rank < left_r[lab]
         sel = o[ok]
@@ -495,6 +500,16 @@ class Fracture:
                             deformation_gradient=F)
         dec = self._budget(dec, kk)
         return self.apply(state, dec, kk)
+
+    def _grow_regions(self, n: int) -> None:
+        """A scalar region budget also covers labels that only other ranks' cells have."""
+        if n > self.region_used.size:
+            if self._region_scalar is None:
+                raise ValueError(f"initiation_regions: label {n - 1} has no budget")
+            self.region_budget = np.r_[self.region_budget,
+                                       np.full(n - self.region_used.size, self._region_scalar)]
+            self.region_used = np.r_[self.region_used,
+                                     np.zeros(n - self.region_used.size, dtype=np.int64)]
 
     def check_deformation_gradient(self, F) -> npt.NDArray[np.float64] | None:
         """``F`` as ``(num_cells, d, d)`` floats (None passes), or ValueError."""
