@@ -1,20 +1,27 @@
 """Stress intensity factors: error against run time, embedded cracks vs conforming meshes.
 
-A ladder of mesh sizes ``h = W/n`` on the single edge notch plate (a/W = 0.3,
-H = 2W, plane strain; Tada's K_I as the reference) for both methods on the same
-mesh kind, side by side in one run (one untimed warm-up per method). Records:
+Ladders of mesh sizes ``h = W/n`` on the single edge notch plate (a/W = 0.3, H = 2W,
+plane strain; Tada's K_I as the reference) for both methods on the same mesh kind,
+uniform and graded towards the tip (``refine = 16``: cells of h/16 at the tip, the
+same grading for both), side by side in one run (one untimed warm-up per curve; the
+curves run interleaved per size, fastest of ``repeat`` runs). Records, per mesh kind
+and grading (``<tag>`` = ``structured``, ``structured_graded``, ...):
 
-1. ``sif_time_to_2pct_<mesh>``: value = wall time at which the embedded method
-   reaches 2 % error in K_I, baseline = the same for the conforming mesh (log-log
+1. ``sif_time_to_2pct_<tag>``: value = wall time at which the embedded method reaches
+   2 % error in K_I, baseline = the same for the conforming mesh (log-log
    interpolation between ladder points, extrapolation from the last two when not
-   reached). Target: ratio <= 1 (the issue's goal: at equal run time the embedded
-   method is at least as accurate).
-2. ``sif_error_finest_<mesh>``: value = embedded |error| at the finest mesh,
-   baseline = conforming |error| there. Target: ratio <= 1.5 (informative).
+   reached). Target: ratio <= 1 (the issue's goal).
+2. ``sif_error_at_equal_time_<tag>``: value = embedded |error| at the run time of the
+   conforming mesh's finest point (log-log interpolation on the embedded curve),
+   baseline = the conforming |error| there. Target: ratio <= 1 (at equal run time the
+   embedded method is at least as accurate).
+3. ``sif_error_finest_<tag>``: value = embedded |error| at the finest mesh, baseline =
+   conforming |error| there (informative; equal n, not equal time).
 
 ``params`` hold the whole ladder (n, dofs, wall time, K_I, error per method).
 
-Run: ``python benchmarks/bench_sif.py [--quick]`` (``--quick``: n = 20, 40).
+Run: ``python benchmarks/bench_sif.py [--quick]`` (``--quick``: graded structured only,
+n = 10, 20).
 """
 
 from __future__ import annotations
@@ -48,14 +55,45 @@ def time_to(rows: list[dict], tol: float) -> float:
     return float(np.exp(t[-1] + (np.log(tol) - e[-1]) / slope)) if slope < 0 else float("inf")
 
 
+def error_at(rows: list[dict], wall_time: float) -> float:
+    """|error| of a curve at a given run time: log-log interpolation along the ladder
+    (sorted by n), extrapolated from the end points outside it."""
+    rr = sorted(rows, key=lambda r: r["n"])
+    t = np.log([r["wall_time"] for r in rr])
+    e = np.log([r["error"] for r in rr])
+    x = np.log(wall_time)
+    for i in range(1, len(rr)):
+        if min(t[i - 1], t[i]) <= x <= max(t[i - 1], t[i]) and t[i] != t[i - 1]:
+            s = (x - t[i - 1]) / (t[i] - t[i - 1])
+            return float(np.exp(e[i - 1] + s * (e[i] - e[i - 1])))
+    i0, i1 = (0, 1) if x < t[0] else (-2, -1)
+    slope = (e[i1] - e[i0]) / (t[i1] - t[i0]) if t[i1] != t[i0] else 0.0
+    return float(np.exp(e[i1] + slope * (x - t[i1])))
+
+
 def main() -> None:
     args = parse_args(__doc__.split("\n")[0])
     comm = MPI.COMM_WORLD
-    ns = [20, 40] if args.quick else [20, 40, 80, 160]
-    meshes = ["structured"] if args.quick else ["structured", "unstructured"]
+    if args.quick:
+        plan = [("structured", 16.0, [10, 20])]
+    else:
+        plan = [
+            (mesh, refine, ns)
+            for mesh in ("structured", "unstructured")
+            for refine, ns in ((1.0, [20, 40, 80, 160]), (16.0, [5, 10, 20, 40, 80]))
+        ]
     base = make_case("sent", 0.3)
-    for mesh in meshes:
-        rows = run_ladder(base, ns, methods=("embedded", "conforming"), meshes=(mesh,), comm=comm)
+    for mesh, refine, ns in plan:
+        tag = mesh + ("_graded" if refine != 1 else "")
+        rows = run_ladder(
+            base,
+            ns,
+            methods=("embedded", "conforming"),
+            meshes=(mesh,),
+            refines=(refine,),
+            repeat=1 if args.quick else 3,
+            comm=comm,
+        )
         emb = [r for r in rows if r["method"] == "embedded"]
         con = [r for r in rows if r["method"] == "conforming"]
         ladder = {
@@ -65,12 +103,13 @@ def main() -> None:
         params = {
             "case": "SENT a/W = 0.3, H = 2W, plane strain",
             "mesh": mesh,
+            "refine": refine,
             "n": ns,
             "K_ref": emb[0]["K_ref"],
             "ladder": ladder,
         }
         emit(
-            f"sif_time_to_2pct_{mesh}",
+            f"sif_time_to_2pct_{tag}",
             value=time_to(emb, 0.02),
             baseline=time_to(con, 0.02),
             target=1.0,
@@ -78,8 +117,19 @@ def main() -> None:
             notes="value: wall time [s] at which the embedded crack reaches 2 % error in "
             "K_I; baseline: the same for the conforming crack mesh",
         )
+        t_ref = con[-1]["wall_time"]
         emit(
-            f"sif_error_finest_{mesh}",
+            f"sif_error_at_equal_time_{tag}",
+            value=error_at(emb, t_ref),
+            baseline=con[-1]["error"],
+            target=1.0,
+            unit="1",
+            params={**params, "wall_time": t_ref},
+            notes=f"value: embedded |K_I error| at the conforming mesh's run time at n = "
+            f"{ns[-1]} ({t_ref:.3g} s); baseline: conforming |error| there",
+        )
+        emit(
+            f"sif_error_finest_{tag}",
             value=emb[-1]["error"],
             baseline=con[-1]["error"],
             target=1.5,

@@ -119,3 +119,20 @@ def test_cut_cells_of_the_whole_line_on_comm_self():
     sel, pts, nrm, _ = crack_cuts(x, cells, case.plate)
     tr = body.cut_cells(sel, pts, nrm)
     assert tr is not None and body.summary()["cut_cells"] == len(sel)
+
+
+def test_cli_sif_refine(capsys, comm):
+    import json
+
+    from vnode_dolfinx.study import cli
+
+    assert (
+        cli.main(["sif", "--edge-crack", "0.3", "--h", "0.1", "--refine", "8", "--indent", "0"])
+        == 0
+    )
+    out = capsys.readouterr().out
+    if comm.rank == 0:
+        d = json.loads(out)
+        assert d["case"]["refine"] == 8 and d["case"]["growth"] == 1.2
+        assert abs(d["tips"][0]["error_K_I"]) < 0.04
+    assert cli.main(["sif", "--edge-crack", "0.3", "--refine", "0.5"]) == 2
