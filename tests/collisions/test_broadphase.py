@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -198,9 +200,12 @@ def test_surface_ccd_min_distance_and_bad_input():
         surface_ccd(faces, bad, x0)
 
 
-@pytest.mark.parametrize("grid_axes", [2, 3])
-def test_grid_variants_equal_brute_force(monkeypatch, grid_axes):
-    monkeypatch.setattr(bp, "_GRID_AXES", grid_axes)
+@pytest.mark.parametrize("qbits, zbits", [(29, 16), (2, 16), (29, 60)])
+def test_coarse_quantisation_equals_brute_force(monkeypatch, qbits, zbits):
+    """Few quantisation bits (ties everywhere, settled exactly) or a demand for many
+    sweep bits (columns coarsened to a single one) give the same set."""
+    monkeypatch.setattr(bp, "_QBITS", qbits)
+    monkeypatch.setattr(bp, "_MIN_Z_BITS", zbits)
     rng = np.random.default_rng(11)
     la, ha = random_boxes(rng, 500, 1.0, 0.08)
     lb, hb = random_boxes(rng, 300, 1.0, 0.03)
@@ -209,6 +214,22 @@ def test_grid_variants_equal_brute_force(monkeypatch, grid_axes):
     f, x0, x1 = perturbed_torus(rng, 16, 8, 0.05)
     c, r = bp.candidates(f, x0, x1), bp.brute_force_candidates(f, x0, x1)
     assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+
+
+def test_touching_lattice_and_chunks(monkeypatch):
+    """Unit cubes on a lattice touch along faces, edges and corners (every closed
+    contact counts); tiny chunks split the pair ranges anywhere."""
+    monkeypatch.setattr(bp, "_PAIR_CHUNK", 7)
+    g = np.stack(np.meshgrid(*[np.arange(6.0)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    lo, hi = g, g + 1.0
+    got = bp.aabb_overlaps(lo, hi)
+    assert np.array_equal(got, bp.brute_force_overlaps(lo, hi))
+    # every pair of cubes at most one step apart along each axis: 13 directions
+    steps = [d for d in itertools.product((-1, 0, 1), repeat=3) if d > (0, 0, 0)]
+    assert len(got) == sum(np.prod([6 - abs(k) for k in d]) for d in steps)
+    shifted = lo + 1e-12  # just apart from the originals' upper faces (not touching)
+    ref = bp.brute_force_overlaps(lo, hi, shifted + 1.0, shifted + 2.0)
+    assert np.array_equal(bp.aabb_overlaps(lo, hi, shifted + 1.0, shifted + 2.0), ref)
 
 
 def test_bimodal_box_sizes(monkeypatch):

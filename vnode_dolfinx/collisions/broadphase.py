@@ -7,25 +7,32 @@ during the step if their boxes overlap (closed test), so the pairs of overlappin
 boxes are conservative candidates for the narrow phase (:mod:`.ccd`).
 
 Overlapping boxes are found by a uniform grid of columns plus a sweep, vectorised
-over all boxes (``O(N log N)`` in the number of entries ``N``):
+over all boxes (``O(N log N)`` in the number of entries ``N``, plus the pairs):
 
 1. the sweep axis is the one along which the scene is thinnest; the other two axes
    carry a grid of square columns whose width is a small multiple of the mean box
    extent, so a box covers a few columns;
-2. every box is entered in each column it covers, with its rank along the sweep axis
-   (``np.repeat`` over the column counts); one ``np.sort`` of packed ``int64`` keys
-   orders the entries by column, then by the sweep coordinate;
-3. within a column, ``searchsorted`` gives each box the range of boxes whose lower
-   sweep coordinate lies within its own sweep interval: exactly the pairs that overlap
-   along the sweep axis; those ranges are expanded into pairs;
-4. a pair is kept only in the one column that holds the lower corner of the two
-   boxes' intersection (two bits per entry), so no pair is reported twice and no
-   ``unique`` is needed; then the exact closed test on the two column axes.
+2. coordinates are quantised to integers by a monotone map (``floor((x - origin) *
+   scale)``: ``q(a) < q(b)`` implies ``a < b``), 29 bits across and up to 31 along the
+   sweep;
+3. every box is entered in each column it covers; one ``np.sort`` of packed ``int64``
+   words ``column | z(lo) | corner bits | box`` orders the entries by column, then
+   by the lower sweep end, and carries the box along (no ``argsort``);
+4. within a column, one ``searchsorted`` gives each entry the range of later entries
+   whose lower sweep end is at most its upper one; the ranges are expanded into pairs
+   in chunks that stay in cache;
+5. each pair's two cross axes and its corner rule (a pair is kept only in the one
+   column that holds the lower corner of the two boxes' intersection, so no pair is
+   reported twice and no ``unique`` is needed) are tested at once, by one integer
+   subtraction per axis of words with guard bits (see :func:`_pairs`); pairs sharing
+   a vertex are dropped; quantised ties (boxes touching within the resolution) are
+   settled by the exact floating-point test.
 
 Boxes covering more than 16 columns (rare) are paired on a coarser grid of their own
 size (recursively), or tested against all boxes directly when there are few.
 The result equals the brute-force ``O(n m)`` test (:func:`brute_force_overlaps`),
-which the tests check on random meshes. All indices are local (``int64``).
+which the tests check on random meshes and on lattices of touching boxes. All indices
+are local (``int64``).
 """
 
 from __future__ import annotations
@@ -46,9 +53,6 @@ __all__ = [
     "swept_aabbs",
 ]
 
-#: Grid axes: 2 (columns across the sweep axis; measured fastest) or 3 (cells, the
-#: sweep running inside each cell).
-_GRID_AXES = 2
 #: Cell width as a multiple of the mean box extent (largest grid axis).
 _CELL_FACTOR = 1.5
 #: Boxes covering more cells than this are paired by direct tests instead.
@@ -56,7 +60,11 @@ _MAX_CELLS = 16
 #: Up to this many large boxes are tested against all boxes directly.
 _DIRECT_MAX = 256
 #: Largest number of (entry, entry) pairs expanded at once (bounds memory).
-_PAIR_CHUNK = 1 << 18
+_PAIR_CHUNK = 1 << 15
+#: Bits of the quantised cross-axis coordinates (at most 29: the fields of _pairs).
+_QBITS = 29
+#: Fewest bits of the quantised sweep coordinate before the columns are coarsened.
+_MIN_Z_BITS = 16
 
 
 class Candidates(NamedTuple):
@@ -210,87 +218,181 @@ def brute_force_overlaps(
     return np.concatenate(out).astype(np.int64)
 
 
-def _expand(first, count):
-    """For ranges ``[first, first + count)``: (range index, position) of every member."""
-    total = int(count.sum())
-    owner = np.repeat(np.arange(first.size, dtype=np.int64), count)
-    shift = np.repeat(first - (np.cumsum(count) - count), count)
-    return owner, np.arange(total, dtype=np.int64) + shift
+class _Entries(NamedTuple):
+    """Column entries of one set of boxes, sorted by column, then lower sweep end.
+
+    Attributes:
+        key: ``column << B | z(lo)`` of every entry (``z`` the quantised sweep
+            coordinate), non-decreasing, shape ``(n,)``.
+        lim: ``column << B | z(hi)``: a later entry ``j`` of the same column can
+            overlap this one along the sweep axis only if ``key[j] <= lim``, ``(n,)``.
+        pw: Per cross axis ``a``, the entry's quantised bounds and corner bit packed
+            for it as the first of a pair: ``(G + q(hi)) << 32 | (M - q(lo) + G) << 2
+            | (2 + corner)``, ``uint64``, shape ``(2, n)`` (see :func:`_pairs`).
+        qw: The same as the second of a pair: ``q(lo) << 32 | (M - q(hi)) << 2 |
+            (1 - corner)``.
+        verts: Vertex indices of the entry's primitive, shape ``(k, n)``, or ``None``.
+        box: Box of every entry, shape ``(n,)``.
+    """
+
+    key: npt.NDArray[np.int64]
+    lim: npt.NDArray[np.int64]
+    pw: npt.NDArray[np.uint64]
+    qw: npt.NDArray[np.uint64]
+    verts: npt.NDArray[np.int64] | None
+    box: npt.NDArray[np.int64]
 
 
-def _shared(i, j, verts_a, verts_b):
-    """Pairs ``(i, j)`` whose primitives share a vertex; ``verts_*`` are ``(k, n)``."""
-    shared = np.zeros(i.size, dtype=bool)
-    for va in verts_a:
-        a = va[i]
-        for vb in verts_b:
-            shared |= a == vb[j]
-    return shared
+def _quantise(x, origin, span, bits):
+    """Monotone ``bits``-bit integer image ``floor((x - origin) * scale)`` of ``x``.
+
+    Non-decreasing in ``x`` (every rounding is), so ``q(a) < q(b)`` implies
+    ``a < b``: a quantised test that fails fails exactly, and only ties
+    (``q(a) == q(b)``) need the exact test.
+
+    Args:
+        x: Coordinates, shape ``(k, n)``.
+        origin: Lowest coordinate per row, shape ``(k,)``.
+        span: Coordinate range per row, shape ``(k,)``.
+        bits: Bits of the result.
+
+    Returns:
+        ``int64`` array of shape ``(k, n)`` with values in ``[0, 2^bits)``.
+    """
+    top = float((1 << bits) - 1)
+    with np.errstate(divide="ignore", over="ignore"):
+        scale = np.where(span > 0.0, top / span, 0.0)
+    scale[~np.isfinite(scale)] = 0.0
+    v = np.floor((x - origin[:, None]) * scale[:, None])
+    return np.clip(v, 0.0, top).astype(np.int64)
 
 
-def _cell_entries(ids, c_lo, c_hi, dims, rank, n_rank):
-    """Sorted packed entries of boxes ``ids`` in every grid cell they cover.
+def _pack_cross(lo, hi, origin, span):
+    """Quantised cross-axis bounds of boxes, packed for :class:`_Entries`.
 
-    An entry is ``(cell * n_rank + rank) << d | corner``: the cell's linear index, the
-    box's rank along the sweep axis, and ``d`` bits (one per grid axis) telling whether
-    the cell is the box's lowest along that axis. Sorting the packed integers sorts the
-    entries by cell, then by the sweep coordinate; the box is recovered from its rank.
+    Returns:
+        ``(pw, qw)`` without the corner fields, each ``uint64`` of shape ``(2, n)``.
+    """
+    ql = _quantise(lo, origin, span, _QBITS).astype(np.uint64)
+    qh = _quantise(hi, origin, span, _QBITS).astype(np.uint64)
+    g, m = np.uint64(1 << _QBITS), np.uint64((1 << _QBITS) - 1)
+    pw = ((qh + g) << np.uint64(32)) | ((m - ql + g) << np.uint64(2))
+    qw = (ql << np.uint64(32)) | ((m - qh) << np.uint64(2))
+    return pw, qw
+
+
+def _entries(ids, c_lo, c_hi, dims, bits, z, cross, verts):
+    """Entries of boxes ``ids`` in every column they cover, as :class:`_Entries`.
+
+    One ``np.sort`` of packed ``int64`` words ``((column << B | z(lo)) << 2 |
+    corner) << L | i`` (``i`` the box's position in ``ids``) orders them.
 
     Args:
         ids: Boxes to enter, shape ``(n,)``.
-        c_lo: Lowest cell of every box along each grid axis, shape ``(d, N)``.
-        c_hi: Highest cell of every box along each grid axis, shape ``(d, N)``.
-        dims: Grid dimensions, shape ``(d,)``.
-        rank: Rank of every box along the sweep axis, shape ``(N,)``.
-        n_rank: Number of ranks.
+        c_lo: Lowest column of every box along each cross axis, shape ``(2, N)``.
+        c_hi: Highest column of every box along each cross axis, shape ``(2, N)``.
+        dims: Number of columns along each cross axis, shape ``(2,)``.
+        bits: ``(B, L)``: bits of the quantised sweep coordinate and of ``i``.
+        z: Quantised sweep coordinates ``z(lo), z(hi)`` of every box, ``(2, N)``.
+        cross: Packed cross-axis bounds ``(pw, qw)`` of every box, each ``(2, N)``.
+        verts: Vertex indices ``(k, N)`` or ``None``.
     """
-    d = c_lo.shape[0]
-    lo = c_lo[:, ids]
-    span = c_hi[:, ids] - lo + 1  # (d, n)
-    count = span.prod(axis=0)
-    rep = np.repeat(np.arange(ids.size), count)
-    k = np.arange(rep.size, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-    cell = np.zeros(rep.size, dtype=np.int64)
-    corner = np.zeros(rep.size, dtype=np.int64)
-    stride = 1
-    base = np.zeros(ids.size, dtype=np.int64)
-    for a in range(d):
-        base += stride * lo[a]
-        if a < d - 1:
-            s = span[a, rep]
-            off = k % s
-            k //= s
-        else:
-            off = k
-        cell += stride * off
-        corner |= (off == 0).astype(np.int64) << a
-        stride *= int(dims[a])
-    cell += base[rep]
-    packed = ((cell * n_rank + rank[ids][rep]) << d) | corner
+    b, l = bits
+    first = c_lo[:, ids]
+    extra = c_hi[:, ids] - first  # columns covered beyond the first, per axis
+    column = first[0] + int(dims[0]) * first[1]
+    base = ((((column << b) | z[0, ids]) << 2) << l) | np.arange(ids.size)
+    parts = []
+    sel0 = np.arange(ids.size)
+    for off0 in range(int(extra[0].max(initial=-1)) + 1):
+        sel = sel0
+        for off1 in range(int(extra[1, sel0].max(initial=-1)) + 1):
+            corner = int(off0 == 0) | int(off1 == 0) << 1
+            parts.append(base[sel] + ((((off0 + int(dims[0]) * off1) << b << 2) | corner) << l))
+            sel = sel[extra[1, sel] > off1]
+        sel0 = sel0[extra[0, sel0] > off0]
+    packed = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
     packed.sort()
-    return packed
+    box = ids[packed & ((1 << l) - 1)]
+    key = packed >> (l + 2)
+    pw, qw = cross[0][:, box], cross[1][:, box]
+    for a in (0, 1):
+        corner = ((packed >> (l + a)) & 1).astype(np.uint64)
+        pw[a] |= corner + np.uint64(2)
+        qw[a] |= np.uint64(1) - corner
+    return _Entries(
+        key=key,
+        lim=((key >> b) << b) | z[1, box],
+        pw=pw,
+        qw=qw,
+        verts=None if verts is None else verts[:, box],
+        box=box,
+    )
 
 
-def _pairs_in_ranges(first, last, box_p, cor_p, box_q, cor_q, full, test):
-    """Expand entry ranges ``[first, last)`` into box pairs and filter them."""
+def _pairs(first, last, p, q, zmask, exact, shared):
+    """Box pairs of entries ``i`` of ``p`` and ``j`` in ``[first[i], last[i])`` of ``q``.
+
+    Kept are pairs in the one column that holds the lower corner of the two boxes'
+    intersection, whose boxes overlap (quantised tests, ties settled by ``exact``)
+    and, with ``shared``, whose primitives share no vertex.
+
+    The test of one cross axis is one subtraction: with ``G = 2^29`` and ``M = G -
+    1``, ``pw_i - qw_j`` has the fields ``G + q(hi_i) - q(lo_j)`` (bits 32-61), ``G +
+    q(hi_j) - q(lo_i)`` (bits 2-31) and ``1 + corner_i + corner_j`` (bits 0-1), each
+    positive and below twice its guard ``G`` (or 2), so no borrow crosses them: the
+    quantised intervals meet and one of the corner bits is set iff all three fields
+    have their guard bit set.
+
+    Returns:
+        ``(bi, bj)``: lists of box indices of ``p`` and of ``q``, pair by pair.
+    """
     count = np.maximum(last - first, 0)
-    out = []
-    if count.size == 0:
-        return out
-    # chunks of about _PAIR_CHUNK entry pairs (bounds memory, stays in cache)
+    out_i, out_j = [], []
+    if not count.size:
+        return out_i, out_j
     csum = np.cumsum(count)
     n_chunks = int(csum[-1]) // _PAIR_CHUNK + 1
     cuts = np.searchsorted(csum, np.arange(1, n_chunks) * _PAIR_CHUNK)
     cuts = np.unique(np.concatenate(([0], cuts, [count.size])))
+    g = np.uint64(1 << _QBITS)
+    gg = np.uint64((1 << (32 + _QBITS)) | (1 << (2 + _QBITS)) | 2)  # the guard bits
+    field, low, high = np.uint64((1 << 30) - 1), np.uint64(2), np.uint64(32)
+    p0, p1, q0, q1 = p.pw[0], p.pw[1], q.qw[0], q.qw[1]
     for s, t in itertools.pairwise(cuts):
-        owner, pos = _expand(first[s:t], count[s:t])
-        ep = owner + s
-        # Overlapping boxes share the cell max(c_lo_p, c_lo_q) (floor is monotone); a
-        # shared cell is that one iff along each axis it is the lowest of p or of q:
-        # so every pair is reported exactly once, in that cell.
-        sel = np.flatnonzero((cor_p[ep] | cor_q[pos]) == full)
-        out.append(test(box_p[ep[sel]], box_q[pos[sel]]))
-    return out
+        c = count[s:t]
+        i = np.repeat(np.arange(s, t), c)
+        j = np.arange(i.size) + np.repeat(first[s:t] - (np.cumsum(c) - c), c)
+        # Overlapping boxes share the column max(c_lo_p, c_lo_q) (floor is monotone); a
+        # shared column is that one iff along each axis it is the lowest of p or of q:
+        # so every pair is reported exactly once.
+        d = p0[i] - q0[j]
+        d &= p1[i] - q1[j]
+        d &= gg
+        sel = np.flatnonzero(d == gg)
+        i, j = i[sel], j[sel]
+        if shared:
+            keep = np.ones(i.size, dtype=bool)
+            for va in p.verts:
+                vi = va[i]
+                for vb in q.verts:
+                    keep &= vi != vb[j]
+            i, j = i[keep], j[keep]
+        # ties of a quantised test (touching within the resolution): settled exactly
+        tie = (q.key[j] & zmask) == (p.lim[i] & zmask)
+        tie |= (p.key[i] & zmask) == (q.lim[j] & zmask)
+        for d in (p0[i] - q0[j], p1[i] - q1[j]):
+            tie |= ((d >> low) & field) == g
+            tie |= ((d >> high) & field) == g
+        bi, bj = p.box[i], q.box[j]
+        if tie.any():
+            t = np.flatnonzero(tie)
+            keep = np.ones(i.size, dtype=bool)
+            keep[t] = exact(bi[t], bj[t])
+            bi, bj = bi[keep], bj[keep]
+        out_i.append(bi)
+        out_j.append(bj)
+    return out_i, out_j
 
 
 def _big_pairs(la, ha, lb, hb):
@@ -303,8 +405,18 @@ def _big_pairs(la, ha, lb, hb):
     return _overlaps(la, ha, lb, hb, cell_size=h)
 
 
+def _shared(i, j, verts_a, verts_b):
+    """Pairs ``(i, j)`` whose primitives share a vertex; ``verts_*`` are ``(k, n)``."""
+    shared = np.zeros(i.size, dtype=bool)
+    for va in verts_a:
+        a = va[i]
+        for vb in verts_b:
+            shared |= a == vb[j]
+    return shared
+
+
 def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
-    """Overlapping box pairs by a grid plus a sweep; see :func:`aabb_overlaps`.
+    """Overlapping box pairs by columns plus a sweep; see :func:`aabb_overlaps`.
 
     Inputs are already checked and column-major, ``(3, n)``; ``lb`` is ``None`` to
     pair A with itself. With ``verts_a`` ``(ka, n)`` and ``verts_b`` ``(kb, m)``
@@ -322,95 +434,83 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
     if n_a == 0 or n_b == 0:
         return empty
     origin = np.minimum(la.min(axis=1), lb.min(axis=1))
-    top = np.maximum(ha.max(axis=1), hb.max(axis=1))
-    # sweep along the axis where the scene is thinnest; the grid over _GRID_AXES axes
-    sw = int(np.argmin(top - origin))
-    ax = [k for k in range(3) if k != sw] + ([sw] if _GRID_AXES == 3 else [])
-    other = [k for k in range(3) if k != sw]  # axes left to test after the sweep
-    d = len(ax)
-    full = (1 << d) - 1
-    extent = float((top - origin)[ax].max())
+    span = np.maximum(ha.max(axis=1), hb.max(axis=1)) - origin
+    # sweep along the axis where the scene is thinnest; columns across the other two
+    sw = int(np.argmin(span))
+    ax = [k for k in range(3) if k != sw]
+    extent = float(span[ax].max())
     n_all = n_a + (0 if self_mode else n_b)
     if cell_size is None:
-        ext = (ha[ax] - la[ax]).max(axis=0).sum()
+        ext = np.maximum(ha[ax[0]] - la[ax[0]], ha[ax[1]] - la[ax[1]]).sum()
         if not self_mode:
-            ext += (hb[ax] - lb[ax]).max(axis=0).sum()
+            ext += np.maximum(hb[ax[0]] - lb[ax[0]], hb[ax[1]] - lb[ax[1]]).sum()
         h = _CELL_FACTOR * float(ext) / n_all
-        h = max(h, extent / n_all ** (1.0 / d) / 4.0)  # (near) point boxes
+        h = max(h, extent / n_all**0.5 / 4.0)  # (near) point boxes
     else:
         h = float(cell_size)
-    h = max(h, extent / 2.0 ** (36 // d), np.finfo(np.float64).tiny)
+    h = max(h, extent / 2.0**18, np.finfo(np.float64).tiny)
     og = origin[ax][:, None]
-    dims = np.floor((top[ax] - og[:, 0]) / h).astype(np.int64) + 1
-
-    def cells(lo, hi):
-        return (
-            np.floor((lo[ax] - og) / h).astype(np.int64),
-            np.floor((hi[ax] - og) / h).astype(np.int64),
-        )
-
-    ca_lo, ca_hi = cells(la, ha)
-    cb_lo, cb_hi = (ca_lo, ca_hi) if self_mode else cells(lb, hb)
-    big_a = (ca_hi - ca_lo + 1).prod(axis=0) > _MAX_CELLS
-    big_b = big_a if self_mode else (cb_hi - cb_lo + 1).prod(axis=0) > _MAX_CELLS
+    while True:  # columns coarse enough for the packed sort keys (at most a few rounds)
+        dims = np.floor(span[ax] / h).astype(np.int64) + 1
+        ca_lo = np.floor((la[ax] - og) / h).astype(np.int64)
+        ca_hi = np.floor((ha[ax] - og) / h).astype(np.int64)
+        if self_mode:
+            cb_lo, cb_hi = ca_lo, ca_hi
+        else:
+            cb_lo = np.floor((lb[ax] - og) / h).astype(np.int64)
+            cb_hi = np.floor((hb[ax] - og) / h).astype(np.int64)
+        big_a = (ca_hi[0] - ca_lo[0] + 1) * (ca_hi[1] - ca_lo[1] + 1) > _MAX_CELLS
+        big_b = big_a if self_mode else (cb_hi[0] - cb_lo[0] + 1) * (cb_hi[1] - cb_lo[1] + 1)
+        big_b = big_a if self_mode else big_b > _MAX_CELLS
+        l_bits = max(n_a, n_b).bit_length()
+        z_bits = 61 - int(dims[0] * dims[1] - 1).bit_length() - l_bits
+        if z_bits >= _MIN_Z_BITS or dims[0] * dims[1] == 1:
+            break
+        h *= 2.0
+    if z_bits < 1:
+        raise ValueError(f"aabb_overlaps: too many boxes ({n_all}) for the packed sort keys")
+    z_bits = min(z_bits, 31)
     small_a = np.flatnonzero(~big_a)
+    lo_z, sp_z = origin[sw : sw + 1], span[sw : sw + 1]
 
-    # ranks along the sweep axis over the union of A and B (A first)
-    zlo = la[sw] if self_mode else np.concatenate((la[sw], lb[sw]))
-    perm = np.argsort(zlo, kind="stable")
-    n_rank = perm.size
-    if float(np.prod(dims.astype(float))) * n_rank * 2.0**d >= 2.0**62:
-        raise ValueError("aabb_overlaps: too many boxes for the packed hash keys")
-    rank = np.empty(n_rank, dtype=np.int64)
-    rank[perm] = np.arange(n_rank)
-    zsorted = zlo[perm]
+    bits = (z_bits, l_bits)
+    cross = (origin[ax], span[ax])
 
-    def decode(ent, offset):
-        r = ent >> d
-        return perm[r % n_rank] - offset, r // n_rank, (ent & full).astype(np.uint8)
+    def entries(ids, c_lo, c_hi, lo, hi, verts):
+        z = _quantise(np.stack((lo[sw], hi[sw])), lo_z.repeat(2), sp_z.repeat(2), z_bits)
+        return _entries(ids, c_lo, c_hi, dims, bits, z, _pack_cross(lo[ax], hi[ax], *cross), verts)
 
-    ent_a = _cell_entries(small_a, ca_lo, ca_hi, dims, rank[:n_a], n_rank)
-    box_a, cell_a, cor_a = decode(ent_a, 0)
+    ent_a = entries(small_a, ca_lo, ca_hi, la, ha, verts_a)
+    rows = []
+
+    def exact(i, j):  # the closed test of brute_force_overlaps, on rows lo, hi
+        if not rows:
+            rows.append(np.concatenate((la.T, ha.T), axis=1))
+            rows.append(rows[0] if self_mode else np.concatenate((lb.T, hb.T), axis=1))
+        a, b = rows[0][i], rows[1][j]
+        return ((a[:, :3] <= b[:, 3:]) & (b[:, :3] <= a[:, 3:])).all(axis=1)
+
+    zmask = (1 << z_bits) - 1
+    shared = verts_a is not None
     if self_mode:
-        ent_b, box_b, cor_b = ent_a, box_a, cor_a
+        # entry i pairs with the later entries of its column that can overlap it
+        last = np.searchsorted(ent_a.key, ent_a.lim, side="right")
+        first = np.arange(1, last.size + 1)
+        bi, bj = _pairs(first, last, ent_a, ent_a, zmask, exact, shared)
     else:
-        ent_b = _cell_entries(np.flatnonzero(~big_b), cb_lo, cb_hi, dims, rank[n_a:], n_rank)
-        box_b, cell_b, cor_b = decode(ent_b, n_a)
+        ent_b = entries(np.flatnonzero(~big_b), cb_lo, cb_hi, lb, hb, verts_b)
+        # every pair once, from the entry earlier in the column (A first at equal keys)
+        first = np.searchsorted(ent_b.key, ent_a.key, side="left")
+        last = np.searchsorted(ent_b.key, ent_a.lim, side="right")
+        bi, bj = _pairs(first, last, ent_a, ent_b, zmask, exact, shared)
+        first = np.searchsorted(ent_a.key, ent_b.key, side="right")
+        last = np.searchsorted(ent_a.key, ent_b.lim, side="right")
+        bj2, bi2 = _pairs(first, last, ent_b, ent_a, zmask, lambda j, i: exact(i, j), shared)
+        bi += bi2
+        bj += bj2
 
-    def test(i, j):  # exact closed test on the other two axes (the sweep did its own)
-        k = other[0]
-        keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
-        i, j = i[keep], j[keep]
-        if verts_a is not None:
-            keep = ~_shared(i, j, verts_a, verts_b)
-            i, j = i[keep], j[keep]
-        k = other[1]
-        keep = (la[k, i] <= hb[k, j]) & (lb[k, j] <= ha[k, i])
-        return np.stack((i[keep], j[keep]), axis=1)
-
-    # Sweep 1: entry p of A pairs with the entries of B in its cell whose lower sweep
-    # coordinate lies in [lo_p, hi_p] (in self mode: the later entries).
-    r_hi = np.searchsorted(zsorted, ha[sw], side="right")[box_a]
-    last = np.searchsorted(ent_b, (cell_a * n_rank + r_hi) << d, side="left")
-    if self_mode:
-        first = np.arange(1, ent_a.size + 1, dtype=np.int64)
-    else:
-        r_lo = np.searchsorted(zsorted, la[sw], side="left")[box_a]
-        first = np.searchsorted(ent_b, (cell_a * n_rank + r_lo) << d, side="left")
-    out = _pairs_in_ranges(first, last, box_a, cor_a, box_b, cor_b, full, test)
-    if not self_mode:
-        # Sweep 2: entry q of B pairs with the entries of A in its cell whose lower
-        # sweep coordinate lies in (lo_q, hi_q] (equal lower ends were in sweep 1).
-        r_lo = np.searchsorted(zsorted, lb[sw], side="right")[box_b]
-        r_hi = np.searchsorted(zsorted, hb[sw], side="right")[box_b]
-        first = np.searchsorted(ent_a, (cell_b * n_rank + r_lo) << d, side="left")
-        last = np.searchsorted(ent_a, (cell_b * n_rank + r_hi) << d, side="left")
-        out += _pairs_in_ranges(
-            first, last, box_b, cor_b, box_a, cor_a, full, lambda q, p: test(p, q)
-        )
-
-    # boxes covering many cells: paired with every box by a coarser grid at their own
-    # scale (or directly when few), so bimodal box sizes never go quadratic
+    # boxes covering many columns: paired with every box by a coarser grid at their
+    # own scale (or directly when few), so bimodal box sizes never go quadratic
     direct = []
     ids = np.flatnonzero(big_a)
     if ids.size:
@@ -424,15 +524,16 @@ def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
         p = _big_pairs(lb[:, ids], hb[:, ids], la[:, small_a], ha[:, small_a])
         direct.append(np.stack((small_a[p[:, 1]], ids[p[:, 0]]), axis=1))
     for p in direct:
-        if verts_a is not None:
+        if shared:
             p = p[~_shared(p[:, 0], p[:, 1], verts_a, verts_b)]
-        out.append(p)
-    if not out:
+        bi.append(p[:, 0])
+        bj.append(p[:, 1])
+    if not bi:
         return empty
-    pairs = np.concatenate(out)
+    i, j = np.concatenate(bi), np.concatenate(bj)
     if self_mode:
-        pairs = np.stack((pairs.min(axis=1), pairs.max(axis=1)), axis=1)
-    return pairs
+        i, j = np.minimum(i, j), np.maximum(i, j)
+    return np.stack((i, j), axis=1)
 
 
 def aabb_overlaps(
