@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _harness import emit, parse_args
 
-from vnode_dolfinx.study.convergence import make_case, run_ladder
+from vnode_dolfinx.study.convergence import error_at, make_case, run_ladder
 
 
 def time_to(rows: list[dict], tol: float) -> float:
@@ -53,22 +53,6 @@ def time_to(rows: list[dict], tol: float) -> float:
         return float(np.exp(t[0]))
     slope = (e[-1] - e[-2]) / (t[-1] - t[-2])
     return float(np.exp(t[-1] + (np.log(tol) - e[-1]) / slope)) if slope < 0 else float("inf")
-
-
-def error_at(rows: list[dict], wall_time: float) -> float:
-    """|error| of a curve at a given run time: log-log interpolation along the ladder
-    (sorted by n), extrapolated from the end points outside it."""
-    rr = sorted(rows, key=lambda r: r["n"])
-    t = np.log([r["wall_time"] for r in rr])
-    e = np.log([r["error"] for r in rr])
-    x = np.log(wall_time)
-    for i in range(1, len(rr)):
-        if min(t[i - 1], t[i]) <= x <= max(t[i - 1], t[i]) and t[i] != t[i - 1]:
-            s = (x - t[i - 1]) / (t[i] - t[i - 1])
-            return float(np.exp(e[i - 1] + s * (e[i] - e[i - 1])))
-    i0, i1 = (0, 1) if x < t[0] else (-2, -1)
-    slope = (e[i1] - e[i0]) / (t[i1] - t[i0]) if t[i1] != t[i0] else 0.0
-    return float(np.exp(e[i1] + slope * (x - t[i1])))
 
 
 def main() -> None:

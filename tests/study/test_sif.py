@@ -149,10 +149,13 @@ def _err(res):
     return res.tips[0]["error_K_I"]
 
 
-@pytest.mark.parametrize("a_over_w, n", [(0.2, 120), (0.3, 120)])
-def test_sent_embedded_within_two_percent(a_over_w, n):
-    """Acceptance: SENT K_I within 2 % of Tada with the embedded method."""
-    res = run_sif(_sent(a_over_w, n))
+@pytest.mark.parametrize(
+    "a_over_w, n, refine", [(0.2, 20, 16), (0.3, 20, 16), (0.5, 40, 16), (0.3, 120, 1)]
+)
+def test_sent_embedded_within_two_percent(a_over_w, n, refine):
+    """Acceptance: SENT K_I within 2 % of Tada with the embedded method (meshes graded
+    towards the tip, and one uniform mesh)."""
+    res = run_sif(_sent(a_over_w, n, refine=refine))
     assert abs(_err(res)) < 0.02, res.tips
     assert res.tips[0]["tip_offset"] < 1e-12  # the discrete tip is the requested tip
     assert abs(res.tips[0]["K_II"]) < 0.01 * abs(res.tips[0]["K_I"])

@@ -28,7 +28,16 @@ import numpy as np
 
 from .plates import SifCase, edge_crack, interior_crack, run_sif
 
-__all__ = ["CASES", "curve_label", "make_case", "reach_times", "run_ladder", "write_report"]
+__all__ = [
+    "CASES",
+    "curve_label",
+    "equal_time_ratios",
+    "error_at",
+    "make_case",
+    "reach_times",
+    "run_ladder",
+    "write_report",
+]
 
 #: Plates with a handbook K_I: single edge notch (H = 2W) and centre crack (H = 2W).
 CASES = ("sent", "centre")
@@ -175,6 +184,54 @@ def reach_times(rows: Sequence[dict], tol: float) -> dict[str, dict]:
     return out
 
 
+def error_at(rows: Sequence[dict], wall_time: float) -> float:
+    """|error| of one curve at a given run time: log-log interpolation along the ladder
+    (in the order of n), extrapolated from the two end points outside it."""
+    rr = sorted(rows, key=lambda r: r["n"])
+    t = np.log([r["wall_time"] for r in rr])
+    e = np.log([r["error"] for r in rr])
+    x = np.log(wall_time)
+    for i in range(1, len(rr)):
+        if min(t[i - 1], t[i]) <= x <= max(t[i - 1], t[i]) and t[i] != t[i - 1]:
+            s = (x - t[i - 1]) / (t[i] - t[i - 1])
+            return float(np.exp(e[i - 1] + s * (e[i] - e[i - 1])))
+    i0, i1 = (0, 1) if x < t[0] else (-2, -1)
+    slope = (e[i1] - e[i0]) / (t[i1] - t[i0]) if t[i1] != t[i0] else 0.0
+    return float(np.exp(e[i1] + slope * (x - t[i1])))
+
+
+def equal_time_ratios(
+    rows: Sequence[dict], min_error: float = 0.005
+) -> dict[str, list[tuple[float, float]]]:
+    """Embedded against conforming at equal run time: for each conforming curve, the
+    embedded curve on the same mesh kind and grading, evaluated (:func:`error_at`) at
+    the run time of each conforming ladder point whose error is at least ``min_error``
+    (default 0.5 %, the accuracy of the handbook formulas: smaller errors against them
+    mean nothing).
+
+    Returns:
+        ``{embedded curve: [(wall time, embedded error / conforming error), ...]}``.
+    """
+    out = {}
+    for r in rows:
+        if r["method"] != "conforming" or r["error"] < min_error:
+            continue
+        emb = [
+            q
+            for q in rows
+            if q["method"] == "embedded"
+            and q["mesh"] == r["mesh"]
+            and q.get("refine", 1.0) == r.get("refine", 1.0)
+            and q["tip_placement"] == "mesh"
+        ]
+        if len(emb) >= 2:
+            label = emb[0]["curve"]
+            out.setdefault(label, []).append(
+                (r["wall_time"], error_at(emb, r["wall_time"]) / r["error"])
+            )
+    return out
+
+
 def _fmt_t(t) -> str:
     return "not reached" if t is None else f"{t:.2f} s"
 
@@ -212,6 +269,39 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
                 + (f" ({r['interpolated']:.2f} s)" if r["interpolated"] is not None else "")
             )
         buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
+    pairs = {}
+    for r in rows:
+        if r["method"] == "embedded" and r["tip_placement"] == "mesh":
+            for q in rows:
+                if (
+                    q["method"] == "conforming"
+                    and q["mesh"] == r["mesh"]
+                    and q["n"] == r["n"]
+                    and q.get("refine", 1.0) == r.get("refine", 1.0)
+                ):
+                    pairs.setdefault(r["curve"], []).append((r, q))
+    if pairs:
+        buf.write(
+            "\nAt equal n, embedded over conforming: error ratio / run time ratio per "
+            "ladder point:\n\n"
+        )
+        for label, pp in pairs.items():
+            txt = ", ".join(
+                f"n={r['n']}: {r['error'] / q['error']:.2f} / {r['wall_time'] / q['wall_time']:.2f}"
+                for r, q in pp
+            )
+            buf.write(f"- {label}: {txt}\n")
+    ratios = equal_time_ratios(rows)
+    if ratios:
+        buf.write(
+            "\nAt equal run time: embedded error / conforming error, the embedded curve "
+            "interpolated (log-log) at the run time of each conforming point with an "
+            "error of at least 0.5 % (< 1: the embedded crack is more accurate):\n\n"
+        )
+        for label, pts in ratios.items():
+            txt = ", ".join(f"{v:.2f} at {t:.2f} s" for t, v in pts)
+            med = float(np.median([v for _, v in pts]))
+            buf.write(f"- {label}: {txt} (median {med:.2f})\n")
     return buf.getvalue()
 
 
