@@ -113,6 +113,29 @@ def test_straight_cut_through_40k_shell_is_clean_and_straight(kind):
         np.testing.assert_allclose(areas, np.sort([exact_area, 1 - exact_area]), rtol=1e-9)
 
 
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial core test (gmsh)")
+def test_straight_cut_through_unstructured_40k_shell():
+    """The same on an unstructured gmsh sheet of about 40K triangles: no mesh lines to
+    follow, and still every crack vertex on the blade plane and the exact length."""
+    pytest.importorskip("gmsh")
+    from vnode_dolfinx.core.meshgen import gmsh_rectangle
+
+    x2, cells = gmsh_rectangle(0.0076, seed=3)
+    parent = ParentMesh.from_arrays(np.column_stack([x2, np.zeros(len(x2))]), cells)
+    assert 39_000 <= parent.num_cells <= 42_000
+    h = np.linalg.norm(np.diff(parent.x[parent.edges], axis=1)[:, 0], axis=1).max()
+    topo = build_topology(_scalpel_cut(CutState.empty(parent), np.linspace(0.25, 1.25, 5)))
+    assert topo.num_fragments == 2
+    crack = _core_crack(topo)
+    assert np.abs((crack - P0) @ NRM).max() < 1e-9 * h
+    side = np.linalg.norm(crack[:, 1] - crack[:, 0], axis=1).sum() / 2.0
+    assert abs(side * np.cos(ANGLE) - 1.0) < 1e-9
+    below = P0[1] + np.tan(ANGLE) * (0 - P0[0]) + 0.5 * np.tan(ANGLE)
+    np.testing.assert_allclose(
+        np.sort(topo.fragment_volumes()), np.sort([below, 1 - below]), rtol=1e-9
+    )
+
+
 def test_partial_cut_front_stays_within_one_element_of_the_blade():
     """Before the blade is through, the crack runs from the sheet's edge to within one
     element size of the cutting edge, on the blade plane."""
@@ -230,3 +253,17 @@ def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_al
     if comm.rank == 0:
         pngs = sorted((mpi_tmp_path / "world").glob("*.png"))
         assert pngs and all(p.stat().st_size > 10_000 for p in pngs)
+
+
+# --------------------------------------------------------------------- the docs
+def test_shell_demos_doc_example_runs():
+    """Every python block of docs/shells_demos.md runs (in order, one namespace)."""
+    import re
+
+    doc = DEMOS.parent / "docs" / "shells_demos.md"
+    blocks = re.findall(r"^```python\n(.*?)^```$", doc.read_text(), flags=re.S | re.M)
+    assert blocks, "docs/shells_demos.md lost its example"
+    namespace = {"__name__": "__doc_example__"}
+    for code in blocks:
+        exec(compile(code, str(doc), "exec"), namespace)
+    assert namespace["topology"].num_fragments == 2
