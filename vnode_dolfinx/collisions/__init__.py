@@ -5,6 +5,8 @@
 - :mod:`.broadphase`: swept bounding boxes and candidate pairs of a moving triangle
   surface (columns plus sweep, checked against brute force).
 - :mod:`.continuous`: both together, :func:`surface_ccd`.
+- :mod:`.ipc_backend`: optional ipctk backend, :class:`IPCBackend` (barrier contact
+  and collision-free steps with the surface map as ipctk's displacement map).
 - :mod:`.surface_map`: the material surface of a dynamics system and the map of
   corrections back to the sim nodes (:class:`SurfaceMap`, paper sections 6.1, 6.2).
 - :mod:`.obstacles`: rigid obstacles as signed distances (plane, sphere, box, cylinder,
@@ -18,7 +20,7 @@ See ``docs/collisions.md`` for the method, its guarantees and measured figures.
 
 from __future__ import annotations
 
-from . import broadphase, ccd, continuous, obstacles, rigid, surface_map
+from . import broadphase, ccd, continuous, ipc_backend, obstacles, rigid, surface_map
 from .broadphase import (
     Candidates,
     aabb_overlaps,
@@ -30,6 +32,7 @@ from .broadphase import (
 )
 from .ccd import CCDResult, edge_edge, vertex_face
 from .continuous import SurfaceCCDResult, build_queries, surface_ccd
+from .ipc_backend import IPCBackend, ipctk_available
 from .obstacles import (
     Box,
     Capsule,
@@ -55,6 +58,7 @@ __all__ = [
     "ContactResult",
     "Cylinder",
     "GlobalSurface",
+    "IPCBackend",
     "Moving",
     "Obstacle",
     "Plane",
@@ -74,6 +78,8 @@ __all__ = [
     "contact_response",
     "continuous",
     "edge_edge",
+    "ipc_backend",
+    "ipctk_available",
     "linear_motion",
     "obstacles",
     "rigid",
