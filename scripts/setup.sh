@@ -75,4 +75,11 @@ if [[ ! -f "$STAMP" || "$(cat "$STAMP")" != "$want" ]]; then
     || die "'pip install -e .' failed in $VENV (see the output above)."
   echo "$want" >"$STAMP"
 fi
+# 4. Optional: ipctk for collisions.ipc_backend (the `ipc` extra). --no-deps keeps
+#    Debian's numpy and scipy (ipctk needs nothing else); failure only warns.
+if [[ "${VNODE_NO_IPCTK:-}" != 1 ]] && ! "$VENV/bin/python" -c 'import ipctk' 2>/dev/null; then
+  say "installing ipctk (optional collision backend) into $VENV"
+  "$VENV/bin/python" -m pip install -q --no-deps 'ipctk>=1.6' \
+    || say "warning: 'pip install ipctk' failed; the ipctk backend and its tests are skipped"
+fi
 say "ready: $VENV ($("$VENV/bin/python" -c 'import dolfinx; print("dolfinx", dolfinx.__version__)'))"

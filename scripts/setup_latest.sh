@@ -48,4 +48,11 @@ if [[ ! -f "$STAMP" || "$(cat "$STAMP")" != "$want" ]]; then
   [[ -x "$VENV/bin/mpirun" ]] || die "$VENV/bin/mpirun is missing: the mpich wheel did not install its launcher."
   echo "$want" >"$STAMP"
 fi
+# Optional: ipctk for collisions.ipc_backend (the `ipc` extra); --no-deps never touches
+# the numpy and scipy above. Failure only warns (the backend's tests are then skipped).
+if [[ "${VNODE_NO_IPCTK:-}" != 1 ]] && ! "$VENV/bin/python" -c 'import ipctk' 2>/dev/null; then
+  say "installing ipctk (optional collision backend) into $VENV"
+  "$VENV/bin/python" -m pip install -q --no-deps 'ipctk>=1.6' \
+    || say "warning: 'pip install ipctk' failed; the ipctk backend and its tests are skipped"
+fi
 say "ready: $VENV ($("$VENV/bin/python" -c 'from mpi4py import MPI; import dolfinx; print("dolfinx", dolfinx.__version__)'))"
