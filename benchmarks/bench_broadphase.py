@@ -1,25 +1,24 @@
 """Broad-phase primitives per second per core, next to ipctk's and brute force.
 
-    python benchmarks/bench_broadphase.py [--quick] [--ipctk-python PATH]
+    python benchmarks/bench_broadphase.py [--quick]
 
 Scene: two interlocked tori (``2 * nu * nv * 2`` triangles) whose vertices move by a
 random step of about a third of an edge length. Value: primitives (vertices + edges +
 triangles) per CPU second of :func:`vnode_dolfinx.collisions.broadphase.candidates`
 (vertex-face and edge-edge candidates from swept boxes), best of a few repeats; one
 NumPy thread. Baseline, in the same run on the same scene: ipctk's ``HashGrid``
-broad phase with one thread (``build`` + vertex-face + edge-edge candidates), if ipctk
-imports here or through ``--ipctk-python`` (default ``$VNODE_IPCTK_PYTHON`` or
-``/tmp/venv-ipc/bin/python``); otherwise brute force timed on a subset and scaled
-quadratically. The goal of at least 1e6 primitives/s per core is in ``params``.
+broad phase with one thread (``build`` + vertex-face + edge-edge candidates; its
+``LBVH`` and ``SweepAndPrune`` are recorded too) if ipctk imports (the JSON says so
+when it does not; then the baseline is brute force timed on a subset and scaled
+quadratically). The previous implementation's figure on this machine is not rerun:
+see docs/collisions.md. The goal of at least 1e6 primitives/s per core is in
+``params``.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,50 +33,34 @@ from _harness import emit  # noqa: E402
 
 from vnode_dolfinx.collisions import broadphase as bp  # noqa: E402
 from vnode_dolfinx.collisions._meshes import torus  # noqa: E402
+from vnode_dolfinx.collisions.ipc_backend import ipctk_available  # noqa: E402
 
 GOAL = 1.0e6
 
-IPCTK_SCRIPT = r"""
-import json, sys, time
-import numpy as np
-import ipctk
-if hasattr(ipctk, "set_num_threads"):
-    ipctk.set_num_threads(1)
-d = np.load(sys.argv[1])
-x0, x1 = np.asfortranarray(d["x0"]), np.asfortranarray(d["x1"])
-e = np.asfortranarray(d["edges"].astype(np.int32))
-f = np.asfortranarray(d["faces"].astype(np.int32))
-out = {"version": getattr(ipctk, "__version__", "?")}
-for name in ("HashGrid", "LBVH", "SweepAndPrune"):
-    if not hasattr(ipctk, name):
-        continue
-    best = None
-    for _ in range(int(sys.argv[2])):
-        b = getattr(ipctk, name)()
-        t = time.process_time()
-        b.build(x0, x1, e, f, 0.0)
-        vf = b.detect_face_vertex_candidates()
-        ee = b.detect_edge_edge_candidates()
-        dt = time.process_time() - t
-        best = dt if best is None else min(best, dt)
-    out[name] = {"cpu": best, "vf": len(vf), "ee": len(ee)}
-print(json.dumps(out))
-"""
 
+def run_ipctk(x0, x1, edges, faces, repeats: int) -> dict:
+    """ipctk's broad phases (one thread) on the scene: CPU seconds and candidate counts."""
+    import ipctk
 
-def ipctk_python(arg: str | None) -> str | None:
-    """An interpreter that can import ipctk, or ``None``."""
-    try:
-        import ipctk  # noqa: F401
-
-        return sys.executable
-    except ImportError:
-        pass
-    for cand in (arg, os.environ.get("VNODE_IPCTK_PYTHON"), "/tmp/venv-ipc/bin/python"):
-        if cand and Path(cand).exists():
-            if subprocess.run([cand, "-c", "import ipctk"], capture_output=True).returncode == 0:
-                return cand
-    return None
+    if hasattr(ipctk, "set_num_threads"):
+        ipctk.set_num_threads(1)
+    a, b = np.asfortranarray(x0), np.asfortranarray(x1)
+    e = np.asfortranarray(edges.astype(np.int32))
+    f = np.asfortranarray(faces.astype(np.int32))
+    out = {"version": getattr(ipctk, "__version__", "?")}
+    for name in ("HashGrid", "LBVH", "SweepAndPrune"):
+        if not hasattr(ipctk, name):
+            continue
+        best = np.inf
+        for _ in range(repeats):
+            bp_ = getattr(ipctk, name)()
+            t = time.process_time()
+            bp_.build(a, b, e, f, 0.0)
+            vf = bp_.detect_face_vertex_candidates()
+            ee = bp_.detect_edge_edge_candidates()
+            best = min(best, time.process_time() - t)
+        out[name] = {"cpu": best, "vf": len(vf), "ee": len(ee)}
+    return out
 
 
 def scene(nu: int, nv: int, seed: int = 0):
@@ -96,8 +79,7 @@ def main() -> None:
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="small scene, no ipctk")
-    parser.add_argument("--ipctk-python", default=None, help="interpreter with ipctk")
+    parser.add_argument("--quick", action="store_true", help="small scene, one repeat")
     args = parser.parse_args()
     nu, nv = (60, 30) if args.quick else (300, 150)
     repeats = 1 if args.quick else 3
@@ -150,19 +132,10 @@ def main() -> None:
         len(mine.vf) == len(ref.vf) and len(mine.ee) == len(ref.ee)
     )
 
-    py = None if args.quick else ipctk_python(args.ipctk_python)
     baseline, base_name = brute, "brute force on a subset, scaled as n^2"
-    if py is not None:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "scene.npz"
-            np.savez(path, x0=x0, x1=x1, edges=edges, faces=faces)
-            res = subprocess.run(
-                [py, "-c", IPCTK_SCRIPT, str(path), str(repeats)],
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-        out = json.loads(res.stdout.strip().splitlines()[-1])
+    if ipctk_available():
+        out = run_ipctk(x0, x1, edges, faces, repeats)
+        params["ipctk"] = f"ipctk {out['version']}, 1 thread"
         for name in ("HashGrid", "LBVH", "SweepAndPrune"):
             if name in out:
                 r = out[name]
@@ -174,6 +147,8 @@ def main() -> None:
         if "HashGrid" in out:
             baseline = n_prim / out["HashGrid"]["cpu"]
             base_name = f"ipctk {out['version']} HashGrid, 1 thread"
+    else:
+        params["ipctk"] = "not importable here (pip install ipctk)"
     params["baseline"] = base_name
     emit(
         "broadphase_throughput",

@@ -1,26 +1,23 @@
 """Narrow-phase CCD throughput on the 7,279 sample queries, next to ipctk's.
 
-    python benchmarks/bench_ccd.py [--quick] [--ipctk-python PATH]
+    python benchmarks/bench_ccd.py [--quick]
 
 Value: queries per CPU second of :func:`vnode_dolfinx.collisions.ccd.vertex_face` and
 ``edge_edge`` over all sample queries (both kinds, one batch each), best of a few
 repeats. Baseline, measured in the same run on the same queries: ipctk's
 ``TightInclusionCCD`` (tolerance 1e-6, max_iterations 1e6, one query per call, one
-thread), run in-process
-if ``ipctk`` imports, else through ``--ipctk-python`` (default ``$VNODE_IPCTK_PYTHON``
-or ``/tmp/venv-ipc/bin/python``); without ipctk (and with ``--quick``), this solver
-called once per query on a subset. A vectorised plain floating-point cubic solver (the
-classic coplanarity-cubic CCD, which misses collisions) is measured too. False
+thread, through :func:`vnode_dolfinx.collisions.ipc_backend.ipc_vertex_face` and
+``ipc_edge_edge``) if ipctk imports; without ipctk (the JSON says so) and with
+``--quick``, this solver called once per query on a subset. A vectorised plain
+floating-point cubic solver (the classic coplanarity-cubic CCD, which misses
+collisions) is measured too. False
 negatives and positives of all are recorded in ``params``.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -35,64 +32,17 @@ from _harness import emit  # noqa: E402
 
 from vnode_dolfinx.collisions import ccd  # noqa: E402
 from vnode_dolfinx.collisions._samples import load_sample_queries  # noqa: E402
+from vnode_dolfinx.collisions.ipc_backend import (  # noqa: E402
+    ipc_edge_edge,
+    ipc_vertex_face,
+    ipctk_available,
+    ipctk_version,
+)
 
 SAMPLES = ROOT / ".." / "shared" / "data" / "ccd-sample-queries"
 TOLERANCE = 1e-6
 #: Tight-Inclusion's published default (ipctk defaults to 1e7, ~5x slower here, same answers).
 IPCTK_MAX_ITERATIONS = 1_000_000
-
-IPCTK_SCRIPT = r"""
-import json, sys, time
-import numpy as np
-import ipctk
-if hasattr(ipctk, "set_num_threads"):
-    ipctk.set_num_threads(1)
-data = np.load(sys.argv[1])
-out = {"version": getattr(ipctk, "__version__", "?")}
-c = ipctk.TightInclusionCCD(tolerance=float(sys.argv[2]), max_iterations=int(sys.argv[3]),
-                            conservative_rescaling=1.0)
-for kind, fn in (("vertex-face", c.point_triangle_ccd), ("edge-edge", c.edge_edge_ccd)):
-    x0, x1 = data[kind + "_x0"], data[kind + "_x1"]
-    hit = np.zeros(len(x0), bool)
-    toi = np.full(len(x0), np.inf)
-    t = time.process_time()
-    for i in range(len(x0)):
-        a, b = x0[i], x1[i]
-        h, s = fn(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3])
-        hit[i] = h
-        toi[i] = s if h else np.inf
-    out[kind] = {"cpu": time.process_time() - t, "hit": hit.tolist(), "toi": toi.tolist()}
-print(json.dumps(out))
-"""
-
-
-def ipctk_python(arg: str | None) -> str | None:
-    """An interpreter that can import ipctk, or ``None``."""
-    try:
-        import ipctk  # noqa: F401
-
-        return sys.executable
-    except ImportError:
-        pass
-    for cand in (arg, os.environ.get("VNODE_IPCTK_PYTHON"), "/tmp/venv-ipc/bin/python"):
-        if cand and Path(cand).exists():
-            ok = subprocess.run([cand, "-c", "import ipctk"], capture_output=True)
-            if ok.returncode == 0:
-                return cand
-    return None
-
-
-def run_ipctk(python: str, queries: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "queries.npz"
-        np.savez(path, **{f"{k}_x{j}": q[j] for k, q in queries.items() for j in (0, 1)})
-        res = subprocess.run(
-            [python, "-c", IPCTK_SCRIPT, str(path), str(TOLERANCE), str(IPCTK_MAX_ITERATIONS)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def cubic_ccd(x0: np.ndarray, x1: np.ndarray, vertex_face: bool) -> np.ndarray:
@@ -173,7 +123,6 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="one repeat, no ipctk")
-    parser.add_argument("--ipctk-python", default=None, help="interpreter with ipctk")
     args = parser.parse_args()
     if not SAMPLES.is_dir():
         print(f"bench_ccd: no sample queries at {SAMPLES.resolve()}; skipped")
@@ -226,30 +175,34 @@ def main() -> None:
         }
     params["cubic_queries_per_s"] = n_total / cubic_cpu
 
-    py = None if args.quick else ipctk_python(args.ipctk_python)
-    if py is not None:
-        out = run_ipctk(py, {k: (d.x0, d.x1) for k, d in data.items()})
+    if not ipctk_available():
+        params["ipctk"] = "not importable here (pip install ipctk)"
+    if ipctk_available() and not args.quick:
+        import ipctk
+
+        if hasattr(ipctk, "set_num_threads"):
+            ipctk.set_num_threads(1)
+        ipc_fns = {"vertex-face": ipc_vertex_face, "edge-edge": ipc_edge_edge}
         cpu = 0.0
         for kind, d in data.items():
-            r = out[kind]
-            hit = np.asarray(r["hit"], dtype=bool)
-            cpu += r["cpu"]
+            t = time.process_time()
+            theirs = ipc_fns[kind](d.x0, d.x1, TOLERANCE, IPCTK_MAX_ITERATIONS)
+            dt = time.process_time() - t
+            cpu += dt
             ours = fns[kind](d.x0, d.x1, TOLERANCE)
-            both = ours.hit & hit
+            both = ours.hit & theirs.hit
             params[f"ipctk_{kind}"] = {
-                "false_negatives": int((d.truth & ~hit).sum()),
-                "false_positives": int((~d.truth & hit).sum()),
-                "queries_per_s": d.truth.size / r["cpu"],
-                "same_answers": int((ours.hit == hit).sum()),
-                "median_toi_ours_minus_ipctk": float(
-                    np.median(ours.toi[both] - np.asarray(r["toi"])[both])
-                )
+                "false_negatives": int((d.truth & ~theirs.hit).sum()),
+                "false_positives": int((~d.truth & theirs.hit).sum()),
+                "queries_per_s": d.truth.size / dt,
+                "same_answers": int((ours.hit == theirs.hit).sum()),
+                "median_toi_ours_minus_ipctk": float(np.median(ours.toi[both] - theirs.toi[both]))
                 if both.any()
                 else None,
             }
         baseline = n_total / cpu
         params["baseline"] = (
-            f"ipctk {out['version']} TightInclusionCCD (tolerance {TOLERANCE:g}, max_iterations "
+            f"ipctk {ipctk_version()} TightInclusionCCD (tolerance {TOLERANCE:g}, max_iterations "
             f"{IPCTK_MAX_ITERATIONS}, one query per call, 1 thread)"
         )
     else:
