@@ -8,45 +8,55 @@
 
 # # A single crack initiation propagating through a spherical shell (paper figure 6)
 #
-# This demo emphasizes: fracture of a thin shell with one initiation point (paper
-# section 7), on a distributed `CutBody` of about 1K triangles:
+# This demo emphasizes: fracture of a thin shell from one initiation point (paper
+# section 7), on a distributed `CutBody` of about 1K triangles, in two settings:
 #
-# - a geodesic sphere of 980 triangles (`core.meshgen.sphere_triangles(7)`), radius
-#   0.1 m, thickness 1 mm;
-# - the load: internal pressure plus two forces pulling the poles apart, given by the
-#   membrane equilibrium stress of the sphere (below). The largest principal stress is
-#   meridional everywhere, so cracks want to run along parallels;
-# - the Rankine condition on the smoothed stress with the fracture normal projected
-#   onto each triangle's plane, propagation bias `beta1`, and an initiation budget of
-#   one, at a seed on the 25th parallel: a single crack starts there and grows by one
-#   ring of triangles per step, in both directions, until its ends meet and a cap
-#   breaks off;
-# - pictures of the growing crack and an exploded view of the two pieces, and a JSON
-#   summary (steps, cut triangles, fragments and their areas).
+# - **dynamic (default): a balloon bursts.** A geodesic sphere of 980 triangles
+#   (`core.meshgen.sphere_triangles(7)`, radius 0.1 m, thickness 1 mm, a soft
+#   neo-Hookean membrane with hinge bending) is inflated by an internal pressure
+#   (`Scene` with `shell=ShellModel(...)`, the paper's Newmark scheme). Fracture is
+#   tested after every step (`fracture.SceneFracture`): Rankine on the smoothed
+#   membrane stress, the fracture normal projected onto each triangle, propagation
+#   bias, and an initiation budget of one, at a seed on the 20th parallel. Once the
+#   stretched membrane reaches its strength there, a single crack starts, runs
+#   through the shell driven by the stress at its tips, and the flaps peel open;
+# - **quasi-static (`--quasistatic`): a cap breaks off.** The sphere's membrane
+#   equilibrium stress under internal pressure and pulled poles is held while
+#   fracture steps run until nothing breaks: the largest principal stress is
+#   meridional, the crack grows one ring per step along the 25th parallel in both
+#   directions, its ends meet and a cap breaks off.
 #
-# Outputs in `--out` (default `out_shell_crack/`): `frame_NNNN.png`, `exploded.png`,
-# `shell_crack.json`.
+# Outputs in `--out` (default `out_shell_crack/`): `frame_NNNN.png` (crack in red),
+# `exploded.png` (quasi-static) and `shell_crack.json` (steps, cut triangles,
+# fragments and their areas, seconds per frame).
 #
 # ```
-# python demos/demo_shell_crack.py
+# python demos/demo_shell_crack.py                 # dynamic burst, 980 triangles
+# python demos/demo_shell_crack.py --quasistatic
 # mpirun -n 2 python demos/demo_shell_crack.py
 # python demos/demo_shell_crack.py --quick         # what the tests run
 # ```
 #
-# ## The load: membrane stress of a sphere
+# ## The loads
 #
-# For a sphere of radius $R$ under internal pressure $p$ and forces $F$ pulling the
-# poles apart, the equilibrium of the cap above colatitude $\varphi$ and of a
-# membrane element give the stress resultants (N/m)
+# *Dynamic:* the pressure $p$ acts on the rest normal $n = X / |X|$ as a body force
+# $f = (p / t)\, n$ per unit volume (so $p\, n$ per unit area; a load that does not
+# follow the deforming normal, which is adequate while the flaps open). The first
+# crack appears where the membrane stress $\approx pR'/2t$ of the inflated sphere
+# (radius $R'$) reaches the threshold.
+#
+# *Quasi-static:* for a sphere of radius $R$ under internal pressure $p$ and forces
+# $F$ pulling the poles apart, the equilibrium of the cap above colatitude
+# $\varphi$ and of a membrane element give the stress resultants (N/m)
 #
 # $$ N_\varphi = \frac{pR}{2} + \frac{F}{2\pi R \sin^2\varphi}, \qquad
 #    N_\theta = pR - N_\varphi, $$
 #
 # and the Cauchy stress $\sigma = (N_\theta P + (N_\varphi - N_\theta)\, m m^T)/t$
 # with $P$ the tangent projector and $m$ the meridian direction
-# (`_shells.sphere_membrane_stress`). This is the stress of the intact shell: the
-# run is quasi-static with the load held, as in `demo_notched_bar.py`; the crack
-# path is decided by the Rankine condition and the propagation bias alone.
+# (`_shells.sphere_membrane_stress`). This is the stress of the intact shell, held
+# as in `demo_notched_bar.py`: the crack path comes from the Rankine condition and the
+# propagation bias alone.
 
 # +
 from __future__ import annotations
@@ -63,6 +73,7 @@ from _shells import (
     explode,
     fragment_areas,
     gather_crack,
+    quantized_cauchy,
     render_shell,
     sphere_membrane_stress,
     write_summary,
@@ -71,7 +82,10 @@ from _shells import (
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.core.meshgen import sphere_triangles
-from vnode_dolfinx.fracture import Fracture, fracture_body_step
+from vnode_dolfinx.dynamics import BodyForce, PaperNewmark, Scene
+from vnode_dolfinx.fracture import Fracture, SceneFracture, fracture_body_step
+from vnode_dolfinx.physics import NeoHookean
+from vnode_dolfinx.shells import ShellModel
 
 # -
 
@@ -86,15 +100,29 @@ THRESHOLDS = (1.2e6, 1.0e7)  # Pa, tensile strength of a triangle's 1st and 2nd 
 PROPAGATION_BIAS = 2.0e6  # Pa, beta1
 SEED_LATITUDE_DEG = 25.0  # the one initiation point, on the meridian y = 0
 
+# dynamic burst
+MATERIAL = NeoHookean(E=1.0e6, nu=0.3, density=1000.0)  # a soft rubbery membrane
+BURST_PRESSURE = 3.0e3  # Pa, internal pressure (held from t = 0)
+BURST_THRESHOLDS = (2.0e5, 1.0e6)  # Pa
+BURST_BIAS = 1.0e5  # Pa, beta1
+BURST_SEED_LATITUDE_DEG = 20.0
+FRAME_STEPS = 10  # time steps per frame
+
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description="A crack running through a spherical shell.")
     parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
-    parser.add_argument("--quick", action="store_true", help="500 triangles (for the tests)")
+    parser.add_argument("--frames", type=int, default=14, help="dynamic: frames of 10 steps")
+    parser.add_argument(
+        "--quasistatic",
+        action="store_true",
+        help="hold the intact sphere's stress instead of simulating",
+    )
+    parser.add_argument("--quick", action="store_true", help="320-500 triangles (tests)")
     parser.add_argument("--out", type=Path, default=Path("out_shell_crack"))
     args = parser.parse_args(argv)
     if args.quick:
-        args.n = 5
+        args.n, args.frames = (5, 0) if args.quasistatic else (4, 5)
     return args
 
 
@@ -104,11 +132,9 @@ def parse_args(argv=None):
 
 
 # +
-def main(argv=None, comm=MPI.COMM_WORLD):
-    args = parse_args(argv)
+def quasistatic(args, comm):
+    """The held-stress run: fracture steps until nothing breaks."""
     out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
     x, cells = sphere_triangles(args.n, RADIUS)
     body = CutBody.from_arrays(
         comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
@@ -155,6 +181,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
     gids = cut_cell_gids(body)
     result = dict(
         demo="shell_crack",
+        mode="quasistatic",
         ranks=comm.size,
         triangles=int(len(cells)),
         steps=len(rows),
@@ -174,9 +201,99 @@ def main(argv=None, comm=MPI.COMM_WORLD):
             title=f"{len(areas)} pieces after {len(rows)} steps (exploded view)",
         )
         result["growth"] = rows
-    write_summary(out, "shell_crack", result, comm)
     if comm.rank == 0:
         assert result["fragments"] == 2, result
+    return result
+
+
+def burst(args, comm):
+    """The dynamic run: an inflated sphere, one initiation point."""
+    out = args.out
+    x, cells = sphere_triangles(args.n, RADIUS)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    lat = np.deg2rad(BURST_SEED_LATITUDE_DEG)
+    seed = RADIUS * np.array([np.cos(lat), 0.0, np.sin(lat)])
+    h = 2 * np.pi * RADIUS / (5 * args.n)
+    fracture = SceneFracture(
+        Fracture(
+            body.local.parent,
+            BURST_THRESHOLDS,
+            beta1=BURST_BIAS,
+            initiation_budget=1,
+            seeds=[seed],
+            seed_radii=h,
+        ),
+        stress=quantized_cauchy(1e-7 * BURST_THRESHOLDS[0]),
+    )
+
+    def pressure(t, X):  # (p / thickness) along the rest normal, per unit volume
+        return (BURST_PRESSURE / THICKNESS) * X / np.linalg.norm(X, axis=1)[:, None]
+
+    scene = Scene(
+        body,
+        MATERIAL,
+        PaperNewmark(),
+        loads=[BodyForce(pressure)],
+        fracture=fracture,
+        shell=ShellModel(thickness=THICKNESS),
+    )
+    bounds = np.array([[-RADIUS] * 3, [RADIUS] * 3]) * 1.6
+    rows, steps = [], 0
+    t0 = time.perf_counter()
+    for k in range(1, args.frames + 1):
+        steps += scene.run(steps=FRAME_STEPS).steps
+        s = body.summary()
+        rows.append(
+            dict(frame=k, t=scene.system.t, cut_cells=s["cut_cells"], fragments=s["fragments"])
+        )
+        if args.quick and k < args.frames:
+            continue  # the tests' run draws only its last frame
+        frame = gather_surface(body, scene.system.u)
+        crack = gather_crack(body, scene.system.u)
+        if comm.rank == 0:
+            render_shell(
+                out / f"frame_{k:04d}.png",
+                frame,
+                crack,
+                bounds=bounds,
+                view=(15.0, -20.0),
+                title=f"t = {1e3 * scene.system.t:.1f} ms: {s['cut_cells']} cut triangles",
+            )
+    seconds = time.perf_counter() - t0
+    areas = fragment_areas(body)
+    gids = cut_cell_gids(body)
+    result = dict(
+        demo="shell_crack",
+        mode="dynamic",
+        ranks=comm.size,
+        triangles=int(len(cells)),
+        steps=steps,
+        frames=args.frames,
+        t_end=scene.system.t,
+        cut_cells=int(len(gids)),
+        fragments=int(len(areas)),
+        fragment_areas=[float(a) for a in areas],
+        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+        fracture_events=len(fracture.events),
+        first_fracture_t=fracture.events[0].t if fracture.events else None,
+        seconds=seconds,
+        seconds_per_frame=seconds / max(args.frames, 1),
+        seconds_per_step=seconds / max(steps, 1),
+        frames_table=rows,
+    )
+    if comm.rank == 0:
+        assert result["cut_cells"] > 0, result
+    return result
+
+
+def main(argv=None, comm=MPI.COMM_WORLD):
+    args = parse_args(argv)
+    if comm.rank == 0:
+        args.out.mkdir(parents=True, exist_ok=True)
+    result = quasistatic(args, comm) if args.quasistatic else burst(args, comm)
+    write_summary(args.out, "shell_crack", result, comm)
     return result
 
 

@@ -228,19 +228,29 @@ def _fingerprint(result):
 
 
 @pytest.mark.mpi(2, 3)
-@pytest.mark.parametrize("name", ["demo_shell_crack", "demo_shell_prescored", "demo_shell_ductile"])
-def test_sphere_demo_same_fragments_on_any_number_of_ranks(name, comm, assert_all, mpi_tmp_path):
+@pytest.mark.parametrize(
+    "name, options",
+    [
+        ("demo_shell_crack", []),
+        ("demo_shell_crack", ["--quasistatic"]),
+        ("demo_shell_prescored", []),
+        ("demo_shell_ductile", []),
+    ],
+)
+def test_sphere_demo_same_fragments_on_any_number_of_ranks(
+    name, options, comm, assert_all, mpi_tmp_path
+):
     """The short version of each spherical shell demo on all ranks and, on every rank
     alone, serially: the same steps, cut triangles (by global id), fragments and
     fragment areas."""
     import importlib
 
     demo = importlib.import_module(name)
-    dist = demo.main(["--quick", "--out", str(mpi_tmp_path / "world")], comm=comm)
+    dist = demo.main(["--quick", *options, "--out", str(mpi_tmp_path / "world")], comm=comm)
     serial = dist  # serially the run is its own reference
     if comm.size > 1:
         out_self = str(mpi_tmp_path / f"self{comm.rank}")
-        serial = demo.main(["--quick", "--out", out_self], comm=MPI.COMM_SELF)
+        serial = demo.main(["--quick", *options, "--out", out_self], comm=MPI.COMM_SELF)
     assert_all(dist["cut_cells"] > 0, "nothing broke")
     assert_all(
         _fingerprint(dist) == _fingerprint(serial),
