@@ -150,7 +150,7 @@ def _err(res):
 
 
 @pytest.mark.parametrize(
-    "a_over_w, n, refine", [(0.2, 20, 16), (0.3, 20, 16), (0.5, 40, 16), (0.3, 120, 1)]
+    "a_over_w, n, refine", [(0.2, 20, 16), (0.3, 20, 16), (0.5, 40, 16), (0.3, 80, 1)]
 )
 def test_sent_embedded_within_two_percent(a_over_w, n, refine):
     """Acceptance: SENT K_I within 2 % of Tada with the embedded method (meshes graded
@@ -164,8 +164,8 @@ def test_sent_embedded_within_two_percent(a_over_w, n, refine):
 
 def test_sent_plane_stress():
     """K of a traction problem does not depend on plane strain/stress; J/E' does."""
-    strain = run_sif(_sent(0.3, 80))
-    stress = run_sif(_sent(0.3, 80, plane_stress=True))
+    strain = run_sif(_sent(0.3, 20, refine=16))
+    stress = run_sif(_sent(0.3, 20, refine=16, plane_stress=True))
     assert abs(_err(stress)) < 0.025
     assert stress.tips[0]["K_I"] == pytest.approx(strain.tips[0]["K_I"], rel=0.01)
     ratio = stress.tips[0]["J"] / strain.tips[0]["J"]
@@ -174,10 +174,10 @@ def test_sent_plane_stress():
 
 @pytest.mark.slow
 def test_sent_embedded_within_two_percent_deep_crack():
-    """Acceptance, the heaviest: a/W = 0.5 needs h = W/160 (about 4 s here)."""
+    """Acceptance on a uniform mesh, the heaviest: a/W = 0.5 needs h = W/160 (run time:
+    docs/sif.md and benchmarks, not asserted here)."""
     res = run_sif(_sent(0.5, 160))
     assert abs(_err(res)) < 0.02, res.tips
-    assert res.wall_time < 10.0
 
 
 def test_conforming_and_embedded_agree_and_converge():
