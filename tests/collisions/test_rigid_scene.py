@@ -33,14 +33,21 @@ def test_real_nodes_first_then_embedded_with_kept_boundary_parents():
     # A, C rest on the ground; B, D below it pull the embedded nodes under
     x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, -0.4], [1.0, 1.0, -0.2]])
     v = np.zeros_like(x)
-    rc = RigidCollider(GROUND, friction=0.0)
-    xn, vn = rc.apply(m, x, v)
-    # A and C did not collide: they stay; the virtual parents moved up alone
+    # one pass of the paper's method: A and C did not collide and stay; the virtual
+    # parents take their least-norm share, lam / (lam^2 + (1 - lam)^2) dx
+    rc = RigidCollider(GROUND, friction=0.0, iterations=1, final_passes=0, report_min_phi=True)
+    xn, _ = rc.apply(m, x, v)
     np.testing.assert_allclose(xn[:2], x[:2])
-    assert (xn[2:, 2] > x[2:, 2]).all()
-    assert (W @ xn)[:, 2].min() >= -1e-9 * 2
-    assert rc.stats.embedded_hits > 0 and rc.stats.min_phi >= -1e-8
-    # without the refinement the real parents move too (least norm)
+    share = LAM / (LAM**2 + (1 - LAM) ** 2)
+    np.testing.assert_allclose(xn[2:, 2], x[2:, 2] + share * LAM * -x[2:, 2], rtol=1e-12)
+    assert rc.stats.real_hits == 0 and rc.stats.embedded_hits == 2
+    assert rc.stats.min_phi < 0  # partly corrected (re-interpolated) embedded nodes
+    # the default: more passes, then passes with every parent free: nothing inside
+    rc = RigidCollider(GROUND, friction=0.0, report_min_phi=True)
+    xn, _ = rc.apply(m, x, v)
+    assert (W @ xn)[:, 2].min() >= -1e-9 and rc.stats.min_phi >= -1e-9
+    assert rc.stats.passes == 3 and rc.stats.final_pass
+    # without the refinement the real parents move at once (least norm, one pass)
     rc2 = RigidCollider(GROUND, friction=0.0, keep_boundary_parents=False)
     xn2, _ = rc2.apply(m, x, v)
     assert (xn2[:2, 2] > 0).all()
@@ -183,6 +190,7 @@ def test_bad_input_is_refused_on_every_rank_before_anything_moves(assert_all):
         ({"restitution": 1.5}, "restitution"),
         ({"thickness": np.nan}, "thickness"),
         ({"iterations": 0}, "iterations"),
+        ({"final_passes": -1}, "final_passes"),
         ({"tolerance": 0.1}, "tolerance"),
     ],
 )

@@ -47,12 +47,38 @@ def test_least_norm_is_the_papers_formula_for_one_embedded_node():
     np.testing.assert_allclose((W @ dp)[1], dx[1], rtol=1e-12)
 
 
-def test_least_norm_reproduces_shared_parent_corrections_with_minimum_norm():
+def test_least_norm_shared_parents_take_the_weighted_average_of_the_shares():
+    W, m = _chain()
+    s = LAM**2 + (1 - LAM) ** 2
+    dx = np.zeros((5, 3))
+    dx[1] = [0, 0, 1.0]  # e(A, B), lam = 0.3
+    dx[3] = [0, 0, 0.5]  # e(B, D), weights 0.6, 0.4
+    dp = m.to_parents(dx, keep_boundary_parents=False)
+    share_ab = np.array([1 - LAM, LAM]) / s * 1.0
+    share_bd = np.array([0.6, 0.4]) / 0.52 * 0.5
+    say = np.array([LAM * 1.0, 0.6 * 0.5])  # w_ep |dx_e| of the two children of B
+    b = (say[0] * share_ab[1] + say[1] * share_bd[0]) / say.sum()
+    np.testing.assert_allclose(dp[:, 2], [share_ab[0], b, 0.0, share_bd[1]], rtol=1e-12)
+    # bounded by 1.21 max |dx_e| and continuous: a tiny correction has a tiny say
+    assert np.abs(dp).max() <= (1 + np.sqrt(2)) / 2 * 1.0 + 1e-12
+    dx2 = dx.copy()
+    dx2[4] = [0, 0, 1e-14]
+    np.testing.assert_allclose(
+        m.to_parents(dx2, keep_boundary_parents=False)[:2], dp[:2], atol=1e-12
+    )
+    # children at lam = 1/2 moving alike are reproduced (adding would overshoot)
+    W2 = sp.csr_matrix(np.array([[0.5, 0.5, 0, 0], [0.5, 0, 0.5, 0], [0.5, 0, 0, 0.5]]))
+    m2 = SurfaceMap.from_arrays(W2, np.array([[0, 1, 2]]))
+    d2 = np.tile([0.0, 0.0, 1.0], (3, 1))
+    np.testing.assert_allclose(W2 @ m2.to_parents(d2), d2, rtol=1e-12)
+
+
+def test_joint_reproduces_shared_parent_corrections_with_minimum_norm():
     W, m = _chain()
     rng = np.random.default_rng(1)
     dx = np.zeros((5, 3))
     dx[[1, 3, 4]] = rng.normal(size=(3, 3))
-    dp = m.to_parents(dx, keep_boundary_parents=False)
+    dp = m.to_parents(dx, mode="joint", keep_boundary_parents=False)
     np.testing.assert_allclose((W @ dp)[[1, 3, 4]], dx[[1, 3, 4]], rtol=1e-10, atol=1e-13)
     # the minimum-norm solution of W_e dp = dx_e is the pseudo-inverse one
     ref = np.linalg.pinv(W[[1, 3, 4]].toarray()) @ dx[[1, 3, 4]]
@@ -68,14 +94,18 @@ def test_least_norm_reproduces_shared_parent_corrections_with_minimum_norm():
 
 def test_real_vertices_take_their_own_correction():
     W, m = _chain()
+    s = LAM**2 + (1 - LAM) ** 2
     dx = np.zeros((5, 3))
     dx[0] = [0, 0, 0.3]
     dx[1] = [0, 0, 1.0]
     dp = m.to_parents(dx, keep_boundary_parents=False)
     np.testing.assert_allclose(dp[0], dx[0])
-    np.testing.assert_allclose((W @ dp)[1], dx[1], rtol=1e-12)
-    # B takes exactly what A leaves
-    np.testing.assert_allclose(dp[1, 2], (1.0 - (1 - LAM) * 0.3) / LAM, rtol=1e-12)
+    np.testing.assert_allclose(dp[1, 2], LAM / s, rtol=1e-12)  # B: the child's share
+    # joint: B takes exactly what A leaves
+    dj = m.to_parents(dx, mode="joint", keep_boundary_parents=False)
+    np.testing.assert_allclose(dj[0], dx[0])
+    np.testing.assert_allclose((W @ dj)[1], dx[1], rtol=1e-12)
+    np.testing.assert_allclose(dj[1, 2], (1.0 - (1 - LAM) * 0.3) / LAM, rtol=1e-12)
 
 
 def test_keep_boundary_parents():
@@ -93,8 +123,8 @@ def test_keep_boundary_parents():
     hit[0] = True
     dp2 = m.to_parents(dx, collided=hit)
     np.testing.assert_allclose(dp2[0, 2], (1 - LAM) / s, rtol=1e-12)
-    # exact: the correction is reproduced by the free parent alone, A stays
-    dp3 = m.to_parents(dx, exact=True)
+    # joint, exact: the correction is reproduced by the free parent alone, A stays
+    dp3 = m.to_parents(dx, mode="joint", exact=True)
     np.testing.assert_allclose(dp3[0], 0.0)
     np.testing.assert_allclose(dp3[1, 2], 1.0 / LAM, rtol=1e-12)
     np.testing.assert_allclose((W @ dp3)[1], dx[1], rtol=1e-12)
@@ -210,8 +240,10 @@ def test_cut_body_does_not_depend_on_ranks(assert_all):
     res = []
     for m, g in zip(maps, globs):
         dx = m.scatter(_field(g))
-        res.append({mode: m.to_parents(dx, mode=mode) for mode in ("least_norm", "average")})
-    for mode in ("least_norm", "average"):
+        res.append(
+            {mode: m.to_parents(dx, mode=mode) for mode in ("least_norm", "average", "joint")}
+        )
+    for mode in ("least_norm", "average", "joint"):
         a, b = res[0][mode], res[1][mode]
         kw = np.concatenate(world.allgather(sys_w.block_keys()))
         vw = np.concatenate(world.allgather(a))

@@ -113,9 +113,17 @@ class Obstacle:
     def _phi_normal(self, x: npt.NDArray[np.float64]) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def _eval(self, x: npt.NDArray[np.float64], t: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`phi_normal` on checked points (the hot path)."""
+        return self._phi_normal(x)
+
+    def _vel(self, x: npt.NDArray[np.float64], t: float) -> npt.NDArray[np.float64]:
+        """:meth:`velocity` on checked points."""
+        return np.zeros_like(x)
+
     def phi_normal(self, x: npt.ArrayLike, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """``phi (n,)`` and ``normal (n, 3)`` together (one evaluation)."""
-        return self._phi_normal(_points(x))
+        return self._eval(_points(x), t)
 
     def phi(self, x: npt.ArrayLike, t: float = 0.0) -> npt.NDArray[np.float64]:
         """``(n,)`` signed distance at time ``t`` (negative inside)."""
@@ -127,7 +135,7 @@ class Obstacle:
 
     def velocity(self, x: npt.ArrayLike, t: float = 0.0) -> npt.NDArray[np.float64]:
         """``(n, 3)`` velocity of the obstacle at ``x`` (static: zero)."""
-        return np.zeros_like(_points(x))
+        return self._vel(_points(x), t)
 
 
 class Plane(Obstacle):
@@ -404,39 +412,47 @@ class Moving(Obstacle):
         self.obstacle = obstacle
         self.motion = motion
         self.fd_step = _positive(fd_step, "fd_step")
+        self._cache: dict = {}
         self._placement(0.0)
 
     def _placement(self, t: float):
-        out = self.motion(float(t))
+        t = float(t)
+        hit = self._cache.get(t)
+        if hit is not None:
+            return hit
+        out = self.motion(t)
         if not isinstance(out, tuple) or len(out) not in (2, 4, 5):
             raise ValueError(
                 "motion(t) must return (R, d), (R, d, omega, vel) or (R, d, omega, vel, c)"
             )
         R = _rotation(out[0], "the rotation of motion(t)")
         d = _vec(out[1], "the translation of motion(t)")
-        return R, d, out
-
-    def phi_normal(self, x, t: float = 0.0):
-        x = _points(x)
-        R, d, _ = self._placement(t)
-        phi, n = self.obstacle.phi_normal((x - d) @ R, t)
-        return phi, n @ R.T
-
-    def velocity(self, x, t: float = 0.0):
-        x = _points(x)
-        R, d, out = self._placement(t)
         if len(out) >= 4:
             w = _vec(out[2], "omega of motion(t)")
             vel = _vec(out[3], "vel of motion(t)")
             c = d if len(out) == 4 else _vec(out[4], "c of motion(t)")
-            v = vel + np.cross(w, x - c)
+            out = (R, d, w, vel, c)
+        if len(self._cache) > 8:
+            self._cache.clear()
+        self._cache[t] = (R, d, out)
+        return R, d, out
+
+    def _eval(self, x, t):
+        R, d, _ = self._placement(t)
+        phi, n = self.obstacle._eval((x - d) @ R, t)
+        return phi, n @ R.T
+
+    def _vel(self, x, t):
+        R, d, out = self._placement(t)
+        if len(out) == 5:
+            v = out[3] + np.cross(out[2], x - out[4])
         else:
             h = self.fd_step
             Rp, dp, _ = self._placement(t + h)
             Rm, dm, _ = self._placement(t - h)
             X = (x - d) @ R
             v = (X @ Rp.T + dp - (X @ Rm.T + dm)) / (2 * h)
-        inner = self.obstacle.velocity((x - d) @ R, t)
+        inner = self.obstacle._vel((x - d) @ R, t)
         return v + inner @ R.T
 
 
@@ -506,7 +522,23 @@ def contact_response(
     v = np.asarray(v, dtype=np.float64)
     if v.shape != x.shape:
         raise ValueError(f"velocities must have the shape of the points {x.shape}, got {v.shape}")
-    phi, n = obstacle.phi_normal(x, t)
+    return _respond(
+        obstacle,
+        x,
+        v,
+        float(t),
+        float(thickness),
+        float(friction),
+        float(restitution),
+        int(iterations),
+        float(tol_x),
+        float(tol_v),
+    )
+
+
+def _respond(obstacle, x, v, t, thickness, friction, restitution, iterations, tol_x, tol_v):
+    """:func:`contact_response` on checked arguments (the hot path)."""
+    phi, n = obstacle._eval(x, t)
     hit = phi < thickness - tol_x
     dx = np.zeros_like(x)
     dv = np.zeros_like(x)
@@ -519,7 +551,7 @@ def contact_response(
     for _ in range(max(1, int(iterations))):
         step = (thickness - ph) / slope
         xi = xi + step[:, None] * ni
-        ph_new, ni = obstacle.phi_normal(xi, t)
+        ph_new, ni = obstacle._eval(xi, t)
         moved = np.abs(step) > 0
         slope = np.where(
             moved, np.clip((ph_new - ph) / np.where(moved, step, 1.0), 0.2, 5.0), slope
@@ -528,8 +560,8 @@ def contact_response(
         if (ph >= thickness - tol).all():
             break
     dx[idx] = xi - x[idx]
-    nrm = obstacle.normal(xi, t)
-    vrel = v[idx] - obstacle.velocity(xi, t)
+    nrm = ni  # the normal at the projected points
+    vrel = v[idx] - obstacle._vel(xi, t)
     vn = np.einsum("ij,ij->i", vrel, nrm)
     appr = vn < -tol_v
     dvn = np.where(appr, -(1.0 + restitution) * vn, 0.0)  # >= 0

@@ -12,10 +12,15 @@ paper's Newmark scheme, or after the step of other integrators):
    a real surface node is not moved unless it collided itself;
 3. the embedded nodes are interpolated again (``W @ x``); steps 1-2 repeat (at most
    ``iterations`` passes) while a surface vertex is inside an obstacle;
-4. final passes remove what the kept parents left: the least-norm correction solved on
-   the parents that may move (``exact=True``: the kept real parents stay put), and, for
-   a vertex whose parents are all kept, with every parent free. The surface is then
-   outside every obstacle up to the dead band, ``phi >= thickness - tolerance * L``.
+4. final passes (at most ``final_passes``) remove what the kept parents left, with
+   every parent free, and a last one, if a vertex is still inside, maps the small
+   remainders with the joint least-norm solve (``mode="joint"``: exact where several
+   embedded nodes share parents), so the surface ends outside every obstacle up to
+   the dead band, ``phi >= thickness - tolerance * L`` (:attr:`RigidStats.min_phi`).
+
+The least-norm map moves no parent by more than 1.21 times the largest correction
+of its children, so a sliver of material near a real node never throws its virtual
+parent far (which would pump energy into the virtual node's mass).
 
 Interior and virtual nodes do not collide; they only move as parents of embedded
 nodes. Results do not depend on the number of ranks (see :class:`.SurfaceMap`).
@@ -29,8 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from .obstacles import Obstacle, contact_response
-from .surface_map import SurfaceMap, _raise_on_all
+from .obstacles import Obstacle, _respond
+from .surface_map import SurfaceMap, _raise_gathered
 
 __all__ = ["RigidCollider", "RigidStats"]
 
@@ -41,10 +46,11 @@ class RigidStats:
 
     Attributes:
         passes: collision passes run (stage 1 + 2 each).
-        real_hits, embedded_hits: vertex contacts found, summed over passes (a vertex
-            held by several ranks counts on each).
+        real_hits, embedded_hits: corrected surface vertices in the two stages, summed
+            over passes (global; a vertex held by several ranks counts once).
         final_pass: the pass without keep-boundary-parents was needed.
-        min_phi: smallest ``phi - thickness`` over the surface and obstacles after the call.
+        min_phi: smallest ``phi - thickness`` over the surface and obstacles after the call
+            (with ``report_min_phi``; NaN otherwise).
     """
 
     passes: int = 0
@@ -71,11 +77,15 @@ class RigidCollider:
         thickness: collision thickness ``>= 0`` [m] (the surface is kept at
             ``phi >= thickness``).
         keep_boundary_parents: the paper's refinement (default True).
-        iterations: passes of stage 1 + 2 before the final pass.
+        iterations: passes of stage 1 + 2 (with the refinement).
+        final_passes: passes without the refinement, until nothing is inside (0: none,
+            the paper's method alone, which may leave embedded nodes partly inside).
         tolerance: relative dead band of the contacts: penetrations below
             ``tolerance * L`` (``L`` the diagonal of the surface's bounding box) and
             approach speeds below ``tolerance * v_max`` (the largest surface speed) are
             not corrected, so round-off never decides a contact (:func:`.contact_response`).
+        report_min_phi: compute :attr:`RigidStats.min_phi` after every call (one more
+            collective reduction).
     """
 
     def __init__(
@@ -86,7 +96,9 @@ class RigidCollider:
         thickness: float = 0.0,
         keep_boundary_parents: bool = True,
         iterations: int = 3,
+        final_passes: int = 4,
         tolerance: float = 1e-9,
+        report_min_phi: bool = False,
     ):
         obs = [obstacles] if isinstance(obstacles, Obstacle) else list(obstacles)
         for i, o in enumerate(obs):
@@ -101,12 +113,16 @@ class RigidCollider:
             raise ValueError(f"tolerance must lie in [0, 1e-3), got {tolerance!r}")
         if int(iterations) < 1:
             raise ValueError(f"iterations must be at least 1, got {iterations!r}")
+        if int(final_passes) < 0:
+            raise ValueError(f"final_passes must be >= 0, got {final_passes!r}")
         self.obstacles = obs
         self.friction = float(friction)
         self.restitution = float(restitution)
         self.thickness = float(thickness)
         self.keep_boundary_parents = bool(keep_boundary_parents)
         self.iterations = int(iterations)
+        self.final_passes = int(final_passes)
+        self.report_min_phi = bool(report_min_phi)
         self.tolerance = float(tolerance)
         self._tol = (0.0, 0.0)
         self.stats = RigidStats()
@@ -146,16 +162,17 @@ class RigidCollider:
         x0, v0 = x3.copy(), v3.copy()
         hit = np.zeros(len(rows), dtype=bool)
         for o in self.obstacles:
-            res = contact_response(
+            res = _respond(
                 o,
                 x3,
                 v3,
                 t,
-                thickness=self.thickness,
-                friction=self.friction,
-                restitution=self.restitution,
-                tol_x=self._tol[0],
-                tol_v=self._tol[1],
+                self.thickness,
+                self.friction,
+                self.restitution,
+                8,
+                self._tol[0],
+                self._tol[1],
             )
             x3 = x3 + res.dx
             v3 = v3 + res.dv
@@ -166,19 +183,6 @@ class RigidCollider:
         h = np.zeros(len(xs), dtype=bool)
         h[rows] = hit
         return out, h
-
-    def _dead_bands(self, smap: SurfaceMap, x, v) -> tuple[float, float]:
-        xs, vs = smap.positions(x), smap.velocities(v)
-        d = xs.shape[1]
-        lo = xs.min(axis=0) if len(xs) else np.full(d, np.inf)
-        hi = xs.max(axis=0) if len(xs) else np.full(d, -np.inf)
-        vmax = float(np.linalg.norm(vs, axis=1).max()) if len(vs) else 0.0
-        parts = smap.comm.allgather((lo, hi, vmax))
-        lo = np.min([p[0] for p in parts], axis=0)
-        hi = np.max([p[1] for p in parts], axis=0)
-        size = float(np.linalg.norm(hi - lo)) if np.isfinite(lo).all() else 0.0
-        vmax = max(p[2] for p in parts)
-        return self.tolerance * size, self.tolerance * vmax
 
     def min_phi(self, smap: SurfaceMap, x_blocks, t: float) -> float:
         """Global ``min(phi) - thickness`` of the surface over all obstacles (collective)."""
@@ -205,65 +209,77 @@ class RigidCollider:
         Raises:
             ValueError: on every rank, before anything moves, for NaN/inf or wrong shapes.
         """
-        x, v = smap.check_all((x, "positions"), (v, "velocities"))
-        x, v = x.copy(), v.copy()
-        d = x.shape[1]
-        err = None
-        if d not in (2, 3) or v.shape != x.shape:
-            err = ValueError(
-                f"positions and velocities must be (num_blocks, 2|3) alike, got "
-                f"{x.shape} and {v.shape}"
+        err, box = None, None
+        try:
+            x = smap.check(x, "positions").copy()
+            v = smap.check(v, "velocities").copy()
+            d = x.shape[1]
+            if d not in (2, 3) or v.shape != x.shape:
+                raise ValueError(
+                    f"positions and velocities must be (num_blocks, 2|3) alike, "
+                    f"got {x.shape} and {v.shape}"
+                )
+            xs, vs = smap.positions(x), smap.velocities(v)
+            if len(xs):
+                box = (xs.min(axis=0), xs.max(axis=0), float(np.linalg.norm(vs, axis=1).max()))
+        except ValueError as e:
+            err = e
+        parts = smap.comm.allgather((None if err is None else (type(err), str(err)), box))
+        _raise_gathered(smap.comm, err, [p[0] for p in parts])
+        boxes = [p[1] for p in parts if p[1] is not None]
+        if boxes:  # dead bands from the size of the whole surface and its largest speed
+            size = float(
+                np.linalg.norm(
+                    np.max([b[1] for b in boxes], axis=0) - np.min([b[0] for b in boxes], axis=0)
+                )
             )
-        _raise_on_all(smap.comm, err)
-        real = np.flatnonzero(smap.is_real)
+            self._tol = (self.tolerance * size, self.tolerance * max(b[2] for b in boxes))
+        else:
+            self._tol = (0.0, 0.0)
+        rblocks = smap.real_surface_blocks  # collided here by every rank that has them
+        owned = rblocks < smap.num_owned_blocks
+        real_rows = np.flatnonzero(smap.is_real)
+        real_row_block = smap.parents[real_rows, 0]
         emb = np.flatnonzero(~smap.is_real)
-        self._tol = self._dead_bands(smap, x, v)
         collided = np.zeros(smap.num_vertices, dtype=bool)
+        block_hit = np.zeros(smap.num_blocks, dtype=bool)
         st = RigidStats()
+
+        def one_pass(keep: bool, mode: str) -> tuple[int, int]:
+            # stage 1: real surface nodes, each with its own correction (no exchange)
+            dxv, hit = self._contact(x, v, t, rblocks)
+            x[:] += dxv[:, :d]
+            v[:] += dxv[:, d:]
+            block_hit[:] |= hit
+            collided[real_rows] |= block_hit[real_row_block]
+            n_real_owned = int(hit[rblocks][owned].sum())
+            # stage 2: embedded nodes, interpolated again, corrections to their parents
+            xs, vs = smap.positions(x), smap.velocities(v)
+            dxv, hit = self._contact(xs, vs, t, emb)
+            collided[:] |= hit
+            dp, n_emb, extras = smap.map_corrections(
+                dxv, mode, collided=collided, keep_boundary_parents=keep, extra=n_real_owned
+            )
+            if n_emb:
+                x[:] += dp[:, :d]
+                v[:] += dp[:, d:]
+            return int(sum(extras)), n_emb
+
         for _ in range(self.iterations):
             st.passes += 1
-            moved = False
-            for rows, keep, name in (
-                (real, False, "real"),
-                (emb, self.keep_boundary_parents, "embedded"),
-            ):
-                xs, vs = smap.positions(x), smap.velocities(v)
-                dxv, hit = self._contact(xs, vs, t, rows)
-                collided |= hit
-                n_hit = int(sum(smap.comm.allgather(int(hit.sum()))))
-                if name == "real":
-                    st.real_hits += n_hit
-                else:
-                    st.embedded_hits += n_hit
-                if n_hit == 0:
-                    continue
-                moved = True
-                dp = smap.to_parents(
-                    dxv, "least_norm", collided=collided, keep_boundary_parents=keep
-                )
-                x += dp[:, :d]
-                v += dp[:, d:]
-            if not moved:
+            n_real, n_emb = one_pass(self.keep_boundary_parents, "least_norm")
+            st.real_hits += n_real
+            st.embedded_hits += n_emb
+            if not (n_real or n_emb):
                 break
-        # final passes: what the kept parents left, solved on the other parents (exact),
-        # then, if a vertex has no other parent to move, with every parent free
-        everything = np.arange(smap.num_vertices)
-        for keep in ((True, True) if self.keep_boundary_parents else ()) + (False, False):
-            xs, vs = smap.positions(x), smap.velocities(v)
-            dxv, hit = self._contact(xs, vs, t, everything)
-            if not _any(smap, hit):
-                break
-            st.final_pass = True
-            collided |= hit
-            dp = smap.to_parents(
-                dxv, "least_norm", collided=collided, keep_boundary_parents=keep, exact=True
-            )
-            x += dp[:, :d]
-            v += dp[:, d:]
-        st.min_phi = self.min_phi(smap, x, t)
+        # final passes: what the kept parents left, with every parent free
+        if st.real_hits + st.embedded_hits and not (n_real == 0 and n_emb == 0):
+            modes = ["least_norm"] * self.final_passes + ["joint"] * (self.final_passes > 0)
+            for mode in modes:
+                n_real, n_emb = one_pass(False, mode)
+                if not (n_real or n_emb):
+                    break
+                st.final_pass = True
+        st.min_phi = self.min_phi(smap, x, t) if self.report_min_phi else np.nan
         self.stats = st
         return x, v
-
-
-def _any(smap: SurfaceMap, flag: npt.NDArray[np.bool_]) -> bool:
-    return bool(any(smap.comm.allgather(bool(np.any(flag)))))

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 
 __all__ = ["GlobalSurface", "SurfaceMap"]
 
-_MODES = ("least_norm", "average")
+_MODES = ("least_norm", "average", "joint")
 
 
 class _SerialComm:
@@ -53,6 +53,19 @@ def _raise_on_all(comm, error: Exception | None) -> None:
     """Raise the lowest failing rank's error (same type and message) on every rank."""
     msgs = comm.allgather(None if error is None else (type(error), str(error)))
     for r, m in enumerate(msgs):
+        if m is None:
+            continue
+        if error is not None and r == comm.rank:
+            raise error
+        cls, text = m
+        if not (isinstance(cls, type) and issubclass(cls, Exception)):
+            cls = ValueError
+        raise cls(text if comm.size == 1 else f"{text} (on rank {r})")
+
+
+def _raise_gathered(comm, error: Exception | None, gathered: list) -> None:
+    """:func:`_raise_on_all` with the ``(type, message)`` pairs already gathered."""
+    for r, m in enumerate(gathered):
         if m is None:
             continue
         if error is not None and r == comm.rank:
@@ -174,6 +187,7 @@ class SurfaceMap:
         self.weights[rows, slot] = W.data[order]
         self.vertex_key = np.where(self.parents >= 0, block_key[np.maximum(self.parents, 0)], -1)
         self.is_real = (nnz == 1) & (self.weights[:, 0] == 1.0)
+        self.num_owned_blocks = W.shape[1]  # owned blocks come first (all, by default)
         self._glob = None
 
     # ------------------------------------------------------------ construction
@@ -267,7 +281,9 @@ class SurfaceMap:
         _raise_on_all(comm, err)
         faces = np.asarray(emb.faces, dtype=np.int64)
         used, inv = np.unique(faces, return_inverse=True)
-        return cls(sp.csr_matrix(W)[used], inv.reshape(faces.shape), sys.block_keys(), comm)
+        smap = cls(sp.csr_matrix(W)[used], inv.reshape(faces.shape), sys.block_keys(), comm)
+        smap.num_owned_blocks = int(sys.n_owned)
+        return smap
 
     # ------------------------------------------------------------ sizes
     @property
@@ -365,6 +381,18 @@ class SurfaceMap:
         first use)."""
         return self._global()["g_local"]
 
+    @property
+    def real_surface_blocks(self) -> npt.NDArray[np.int64]:
+        """Local blocks (owned and ghost) whose sim node is a real vertex of the global
+        surface, ascending (collective on first use). A rank can collide these by
+        themselves: a real vertex's correction depends on its own state only."""
+        g = self._global()
+        if "real_blocks" not in g:
+            bp = g["block_parent"]
+            ok = bp >= 0
+            g["real_blocks"] = np.flatnonzero(ok & g["real_parent"][np.maximum(bp, 0)])
+        return g["real_blocks"]
+
     def gather(
         self, x_blocks: npt.ArrayLike | None = None, v_blocks: npt.ArrayLike | None = None
     ) -> GlobalSurface:
@@ -435,36 +463,63 @@ class SurfaceMap:
 
         Args:
             dx_surf: ``(num_surface_vertices, m)`` corrections (positions, velocities or
-                both side by side); rows of zeros are not corrections.
-            mode: ``"least_norm"`` (section 6.1) or ``"average"`` (section 6.2).
+                both side by side); rows of exact zeros are not corrections.
+            mode: ``"least_norm"`` (section 6.1), ``"average"`` (section 6.2) or
+                ``"joint"`` (see below).
             collided: ``(num_surface_vertices,)`` bool, vertices that collided directly
                 (used by ``keep_boundary_parents``); vertices with a nonzero row count too.
-            keep_boundary_parents: ``least_norm`` only, the paper's refinement: a parent
-                that is a real surface vertex is not moved unless it collided itself.
-            exact: with ``keep_boundary_parents``, solve for the other parents only (the
-                kept ones held at zero), so the corrections are reproduced without moving
-                the kept parents where that is possible; default False (the paper: solve,
-                then reset the kept parents, leaving the embedded nodes partly corrected).
+            keep_boundary_parents: ``least_norm`` and ``joint``: the paper's refinement, a
+                parent that is a real surface vertex is not moved unless it collided itself
+                (its share is dropped; the caller re-interpolates, ``W @ x``, and the
+                embedded node is then only partly corrected).
+            exact: ``joint`` with ``keep_boundary_parents`` only: solve on the other
+                parents (the kept ones held at zero) instead of dropping their share.
 
-        ``least_norm``: the minimum-norm parent corrections ``dp`` with ``W_c dp = dx_c``
-        on the corrected vertices ``c``. Real vertices take exactly their own correction;
-        for the embedded ones, ``dp = W_e^T (W_e W_e^T)^-1 r`` on the remaining parents
-        (``r``: what the real corrections leave), which for one embedded node is the
-        paper's ``x1 += (1-lam)/(lam^2+(1-lam)^2) dx``, ``x2 += lam/(...) dx``, and for
-        embedded nodes sharing parents reproduces every ``dx`` at once (adding the
-        single-node formulas would overshoot). Then the kept boundary parents are reset to
-        zero and the caller re-interpolates (``W @ x``).
+        ``least_norm``: a real vertex takes exactly its own correction. An embedded vertex
+        ``e`` with weights ``w_e`` (``1 - lam``, ``lam``) asks each parent ``p`` for the
+        least-norm share ``c_ep = w_ep dx_e / |w_e|^2``, the paper's
+        ``x1 += (1-lam)/(lam^2+(1-lam)^2) dx``, ``x2 += lam/(lam^2+(1-lam)^2) dx``, which
+        reproduces ``dx_e`` exactly. A parent asked by several embedded vertices takes the
+        average of their shares weighted by ``w_ep |dx_e|`` (adding them would overshoot:
+        three children at ``lam = 1/2`` would move it by ``3 dx``). So
+        ``|dp| <= 1.21 max |dx_e|`` whatever the geometry, the map is continuous in
+        ``dx`` (a tiny correction has a tiny say), and isolated embedded vertices are
+        reproduced exactly; where children share parents, re-interpolate and repeat.
 
         ``average``: a real surface vertex gets its own correction only; any other parent
         the average of the corrections of all its embedded children (uncorrected ones
         count as zero).
 
+        ``joint``: the minimum-norm ``dp`` with ``W_c dp = dx_c`` on all corrected vertices
+        at once (least squares where inconsistent; real rows fixed first). It reproduces
+        shared-parent corrections exactly when they are consistent, but it is not
+        continuous in the set of corrected vertices, and nearly dependent rows amplify
+        the corrections (by ``1 / sigma_min``), so the collider does not use it.
+
         The rows are gathered (a vertex held by several ranks counts once) and every rank
-        solves the same small system, so the result does not depend on the number of
-        ranks; ghost blocks get the same values as their owners.
+        computes the same parent corrections, so the result does not depend on the number
+        of ranks; ghost blocks get the same values as their owners.
 
         Returns:
             ``(num_blocks, m)``.
+        """
+        return self.map_corrections(dx_surf, mode, collided, keep_boundary_parents, exact)[0]
+
+    def map_corrections(
+        self,
+        dx_surf,
+        mode="least_norm",
+        collided=None,
+        keep_boundary_parents=True,
+        exact=False,
+        extra=None,
+    ):
+        """:meth:`to_parents` plus the global number of corrected vertices (nonzero rows;
+        a vertex on several ranks counts once), in one collective exchange, which also
+        carries any picklable ``extra`` of every rank.
+
+        Returns:
+            ``(dx_blocks (num_blocks, m), count, extras)``, ``extras`` a list by rank.
         """
         err, dx, hit = None, None, None
         try:
@@ -493,35 +548,37 @@ class SurfaceMap:
                 )
         except ValueError as e:
             err = e
-        _raise_on_all(self.comm, err)
-        m = dx.shape[1]
-        widths = self.comm.allgather(m)
-        if len(set(widths)) > 1:
-            _raise_on_all(
-                self.comm,
-                ValueError(
-                    f"dx_surf has {widths[0]} columns on rank 0 but {max(widths)} on another rank"
-                ),
-            )
         g = self._global()
-        active = (dx != 0).any(axis=1)
-        send = np.flatnonzero(active | hit)
-        parts = self.comm.allgather((g["g_local"][send], dx[send], hit[send]))
-        gi = np.concatenate([p[0] for p in parts])
+        payload = None
+        if err is None:
+            send = np.flatnonzero((dx != 0).any(axis=1) | hit)
+            payload = (dx.shape[1], g["g_local"][send], dx[send], hit[send])
+        # one exchange: errors, widths and rows together
+        parts = self.comm.allgather(
+            (None if err is None else (type(err), str(err)), payload, extra)
+        )
+        _raise_gathered(self.comm, err, [p[0] for p in parts])
+        widths = {p[1][0] for p in parts}
+        if len(widths) > 1:
+            raise ValueError(f"dx_surf has {sorted(widths)} columns on different ranks")
+        m = dx.shape[1]
+        gi = np.concatenate([p[1][1] for p in parts])
         out_p = np.zeros((len(g["real_parent"]), m))
+        count = 0
         if len(gi):
-            gdx = np.concatenate([p[1] for p in parts])
+            gdx = np.concatenate([p[1][2] for p in parts])
             ghit = np.zeros(len(g["keys"]), bool)
-            ghit[gi[np.concatenate([p[2] for p in parts])]] = True
+            ghit[gi[np.concatenate([p[1][3] for p in parts])]] = True
             # one row per global vertex: the lowest rank's (values agree to round-off)
             u, first = np.unique(gi, return_index=True)
             gdx = gdx[first]
+            count = int((gdx != 0).any(axis=1).sum())
             out_p = self._solve(g, u, gdx, ghit, mode, keep_boundary_parents, exact)
         bp = g["block_parent"]
         res = np.zeros((self.num_blocks, m))
         ok = bp >= 0
         res[ok] = out_p[bp[ok]]
-        return res
+        return res, count, [p[2] for p in parts]
 
     @staticmethod
     def _solve(g, rows, dx, hit_global, mode, keep, exact):
@@ -542,14 +599,13 @@ class SurfaceMap:
         er, edx = rows[~is_r], dx[~is_r]
         if not len(er):
             return out
-        We = Wg[er]
+        We = sp.csr_matrix(Wg[er])
         if mode == "average":
             free = ~g["real_parent"]
-            We = sp.csr_matrix(We)
-            We.data[:] = 1.0
-            s = np.asarray(We.T @ edx)
+            ones = sp.csr_matrix((np.ones(We.nnz), We.indices, We.indptr), shape=We.shape)
+            total = np.asarray(ones.T @ edx)
             cnt = np.maximum(g["n_children"], 1)[:, None]
-            out[free] = s[free] / cnt[free]
+            out[free] = total[free] / cnt[free]
             return out
         kept = np.zeros(npar, dtype=bool)
         if keep:
@@ -558,14 +614,26 @@ class SurfaceMap:
             if len(hr):
                 hit_parent[Wg.indices[Wg.indptr[hr]]] = True
             kept = g["real_parent"] & ~fixed & ~hit_parent
-        resid = edx - np.asarray(We @ out)
-        solve_on = ~fixed & ~kept if exact else ~fixed
-        Wf = sp.csr_matrix(We @ sp.diags(solve_on.astype(np.float64)))
-        Wf.eliminate_zeros()
         dp = np.zeros((npar, m))
-        cols = np.unique(Wf.indices)
-        if len(cols):
-            dp[cols] = _min_norm_lstsq(Wf[:, cols], resid)
+        if mode == "least_norm":
+            w = We.data
+            row = np.repeat(np.arange(len(er)), np.diff(We.indptr))
+            norm2 = np.bincount(row, weights=w * w, minlength=len(er))
+            say = w * np.linalg.norm(edx, axis=1)[row]  # w_ep |dx_e|
+            share = (w / norm2[row])[:, None] * edx[row]  # c_ep, one per entry of W_e
+            num = np.zeros((npar, m))
+            np.add.at(num, We.indices, say[:, None] * share)
+            den = np.bincount(We.indices, weights=say, minlength=npar)
+            has = den > 0
+            dp[has] = num[has] / den[has, None]
+        else:
+            resid = edx - np.asarray(We @ out)
+            solve_on = ~fixed & ~kept if exact else ~fixed
+            Wf = sp.csr_matrix(We @ sp.diags(solve_on.astype(np.float64)))
+            Wf.eliminate_zeros()
+            cols = np.unique(Wf.indices)
+            if len(cols):
+                dp[cols] = _min_norm_lstsq(Wf[:, cols], resid)
         dp[kept] = 0.0
         out[~fixed] = dp[~fixed]
         return out
