@@ -147,6 +147,55 @@ def test_vertex_face_near_misses(p0, p1):
     assert res.toi[0] == np.inf
 
 
+#: Places on the triangle TRI: interior, the three edge midpoints, the three vertices.
+FACE_PLACES = {
+    "interior": [0.25, 0.25, 0.0],
+    "edge f0f1": [0.5, 0.0, 0.0],
+    "edge f1f2": [0.5, 0.5, 0.0],
+    "edge f2f0": [0.0, 0.5, 0.0],
+    "vertex f0": [0.0, 0.0, 0.0],
+    "vertex f1": [1.0, 0.0, 0.0],
+    "vertex f2": [0.0, 1.0, 0.0],
+}
+#: Motions along the normal with contact at t* (start and end heights above the face).
+NORMAL_MOTIONS = {0.0: (0.0, 1.0), 0.5: (1.0, -1.0), 1.0: (1.0, 0.0)}
+
+
+@pytest.mark.parametrize("t_star", sorted(NORMAL_MOTIONS))
+@pytest.mark.parametrize("place", sorted(FACE_PLACES))
+def test_vertex_face_contact_at_every_place_and_end_time(place, t_star):
+    """Contact exactly at t = 0, 1/2 and 1, in the interior, on every edge and vertex;
+    the same motion shifted off the closed face by 1e-4 is a miss."""
+    z0, z1 = NORMAL_MOTIONS[t_star]
+    c = np.asarray(FACE_PLACES[place])
+    res = ccd.vertex_face(*vf_query(c + [0, 0, z0], c + [0, 0, z1]))
+    assert res.hit[0]
+    assert t_star - 1e-6 <= res.toi[0] <= t_star
+    # off the face: away from the centroid, in the plane
+    out = c + 1e-4 * (c - [1 / 3, 1 / 3, 0.0]) / np.linalg.norm(c - [1 / 3, 1 / 3, 0.0])
+    if place != "interior":
+        assert not ccd.vertex_face(*vf_query(out + [0, 0, z0], out + [0, 0, z1])).hit[0]
+
+
+@pytest.mark.parametrize("t_star", [0.0, 0.5, 1.0])
+@pytest.mark.parametrize("ua, vb", [(0.0, 0.0), (1.0, 1.0), (0.0, 0.5), (0.5, 1.0), (0.5, 0.5)])
+def test_edge_edge_contact_at_ends_and_end_times(ua, vb, t_star):
+    """Edge a (along x) meets edge b (along y) at a's point ua and b's point vb, exactly
+    at t = 0, 1/2 or 1 (endpoints of one or both edges included)."""
+    a = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    b = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    b = b + (a[0] + ua * (a[1] - a[0])) - (b[0] + vb * (b[1] - b[0]))  # touch at t*
+    z0, z1 = NORMAL_MOTIONS[t_star]
+    lift0, lift1 = np.array([0, 0, z0]), np.array([0, 0, z1])
+    res = ccd.edge_edge(*ee_query(a + lift0, a + lift1, b, b))
+    assert res.hit[0]
+    assert t_star - 1e-6 <= res.toi[0] <= t_star
+    # edge b moved 1e-4 beyond the end it touches (or sideways): a miss
+    shift = np.array([0.0, 1e-4 if vb == 0.0 else -1e-4, 0.0]) if vb in (0.0, 1.0) else None
+    if shift is not None:
+        assert not ccd.edge_edge(*ee_query(a + lift0, a + lift1, b + shift, b + shift)).hit[0]
+
+
 def test_vertex_face_moving_and_rotating_triangle():
     # triangle falls through a resting point; a tilted triangle sweeps a point
     x0, x1 = vf_query([0.2, 0.2, 0.0], [0.2, 0.2, 0.0], TRI + [0, 0, 1.0], TRI - [0, 0, 3.0])

@@ -457,86 +457,18 @@ def _run(
     return CCDResult(hit, toi)
 
 
-def vertex_face(
-    x0: npt.ArrayLike,
-    x1: npt.ArrayLike,
-    tolerance: float = 1e-6,
-    min_distance: float = 0.0,
-    *,
-    max_checks: int = 100_000,
-    boxes_per_round: int = 8,
-    chunk_size: int = 32_768,
-) -> CCDResult:
-    """Continuous collision detection of points against moving triangles.
+_DOC = """{summary}
 
-    Each query is a point ``v`` and a triangle ``(f0, f1, f2)`` moving linearly from
-    ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every query
-    where the point touches the closed triangle at some ``t`` in the closed interval
-    ``[0, 1]`` is a hit (contact at ``t = 0``, at ``t = 1``, on an edge or a vertex of
-    the face included), whatever the floating-point rounding.
+    {description}
 
     Args:
         x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points in the order
-            ``v, f0, f1, f2``.
+            ``{order}``.
         x1: Positions at ``t = 1``, shape ``(n, 4, 3)``, same order.
         tolerance: Spatial tolerance (same unit as the positions): a hit may be a false
-            positive only if the point comes within about this distance (max-norm) of
-            the triangle; also the accuracy of ``toi`` in distance travelled.
-        min_distance: Report contact when the point comes within this distance
-            (max-norm, so conservative for the Euclidean distance) of the triangle.
-        max_checks: Box evaluations allowed per query before it is reported as a
-            (conservative) hit at its earliest undecided time.
-        boxes_per_round: Boxes per query evaluated in one vectorised round.
-        chunk_size: Queries solved together (bounds the memory of the worklist).
-
-    Returns:
-        ``CCDResult(hit, toi)``, both of shape ``(n,)``; ``toi`` is ``inf`` where there
-        is no hit, and otherwise a lower bound of the earliest time of contact within
-        the time tolerance.
-
-    Raises:
-        ValueError: If the shapes are not ``(n, 4, 3)``, positions are NaN or infinite,
-            or a parameter is negative.
-    """
-    return _run(
-        x0,
-        x1,
-        True,
-        tolerance,
-        min_distance,
-        max_checks,
-        boxes_per_round,
-        chunk_size,
-        "vertex_face",
-    )
-
-
-def edge_edge(
-    x0: npt.ArrayLike,
-    x1: npt.ArrayLike,
-    tolerance: float = 1e-6,
-    min_distance: float = 0.0,
-    *,
-    max_checks: int = 100_000,
-    boxes_per_round: int = 8,
-    chunk_size: int = 32_768,
-) -> CCDResult:
-    """Continuous collision detection of moving edge pairs.
-
-    Each query is an edge ``(ea0, ea1)`` and an edge ``(eb0, eb1)`` moving linearly
-    from ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every
-    query where the closed segments touch at some ``t`` in ``[0, 1]`` is a hit
-    (endpoints, parallel and collinear overlaps, and contact at ``t = 0`` or ``t = 1``
-    included), whatever the floating-point rounding.
-
-    Args:
-        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points in the order
-            ``ea0, ea1, eb0, eb1``.
-        x1: Positions at ``t = 1``, shape ``(n, 4, 3)``, same order.
-        tolerance: Spatial tolerance: a hit may be a false positive only if the edges
-            come within about this distance (max-norm) of each other; also the
-            accuracy of ``toi`` in distance travelled.
-        min_distance: Report contact when the edges come within this distance
+            positive only if the {pair} come within about this distance (max-norm) of
+            each other; also the accuracy of ``toi`` in distance travelled.
+        min_distance: Report contact when the {pair} come within this distance
             (max-norm, so conservative for the Euclidean distance).
         max_checks: Box evaluations allowed per query before it is reported as a
             (conservative) hit at its earliest undecided time.
@@ -552,14 +484,60 @@ def edge_edge(
         ValueError: If the shapes are not ``(n, 4, 3)``, positions are NaN or infinite,
             or a parameter is negative.
     """
-    return _run(
-        x0,
-        x1,
-        False,
-        tolerance,
-        min_distance,
-        max_checks,
-        boxes_per_round,
-        chunk_size,
-        "edge_edge",
-    )
+
+
+def _batch_ccd(is_vertex_face: bool, name: str, **doc: str):
+    """The public batch function of one kind of query (one body, one docstring)."""
+
+    def batch(
+        x0: npt.ArrayLike,
+        x1: npt.ArrayLike,
+        tolerance: float = 1e-6,
+        min_distance: float = 0.0,
+        *,
+        max_checks: int = 100_000,
+        boxes_per_round: int = 8,
+        chunk_size: int = 32_768,
+    ) -> CCDResult:
+        return _run(
+            x0,
+            x1,
+            is_vertex_face,
+            tolerance,
+            min_distance,
+            max_checks,
+            boxes_per_round,
+            chunk_size,
+            name,
+        )
+
+    batch.__name__ = batch.__qualname__ = name
+    batch.__doc__ = _DOC.format(**doc)
+    return batch
+
+
+vertex_face = _batch_ccd(
+    True,
+    "vertex_face",
+    summary="Continuous collision detection of points against moving triangles.",
+    description="""Each query is a point ``v`` and a triangle ``(f0, f1, f2)`` moving linearly from
+    ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every query
+    where the point touches the closed triangle at some ``t`` in the closed interval
+    ``[0, 1]`` is a hit (contact at ``t = 0``, at ``t = 1``, on an edge or a vertex of
+    the face included), whatever the floating-point rounding.""",
+    order="v, f0, f1, f2",
+    pair="point and the triangle",
+)
+
+edge_edge = _batch_ccd(
+    False,
+    "edge_edge",
+    summary="Continuous collision detection of moving edge pairs.",
+    description="""Each query is an edge ``(ea0, ea1)`` and an edge ``(eb0, eb1)`` moving linearly
+    from ``x0`` (``t = 0``) to ``x1`` (``t = 1``). The answer is conservative: every
+    query where the closed segments touch at some ``t`` in ``[0, 1]`` is a hit
+    (endpoints, parallel and collinear overlaps, and contact at ``t = 0`` or ``t = 1``
+    included), whatever the floating-point rounding.""",
+    order="ea0, ea1, eb0, eb1",
+    pair="edges",
+)

@@ -296,42 +296,34 @@ def _run_ipc_ccd(x0, x1, tolerance, max_iterations, vertex_face):
     return CCDResult(hit, toi)
 
 
-def ipc_vertex_face(
-    x0: npt.ArrayLike,
-    x1: npt.ArrayLike,
-    tolerance: float = 1e-6,
-    max_iterations: int = 1_000_000,
-):
-    """ipctk's Tight-Inclusion point-triangle CCD over a batch (as :func:`.ccd.vertex_face`).
+def _ipc_batch(is_vertex_face: bool, name: str, what: str, order: str, ours: str):
+    """The batch wrapper of one kind of ipctk CCD query (one body, one docstring)."""
+
+    def batch(
+        x0: npt.ArrayLike,
+        x1: npt.ArrayLike,
+        tolerance: float = 1e-6,
+        max_iterations: int = 1_000_000,
+    ):
+        return _run_ipc_ccd(x0, x1, tolerance, max_iterations, is_vertex_face)
+
+    batch.__name__ = batch.__qualname__ = name
+    batch.__doc__ = f"""ipctk's Tight-Inclusion {what} CCD over a batch (as :func:`.ccd.{ours}`).
 
     Args:
-        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points ``v, f0, f1, f2``.
+        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points ``{order}``.
         x1: Positions at ``t = 1``, same shape.
         tolerance: Tight-Inclusion tolerance.
         max_iterations: Its iteration budget per query.
 
     Returns:
-        ``CCDResult(hit, toi)``, each ``(n,)`` (``toi`` is ipctk's conservative time,
-        ``inf`` where there is no hit).
+        ``CCDResult(hit, toi)``, each ``(n,)`` (``toi`` is ipctk's time of impact
+        without its conservative rescaling, ``inf`` where there is no hit).
     """
-    return _run_ipc_ccd(x0, x1, tolerance, max_iterations, True)
+    return batch
 
 
-def ipc_edge_edge(
-    x0: npt.ArrayLike,
-    x1: npt.ArrayLike,
-    tolerance: float = 1e-6,
-    max_iterations: int = 1_000_000,
-):
-    """ipctk's Tight-Inclusion edge-edge CCD over a batch (as :func:`.ccd.edge_edge`).
-
-    Args:
-        x0: Positions at ``t = 0``, shape ``(n, 4, 3)``, points ``ea0, ea1, eb0, eb1``.
-        x1: Positions at ``t = 1``, same shape.
-        tolerance: Tight-Inclusion tolerance.
-        max_iterations: Its iteration budget per query.
-
-    Returns:
-        ``CCDResult(hit, toi)``, each ``(n,)``.
-    """
-    return _run_ipc_ccd(x0, x1, tolerance, max_iterations, False)
+ipc_vertex_face = _ipc_batch(
+    True, "ipc_vertex_face", "point-triangle", "v, f0, f1, f2", "vertex_face"
+)
+ipc_edge_edge = _ipc_batch(False, "ipc_edge_edge", "edge-edge", "ea0, ea1, eb0, eb1", "edge_edge")
