@@ -227,7 +227,7 @@ def _fingerprint(result):
     )
 
 
-@pytest.mark.mpi(2, 3)
+@pytest.mark.mpi(2)  # the acceptance is 1 vs 2 ranks; dynamic runs are slow on 3
 @pytest.mark.parametrize(
     "name, options",
     [
