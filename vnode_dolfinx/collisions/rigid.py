@@ -29,7 +29,7 @@ nodes. Results do not depend on the number of ranks (see :class:`.SurfaceMap`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -58,7 +58,6 @@ class RigidStats:
     embedded_hits: int = 0
     final_pass: bool = False
     min_phi: float = np.inf
-    history: list = field(default_factory=list)
 
 
 class RigidCollider:
