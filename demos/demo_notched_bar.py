@@ -18,8 +18,8 @@
 # - the Rankine condition on the smoothed, biased stress
 #   `beta0 sigma + beta1 p p^T`, with `p` the normal of the crack next to a cell
 #   (propagation bias), and fracture steps until nothing breaks;
-# - a CSV of the crack growth per step, a JSON summary and (if matplotlib is there) a
-#   PNG of the cut cells in `out_notched_bar/`.
+# - a CSV of the crack growth per step, a JSON summary and a PNG of the material
+#   surface (the two pieces pulled apart) in `out_notched_bar/`.
 #
 # ```
 # python demos/demo_notched_bar.py                  # writes out_notched_bar/
@@ -52,6 +52,7 @@ from mpi4py import MPI
 import numpy as np
 
 from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
 from vnode_dolfinx.core import cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 from vnode_dolfinx.fracture import Fracture, fracture_body_step
@@ -105,25 +106,17 @@ def gather_cut_centroids(body):
     return None if parts is None else np.concatenate(parts)
 
 
-def plot(path, centroids, x0, h):
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:  # plotting is optional
-        return None
-    fig = Figure(figsize=(7, 3))
-    ax = fig.add_subplot(1, 1, 1)
-    ax.scatter(centroids[:, 0], centroids[:, 1], s=8, c=centroids[:, 2])
-    for xx in (x0 - h, x0 + h):
-        ax.axvline(xx, color="k", lw=0.5, ls="--")
-    ax.set_xlim(0, length)
-    ax.set_ylim(0, width)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title("cut cells (centroids); dashed: one element layer around the notch")
-    FigureCanvasAgg(fig).print_png(str(path))
-    return path
+def plot(path, frame, x0, gap):
+    """The material surface, the piece right of the crack moved ``gap`` along x so the
+    crack faces show (rank 0)."""
+    x = frame.x.copy()
+    right = np.unique(frame.faces[frame.fragment != frame.fragment[0]])
+    if frame.fragment.max() > frame.fragment.min():
+        side = frame.x[frame.faces[frame.fragment == frame.fragment[0]]].mean(axis=(0, 1))[0]
+        x[right] += [gap if side < x0 else -gap, 0.0, 0.0]
+    moved = type(frame)(x=x, faces=frame.faces, u=frame.u, fragment=frame.fragment)
+    return render_surface_png(path, moved, view=(25.0, -70.0),
+                              title="material surface after fracture (pieces pulled apart)")
 
 
 # -
@@ -159,6 +152,7 @@ def main(argv=None):
         rows.append(dict(step=step, **body.summary()))
 
     cen = gather_cut_centroids(body)
+    frame = gather_surface(body)
     summary = body.summary()
     if comm.rank == 0:
         offset = float(np.abs(cen[:, 0] - x0).max() / h)
@@ -169,8 +163,8 @@ def main(argv=None):
         result = dict(ranks=comm.size, cells=int(len(cells)), steps=len(rows) - 1,
                       fragments=summary["fragments"], cut_cells=summary["cut_cells"],
                       max_offset_in_elements=offset)
+        result["png"] = str(plot(out / "fractured_bar.png", frame, x0, 0.3 * width))
         (out / "summary.json").write_text(json.dumps(result, indent=2))
-        plot(out / "cut_cells.png", cen, x0, h)
         print(json.dumps(result))
         assert summary["fragments"] == 2, summary
         assert offset <= 1.5, offset  # every cut cell within one layer of the notch

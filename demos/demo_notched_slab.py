@@ -20,8 +20,9 @@
 #   plasticity `F = Fe Fp` (von Mises on the Hencky strain, linear hardening);
 # - backward Euler with Newton and PETSc, composed by the `Scene` driver, which
 #   times every stage;
-# - a PNG of the deformed slab coloured by accumulated plastic strain, a CSV time
-#   series and a JSON summary in `out_notched_slab/`.
+# - a PNG of the deformed slab coloured by accumulated plastic strain with its
+#   material surface (the opened notch lips) drawn on top, a CSV time series and a
+#   JSON summary in `out_notched_slab/`.
 #
 # ```
 # python demos/demo_notched_slab.py                  # writes out_notched_slab/
@@ -60,6 +61,7 @@ from mpi4py import MPI
 import numpy as np
 
 from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.bridge.meshes import box_simplices
 from vnode_dolfinx.core import Blade
 from vnode_dolfinx.dynamics import BackwardEuler, Grip, Scene
@@ -154,9 +156,11 @@ class Recorder:
 
 
 def draw(path: Path, scene, title: str) -> Path | None:
-    """PNG of the deformed replicas coloured by plastic strain (rank 0 draws)."""
+    """PNG of the deformed replicas coloured by plastic strain, with the material
+    surface (outer boundary and both lips of the notch) on top (rank 0 draws)."""
     sys = scene.system
     comm = sys.comm
+    frame = gather_surface(sys.body, sys.u)  # collective
     n = sys.kin.num_owned_cells
     tri = sys.positions[sys.kin.dofs[:n]]
     alpha = sys.plastic.plastic_strain[:n]
@@ -180,6 +184,9 @@ def draw(path: Path, scene, title: str) -> Path | None:
                           linewidths=0.2)
     coll.set_alpha(np.clip(frac, 0.35, 1.0))
     ax.add_collection(coll)
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(frame.x[frame.faces], colors="tab:cyan", linewidths=1.2))
     ax.autoscale_view()
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
