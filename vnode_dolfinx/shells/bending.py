@@ -16,10 +16,12 @@ discrete-shell energy of Grinspun et al. 2003 (the conservative counterpart of t
 bending force of Bridson et al. 2003, whose magnitude also grows with the angle and
 with ``|e|^2 / (|nA| + |nB|)`` and acts along the same bending mode ``grad theta``):
 
-    E_h = k_h (theta - theta_rest)^2,   k_h = k_b w_h |e_rest|^2 / (A_A + A_B),
+    E_h = k_h (theta - theta_rest)^2,   k_h = k_b w_h |e_rest|^2 / (2 (A_A + A_B)),
 
 with ``k_b`` the bending stiffness [J], ``w_h`` a weight (mass rule, see
-:mod:`vnode_dolfinx.shells.mechanics`) and ``A_A, A_B`` the rest areas. Gradient and
+:mod:`vnode_dolfinx.shells.mechanics`) and ``A_A, A_B`` the rest areas. The factor
+1/2 makes ``k_b = D`` (the plate rigidity) reproduce the plate's energy ``D/2 kappa^2``
+per area of a cylindrical bend on an equilateral mesh (tests/shells). Gradient and
 Hessian of ``theta`` are exact: they are propagated through the formula above by a
 small second-order forward differentiation over the 9 relative coordinates
 ``(e, a, b)``, vectorized over hinges (no per-hinge Python loop).
@@ -196,7 +198,7 @@ def _angle_gradient(x: FloatArray) -> tuple[FloatArray, FloatArray, None]:
 def hinge_stiffness(
     X: npt.ArrayLike, bending_stiffness: npt.ArrayLike, weight: npt.ArrayLike = 1.0
 ) -> FloatArray:
-    """``k_h = k_b w_h |e|^2 / (A_A + A_B)`` from rest positions.
+    """``k_h = k_b w_h |e|^2 / (2 (A_A + A_B))`` from rest positions.
 
     Args:
         X: ``(num_hinges, 4, 3)`` rest positions.
@@ -210,9 +212,8 @@ def hinge_stiffness(
     e = X[:, 1] - X[:, 0]
     aA = 0.5 * np.linalg.norm(np.cross(e, X[:, 2] - X[:, 0]), axis=1)
     aB = 0.5 * np.linalg.norm(np.cross(X[:, 3] - X[:, 0], e), axis=1)
-    return (
-        np.asarray(bending_stiffness) * np.asarray(weight) * np.einsum("ni,ni->n", e, e) / (aA + aB)
-    )
+    ee = np.einsum("ni,ni->n", e, e)
+    return 0.5 * np.asarray(bending_stiffness) * np.asarray(weight) * ee / (aA + aB)
 
 
 def _wrap(a: FloatArray) -> FloatArray:

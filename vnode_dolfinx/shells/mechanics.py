@@ -9,7 +9,7 @@ KSP), so every integrator (:class:`~vnode_dolfinx.dynamics.PaperNewmark`,
 
 - Membrane (:mod:`.membrane`): per replica triangle, ``h w A psi(F)`` with the
   plane-stress invertible model, ``w`` the stiffness weight of the mass rule.
-- Bending (:mod:`.bending`): per hinge, ``k_b w_h |e|^2 / (A_A + A_B) (theta -
+- Bending (:mod:`.bending`): per hinge, ``k_b w_h |e|^2 / (2 (A_A + A_B)) (theta -
   theta_rest)^2``.
 - Hinges are pairs of replica triangles of *different* parent cells that share both
   sim nodes of an edge **and whose material meets across it**: some end node ``u`` of
@@ -17,8 +17,9 @@ KSP), so every integrator (:class:`~vnode_dolfinx.dynamics.PaperNewmark`,
   the virtual node algorithm links material, so a crack — which gives each side its
   own virtual nodes — never carries a hinge, and a replica whose material does not
   reach the edge never bends about it). Under the ``"fraction"`` rule the hinge is
-  weighted by the fraction of the edge length where both sides are material
-  (``max(f, floor)``), under ``"paper"`` by 1.
+  weighted by the fraction ``f`` of the edge length where both sides are material
+  times the smaller weight of its two replicas (``max(f min(w_A, w_B), floor)``), so
+  mass and stiffness scale together as for the membrane; under ``"paper"`` by 1.
 - MPI: a hinge whose two parent cells are owned by one rank is handled there;
   otherwise its two half-edges are sent to a directory rank chosen from the parent
   edge's global vertex ids, which pairs them. Each hinge is counted once; its
@@ -71,7 +72,7 @@ class ShellModel:
             ``D = E h^3 / (12 (1 - nu^2))`` (with this default a cylindrical bend of
             an equilateral mesh has the plate's energy ``D/2 kappa^2`` per area).
         bending_damping: ``c_b`` [J s]: hinge damping force ``-2 c_h (dtheta/dt)
-            grad theta`` with ``c_h = c_b w_h |e|^2/(A_A + A_B)`` (Bridson et al. 2003).
+            grad theta`` with ``c_h = c_b w_h |e|^2/(2 (A_A + A_B))`` (Bridson et al. 2003).
         bending_yield: yield angle [rad] of bending plasticity, or None (elastic): the
             rest angle follows the angle wherever they differ by more than this.
 
@@ -443,7 +444,13 @@ class ShellMechanics(Mechanics):
         both_lo = A[:, _HLO] * B[:, _HLO]
         both_hi = A[:, _HHI] * B[:, _HHI]
         frac = both_lo * A[:, _FLO] + both_hi * (1.0 - A[:, _FLO])
-        w = np.ones(len(A)) if self.mass_rule == "paper" else np.maximum(frac, self.floor)
+        # fraction rule: the length fraction where both sides are material, times the
+        # smaller replica weight (a hinge never outweighs the replicas it joins)
+        w = (
+            np.ones(len(A))
+            if self.mass_rule == "paper"
+            else np.maximum(frac * np.minimum(A[:, _W], B[:, _W]), self.floor)
+        )
         k = _bending.hinge_stiffness(X, self.bending_stiffness, w) if len(A) else np.zeros(0)
         damp = _bending.hinge_stiffness(X, self.shell.bending_damping, w) if len(A) else np.zeros(0)
         key = A[:, _PCELL].astype(np.int64) * (2**31) + B[:, _PCELL].astype(np.int64)

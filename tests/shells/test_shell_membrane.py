@@ -1,0 +1,114 @@
+"""Membrane elasticity of triangles in 3D (pure NumPy): invariance and exact tangents."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vnode_dolfinx.physics import Corotated, FixedCorotated, LinearElastic, NeoHookean
+from vnode_dolfinx.shells import (
+    MembraneFrame,
+    membrane_material,
+    membrane_stress,
+    membrane_stress_and_tangent,
+)
+from vnode_dolfinx.shells.membrane import element_force, element_stiffness
+
+MATERIALS = [NeoHookean(E=2e3, nu=0.3), FixedCorotated(E=2e3, nu=0.3), Corotated(E=2e3, nu=0.2)]
+
+
+def triangles(n, seed=0):
+    rng = np.random.default_rng(seed)
+    X = np.zeros((n, 3, 3))
+    X[:, 1] = [1.0, 0.0, 0.0]
+    X[:, 2] = np.column_stack([rng.uniform(0.2, 0.8, n), rng.uniform(0.6, 1.0, n), np.zeros(n)])
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return X @ Q.T + rng.normal(size=3)
+
+
+def rotation(seed):
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    return Q * np.sign(np.linalg.det(Q))
+
+
+@pytest.mark.parametrize("material", MATERIALS, ids=lambda m: type(m).__name__)
+def test_rigid_motion_has_zero_energy_and_force(material):
+    mm = membrane_material(material)
+    X = triangles(8)
+    fr = MembraneFrame(X)
+    for seed in range(3):
+        x = X @ rotation(seed).T + np.array([0.3, -1.0, 2.0])
+        psi, P = membrane_stress(mm, fr.F(x))
+        assert np.abs(psi).max() < 1e-10 and np.abs(P).max() < 1e-9
+    # also flipped over (a rotation by pi about an in-plane axis): no "inversion"
+    flip = np.diag([1.0, -1.0, -1.0])
+    psi, _ = membrane_stress(mm, fr.F((X - X.mean(axis=1, keepdims=True)) @ flip))
+    assert np.abs(psi).max() < 1e-10
+
+
+@pytest.mark.parametrize("material", MATERIALS, ids=lambda m: type(m).__name__)
+def test_force_and_tangent_match_finite_differences(material):
+    mm = membrane_material(material)
+    n, h = 6, 1e-6
+    X = triangles(n, seed=1)
+    fr = MembraneFrame(X)
+    rng = np.random.default_rng(2)
+    x = X + 0.25 * rng.normal(size=X.shape)
+    scale = 0.01 * fr.area  # thickness times area
+
+    def energy(xx):
+        return scale * membrane_stress(mm, fr.F(xx))[0]
+
+    _, P, C = membrane_stress_and_tangent(mm, fr.F(x), definite=False)
+    f = element_force(P, fr.grad_N, scale).reshape(n, 9)
+    K = element_stiffness(C, fr.grad_N, scale)
+    flat = x.reshape(n, 9)
+    f_fd = np.empty_like(f)
+    K_fd = np.empty_like(K)
+    for i in range(9):
+        dp, dm = flat.copy(), flat.copy()
+        dp[:, i] += h
+        dm[:, i] -= h
+        xp, xm = dp.reshape(n, 3, 3), dm.reshape(n, 3, 3)
+        f_fd[:, i] = (energy(xp) - energy(xm)) / (2 * h)
+        Pp = membrane_stress(mm, fr.F(xp))[1]
+        Pm = membrane_stress(mm, fr.F(xm))[1]
+        K_fd[:, :, i] = (
+            element_force(Pp, fr.grad_N, scale) - element_force(Pm, fr.grad_N, scale)
+        ).reshape(n, 9) / (2 * h)
+    assert np.abs(f - f_fd).max() <= 1e-7 * np.abs(f).max()
+    assert np.abs(K - K_fd).max() <= 1e-6 * np.abs(K).max()
+
+
+def test_definite_tangent_is_psd_and_collapse_stays_finite():
+    mm = membrane_material(NeoHookean(E=1e3, nu=0.3))
+    X = triangles(5, seed=4)
+    fr = MembraneFrame(X)
+    x = X.copy()
+    x[:, 2] = 0.5 * (x[:, 0] + x[:, 1])  # collapsed onto the first edge: zero area
+    psi, P, C = membrane_stress_and_tangent(mm, fr.F(x), definite=True)
+    assert np.isfinite(psi).all() and np.isfinite(P).all() and np.isfinite(C).all()
+    assert (psi > 0).all()
+    assert np.linalg.eigvalsh(C).min() >= -1e-9 * np.abs(C).max()
+    # the force pushes the collapsed triangle open again: its flap moves off the edge
+    f = element_force(P, fr.grad_N, fr.area)
+    assert (np.linalg.norm(f[:, 2], axis=1) > 0).all()
+
+
+def test_a_stretched_membrane_resists_transverse_motion():
+    """The out-of-plane (geometric) stiffness is the tension over the stretch."""
+    mm = membrane_material(FixedCorotated(E=1e3, nu=0.0))
+    F = np.zeros((1, 3, 2))
+    F[0, 0, 0], F[0, 1, 1] = 1.2, 1.0
+    _, P, C = membrane_stress_and_tangent(mm, F, definite=False)
+    # dP_20 / dF_20 = P_00 / F_00
+    assert C[0, 4, 4] == pytest.approx(P[0, 0, 0] / 1.2, rel=1e-12)
+
+
+def test_bad_material_and_geometry():
+    with pytest.raises(ValueError, match="DiagonalizedMaterial"):
+        membrane_material(LinearElastic(E=1.0, nu=0.3))
+    X = triangles(3)
+    X[1, 2] = X[1, 0] + 2.0 * (X[1, 1] - X[1, 0])  # collinear
+    with pytest.raises(ValueError, match="cell 1"):
+        MembraneFrame(X)
