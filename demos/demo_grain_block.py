@@ -58,8 +58,9 @@ def parse_args(argv=None):
     parser.add_argument("--n", type=int, default=24, help="cells along the block")
     parser.add_argument("--steps", type=int, default=40, help="maximum load steps")
     parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_grain_block"),
-                        help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out_grain_block"), help="output directory"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.n = 18
@@ -72,6 +73,7 @@ def parse_args(argv=None):
 #
 # The regions are grown on the whole parent mesh (every rank computes the same field,
 # in global cell numbering) and handed to each rank's `Fracture` by global cell id.
+
 
 # +
 def grain_field(x, cells):
@@ -89,19 +91,38 @@ def main(argv=None):
     n = args.n
     x, cells = box_tetrahedra((n, n // 3, 1), (LENGTH, HEIGHT, THICKNESS))
     field = grain_field(x, cells)
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     gid = body.local.cell_gid
     h = LENGTH / n
-    fracture = SceneFracture(Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12),
-                                      beta2=GRAIN_BIAS, grain=field.tensor[gid],
-                                      seeds=SEEDS, seed_radii=0.75 * h, seed_budget=1,
-                                      initiation_budget=None, min_quality=0.6))
-    grips = [Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
-             Grip(lambda X: X[:, 0] > LENGTH - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0))]
-    scene = Scene(body, LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-                  QuasiStatic(), dt=1.0, grips=grips, pc="lu", fracture=fracture,
-                  progress_min_steps=10 ** 6)
+    fracture = SceneFracture(
+        Fracture(
+            body.local.parent,
+            (TENSILE_THRESHOLD, 1e12, 1e12),
+            beta2=GRAIN_BIAS,
+            grain=field.tensor[gid],
+            seeds=SEEDS,
+            seed_radii=0.75 * h,
+            seed_budget=1,
+            initiation_budget=None,
+            min_quality=0.6,
+        )
+    )
+    grips = [
+        Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
+        Grip(lambda X: X[:, 0] > LENGTH - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0)),
+    ]
+    scene = Scene(
+        body,
+        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
+        QuasiStatic(),
+        dt=1.0,
+        grips=grips,
+        pc="lu",
+        fracture=fracture,
+        progress_min_steps=10**6,
+    )
     for _ in range(args.steps):
         scene.step()
         if body.summary()["fragments"] >= 2:
@@ -114,18 +135,29 @@ def main(argv=None):
     parts = comm.allgather((reg, align))
     reg = np.concatenate([p[0] for p in parts])
     align = np.concatenate([p[1] for p in parts])
-    per_region = {int(r): dict(cuts=int((reg == r).sum()),
-                               min_alignment=float(align[reg == r].min(initial=1.0)))
-                  for r in range(len(SEEDS))}
+    per_region = {
+        int(r): dict(
+            cuts=int((reg == r).sum()), min_alignment=float(align[reg == r].min(initial=1.0))
+        )
+        for r in range(len(SEEDS))
+    }
     frame = gather_surface(body, scene.system.u, scale=5.0)
     summary = body.summary()
-    result = dict(ranks=comm.size, load_steps=scene.system.step_count,
-                  initiations=fracture.fracture.region_used.tolist(),
-                  per_region=per_region, **summary)
+    result = dict(
+        ranks=comm.size,
+        load_steps=scene.system.step_count,
+        initiations=fracture.fracture.region_used.tolist(),
+        per_region=per_region,
+        **summary,
+    )
     if comm.rank == 0:
-        png = render_surface_png(out / "grain_block.png", frame, view=(70.0, -90.0),
-                                 title=f"grains at {GRAIN_DEG.tolist()} deg: "
-                                       f"{summary['fragments']} pieces (displacement x5)")
+        png = render_surface_png(
+            out / "grain_block.png",
+            frame,
+            view=(70.0, -90.0),
+            title=f"grains at {GRAIN_DEG.tolist()} deg: "
+            f"{summary['fragments']} pieces (displacement x5)",
+        )
         result["png"] = str(png)
         (out / "summary.json").write_text(json.dumps(result, indent=2))
         print(json.dumps(result))

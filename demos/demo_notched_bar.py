@@ -62,8 +62,9 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(description="Notched bar cracking in mode I.")
     parser.add_argument("--n", type=int, default=24, help="cells along the bar (default 24)")
     parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_notched_bar"),
-                        help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out_notched_bar"), help="output directory"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.n = 12
@@ -115,13 +116,18 @@ def plot(path, frame, x0, gap):
         side = frame.x[frame.faces[frame.fragment == frame.fragment[0]]].mean(axis=(0, 1))[0]
         x[right] += [gap if side < x0 else -gap, 0.0, 0.0]
     moved = type(frame)(x=x, faces=frame.faces, u=frame.u, fragment=frame.fragment)
-    return render_surface_png(path, moved, view=(25.0, -70.0),
-                              title="material surface after fracture (pieces pulled apart)")
+    return render_surface_png(
+        path,
+        moved,
+        view=(25.0, -70.0),
+        title="material surface after fracture (pieces pulled apart)",
+    )
 
 
 # -
 
 # ## The run
+
 
 # +
 def main(argv=None):
@@ -135,8 +141,9 @@ def main(argv=None):
     h = length / nx
     x0 = length / 2 + 0.5 * h
     x, cells = box_tetrahedra((nx, ny, ny), (length, width, width))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     body._after(body._apply(notch, x0))
 
     lp = body.local.parent
@@ -160,9 +167,14 @@ def main(argv=None):
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-        result = dict(ranks=comm.size, cells=int(len(cells)), steps=len(rows) - 1,
-                      fragments=summary["fragments"], cut_cells=summary["cut_cells"],
-                      max_offset_in_elements=offset)
+        result = dict(
+            ranks=comm.size,
+            cells=int(len(cells)),
+            steps=len(rows) - 1,
+            fragments=summary["fragments"],
+            cut_cells=summary["cut_cells"],
+            max_offset_in_elements=offset,
+        )
         result["png"] = str(plot(out / "fractured_bar.png", frame, x0, 0.3 * width))
         (out / "summary.json").write_text(json.dumps(result, indent=2))
         print(json.dumps(result))

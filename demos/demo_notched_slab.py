@@ -89,10 +89,15 @@ DURATION = 2.0  # s
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description="Notched slab pulled apart (dynamics).")
     parser.add_argument("--steps", type=int, default=40, help="time steps (default 40)")
-    parser.add_argument("--quick", action="store_true",
-                        help="shortest meaningful run (4 steps), as the tests use")
-    parser.add_argument("--out", type=Path, default=Path("out_notched_slab"),
-                        help="output directory (default out_notched_slab/)")
+    parser.add_argument(
+        "--quick", action="store_true", help="shortest meaningful run (4 steps), as the tests use"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out_notched_slab"),
+        help="output directory (default out_notched_slab/)",
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.steps = 4
@@ -111,8 +116,9 @@ def parse_args(argv=None):
 
 def make_body(comm):
     x, cells = box_simplices(CELLS, upper=(WIDTH, HEIGHT))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     h = HEIGHT / CELLS[1]
     y = 0.5 * HEIGHT + 0.5 * h
     body.cut_blade(Blade(np.array([[-0.1, y], [NOTCH_LENGTH, y]]), np.array([[0, 1]])))
@@ -150,9 +156,16 @@ class Recorder:
         amax = self.comm.allreduce(float(alpha.max()) if n else 0.0, op=MPI.MAX)
         nyield = self.comm.allreduce(int((alpha > 0).sum()), op=MPI.SUM)
         e = sys.energy()
-        self.rows.append({"t_s": sys.t, "mouth_opening_m": (y_hi - y_lo) - h,
-                          "max_plastic_strain": amax, "plastic_cells": nyield,
-                          "kinetic_J": e.kinetic, "strain_J": e.strain})
+        self.rows.append(
+            {
+                "t_s": sys.t,
+                "mouth_opening_m": (y_hi - y_lo) - h,
+                "max_plastic_strain": amax,
+                "plastic_cells": nyield,
+                "kinetic_J": e.kinetic,
+                "strain_J": e.strain,
+            }
+        )
 
 
 def draw(path: Path, scene, title: str) -> Path | None:
@@ -180,8 +193,7 @@ def draw(path: Path, scene, title: str) -> Path | None:
     fig = Figure(figsize=(8, 4.6))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    coll = PolyCollection(tri, array=alpha, cmap="inferno", edgecolors="0.4",
-                          linewidths=0.2)
+    coll = PolyCollection(tri, array=alpha, cmap="inferno", edgecolors="0.4", linewidths=0.2)
     coll.set_alpha(np.clip(frac, 0.35, 1.0))
     ax.add_collection(coll)
     from matplotlib.collections import LineCollection
@@ -208,17 +220,29 @@ def main(argv=None) -> dict:
     bottom = Grip(lambda X: X[:, 1] < 1e-9, 0.0, velocity=(0.0, -PULL_SPEED))
     recorder = Recorder(comm)
     dt = DURATION / args.steps
-    scene = Scene(body, material, BackwardEuler(rtol=1e-8), dt=dt, plasticity=plasticity,
-                  grips=[top, bottom], pc="lu", outputs=[recorder], progress_min_steps=20)
+    scene = Scene(
+        body,
+        material,
+        BackwardEuler(rtol=1e-8),
+        dt=dt,
+        plasticity=plasticity,
+        grips=[top, bottom],
+        pc="lu",
+        outputs=[recorder],
+        progress_min_steps=20,
+    )
     report = scene.run(steps=args.steps)
 
     if comm.rank == 0:
         args.out.mkdir(parents=True, exist_ok=True)
     comm.barrier()
     summary_body = body.summary()
-    png = draw(args.out / "notched_slab.png", scene,
-               f"notched slab at t = {scene.system.t:.2f} s: {summary_body['replicas']} "
-               f"replicas, {summary_body['virtual_nodes']} virtual nodes, {comm.size} rank(s)")
+    png = draw(
+        args.out / "notched_slab.png",
+        scene,
+        f"notched slab at t = {scene.system.t:.2f} s: {summary_body['replicas']} "
+        f"replicas, {summary_body['virtual_nodes']} virtual nodes, {comm.size} rank(s)",
+    )
     last = recorder.rows[-1]
     summary = {
         "ranks": comm.size,

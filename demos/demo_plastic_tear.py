@@ -72,8 +72,9 @@ def parse_args(argv=None):
     parser.add_argument("--n", type=int, default=20, help="cells along the slab (default 20)")
     parser.add_argument("--steps", type=int, default=40, help="maximum time steps")
     parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_plastic_tear"),
-                        help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out_plastic_tear"), help="output directory"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.n = 12
@@ -83,8 +84,9 @@ def parse_args(argv=None):
 def make_body(comm, n):
     ny = 2 * max(n // 4, 1)  # even: the notch plane is mid-layer
     x, cells = box_tetrahedra((n, ny, 1), (WIDTH, HEIGHT, THICKNESS))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     y0 = 0.5 * HEIGHT + 0.5 * HEIGHT / ny  # mid-layer: no vertex on the notch plane
 
     def notch(state):
@@ -108,6 +110,7 @@ def max_plastic_strain(sys):
 
 # ## The run
 
+
 # +
 def main(argv=None):
     args = parse_args(argv)
@@ -116,24 +119,35 @@ def main(argv=None):
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     body, y0, h = make_body(comm, args.n)
-    fracture = SceneFracture(Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12),
-                                      beta1=PROPAGATION_BIAS))
+    fracture = SceneFracture(
+        Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12), beta1=PROPAGATION_BIAS)
+    )
     top = Grip(lambda X: X[:, 1] > HEIGHT - 1e-9, 0.0, velocity=(0.0, PULL_SPEED, 0.0))
     bottom = Grip(lambda X: X[:, 1] < 1e-9, 0.0, velocity=(0.0, -PULL_SPEED, 0.0))
-    scene = Scene(body, NeoHookean(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=DENSITY),
-                  BackwardEuler(rtol=1e-8), dt=DT,
-                  plasticity=HenckyPlasticity(YIELD_STRAIN, HARDENING),
-                  grips=[top, bottom], pc="lu", fracture=fracture, progress_min_steps=10 ** 6)
+    scene = Scene(
+        body,
+        NeoHookean(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=DENSITY),
+        BackwardEuler(rtol=1e-8),
+        dt=DT,
+        plasticity=HenckyPlasticity(YIELD_STRAIN, HARDENING),
+        grips=[top, bottom],
+        pc="lu",
+        fracture=fracture,
+        progress_min_steps=10**6,
+    )
     bounds = np.array([[-0.05, -0.3, 0.0], [WIDTH + 0.05, HEIGHT + 0.3, THICKNESS]])
     pictures = []
 
     def picture(tag):
         frame = gather_surface(body, scene.system.u)
         if comm.rank == 0:
-            title = (f"t = {scene.system.t:.1f} s, max plastic strain "
-                     f"{max_plastic:.3f}, {body_summary['fragments']} fragment(s)")
-            p = render_surface_png(out / f"tear_{tag}.png", frame, title=title,
-                                   view=(62.0, -90.0), bounds=bounds)
+            title = (
+                f"t = {scene.system.t:.1f} s, max plastic strain "
+                f"{max_plastic:.3f}, {body_summary['fragments']} fragment(s)"
+            )
+            p = render_surface_png(
+                out / f"tear_{tag}.png", frame, title=title, view=(62.0, -90.0), bounds=bounds
+            )
             pictures.append(str(p))
 
     rows = []
@@ -141,9 +155,14 @@ def main(argv=None):
         scene.step()
         max_plastic = max_plastic_strain(scene.system)
         body_summary = body.summary()
-        rows.append(dict(t=scene.system.t, max_plastic_strain=max_plastic,
-                         cut_cells=body_summary["cut_cells"],
-                         fragments=body_summary["fragments"]))
+        rows.append(
+            dict(
+                t=scene.system.t,
+                max_plastic_strain=max_plastic,
+                cut_cells=body_summary["cut_cells"],
+                fragments=body_summary["fragments"],
+            )
+        )
         if len(fracture.events) == 1 and fracture.events[0].step == scene.system.step_count:
             picture("first_crack")
         if body_summary["fragments"] == 2:
@@ -160,11 +179,18 @@ def main(argv=None):
     own = np.flatnonzero((body.state.mask != 0) & body.local.owned)
     off = np.abs(lp.x[lp.cells[own]].mean(axis=1)[:, 1] - y0).max(initial=0.0)
     off = comm.allreduce(float(off), op=MPI.MAX) / h
-    result = dict(ranks=comm.size, steps=scene.system.step_count, t_end_s=scene.system.t,
-                  first_fracture_t_s=ev[0].t if ev else None,
-                  plastic_strain_at_first_fracture=ev[0].max_plastic_strain if ev else None,
-                  fracture_events=len(ev), final_max_plastic_strain=max_plastic,
-                  max_offset_in_elements=off, pictures=pictures, **body_summary)
+    result = dict(
+        ranks=comm.size,
+        steps=scene.system.step_count,
+        t_end_s=scene.system.t,
+        first_fracture_t_s=ev[0].t if ev else None,
+        plastic_strain_at_first_fracture=ev[0].max_plastic_strain if ev else None,
+        fracture_events=len(ev),
+        final_max_plastic_strain=max_plastic,
+        max_offset_in_elements=off,
+        pictures=pictures,
+        **body_summary,
+    )
     if comm.rank == 0:
         (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
         print(json.dumps(result))

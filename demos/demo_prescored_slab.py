@@ -56,8 +56,9 @@ def parse_args(argv=None):
     parser.add_argument("--n", type=int, default=32, help="cells per side (default 32)")
     parser.add_argument("--steps", type=int, default=60, help="maximum load steps")
     parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_prescored_slab"),
-                        help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out_prescored_slab"), help="output directory"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.n = 14
@@ -76,6 +77,7 @@ def star_phi(p):
 
 # ## The run
 
+
 # +
 def main(argv=None):
     args = parse_args(argv)
@@ -85,27 +87,45 @@ def main(argv=None):
         out.mkdir(parents=True, exist_ok=True)
     n = args.n
     x, cells = box_tetrahedra((n, n, 1), (SIDE, SIDE, THICKNESS))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     lp = body.local.parent
     phi = star_phi(lp.x)  # one value per local parent vertex
     pv = phi[lp.cells]
     band = (pv > 0).any(axis=1) & (pv <= 0).any(axis=1)
-    fracture = SceneFracture(Fracture(lp, (TENSILE_THRESHOLD, 1e12, 1e12),
-                                      beta1=PROPAGATION_BIAS, prescore_phi=phi,
-                                      initiation_cells=band, initiation_budget=1,
-                                      no_crack=~band))
-    grips = [Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
-             Grip(lambda X: X[:, 0] > SIDE - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0))]
-    scene = Scene(body, LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-                  QuasiStatic(), dt=1.0, grips=grips, pc="lu", fracture=fracture,
-                  progress_min_steps=10 ** 6)
+    fracture = SceneFracture(
+        Fracture(
+            lp,
+            (TENSILE_THRESHOLD, 1e12, 1e12),
+            beta1=PROPAGATION_BIAS,
+            prescore_phi=phi,
+            initiation_cells=band,
+            initiation_budget=1,
+            no_crack=~band,
+        )
+    )
+    grips = [
+        Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
+        Grip(lambda X: X[:, 0] > SIDE - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0)),
+    ]
+    scene = Scene(
+        body,
+        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
+        QuasiStatic(),
+        dt=1.0,
+        grips=grips,
+        pc="lu",
+        fracture=fracture,
+        progress_min_steps=10**6,
+    )
     rows = []
     for _ in range(args.steps):
         scene.step()
         s = body.summary()
-        rows.append(dict(step=scene.system.step_count, cut_cells=s["cut_cells"],
-                         fragments=s["fragments"]))
+        rows.append(
+            dict(step=scene.system.step_count, cut_cells=s["cut_cells"], fragments=s["fragments"])
+        )
         if s["fragments"] == 2:
             break
     # how close the crack is to phi = 0: the level set at the embedded nodes
@@ -114,17 +134,25 @@ def main(argv=None):
     h = SIDE / n
     frame = gather_surface(body)
     summary = body.summary()
-    result = dict(ranks=comm.size, load_steps=scene.system.step_count,
-                  prescored_cells=int(comm.allreduce(int((band & body.local.owned).sum()))),
-                  max_phi_at_crack_in_elements=err / h, **summary)
+    result = dict(
+        ranks=comm.size,
+        load_steps=scene.system.step_count,
+        prescored_cells=int(comm.allreduce(int((band & body.local.owned).sum()))),
+        max_phi_at_crack_in_elements=err / h,
+        **summary,
+    )
     if comm.rank == 0:
         # the star, moved out of the slab to show the break-out
         frag = frame.fragment
         inner = np.unique(frame.faces[frag != np.bincount(frag).argmax()])
         frame.x[inner] += [0.0, 0.0, 0.5 * SIDE]
-        png = render_surface_png(out / "prescored_slab.png", frame, view=(35.0, -60.0),
-                                 title=f"prescored star: {summary['fragments']} pieces "
-                                       f"after {result['load_steps']} load steps")
+        png = render_surface_png(
+            out / "prescored_slab.png",
+            frame,
+            view=(35.0, -60.0),
+            title=f"prescored star: {summary['fragments']} pieces "
+            f"after {result['load_steps']} load steps",
+        )
         result["png"] = str(png)
         (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
         print(json.dumps(result))

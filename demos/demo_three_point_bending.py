@@ -66,8 +66,9 @@ def parse_args(argv=None):
     parser.add_argument("--n", type=int, default=24, help="cells along the beam (default 24)")
     parser.add_argument("--steps", type=int, default=60, help="maximum load steps")
     parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_three_point_bending"),
-                        help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out_three_point_bending"), help="output directory"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.n = 16
@@ -77,8 +78,9 @@ def parse_args(argv=None):
 def make_body(comm, n):
     ny = max(n // 4, 2)
     x, cells = box_tetrahedra((n, ny, max(ny // 2, 1)), (LENGTH, DEPTH, THICKNESS))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     h = LENGTH / n
     x0 = 0.5 * LENGTH + 0.5 * h
 
@@ -120,6 +122,7 @@ def load(h, magnitude):
 
 # ## The run
 
+
 # +
 def main(argv=None):
     args = parse_args(argv)
@@ -133,19 +136,40 @@ def main(argv=None):
     # tip that a coarse mesh does not resolve
     at_notch = np.linalg.norm(propagation_direction(body.state), axis=1) > 0
     beta1 = np.where(at_notch, 0.0, PROPAGATION_BIAS)
-    fracture = SceneFracture(Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12),
-                                      beta1=beta1, initiation_budget=0, passes=1))
+    fracture = SceneFracture(
+        Fracture(
+            body.local.parent,
+            (TENSILE_THRESHOLD, 1e12, 1e12),
+            beta1=beta1,
+            initiation_budget=0,
+            passes=1,
+        )
+    )
     magnitude = [FIRST_LOAD]
-    scene = Scene(body, LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-                  QuasiStatic(), dt=1.0, grips=supports(), loads=[load(h, magnitude)],
-                  pc="lu", fracture=fracture, progress_min_steps=10 ** 6)
+    scene = Scene(
+        body,
+        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
+        QuasiStatic(),
+        dt=1.0,
+        grips=supports(),
+        loads=[load(h, magnitude)],
+        pc="lu",
+        fracture=fracture,
+        progress_min_steps=10**6,
+    )
     rows = []
     for _ in range(args.steps):
         events = len(fracture.events)
         scene.step()
         s = body.summary()
-        rows.append(dict(step=scene.system.step_count, load_N_per_m3=magnitude[0],
-                         cut_cells=s["cut_cells"], fragments=s["fragments"]))
+        rows.append(
+            dict(
+                step=scene.system.step_count,
+                load_N_per_m3=magnitude[0],
+                cut_cells=s["cut_cells"],
+                fragments=s["fragments"],
+            )
+        )
         if s["fragments"] == 2:
             break
         if len(fracture.events) == events:  # nothing broke: load more
@@ -159,13 +183,23 @@ def main(argv=None):
     frame = gather_surface(body, scene.system.u, scale=3.0)
     summary = body.summary()
     ev = fracture.events
-    result = dict(ranks=comm.size, load_steps=scene.system.step_count,
-                  first_crack_step=ev[0].step if ev else None, fracture_events=len(ev),
-                  crack_top_y_m=top, max_offset_in_elements=off, **summary)
+    result = dict(
+        ranks=comm.size,
+        load_steps=scene.system.step_count,
+        first_crack_step=ev[0].step if ev else None,
+        fracture_events=len(ev),
+        crack_top_y_m=top,
+        max_offset_in_elements=off,
+        **summary,
+    )
     if comm.rank == 0:
-        png = render_surface_png(out / "three_point_bending.png", frame, view=(70.0, -90.0),
-                                 title=f"after {result['load_steps']} load steps "
-                                       f"(displacement x3): {summary['fragments']} pieces")
+        png = render_surface_png(
+            out / "three_point_bending.png",
+            frame,
+            view=(70.0, -90.0),
+            title=f"after {result['load_steps']} load steps "
+            f"(displacement x3): {summary['fragments']} pieces",
+        )
         result["png"] = str(png)
         (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
         print(json.dumps(result))

@@ -40,8 +40,9 @@ def centroids(pm):
 def notched(pm):
     cells = np.flatnonzero(layer(pm) & (centroids(pm)[:, 1] < NOTCH_DEPTH))
     m = len(cells)
-    return cut_cells_with_planes(CutState.empty(pm), cells, np.tile([X0, 0, 0], (m, 1)),
-                                 np.tile([1.0, 0, 0], (m, 1)))
+    return cut_cells_with_planes(
+        CutState.empty(pm), cells, np.tile([X0, 0, 0], (m, 1)), np.tile([1.0, 0, 0], (m, 1))
+    )
 
 
 def uniaxial(pm, s, angle_deg=0.0):
@@ -82,8 +83,9 @@ def test_initiation_only_at_allowed_points_then_extension(bar):
     # no initiation allowed, no crack: nothing happens however high the stress
     assert Fracture(bar, 1.0).step(st0, 100 * sigma) is st0
     seed = np.array([[X0, 0.5, 0.5]])
-    fr = Fracture(bar, (1.0, 10.0, 10.0), beta1=5.0, initiation_budget=1, seeds=seed,
-                  seed_radii=0.6 * H)
+    fr = Fracture(
+        bar, (1.0, 10.0, 10.0), beta1=5.0, initiation_budget=1, seeds=seed, seed_radii=0.6 * H
+    )
     st, hist = run(fr, st0, sigma, steps=6)
     first = hist[1].cut_cells
     assert len(first) == 1
@@ -121,8 +123,7 @@ def test_notched_bar_mode_one_cracks_straight_through(bar, angle):
 
 def test_no_crack_region_is_never_cut(bar):
     forbidden = centroids(bar)[:, 1] > 0.6
-    fr = Fracture(bar, (1.0, 10.0, 10.0), beta1=10.0, no_crack=forbidden,
-                  initiation_budget=None)
+    fr = Fracture(bar, (1.0, 10.0, 10.0), beta1=10.0, no_crack=forbidden, initiation_budget=None)
     st, _ = run(fr, notched(bar), uniaxial(bar, 1e6))
     assert len(st.cut_cells) > len(notched(bar).cut_cells)
     assert not forbidden[st.cut_cells].any()
@@ -136,8 +137,14 @@ def test_prescored_crack_follows_phi(bar):
         return p[:, 0] - (1.5 + 0.3 * np.sin(np.pi * p[:, 1]) * np.cos(np.pi * p[:, 2]) - 0.07)
 
     phi = phi_of(xv)
-    fr = Fracture(bar, 1.0, prescore_phi=phi, initiation_budget=1,
-                  seeds=[[1.5 + 0.3 - 0.07, 0.5, 0.5]], seed_radii=1.5 * H)
+    fr = Fracture(
+        bar,
+        1.0,
+        prescore_phi=phi,
+        initiation_budget=1,
+        seeds=[[1.5 + 0.3 - 0.07, 0.5, 0.5]],
+        seed_radii=1.5 * H,
+    )
     st, _ = run(fr, CutState.empty(bar), uniaxial(bar, 2.0))
     cut = st.cut_cells
     assert len(cut) > 20
@@ -173,8 +180,16 @@ def test_grain_bias_decides_the_crack_direction():
     x, cells = rectangle_triangles((12, 12))
     pm = ParentMesh.from_arrays(x, cells)
     sigma = np.tile(np.eye(2) * 0.5, (pm.num_cells, 1, 1))  # below threshold alone
-    fr = Fracture(pm, 1.0, beta2=2.0, grain=[0.0, 1.0], initiation_budget=1,
-                  seeds=[[0.5, 0.5]], seed_radii=0.1, min_quality=0.6)
+    fr = Fracture(
+        pm,
+        1.0,
+        beta2=2.0,
+        grain=[0.0, 1.0],
+        initiation_budget=1,
+        seeds=[[0.5, 0.5]],
+        seed_radii=0.1,
+        min_quality=0.6,
+    )
     st, _ = run(fr, CutState.empty(pm), sigma, steps=30)
     assert len(st.cut_cells) >= 6
     _, n = cut_normals(st)
@@ -192,23 +207,26 @@ def test_per_cell_thresholds(bar):
     assert len(added) > 0 and (centroids(bar)[added, 1] < 0.6 + H).all()
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"tensile_threshold": 0.0}, "tensile_threshold"),
-    ({"tensile_threshold": (1.0, -2.0)}, "tensile_threshold"),
-    ({"tensile_threshold": (1.0, 2.0, 3.0, 4.0)}, "tensile_threshold"),
-    ({"compressive_threshold": -1.0}, "compressive_threshold"),
-    ({"grain": [0.0, 0.0, 0.0]}, "grain"),
-    ({"grain": [1.0, 0.0]}, "grain"),
-    ({"beta1": np.ones(5)}, "beta1"),
-    ({"prescore_phi": np.ones(7)}, "prescore_phi"),
-    ({"no_crack": np.ones(3, dtype=bool)}, "no_crack"),
-    ({"initiation_budget": -1}, "initiation_budget"),
-    ({"seeds": [[0.0, 0.0, 0.0]]}, "seed_radii"),
-    ({"seeds": [[0.0, 0.0, 0.0]], "seed_radii": 0.0}, "seed_radii"),
-    ({"passes": -1}, "passes"),
-    ({"min_quality": 2.0}, "min_quality"),
-    ({"bias_adjacency": "vertex"}, "bias_adjacency"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"tensile_threshold": 0.0}, "tensile_threshold"),
+        ({"tensile_threshold": (1.0, -2.0)}, "tensile_threshold"),
+        ({"tensile_threshold": (1.0, 2.0, 3.0, 4.0)}, "tensile_threshold"),
+        ({"compressive_threshold": -1.0}, "compressive_threshold"),
+        ({"grain": [0.0, 0.0, 0.0]}, "grain"),
+        ({"grain": [1.0, 0.0]}, "grain"),
+        ({"beta1": np.ones(5)}, "beta1"),
+        ({"prescore_phi": np.ones(7)}, "prescore_phi"),
+        ({"no_crack": np.ones(3, dtype=bool)}, "no_crack"),
+        ({"initiation_budget": -1}, "initiation_budget"),
+        ({"seeds": [[0.0, 0.0, 0.0]]}, "seed_radii"),
+        ({"seeds": [[0.0, 0.0, 0.0]], "seed_radii": 0.0}, "seed_radii"),
+        ({"passes": -1}, "passes"),
+        ({"min_quality": 2.0}, "min_quality"),
+        ({"bias_adjacency": "vertex"}, "bias_adjacency"),
+    ],
+)
 def test_bad_options_raise(bar, kwargs, name):
     kw = {"tensile_threshold": 1.0}
     kw.update(kwargs)

@@ -36,9 +36,14 @@ def _sigma(num_cells, gdim, s=2.0, angle_deg=20.0):
 
 def _options(pm, h):
     cen = pm.x[pm.cells].mean(axis=1)
-    return dict(tensile_threshold=(1.0, 10.0, 10.0), beta1=10.0,
-                initiation_budget=1, seeds=[[0.25] + [0.5] * (pm.gdim - 1)],
-                seed_radii=1.5 * h, no_crack=cen[:, 1] > 0.7 - 1e-9)
+    return dict(
+        tensile_threshold=(1.0, 10.0, 10.0),
+        beta1=10.0,
+        initiation_budget=1,
+        seeds=[[0.25] + [0.5] * (pm.gdim - 1)],
+        seed_radii=1.5 * h,
+        no_crack=cen[:, 1] > 0.7 - 1e-9,
+    )
 
 
 def _edge_lams(pm, state, vertex_gid):
@@ -66,8 +71,7 @@ def test_same_cuts_on_any_number_of_ranks(comm, assert_all, kind):
     ref_summary = build_topology(state).summary()
     assert fr.initiations_used == 1
 
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               c if comm.rank == 0 else None)
+    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
     body._after(body._apply(_notch, x0))
     lp = body.local.parent
     fb = Fracture(lp, **_options(lp, h))
@@ -92,8 +96,7 @@ def test_same_cuts_on_any_number_of_ranks(comm, assert_all, kind):
 
 def test_bad_sigma_raises_on_every_rank(comm):
     (x, c), h = _arrays("tri")
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               c if comm.rank == 0 else None)
+    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
     fb = Fracture(body.local.parent, 1.0)
     with pytest.raises(ValueError, match="sigma_cells"):
         fracture_body_step(body, fb, np.zeros((1, 2, 2)))
@@ -115,8 +118,15 @@ def test_grain_regions_and_seed_budgets_same_on_any_number_of_ranks(comm, assert
     F = np.tile([[1.0, 0.2], [0.0, 1.0]], (pm.num_cells, 1, 1))
 
     def opts(tensor):
-        return dict(tensile_threshold=(1.0, 10.0), beta2=2.0, grain=tensor, seeds=seeds,
-                    seed_radii=0.07, seed_budget=1, initiation_budget=None)
+        return dict(
+            tensile_threshold=(1.0, 10.0),
+            beta2=2.0,
+            grain=tensor,
+            seeds=seeds,
+            seed_radii=0.07,
+            seed_budget=1,
+            initiation_budget=None,
+        )
 
     sig = np.tile(0.5 * np.eye(2), (pm.num_cells, 1, 1))
     fr = Fracture(pm, **opts(field.tensor))
@@ -129,8 +139,7 @@ def test_grain_regions_and_seed_budgets_same_on_any_number_of_ranks(comm, assert
     ref_cells = set(state.cut_cells.tolist())
     assert len(ref_cells) > 10 and fr.region_used.tolist() == [1, 1]
 
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               c if comm.rank == 0 else None)
+    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
     lp = body.local.parent
     gid = body.local.cell_gid  # per-cell options: the global field, by global id
     fb = Fracture(lp, **opts(field.tensor[gid]))

@@ -77,8 +77,7 @@ def test_smoothing_blends_only_near_region_boundaries(square):
     assert (field.strength > 0.5 - 1e-12).all()
     # directions are unit and agree with the region's own direction in the interior
     assert np.allclose(np.linalg.norm(field.direction, axis=1), 1.0)
-    assert (np.einsum("ij,j->i", field.direction[deep & (cen[:, 0] < 0.5)], dirs[0])
-            > 0.999).all()
+    assert (np.einsum("ij,j->i", field.direction[deep & (cen[:, 0] < 0.5)], dirs[0]) > 0.999).all()
 
 
 def test_grain_field_decides_crack_directions_per_region(square):
@@ -87,8 +86,17 @@ def test_grain_field_decides_crack_directions_per_region(square):
     dirs = np.array([[np.cos(a), np.sin(a)], [np.cos(a), -np.sin(a)]])
     field = grain_regions(square, seeds, dirs, passes=1)
     sigma = np.tile(0.5 * np.eye(2), (square.num_cells, 1, 1))  # below threshold alone
-    fr = Fracture(square, (1.0, 10.0), beta2=2.0, grain=field, seeds=seeds,
-                  seed_radii=0.06, seed_budget=1, initiation_budget=None, min_quality=0.6)
+    fr = Fracture(
+        square,
+        (1.0, 10.0),
+        beta2=2.0,
+        grain=field,
+        seeds=seeds,
+        seed_radii=0.06,
+        seed_budget=1,
+        initiation_budget=None,
+        min_quality=0.6,
+    )
     st = run(fr, CutState.empty(square), sigma)
     assert fr.initiations_used == 2 and fr.region_used.tolist() == [1, 1]
     cells, n = cut_normals(st)
@@ -104,8 +112,9 @@ def test_region_budgets(square):
     regions = np.where(cen[:, 0] < 0.5, 0, 1)
     regions[cen[:, 1] > 0.8] = -1  # no crack starts here
     sigma = np.tile(np.diag([2.0, 0.0]), (square.num_cells, 1, 1))
-    fr = Fracture(square, 1.0, initiation_budget=None, initiation_regions=regions,
-                  region_budgets=[2, 3])
+    fr = Fracture(
+        square, 1.0, initiation_budget=None, initiation_regions=regions, region_budgets=[2, 3]
+    )
     st = fr.step(CutState.empty(square), sigma)
     got = regions[st.cut_cells]
     assert sorted(got.tolist()) == [0, 0, 1, 1, 1]
@@ -113,8 +122,7 @@ def test_region_budgets(square):
     # the global budget caps on top of the regions', largest excess first
     s2 = sigma.copy()
     s2[:, 0, 0] += 0.01 * cen[:, 0]
-    fr = Fracture(square, 1.0, initiation_budget=2, initiation_regions=regions,
-                  region_budgets=5)
+    fr = Fracture(square, 1.0, initiation_budget=2, initiation_regions=regions, region_budgets=5)
     st = fr.step(CutState.empty(square), s2)
     assert len(st.cut_cells) == 2 and (regions[st.cut_cells] == 1).all()
     empty = CutState.empty(square)
@@ -139,12 +147,11 @@ def test_grain_follows_a_shear_in_world_space(square):
     # grain planes x = const; the shear x' = x + y maps them to x' - y' = const
     F = np.tile([[1.0, 1.0], [0.0, 1.0]], (square.num_cells, 1, 1))
     sigma = np.zeros((square.num_cells, 2, 2))
-    kw = dict(beta2=2.0, grain=[1.0, 0.0], initiation_budget=1, seeds=[[0.5, 0.5]],
-              seed_radii=0.1)
-    st = Fracture(square, 1.0, **kw).step(CutState.empty(square), sigma,
-                                          deformation_gradient=F)
+    kw = dict(beta2=2.0, grain=[1.0, 0.0], initiation_budget=1, seeds=[[0.5, 0.5]], seed_radii=0.1)
+    st = Fracture(square, 1.0, **kw).step(CutState.empty(square), sigma, deformation_gradient=F)
     rest = Fracture(square, 1.0, grain_world=False, **kw).step(
-        CutState.empty(square), sigma, deformation_gradient=F)
+        CutState.empty(square), sigma, deformation_gradient=F
+    )
     _, n_world = cut_normals(st)
     _, n_rest = cut_normals(rest)
     assert abs(n_rest[0] @ [1.0, 0.0]) > 0.99
@@ -185,37 +192,47 @@ def test_shell_normal_is_projected_onto_the_triangle(amplitude):
     assert (np.abs(np.einsum("ij,ij->i", n, tn[cut])) < 1e-9).all()  # in the sheet
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"initiation_regions": np.zeros(3, dtype=int), "region_budgets": 1},
-     "initiation_regions"),
-    ({"initiation_regions": "square", "region_budgets": 1}, "initiation_regions"),
-    ({"initiation_regions": -2}, "initiation_regions"),
-    ({"initiation_regions": 0}, "region_budgets"),
-    ({"initiation_regions": 3, "region_budgets": [1, 2]}, "region_budgets"),
-    ({"initiation_regions": 0, "region_budgets": -1}, "region_budgets"),
-    ({"region_budgets": 1}, "region_budgets"),
-    ({"seed_budget": 1}, "seed_budget"),
-    ({"grain": np.zeros((4, 2, 2))}, "grain"),
-    ({"grain": np.zeros((5, 2))}, "grain"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"initiation_regions": np.zeros(3, dtype=int), "region_budgets": 1}, "initiation_regions"),
+        ({"initiation_regions": "square", "region_budgets": 1}, "initiation_regions"),
+        ({"initiation_regions": -2}, "initiation_regions"),
+        ({"initiation_regions": 0}, "region_budgets"),
+        ({"initiation_regions": 3, "region_budgets": [1, 2]}, "region_budgets"),
+        ({"initiation_regions": 0, "region_budgets": -1}, "region_budgets"),
+        ({"region_budgets": 1}, "region_budgets"),
+        ({"seed_budget": 1}, "seed_budget"),
+        ({"grain": np.zeros((4, 2, 2))}, "grain"),
+        ({"grain": np.zeros((5, 2))}, "grain"),
+    ],
+)
 def test_bad_region_and_grain_options_raise(square, kwargs, name):
     nc = square.num_cells
-    kw = {k: (np.full(nc, v, dtype=np.int64) if k == "initiation_regions"
-              and np.ndim(v) == 0 and not isinstance(v, str) else v)
-          for k, v in kwargs.items()}
+    kw = {
+        k: (
+            np.full(nc, v, dtype=np.int64)
+            if k == "initiation_regions" and np.ndim(v) == 0 and not isinstance(v, str)
+            else v
+        )
+        for k, v in kwargs.items()
+    }
     if name == "grain" and np.shape(kw["grain"])[0] == 5:
         kw["grain"] = np.zeros((nc, 2))
     with pytest.raises(ValueError, match=name):
         Fracture(square, 1.0, **kw)
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"seeds": np.zeros((2, 3))}, "seeds"),
-    ({"seeds": np.array([10 ** 6])}, "seeds"),
-    ({"directions": [[1.0, 0.0]]}, "directions"),
-    ({"directions": [[1.0, 0.0], [0.0, 0.0]]}, "directions"),
-    ({"passes": -1}, "passes"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"seeds": np.zeros((2, 3))}, "seeds"),
+        ({"seeds": np.array([10**6])}, "seeds"),
+        ({"directions": [[1.0, 0.0]]}, "directions"),
+        ({"directions": [[1.0, 0.0], [0.0, 0.0]]}, "directions"),
+        ({"passes": -1}, "passes"),
+    ],
+)
 def test_bad_grain_regions_raise(square, kwargs, name):
     kw = {"seeds": np.array([[0.2, 0.2], [0.8, 0.8]]), "directions": [[1.0, 0.0], [0.0, 1.0]]}
     kw.update(kwargs)
@@ -226,5 +243,8 @@ def test_bad_grain_regions_raise(square, kwargs, name):
 def test_bad_deformation_gradient_raises(square):
     fr = Fracture(square, 1.0, grain=[1.0, 0.0], beta2=1.0)
     with pytest.raises(ValueError, match="deformation_gradient"):
-        fr.step(CutState.empty(square), np.zeros((square.num_cells, 2, 2)),
-                deformation_gradient=np.zeros((3, 2, 2)))
+        fr.step(
+            CutState.empty(square),
+            np.zeros((square.num_cells, 2, 2)),
+            deformation_gradient=np.zeros((3, 2, 2)),
+        )

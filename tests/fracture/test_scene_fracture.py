@@ -4,6 +4,8 @@ serially and on 2 and 3 ranks."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -23,8 +25,7 @@ SPEED = 0.05  # m/s per grip
 
 def _body(comm):
     x, c = rectangle_triangles((NX, NY), (W, H))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               c if comm.rank == 0 else None)
+    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
 
     def notch(st):
         xv = st.parent.x[st.parent.cells]
@@ -40,9 +41,16 @@ def _body(comm):
 def _scene(body, fracture, plasticity):
     top = Grip(lambda X: X[:, 1] > H - 1e-9, 0.0, velocity=(0.0, SPEED))
     bottom = Grip(lambda X: X[:, 1] < 1e-9, 0.0, velocity=(0.0, -SPEED))
-    return Scene(body, NeoHookean(E=E, nu=0.3, density=1000.0), BackwardEuler(rtol=1e-8),
-                 dt=0.1, plasticity=plasticity, grips=[top, bottom], pc="lu",
-                 fracture=fracture)
+    return Scene(
+        body,
+        NeoHookean(E=E, nu=0.3, density=1000.0),
+        BackwardEuler(rtol=1e-8),
+        dt=0.1,
+        plasticity=plasticity,
+        grips=[top, bottom],
+        pc="lu",
+        fracture=fracture,
+    )
 
 
 @pytest.mark.mpi(2, 3)
@@ -58,12 +66,15 @@ def test_ductile_slab_yields_before_it_tears(comm, assert_all):
     ev = fr.events
     assert_all(len(ev) > 0, "no fracture event")
     first = ev[0]
-    assert_all(first.step > 1 and first.max_plastic_strain > 0.0,
-               f"first fracture at step {first.step}, plastic strain "
-               f"{first.max_plastic_strain}")
+    assert_all(
+        first.step > 1 and first.max_plastic_strain > 0.0,
+        f"first fracture at step {first.step}, plastic strain {first.max_plastic_strain}",
+    )
     assert_all(ev[-1].fragments == 2, f"{body.summary()}")
-    assert_all(all(b.cut_cells > a.cut_cells for a, b in zip(ev, ev[1:])),
-               "an event without new cuts")
+    assert_all(
+        all(b.cut_cells > a.cut_cells for a, b in itertools.pairwise(ev)),
+        "an event without new cuts",
+    )
     lp = body.local.parent
     own = np.flatnonzero((body.state.mask != 0) & body.local.owned)
     off = np.abs(lp.x[lp.cells[own]].mean(axis=1)[:, 1] - Y0).max(initial=0.0)
@@ -92,10 +103,13 @@ def test_cauchy_stress_of_the_elastic_part(comm):
     assert (sys.plastic.plastic_strain > 0).any() or comm.size > 1
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"stress": "piola"}, "stress"),
-    ({"every": 0}, "every"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"stress": "piola"}, "stress"),
+        ({"every": 0}, "every"),
+    ],
+)
 def test_bad_scene_fracture_options(kwargs, name):
     from vnode_dolfinx.core import ParentMesh
 

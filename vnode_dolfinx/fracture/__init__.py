@@ -12,13 +12,31 @@ from .criterion import cut_normals, propagation_direction, rankine, smooth_stres
 from .fracture import Decisions, Fracture
 from .grain import GrainField, grain_regions, seed_cells, world_grain
 
-__all__ = ["Fracture", "Decisions", "smooth_stress", "rankine", "cut_normals",
-           "propagation_direction", "GrainField", "grain_regions", "seed_cells",
-           "world_grain", "fracture_body_step", "SceneFracture", "FractureEvent",
-           "replicas_to_parent", "small_strain_parent_stress"]
+__all__ = [
+    "Fracture",
+    "Decisions",
+    "smooth_stress",
+    "rankine",
+    "cut_normals",
+    "propagation_direction",
+    "GrainField",
+    "grain_regions",
+    "seed_cells",
+    "world_grain",
+    "fracture_body_step",
+    "SceneFracture",
+    "FractureEvent",
+    "replicas_to_parent",
+    "small_strain_parent_stress",
+]
 
-_LAZY = {"fracture_body_step": "body", "SceneFracture": "scene", "FractureEvent": "scene",
-         "replicas_to_parent": "stress", "small_strain_parent_stress": "stress"}
+_LAZY = {
+    "fracture_body_step": "body",
+    "SceneFracture": "scene",
+    "FractureEvent": "scene",
+    "replicas_to_parent": "stress",
+    "small_strain_parent_stress": "stress",
+}
 
 
 def __getattr__(name):

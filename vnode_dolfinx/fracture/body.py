@@ -49,8 +49,9 @@ def owner_to_ghost(body, values: npt.NDArray) -> npt.NDArray:
     return out
 
 
-def _apply_global(state: CutState, cell_gid, vertex_gid, cgid, bits, e_vgid, e_lam, e_key
-                  ) -> CutState:
+def _apply_global(
+    state: CutState, cell_gid, vertex_gid, cgid, bits, e_vgid, e_lam, e_key
+) -> CutState:
     """Apply globally numbered decisions to a local state (same arguments on every
     rank)."""
     parent = state.parent
@@ -70,15 +71,25 @@ def _apply_global(state: CutState, cell_gid, vertex_gid, cgid, bits, e_vgid, e_l
     eok = vok & (ekey[o][pos] == want)
     eid = o[pos]
     m, p = int(here.sum()), int(eok.sum())
-    dec = Decisions(cells=ci[here], bits=bits[here], excess=np.zeros(m),
-                    initiation=np.zeros(m, dtype=bool), edge_ids=eid[eok],
-                    edge_lam=e_lam[eok], edge_cell=np.zeros(p, dtype=np.int64),
-                    edge_existing=e_key[eok] < 0)
+    dec = Decisions(
+        cells=ci[here],
+        bits=bits[here],
+        excess=np.zeros(m),
+        initiation=np.zeros(m, dtype=bool),
+        edge_ids=eid[eok],
+        edge_lam=e_lam[eok],
+        edge_cell=np.zeros(p, dtype=np.int64),
+        edge_existing=e_key[eok] < 0,
+    )
     return Fracture.apply(state, dec, edge_key=e_key[eok])
 
 
-def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike,
-                       deformation_gradient: npt.ArrayLike | None = None):
+def fracture_body_step(
+    body,
+    fracture: Fracture,
+    sigma_cells: npt.ArrayLike,
+    deformation_gradient: npt.ArrayLike | None = None,
+):
     """One fracture step on a distributed body (collective).
 
     Args:
@@ -123,8 +134,11 @@ def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike,
 
     # initiation budget, the same choice on every rank
     ini = np.flatnonzero(dec.initiation)
-    reg = (np.zeros(len(ini), dtype=np.int64) if fracture.region is None
-           else fracture.region[dec.cells[ini]])
+    reg = (
+        np.zeros(len(ini), dtype=np.int64)
+        if fracture.region is None
+        else fracture.region[dec.cells[ini]]
+    )
     parts = body.comm.allgather((loc.cell_gid[dec.cells[ini]], dec.excess[ini], reg))
     g = np.concatenate([p[0] for p in parts]).astype(np.int64)
     ex = np.concatenate([p[1] for p in parts])
@@ -155,6 +169,7 @@ def fracture_body_step(body, fracture: Fracture, sigma_cells: npt.ArrayLike,
     oe = np.lexsort((ek, evg[:, 1], evg[:, 0]))
     if len(cg) == 0:
         return None
+
     def fracture_cuts(state, cgid, b, e_vgid, e_lam, e_key):
         return _apply_global(state, loc.cell_gid, vg, cgid, b, e_vgid, e_lam, e_key)
 

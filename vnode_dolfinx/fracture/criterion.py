@@ -44,8 +44,9 @@ def _opt_error(name: str, msg: str) -> ValueError:
     return ValueError(f"{name}: {msg}")
 
 
-def per_cell(name: str, value, num_cells: int, *, positive: bool = False,
-             allow_none: bool = False) -> npt.NDArray[np.float64] | None:
+def per_cell(
+    name: str, value, num_cells: int, *, positive: bool = False, allow_none: bool = False
+) -> npt.NDArray[np.float64] | None:
     """A scalar or ``(num_cells,)`` option as a ``(num_cells,)`` array.
 
     Raises:
@@ -64,13 +65,17 @@ def per_cell(name: str, value, num_cells: int, *, positive: bool = False,
     if not np.isfinite(a).all():
         raise _opt_error(name, "must be finite")
     if positive and (a <= 0).any():
-        raise _opt_error(name, f"must be positive, got {float(a[a <= 0][0])!r} "
-                               f"(cell {int(np.flatnonzero(a <= 0)[0])})")
+        raise _opt_error(
+            name,
+            f"must be positive, got {float(a[a <= 0][0])!r} "
+            f"(cell {int(np.flatnonzero(a <= 0)[0])})",
+        )
     return a
 
 
-def per_cut_threshold(name: str, value, num_cells: int, max_cuts: int,
-                      allow_none: bool = False) -> npt.NDArray[np.float64] | None:
+def per_cut_threshold(
+    name: str, value, num_cells: int, max_cuts: int, allow_none: bool = False
+) -> npt.NDArray[np.float64] | None:
     """A threshold per cut number as a ``(num_cells, max_cuts)`` array.
 
     ``value`` is a scalar (all cuts), a sequence of 1 to 3 values (first, second,
@@ -89,21 +94,26 @@ def per_cut_threshold(name: str, value, num_cells: int, max_cuts: int,
         a = np.full((num_cells, max_cuts), float(a))
     elif a.ndim == 1:
         if not 1 <= len(a) <= 3:
-            raise _opt_error(name, f"a threshold per cut number needs 1 to 3 values "
-                                   f"(first, second, third cut), got {len(a)}")
+            raise _opt_error(
+                name,
+                f"a threshold per cut number needs 1 to 3 values "
+                f"(first, second, third cut), got {len(a)}",
+            )
         a = np.r_[a, np.full(max(max_cuts - len(a), 0), a[-1])][:max_cuts]
         a = np.broadcast_to(a, (num_cells, max_cuts)).copy()
     elif a.shape != (num_cells, max_cuts):
-        raise _opt_error(name, f"must be a scalar, a sequence per cut number or have shape "
-                               f"({num_cells}, {max_cuts}), got {a.shape}")
+        raise _opt_error(
+            name,
+            f"must be a scalar, a sequence per cut number or have shape "
+            f"({num_cells}, {max_cuts}), got {a.shape}",
+        )
     if not np.isfinite(a).all() or (a <= 0).any():
         bad = a[~(np.isfinite(a) & (a > 0))][0]
         raise _opt_error(name, f"thresholds must be positive and finite, got {float(bad)!r}")
     return a
 
 
-def unit_directions(name: str, value, num_cells: int, gdim: int
-                    ) -> npt.NDArray[np.float64] | None:
+def unit_directions(name: str, value, num_cells: int, gdim: int) -> npt.NDArray[np.float64] | None:
     """A direction ``(gdim,)`` or per cell ``(num_cells, gdim)``, normalised.
 
     Raises:
@@ -115,8 +125,7 @@ def unit_directions(name: str, value, num_cells: int, gdim: int
     if a.shape == (gdim,):
         a = np.broadcast_to(a, (num_cells, gdim)).copy()
     if a.shape != (num_cells, gdim):
-        raise _opt_error(name, f"must have shape ({gdim},) or ({num_cells}, {gdim}), got "
-                               f"{a.shape}")
+        raise _opt_error(name, f"must have shape ({gdim},) or ({num_cells}, {gdim}), got {a.shape}")
     ln = np.linalg.norm(a, axis=1)
     bad = ~np.isfinite(ln) | (ln <= 1e-300)
     if bad.any():
@@ -133,9 +142,13 @@ def face_adjacency(parent: ParentMesh) -> sp.csr_matrix:
     return sp.csr_matrix((data, (np.r_[a, b], np.r_[b, a])), shape=(n, n))
 
 
-def smooth_stress(parent: ParentMesh, sigma: npt.ArrayLike, passes: int = 4,
-                  weight: npt.ArrayLike | None = None, exchange=None
-                  ) -> npt.NDArray[np.float64]:
+def smooth_stress(
+    parent: ParentMesh,
+    sigma: npt.ArrayLike,
+    passes: int = 4,
+    weight: npt.ArrayLike | None = None,
+    exchange=None,
+) -> npt.NDArray[np.float64]:
     """Volume-weighted averaging of cell stresses over face neighbours.
 
     One pass: ``s_c <- (w_c s_c + sum_n w_n s_n) / (w_c + sum_n w_n)`` over the face
@@ -190,8 +203,9 @@ def _bit_edge_order(tab) -> list[npt.NDArray[np.int64]]:
     return out
 
 
-def _normals_from_points(parent: ParentMesh, cells: npt.NDArray[np.int64], bit: int,
-                         P: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+def _normals_from_points(
+    parent: ParentMesh, cells: npt.NDArray[np.int64], bit: int, P: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
     """Unit normals ``(m, gdim)`` of cut type ``bit`` from its edge points ``P``
     ``(m, n_bit_edges, gdim)`` (order of :func:`_bit_edge_order`)."""
     if parent.k == 4:
@@ -211,8 +225,9 @@ def _normals_from_points(parent: ParentMesh, cells: npt.NDArray[np.int64], bit: 
     return n / np.where(ln > 0, ln, 1.0)[:, None]
 
 
-def edge_points(parent: ParentMesh, cells: npt.NDArray[np.int64], lam_local: np.ndarray
-                ) -> npt.NDArray[np.float64]:
+def edge_points(
+    parent: ParentMesh, cells: npt.NDArray[np.int64], lam_local: np.ndarray
+) -> npt.NDArray[np.float64]:
     """``(m, n_local_edges, gdim)`` points at fractions ``lam_local`` ``(m, n_le)``
     measured from local vertex ``local_edges[:, 0]``."""
     le = parent.tables.local_edges
@@ -273,8 +288,9 @@ def crack_adjacency(state: CutState) -> sp.csr_matrix:
     return A
 
 
-def propagation_direction(state: CutState, adjacency: sp.csr_matrix | str | None = None
-                          ) -> npt.NDArray[np.float64]:
+def propagation_direction(
+    state: CutState, adjacency: sp.csr_matrix | str | None = None
+) -> npt.NDArray[np.float64]:
     """Propagation bias direction ``p`` per cell, ``(num_cells, gdim)``.
 
     For a cell without cuts, the unit sum of the normals of the cuts of its
@@ -319,9 +335,11 @@ def propagation_direction(state: CutState, adjacency: sp.csr_matrix | str | None
     return p
 
 
-def rankine(S: npt.NDArray[np.float64], tensile: npt.NDArray[np.float64],
-            compressive: npt.NDArray[np.float64] | None
-            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def rankine(
+    S: npt.NDArray[np.float64],
+    tensile: npt.NDArray[np.float64],
+    compressive: npt.NDArray[np.float64] | None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """The Rankine condition on biased tensors.
 
     Args:

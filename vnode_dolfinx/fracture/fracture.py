@@ -60,8 +60,10 @@ def _grain_tensor(grain, nc: int, gdim: int) -> npt.NDArray[np.float64] | None:
     a = np.asarray(grain, dtype=np.float64)
     if a.ndim == 3:
         if a.shape != (nc, gdim, gdim) or not np.isfinite(a).all():
-            raise ValueError(f"grain: a tensor field must be finite with shape ({nc}, "
-                             f"{gdim}, {gdim}), got {a.shape}")
+            raise ValueError(
+                f"grain: a tensor field must be finite with shape ({nc}, "
+                f"{gdim}, {gdim}), got {a.shape}"
+            )
         return 0.5 * (a + np.swapaxes(a, 1, 2))
     g = unit_directions("grain", a, nc, gdim)
     return g[:, :, None] * g[:, None, :]
@@ -71,18 +73,25 @@ def _regions(labels, budgets, nc: int):
     """Validated ``(nc,)`` region labels and ``(r,)`` budgets."""
     lab = np.asarray(labels)
     if lab.shape != (nc,) or not np.issubdtype(lab.dtype, np.integer):
-        raise ValueError(f"initiation_regions: must be integer labels of shape ({nc},) (one "
-                         f"per cell, -1 for none), got {lab.dtype} {lab.shape}")
+        raise ValueError(
+            f"initiation_regions: must be integer labels of shape ({nc},) (one "
+            f"per cell, -1 for none), got {lab.dtype} {lab.shape}"
+        )
     if (lab < -1).any():
         raise ValueError(f"initiation_regions: labels must be >= -1, got {int(lab.min())}")
     if budgets is None:
         raise ValueError("region_budgets: required with initiation_regions")
     b = np.asarray(budgets)
     nr = int(lab.max()) + 1 if nc else 0
-    if b.ndim > 1 or (b.ndim == 1 and len(b) < nr) or (
-            b.size and (not np.all(np.mod(b, 1) == 0) or (b < 0).any())):
-        raise ValueError(f"region_budgets: must be non-negative integers, a scalar or one "
-                         f"per region label (at least {nr}), got {b.tolist()!r}")
+    if (
+        b.ndim > 1
+        or (b.ndim == 1 and len(b) < nr)
+        or (b.size and (not np.all(np.mod(b, 1) == 0) or (b < 0).any()))
+    ):
+        raise ValueError(
+            f"region_budgets: must be non-negative integers, a scalar or one "
+            f"per region label (at least {nr}), got {b.tolist()!r}"
+        )
     return lab.astype(np.int64), b.astype(np.int64)
 
 
@@ -116,9 +125,16 @@ class Decisions:
         """The decisions of the cells where ``keep`` ``(m,)`` is True."""
         kc = self.cells[keep]
         ke = np.isin(self.edge_cell, kc)
-        return Decisions(kc, self.bits[keep], self.excess[keep], self.initiation[keep],
-                         self.edge_ids[ke], self.edge_lam[ke], self.edge_cell[ke],
-                         self.edge_existing[ke])
+        return Decisions(
+            kc,
+            self.bits[keep],
+            self.excess[keep],
+            self.initiation[keep],
+            self.edge_ids[ke],
+            self.edge_lam[ke],
+            self.edge_cell[ke],
+            self.edge_existing[ke],
+        )
 
 
 def _popcount(x: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -174,22 +190,40 @@ class Fracture:
             zero-length direction, an array of the wrong size, ...
     """
 
-    def __init__(self, parent: ParentMesh, tensile_threshold, *,
-                 compressive_threshold=None, passes: int = 4, beta0=1.0, beta1=0.0,
-                 beta2=0.0, grain=None, grain_world: bool = True,
-                 bias_adjacency: str = "crack", min_quality: float = 0.5,
-                 quad_penalty: float = 0.05, lam_clamp: float = 0.05,
-                 initiation_budget: int | None = 0, initiation_cells=None, seeds=None,
-                 seed_radii=None, initiation_regions=None, region_budgets=None,
-                 seed_budget: int | None = None, no_crack=None, prescore_phi=None,
-                 prescored=None):
+    def __init__(
+        self,
+        parent: ParentMesh,
+        tensile_threshold,
+        *,
+        compressive_threshold=None,
+        passes: int = 4,
+        beta0=1.0,
+        beta1=0.0,
+        beta2=0.0,
+        grain=None,
+        grain_world: bool = True,
+        bias_adjacency: str = "crack",
+        min_quality: float = 0.5,
+        quad_penalty: float = 0.05,
+        lam_clamp: float = 0.05,
+        initiation_budget: int | None = 0,
+        initiation_cells=None,
+        seeds=None,
+        seed_radii=None,
+        initiation_regions=None,
+        region_budgets=None,
+        seed_budget: int | None = None,
+        no_crack=None,
+        prescore_phi=None,
+        prescored=None,
+    ):
         self.parent = parent
         nc, gdim = parent.num_cells, parent.gdim
         self.max_cuts = 3 if parent.k == 4 else 2
-        self.tensile = per_cut_threshold("tensile_threshold", tensile_threshold, nc,
-                                         self.max_cuts)
-        self.compressive = per_cut_threshold("compressive_threshold", compressive_threshold,
-                                             nc, self.max_cuts, allow_none=True)
+        self.tensile = per_cut_threshold("tensile_threshold", tensile_threshold, nc, self.max_cuts)
+        self.compressive = per_cut_threshold(
+            "compressive_threshold", compressive_threshold, nc, self.max_cuts, allow_none=True
+        )
         if int(passes) != passes or passes < 0:
             raise ValueError(f"passes: must be a non-negative integer, got {passes!r}")
         self.passes = int(passes)
@@ -199,8 +233,7 @@ class Fracture:
         self.grain = _grain_tensor(grain, nc, gdim)
         self.grain_world = bool(grain_world)
         if bias_adjacency not in ("crack", "face"):
-            raise ValueError(f"bias_adjacency: must be 'crack' or 'face', got "
-                             f"{bias_adjacency!r}")
+            raise ValueError(f"bias_adjacency: must be 'crack' or 'face', got {bias_adjacency!r}")
         self.bias_adjacency = bias_adjacency
         if not 0.0 <= min_quality <= 1.0:
             raise ValueError(f"min_quality: must lie in [0, 1], got {min_quality!r}")
@@ -211,10 +244,13 @@ class Fracture:
         if not 0.0 < lam_clamp < 0.5:
             raise ValueError(f"lam_clamp: must lie in (0, 0.5), got {lam_clamp!r}")
         self.lam_clamp = float(lam_clamp)
-        if initiation_budget is not None and (int(initiation_budget) != initiation_budget
-                                              or initiation_budget < 0):
-            raise ValueError("initiation_budget: must be a non-negative integer or None, "
-                             f"got {initiation_budget!r}")
+        if initiation_budget is not None and (
+            int(initiation_budget) != initiation_budget or initiation_budget < 0
+        ):
+            raise ValueError(
+                "initiation_budget: must be a non-negative integer or None, "
+                f"got {initiation_budget!r}"
+            )
         self.initiation_budget = None if initiation_budget is None else int(initiation_budget)
         self.initiations_used = 0
         self.no_crack = self._mask("no_crack", no_crack)
@@ -245,34 +281,43 @@ class Fracture:
             if seeds is None:
                 raise ValueError("seed_budget: given without seeds")
             if initiation_regions is not None:
-                raise ValueError("seed_budget: give either seed_budget or "
-                                 "initiation_regions, not both")
+                raise ValueError(
+                    "seed_budget: give either seed_budget or initiation_regions, not both"
+                )
             initiation_regions = np.where(near, np.argmax(inball, axis=1), -1)
             region_budgets = np.full(len(s), seed_budget)
         if initiation_regions is not None:
-            self.region, self.region_budget = _regions(initiation_regions, region_budgets,
-                                                       nc)
+            self.region, self.region_budget = _regions(initiation_regions, region_budgets, nc)
             if self.region_budget.ndim == 0:  # the same budget for every label
                 self._region_scalar = int(self.region_budget)
-                self.region_budget = np.full(int(self.region.max()) + 1 if nc else 0,
-                                             self._region_scalar)
+                self.region_budget = np.full(
+                    int(self.region.max()) + 1 if nc else 0, self._region_scalar
+                )
             self.eligible = self.eligible & (self.region >= 0)
         elif region_budgets is not None:
             raise ValueError("region_budgets: given without initiation_regions")
-        self.region_used = (None if self.region_budget is None
-                            else np.zeros(self.region_budget.size, dtype=np.int64))
+        self.region_used = (
+            None
+            if self.region_budget is None
+            else np.zeros(self.region_budget.size, dtype=np.int64)
+        )
         self.phi = None
         self.prescored = np.zeros(nc, dtype=bool)
         if prescore_phi is not None:
             phi = np.asarray(prescore_phi, dtype=np.float64)
             if phi.shape != (parent.num_vertices,) or not np.isfinite(phi).all():
-                raise ValueError(f"prescore_phi: must be finite with shape "
-                                 f"({parent.num_vertices},) (one value per parent vertex), "
-                                 f"got {phi.shape}")
+                raise ValueError(
+                    f"prescore_phi: must be finite with shape "
+                    f"({parent.num_vertices},) (one value per parent vertex), "
+                    f"got {phi.shape}"
+                )
             self.phi = phi
             pv = phi[parent.cells]
-            self.prescored = ((pv > 0).any(axis=1) & (pv <= 0).any(axis=1)
-                              if prescored is None else self._mask("prescored", prescored))
+            self.prescored = (
+                (pv > 0).any(axis=1) & (pv <= 0).any(axis=1)
+                if prescored is None
+                else self._mask("prescored", prescored)
+            )
         elif prescored is not None:
             raise ValueError("prescored: given without prescore_phi")
         self._adj = face_adjacency(parent)
@@ -282,8 +327,10 @@ class Fracture:
             return np.zeros(self.parent.num_cells, dtype=bool)
         a = np.asarray(value)
         if a.shape != (self.parent.num_cells,):
-            raise ValueError(f"{name}: must have shape ({self.parent.num_cells},) (one "
-                             f"value per cell), got {a.shape}")
+            raise ValueError(
+                f"{name}: must have shape ({self.parent.num_cells},) (one "
+                f"value per cell), got {a.shape}"
+            )
         return a.astype(bool)
 
     # ------------------------------------------------------------ criterion
@@ -291,9 +338,12 @@ class Fracture:
         if state.parent is not self.parent:
             raise ValueError("state: belongs to a different parent mesh than this Fracture")
 
-    def biased(self, state: CutState, sigma_s: npt.NDArray[np.float64],
-               deformation_gradient: npt.NDArray[np.float64] | None = None
-               ) -> npt.NDArray[np.float64]:
+    def biased(
+        self,
+        state: CutState,
+        sigma_s: npt.NDArray[np.float64],
+        deformation_gradient: npt.NDArray[np.float64] | None = None,
+    ) -> npt.NDArray[np.float64]:
         """``(num_cells, d, d)`` the biased tensor ``beta0 s + beta1 p p^T + beta2 G``
         (``G = g g^T`` or the blended grain tensor, mapped by ``F^{-T} . F^{-1}`` when
         ``deformation_gradient`` ``(num_cells, d, d)`` is given and ``grain_world``)."""
@@ -308,9 +358,13 @@ class Fracture:
             S = S + self.beta2[:, None, None] * G
         return S
 
-    def evaluate(self, state: CutState, sigma_s: npt.NDArray[np.float64],
-                 active: npt.NDArray[np.bool_] | None = None,
-                 deformation_gradient: npt.NDArray[np.float64] | None = None) -> Decisions:
+    def evaluate(
+        self,
+        state: CutState,
+        sigma_s: npt.NDArray[np.float64],
+        active: npt.NDArray[np.bool_] | None = None,
+        deformation_gradient: npt.NDArray[np.float64] | None = None,
+    ) -> Decisions:
         """Decisions of every breaking cell (before the initiation budget).
 
         Args:
@@ -362,9 +416,11 @@ class Fracture:
             ext = hb.any(axis=1)
             Pn = P0[:, E]
             cnt = hb.sum(axis=1)
-            anchor = np.where((cnt > 0)[:, None],
-                              (Pn * hb[:, :, None]).sum(axis=1) / np.maximum(cnt, 1)[:, None],
-                              cen)
+            anchor = np.where(
+                (cnt > 0)[:, None],
+                (Pn * hb[:, :, None]).sum(axis=1) / np.maximum(cnt, 1)[:, None],
+                cen,
+            )
             den = np.einsum("mjd,md->mj", xb[:, E] - xa[:, E], n)
             num = np.einsum("mjd,md->mj", anchor[:, None, :] - xa[:, E], n)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -396,8 +452,9 @@ class Fracture:
             valid = nz & ((mask0[pre] & bits) == 0) & tab.allowed[mask0[pre] | bits, void0[pre]]
             pa, pb = pv[:, le[:, 0]], pv[:, le[:, 1]]
             with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.clip(np.nan_to_num(pa / (pa - pb), nan=0.5), self.lam_clamp,
-                            1 - self.lam_clamp)
+                t = np.clip(
+                    np.nan_to_num(pa / (pa - pb), nan=0.5), self.lam_clamp, 1 - self.lam_clamp
+                )
             need = ((tab.cut_edges[b_idx][:, None] >> np.arange(len(le))) & 1 == 1) & nz[:, None]
             t = np.where(need, np.where(has[pre], lamL[pre], t), np.nan)
             ext = (has[pre] & need).any(axis=1)
@@ -414,15 +471,23 @@ class Fracture:
         cv = parent.cells[cells]
         flip = cv[r, le[j, 0]] > cv[r, le[j, 1]]
         lam_g = np.where(flip, 1 - lamk[r, j], lamk[r, j])
-        return Decisions(cells=cells, bits=bits, excess=excess[cells],
-                         initiation=init[keep],
-                         edge_ids=parent.cell_edges[cells[r], j].astype(np.int64),
-                         edge_lam=lam_g, edge_cell=cells[r], edge_existing=hk[r, j])
+        return Decisions(
+            cells=cells,
+            bits=bits,
+            excess=excess[cells],
+            initiation=init[keep],
+            edge_ids=parent.cell_edges[cells[r], j].astype(np.int64),
+            edge_lam=lam_g,
+            edge_cell=cells[r],
+            edge_existing=hk[r, j],
+        )
 
-    def select_initiations(self, excess: npt.NDArray[np.float64],
-                           key: npt.NDArray[np.int64],
-                           region: npt.NDArray[np.int64] | None = None
-                           ) -> npt.NDArray[np.bool_]:
+    def select_initiations(
+        self,
+        excess: npt.NDArray[np.float64],
+        key: npt.NDArray[np.int64],
+        region: npt.NDArray[np.int64] | None = None,
+    ) -> npt.NDArray[np.bool_]:
         """Which initiation candidates get budget: the largest excess first, ties by
         ``key``, while their region's budget (``region`` ``(m,)`` labels, with
         ``initiation_regions``) and the global budget last; updates
@@ -454,8 +519,12 @@ class Fracture:
         return take
 
     @staticmethod
-    def apply(state: CutState, dec: Decisions, key: npt.NDArray[np.int64] | None = None,
-              edge_key: npt.NDArray[np.int64] | None = None) -> CutState:
+    def apply(
+        state: CutState,
+        dec: Decisions,
+        key: npt.NDArray[np.int64] | None = None,
+        edge_key: npt.NDArray[np.int64] | None = None,
+    ) -> CutState:
         """``state`` with the decided cuts.
 
         An edge's existing node is kept; a new node proposed for one edge by several
@@ -471,12 +540,17 @@ class Fracture:
         o = np.lexsort((k, dec.edge_ids))
         e = dec.edge_ids[o]
         first = np.r_[True, e[1:] != e[:-1]] if len(e) else np.zeros(0, dtype=bool)
-        return state.with_cuts(dec.cells, dec.bits, e[first], dec.edge_lam[o][first],
-                               on_conflict="skip")
+        return state.with_cuts(
+            dec.cells, dec.bits, e[first], dec.edge_lam[o][first], on_conflict="skip"
+        )
 
-    def step(self, state: CutState, sigma_cells: npt.ArrayLike,
-             key: npt.ArrayLike | None = None,
-             deformation_gradient: npt.ArrayLike | None = None) -> CutState:
+    def step(
+        self,
+        state: CutState,
+        sigma_cells: npt.ArrayLike,
+        key: npt.ArrayLike | None = None,
+        deformation_gradient: npt.ArrayLike | None = None,
+    ) -> CutState:
         """One fracture step.
 
         Args:
@@ -496,8 +570,9 @@ class Fracture:
             raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
         F = self.check_deformation_gradient(deformation_gradient)
         kk = np.arange(nc) if key is None else np.asarray(key, dtype=np.int64)
-        dec = self.evaluate(state, smooth_stress(self.parent, s, self.passes),
-                            deformation_gradient=F)
+        dec = self.evaluate(
+            state, smooth_stress(self.parent, s, self.passes), deformation_gradient=F
+        )
         dec = self._budget(dec, kk)
         return self.apply(state, dec, kk)
 
@@ -506,10 +581,12 @@ class Fracture:
         if n > self.region_used.size:
             if self._region_scalar is None:
                 raise ValueError(f"initiation_regions: label {n - 1} has no budget")
-            self.region_budget = np.r_[self.region_budget,
-                                       np.full(n - self.region_used.size, self._region_scalar)]
-            self.region_used = np.r_[self.region_used,
-                                     np.zeros(n - self.region_used.size, dtype=np.int64)]
+            self.region_budget = np.r_[
+                self.region_budget, np.full(n - self.region_used.size, self._region_scalar)
+            ]
+            self.region_used = np.r_[
+                self.region_used, np.zeros(n - self.region_used.size, dtype=np.int64)
+            ]
 
     def check_deformation_gradient(self, F) -> npt.NDArray[np.float64] | None:
         """``F`` as ``(num_cells, d, d)`` floats (None passes), or ValueError."""
@@ -518,8 +595,9 @@ class Fracture:
         nc, d = self.parent.num_cells, self.parent.gdim
         F = np.asarray(F, dtype=np.float64)
         if F.shape != (nc, d, d) or not np.isfinite(F).all():
-            raise ValueError(f"deformation_gradient: must be finite with shape ({nc}, {d}, "
-                             f"{d}), got {F.shape}")
+            raise ValueError(
+                f"deformation_gradient: must be finite with shape ({nc}, {d}, {d}), got {F.shape}"
+            )
         return F
 
     def _budget(self, dec: Decisions, key) -> Decisions:

@@ -48,8 +48,9 @@ class GrainField:
     strength: npt.NDArray[np.float64]
 
 
-def seed_cells(parent: ParentMesh, seeds: npt.ArrayLike, name: str = "seeds"
-               ) -> npt.NDArray[np.int64]:
+def seed_cells(
+    parent: ParentMesh, seeds: npt.ArrayLike, name: str = "seeds"
+) -> npt.NDArray[np.int64]:
     """Cells of seeds given as cell ids ``(k,)`` (integers) or positions ``(k, gdim)``
     (the cell whose centroid is nearest; ties by the smaller cell id).
 
@@ -65,8 +66,10 @@ def seed_cells(parent: ParentMesh, seeds: npt.ArrayLike, name: str = "seeds"
         return s.astype(np.int64)
     s = np.asarray(s, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != gdim or len(s) == 0:
-        raise ValueError(f"{name}: must be cell ids (k,) or positions (k, {gdim}) with k >= 1, "
-                         f"got shape {s.shape}")
+        raise ValueError(
+            f"{name}: must be cell ids (k,) or positions (k, {gdim}) with k >= 1, "
+            f"got shape {s.shape}"
+        )
     if not np.isfinite(s).all():
         raise ValueError(f"{name}: positions must be finite")
     cen = parent.x[parent.cells].mean(axis=1)
@@ -97,8 +100,9 @@ def _grow(parent: ParentMesh, cells: npt.NDArray[np.int64]) -> npt.NDArray[np.in
     return region
 
 
-def grain_regions(parent: ParentMesh, seeds: npt.ArrayLike, directions: npt.ArrayLike, *,
-                  passes: int = 2) -> GrainField:
+def grain_regions(
+    parent: ParentMesh, seeds: npt.ArrayLike, directions: npt.ArrayLike, *, passes: int = 2
+) -> GrainField:
     """Grain regions grown from seeds, blended by smoothing.
 
     Args:
@@ -117,13 +121,13 @@ def grain_regions(parent: ParentMesh, seeds: npt.ArrayLike, directions: npt.Arra
     k, gdim = len(cells), parent.gdim
     g = np.asarray(directions, dtype=np.float64)
     if g.shape != (k, gdim):
-        raise ValueError(f"directions: must have shape ({k}, {gdim}) (one per seed), got "
-                         f"{g.shape}")
+        raise ValueError(f"directions: must have shape ({k}, {gdim}) (one per seed), got {g.shape}")
     ln = np.linalg.norm(g, axis=1)
     bad = ~np.isfinite(ln) | (ln <= 1e-300)
     if bad.any():
-        raise ValueError(f"directions: direction {int(np.flatnonzero(bad)[0])} has zero "
-                         "length or is not finite")
+        raise ValueError(
+            f"directions: direction {int(np.flatnonzero(bad)[0])} has zero length or is not finite"
+        )
     if int(passes) != passes or passes < 0:
         raise ValueError(f"passes: must be a non-negative integer, got {passes!r}")
     g = g / ln[:, None]
@@ -139,12 +143,15 @@ def grain_regions(parent: ParentMesh, seeds: npt.ArrayLike, directions: npt.Arra
     # orient like the region's own direction (eigenvectors have no sign)
     ref = np.where(has[:, None], g[np.maximum(region, 0)], 0.0)
     sgn = np.where(np.einsum("ij,ij->i", direction, ref) < 0, -1.0, 1.0)
-    return GrainField(region=region, tensor=G, direction=direction * sgn[:, None],
-                      strength=np.maximum(val[:, -1], 0.0))
+    return GrainField(
+        region=region,
+        tensor=G,
+        direction=direction * sgn[:, None],
+        strength=np.maximum(val[:, -1], 0.0),
+    )
 
 
-def world_grain(G: npt.NDArray[np.float64], F: npt.NDArray[np.float64]
-                ) -> npt.NDArray[np.float64]:
+def world_grain(G: npt.NDArray[np.float64], F: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Grain tensors mapped to the deformed body: ``F^{-T} G F^{-1}``, rescaled to the
     trace of ``G`` (for ``G = g g^T``: ``n n^T`` with ``n = F^{-T} g / |F^{-T} g|``).
 

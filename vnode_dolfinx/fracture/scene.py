@@ -61,13 +61,13 @@ class SceneFracture:
         ValueError: for a ``stress`` that is neither, or ``every`` < 1.
     """
 
-    def __init__(self, fracture: Fracture, stress: str | Callable = "cauchy", *,
-                 every: int = 1):
+    def __init__(self, fracture: Fracture, stress: str | Callable = "cauchy", *, every: int = 1):
         if not isinstance(fracture, Fracture):
             raise ValueError(f"fracture: must be a Fracture, got {type(fracture).__name__}")
         if not (callable(stress) or (isinstance(stress, str) and stress == "cauchy")):
-            raise ValueError(f"stress: must be 'cauchy' or a callable scene -> stress, got "
-                             f"{stress!r}")
+            raise ValueError(
+                f"stress: must be 'cauchy' or a callable scene -> stress, got {stress!r}"
+            )
         if int(every) != every or every < 1:
             raise ValueError(f"every: must be a positive integer, got {every!r}")
         self.fracture = fracture
@@ -102,8 +102,13 @@ class SceneFracture:
                 a = sys.plastic.plastic_strain[:n]
                 amax = float(a.max()) if n else 0.0
             amax = float(sys.comm.allreduce(amax, op=MPI.MAX))
-            self.events.append(FractureEvent(t=sys.t, step=sys.step_count,
-                                             cut_cells=int(s["cut_cells"]),
-                                             fragments=int(s["fragments"]),
-                                             max_plastic_strain=amax))
+            self.events.append(
+                FractureEvent(
+                    t=sys.t,
+                    step=sys.step_count,
+                    cut_cells=int(s["cut_cells"]),
+                    fragments=int(s["fragments"]),
+                    max_plastic_strain=amax,
+                )
+            )
         return tr

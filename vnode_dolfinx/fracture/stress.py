@@ -31,8 +31,7 @@ def replicas_to_parent(body, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
     nloc = msh.topology.index_map(msh.topology.dim).size_local
     v = np.asarray(values, dtype=np.float64)
     if v.shape[0] < nloc:
-        raise ValueError(f"values: need a row per owned simulation cell ({nloc}), got "
-                         f"{v.shape[0]}")
+        raise ValueError(f"values: need a row per owned simulation cell ({nloc}), got {v.shape[0]}")
     tail = v.shape[1:]
     flat = v[:nloc].reshape(nloc, -1)
     rep = body.cell_replica[:nloc]
@@ -46,8 +45,9 @@ def replicas_to_parent(body, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return (acc / np.where(ws > 0, ws, 1.0)[:, None]).reshape((npc, *tail))
 
 
-def small_strain_parent_stress(body, u, E: float, nu: float, plane_stress: bool = False
-                               ) -> npt.NDArray[np.float64]:
+def small_strain_parent_stress(
+    body, u, E: float, nu: float, plane_stress: bool = False
+) -> npt.NDArray[np.float64]:
     """Linear elastic stress per local parent cell (not collective).
 
     The stress ``2 mu eps(u) + lambda tr(eps(u)) I`` of each owned simulation cell (P1
