@@ -77,7 +77,7 @@ def parse_args(argv=None):
     )
     args = parser.parse_args(argv)
     if args.quick:
-        args.n = 12
+        args.n = 10
     return args
 
 
