@@ -179,3 +179,16 @@ def test_bad_input():
         be.barrier_potential(x[:-1])
     with pytest.raises(ValueError, match=r"shape \(n, 4, 3\)"):
         ipc.ipc_vertex_face(np.zeros((2, 3, 3)), np.zeros((2, 3, 3)))
+
+
+def test_doc_example_runs():
+    """The python block of the "ipctk backend" section of docs/collisions.md."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "collisions.md").read_text()
+    start = text.index("## ipctk backend\n")
+    section = text[start : text.find("\n## ", start + 1)]
+    blocks = re.findall(r"^```python\n(.*?)^```$", section, flags=re.S | re.M)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "docs/collisions.md", "exec"), {"__name__": "__doc_example__"})
