@@ -53,17 +53,28 @@ def _scene(body, fracture, plasticity):
     )
 
 
-@pytest.mark.mpi(2, 3)
-def test_ductile_slab_yields_before_it_tears(comm, assert_all):
+def _tear(comm):
     body = _body(comm)
-    notch_cells = body.summary()["cut_cells"]
     fr = SceneFracture(Fracture(body.local.parent, (1.2e5, 1e9), beta1=4.0e4))
     scene = _scene(body, fr, HenckyPlasticity(yield_strain=0.01, hardening=0.2))
     for _ in range(30):
         scene.step()
         if body.summary()["fragments"] == 2:
             break
-    ev = fr.events
+    return body, fr.events
+
+
+@pytest.mark.mpi(2, 3)
+def test_ductile_slab_yields_before_it_tears(comm, assert_all):
+    from mpi4py import MPI
+
+    notch_cells = _body(comm).summary()["cut_cells"]
+    body, ev = _tear(comm)
+    if comm.size > 1:  # the same events as a serial run
+        _, ref = _tear(MPI.COMM_SELF)
+        got = [(e.step, e.cut_cells, e.fragments) for e in ev]
+        want = [(e.step, e.cut_cells, e.fragments) for e in ref]
+        assert_all(got == want, f"{got} != serial {want}")
     assert_all(len(ev) > 0, "no fracture event")
     first = ev[0]
     assert_all(
