@@ -23,7 +23,9 @@
 #   update: real surface nodes first, then the embedded nodes, whose corrections go to
 #   their parents with the least-norm map, leaving real boundary parents alone unless
 #   they collided themselves, then re-interpolation;
-# - every saved frame checks that no surface vertex is inside an obstacle.
+# - every saved frame checks that no surface vertex is inside an obstacle, and, with
+#   the exact test of `collisions.intersect`, that no two surface triangles intersect
+#   (except at $t = 0$, where the two cut faces coincide).
 #
 # Outputs in `out_obstacles/`: `frame_*.png` (surface and obstacles), `surface.pvd`
 # (ParaView), `summary.json` (min signed distance over all frames, collision counts,
@@ -72,6 +74,7 @@ from vnode_dolfinx.collisions import (
     Sphere,
     linear_motion,
 )
+from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.dynamics import Gravity, PaperNewmark, Scene
 from vnode_dolfinx.physics import NeoHookean
 
@@ -263,6 +266,7 @@ def main(argv=None) -> dict:
         "gather_bytes": 0,
         "gather_seconds": 0.0,
         "frames": 0,
+        "intersecting_pairs": [],
     }
 
     def save(k: int) -> None:  # k: steps so far
@@ -276,6 +280,9 @@ def main(argv=None) -> dict:
         record["frames"] += 1
         record["surface_vertices"] = surf.num_vertices
         record["surface_faces"] = len(surf.faces)
+        # exact test: pairs of surface triangles that intersect (the two pieces are apart)
+        pairs = surface_self_intersections(surf.faces, _pad(surf.x))
+        record["intersecting_pairs"].append(int(len(pairs)))
         writer.write(body, t, sysm.u)
         if comm.rank == 0:
             render(
@@ -319,9 +326,17 @@ def main(argv=None) -> dict:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
         print(json.dumps(summary))
-    ok = summary["min_phi_frames"] >= -1e-8 and summary["hits"] > 0
+    # at t = 0 the two cut faces coincide (touching pairs); after the throw none intersect
+    ok = (
+        summary["min_phi_frames"] >= -1e-8
+        and summary["hits"] > 0
+        and not any(summary["intersecting_pairs"][1:])
+    )
     if not ok:
-        raise SystemExit(f"a surface vertex is inside an obstacle or nothing collided: {summary}")
+        raise SystemExit(
+            f"a surface vertex is inside an obstacle, surface triangles "
+            f"intersect, or nothing collided: {summary}"
+        )
     return summary
 
 

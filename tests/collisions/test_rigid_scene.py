@@ -198,3 +198,39 @@ def test_bad_parameters(kwargs, match):
     args = {"obstacles": [GROUND], **kwargs}
     with pytest.raises(ValueError, match=match):
         RigidCollider(**args)
+
+
+@pytest.mark.mpi(2, 3)
+def test_2d_body_cut_during_the_run_lands_on_the_ground(assert_all):
+    from vnode_dolfinx.bridge.cutbody import CutBody
+    from vnode_dolfinx.bridge.meshes import box_simplices
+    from vnode_dolfinx.dynamics import Gravity, PaperNewmark, Scene, ScheduledCut
+    from vnode_dolfinx.physics import NeoHookean
+
+    comm = MPI.COMM_WORLD
+    x, cells = box_simplices((8, 4), upper=(0.4, 0.2))
+    x = x + np.array([0.0, 0.003])
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    floor = Plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # 2D: evaluated in the plane z = 0
+    rc = RigidCollider(floor, friction=0.3, report_min_phi=True)
+    cut = ScheduledCut(0.01, lambda b: b.cut_plane((0.213, 0.0), (1.0, 0.4)))
+    scene = Scene(
+        body,
+        NeoHookean(E=1e5, nu=0.3, density=1e3),
+        PaperNewmark(),
+        dt=1e-3,
+        loads=[Gravity((0.0, -9.81))],
+        obstacles=[rc],
+        cuts=[cut],
+    )
+    worst, hits = np.inf, 0
+    for _ in range(50):
+        scene.step()
+        worst = min(worst, rc.stats.min_phi)
+        hits += rc.stats.real_hits + rc.stats.embedded_hits
+    smap = rc.surface_map(scene.system)
+    ok = cut.done and worst >= -1e-9 and hits > 0 and smap.faces.shape[1] == 2
+    ok = ok and bool((~smap.is_real).any())
+    assert_all(ok, f"cut {cut.done}, min phi {worst}, hits {hits}")
