@@ -8,15 +8,18 @@
 
 # # Brittle fracture of a notched beam in three-point bending
 #
-# This demo emphasizes: a crack that the stress field drives by itself. A beam of
-# tetrahedra with a notch in the middle of its lower face rests on two roller
-# supports and is pushed down in the middle of its upper face. Each load step is a
-# quasi-static equilibrium (`QuasiStatic` in the dynamics `Scene`, small-strain
-# elasticity); after each step `SceneFracture` tests the Cauchy stress
-# with the Rankine condition. The bending stress is largest at the notch tip, so the
-# crack starts there and runs up through the beam, one ring of cells per step,
-# until the beam is in two pieces. Nothing steers the crack but the stress and the
-# propagation bias: no initiation away from the notch is allowed.
+# This demo emphasizes: a crack that the stress field starts by itself. A beam of
+# tetrahedra with a notch in the middle of its lower face is supported at its ends
+# and pushed down in the middle of its upper face. Each load step is a quasi-static
+# equilibrium (`QuasiStatic` in the dynamics `Scene`, small-strain elasticity);
+# after each step `SceneFracture` tests the Cauchy stress with the Rankine
+# condition. The bending stress is largest at the notch tip, so the crack leaves the
+# notch there once the load is high enough (the cells at the notch get no bias: the
+# stress alone must break them). Once running, a strong propagation bias stands in
+# for the stress concentration at the crack tip that this coarse mesh does not
+# resolve, and carries the crack straight up through the compressed upper half, one
+# ring of cells per step, until the beam is in two pieces. No crack may start away
+# from the notch (initiation budget 0).
 #
 # ```
 # python demos/demo_three_point_bending.py             # writes out_three_point_bending/
