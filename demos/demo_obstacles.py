@@ -18,7 +18,7 @@
 #   Newmark scheme) onto a
 #   ball between them (the overhanging cut face of the right piece, made of embedded
 #   nodes, lands on it), a step (a box) and the ground plane; a kinematic tool (a
-#   capsule moving along $y$) sweeps the ground and shoves the right piece;
+#   pusher blade moving along $y$) sweeps the ground and shoves the right piece;
 # - `RigidCollider` collides the surface between the position and the velocity
 #   update: real surface nodes first, then the embedded nodes, whose corrections go to
 #   their parents with the least-norm map, leaving real boundary parents alone unless
@@ -67,7 +67,6 @@ from vnode_dolfinx.bridge.frames import FrameWriter
 from vnode_dolfinx.bridge.meshes import box_simplices
 from vnode_dolfinx.collisions import (
     Box,
-    Capsule,
     Moving,
     Plane,
     RigidCollider,
@@ -94,12 +93,12 @@ CUT_POINT, CUT_NORMAL = (0.205, 0.0, 0.16), (1.0, 0.1, -0.45)  # slanted: an ove
 THROW = 0.5  # m/s, the pieces are thrown apart along x at t = 0
 BALL = Sphere((0.205, 0.15, -0.03), 0.08)  # under the gap, its top 5 cm above the ground
 STEP = Box((0.42, -0.15, 0.0), (0.6, 0.45, 0.025))  # a step under the right piece
-TOOL_SPEED = 0.6  # m/s, the tool moves along +y
-TOOL_RADIUS = 0.02  # m
-TOOL_START = -0.12  # m, y of the tool's axis at t = 0
+TOOL_SPEED = 0.6  # m/s, the tool (a pusher blade) moves along +y
+TOOL_HALF = np.array([0.2, 0.012, 0.04])  # m, half sizes of the blade
+TOOL_START = -0.12  # m, y of the blade's centre at t = 0
 TOOL = Moving(
-    Capsule((0.35, 0.0, 0.0), (0.75, 0.0, 0.0), TOOL_RADIUS),
-    linear_motion((0.0, TOOL_SPEED, 0.0), offset=(0.0, TOOL_START, TOOL_RADIUS)),
+    Box.from_centre((0.55, 0.0, TOOL_HALF[2]), TOOL_HALF),
+    linear_motion((0.0, TOOL_SPEED, 0.0), offset=(0.0, TOOL_START, 0.0)),
 )
 # -
 
@@ -171,17 +170,11 @@ def render(path: Path, surf, t: float, title: str, tool: bool) -> None:
         ],
         (0.80, 0.40, 0.30, 1.0),
     )
-    if tool:  # the capsule as a tube of 8 strips
-        yt, r = TOOL_START + TOOL_SPEED * t, TOOL_RADIUS
-        a = np.linspace(0, 2 * np.pi, 9)
-        ring = np.column_stack([yt + r * np.cos(a), r + r * np.sin(a)])
-        add(
-            [
-                [(0.35, *ring[k]), (0.75, *ring[k]), (0.75, *ring[k + 1]), (0.35, *ring[k + 1])]
-                for k in range(8)
-            ],
-            (0.15, 0.15, 0.15, 1.0),
-        )
+    if tool:  # the blade at time t
+        c = np.array([0.55, TOOL_START + TOOL_SPEED * t, TOOL_HALF[2]])
+        t0, t1 = c - TOOL_HALF, c + TOOL_HALF
+        corners = np.array([[(t0, t1)[(i >> k) & 1][k] for k in range(3)] for i in range(8)])
+        add(list(corners[quads]), (0.15, 0.15, 0.15, 1.0))
     # the material surface, one colour per piece, shaded by orientation
     x, f = surf.x, surf.faces
     tri = x[f]
