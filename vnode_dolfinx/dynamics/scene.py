@@ -137,7 +137,8 @@ class Scene:
         track_surface: keep the embedded surface (:class:`EmbeddedNodes`) up to date.
         shell: a :class:`~vnode_dolfinx.shells.ShellModel`: run the body (triangles in
             3D) as a thin shell (:class:`~vnode_dolfinx.shells.ShellMechanics`; the
-            default ``pc`` becomes MUMPS LU, bending makes CG + GAMG slow).
+            default ``pc`` becomes MUMPS LU for implicit integrators and CG + Jacobi
+            for the paper's scheme: bending makes CG + GAMG slow).
         progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
     """
 
@@ -167,10 +168,13 @@ class Scene:
         else:  # a thin shell (triangles in 3D): imported only when a scene names one
             from vnode_dolfinx.shells.mechanics import ShellMechanics
 
+            # bending makes CG + GAMG slow: MUMPS for Newton, CG + Jacobi for the
+            # mass-dominated damping solves of the explicit scheme
+            explicit = isinstance(self.integrator, PaperNewmark)
+            shell_pc = pc if pc != "gamg" else ("jacobi" if explicit else "lu")
             self.system = ShellMechanics(body, material, shell, mass_rule=mass_rule,
                                          floor=floor, damping=damping, plasticity=plasticity,
-                                         loads=loads, grips=grips,
-                                         pc="lu" if pc == "gamg" else pc)
+                                         loads=loads, grips=grips, pc=shell_pc)
         self.cuts = list(cuts)
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]

@@ -21,6 +21,34 @@ from vnode_dolfinx.bridge._mpi import exchange_rows
 __all__ = ["BlockGather", "RowSum", "ownership_ranges"]
 
 
+class _Exchange:
+    """A fixed all-to-all pattern: row ``i`` goes to rank ``dest[i]``; the counts are
+    exchanged once, then every :meth:`send` is a single ``Alltoallv`` (received rows
+    grouped by source rank, in rank order, as :func:`exchange_rows`)."""
+
+    def __init__(self, comm: MPI.Comm, dest: npt.NDArray[np.integer]):
+        self.comm = comm
+        dest = np.asarray(dest, dtype=np.int64)
+        self.order = np.argsort(dest, kind="stable")
+        self.counts = np.bincount(dest, minlength=comm.size).astype(np.int64)
+        self.rcounts = np.array(comm.alltoall(self.counts.tolist()), dtype=np.int64)
+
+    def send(self, rows: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        rows = np.asarray(rows, dtype=np.float64)
+        q = rows.shape[1]
+        send = np.ascontiguousarray(rows[self.order])
+        recv = np.empty((int(self.rcounts.sum()), q))
+        if self.comm.size == 1:
+            recv[:] = send
+            return recv
+        sd = np.r_[0, np.cumsum(self.counts)[:-1]] * q
+        rd = np.r_[0, np.cumsum(self.rcounts)[:-1]] * q
+        self.comm.Alltoallv(
+            [send, (self.counts * q, sd), MPI.DOUBLE], [recv, (self.rcounts * q, rd), MPI.DOUBLE]
+        )
+        return recv
+
+
 def ownership_ranges(comm: MPI.Comm, n_local: int) -> npt.NDArray[np.int64]:
     """``(size + 1,)`` offsets of each rank's contiguous block of a global numbering."""
     sizes = np.array(comm.allgather(int(n_local)), dtype=np.int64)
@@ -47,6 +75,7 @@ class RowSum:
         self.rstart = int(ranges[rank])
         self.n = int(ranges[rank + 1] - ranges[rank])
         self.N = int(ranges[-1])
+        self._ex = _Exchange(comm, self.dest)
         got, _ = exchange_rows(comm, self.dest, rows[~self.local][:, None])
         r_all = np.concatenate([rows[self.local], got[:, 0]]) - self.rstart
         self.mat = None
@@ -71,7 +100,7 @@ class RowSum:
         """Summed values: ``(n_owned_rows,)`` (vector) or ``(nnz,)`` CSR data (matrix)
         (collective)."""
         values = np.asarray(values, dtype=np.float64)
-        got, _ = exchange_rows(self.comm, self.dest, values[~self.local][:, None])
+        got = self._ex.send(values[~self.local][:, None])
         v = np.concatenate([values[self.local], got[:, 0]])
         return np.bincount(self.pos, weights=v, minlength=self.nnz)
 
@@ -111,14 +140,14 @@ class BlockGather:
         self.order = np.argsort(owner, kind="stable")
         req, src = exchange_rows(comm, owner, ub[:, None])
         self.req_local = req[:, 0] - int(block_ranges[comm.rank])
-        self.src = src
+        self._ex = _Exchange(comm, src)
 
     def __call__(self, owned: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Gather rows of ``owned`` (``(num_owned_blocks, q)``, this rank's owned
         blocks) for the wanted blocks: ``(m, q)`` (collective)."""
         owned = np.asarray(owned, dtype=np.float64)
         q = owned.shape[1]
-        got, _ = exchange_rows(self.comm, self.src, owned[self.req_local].reshape(-1, q))
+        got = self._ex.send(owned[self.req_local].reshape(-1, q))
         out = np.empty((self.num_unique, q))
         out[self.order] = got
         return out[self.inv]
