@@ -1,0 +1,189 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: light
+# ---
+
+# # Edge-edge collision of a fractured spherical shell (paper figure 3)
+#
+# This demo emphasizes: self-collision of the embedded surface of a broken shell
+# (paper section 6.2), whose contacts are between the crack rims, edge against edge:
+#
+# - a geodesic sphere of 980 triangles (radius 0.1 m, thickness 1 mm, soft
+#   neo-Hookean membrane with hinge bending) broken in two along a tilted plane by
+#   virtual nodes: the two rims coincide;
+# - the paper's remedy for shells: after fracture the material is perturbed in its
+#   plane, so the collision loop starts from a collision-free state. Here the upper
+#   piece is moved by `PERTURBATION` along the cut's normal (which lies nearly in the
+#   shell's plane at the rim), more than the collision thickness, so nothing starts
+#   in contact;
+# - the upper piece is thrown sideways and down onto the lower one
+#   (`Scene(..., self_collision=SelfCollider(...))`: proximity repulsions, CCD
+#   impulses and rigid impact zones on the gathered material surface, between the
+#   position and the velocity update of the paper's Newmark scheme). Its rim strikes
+#   the lower rim and slides over it; the shells bend where they touch;
+# - every frame counts the intersecting triangle pairs of the collision surface
+#   (exact test): it stays 0.
+#
+# Outputs in `--out` (default `out_shell_collide/`): `frame_NNNN.png`,
+# `shell_collide.json` (contacts per frame, intersections, seconds per frame).
+#
+# ```
+# python demos/demo_shell_collide.py
+# mpirun -n 2 python demos/demo_shell_collide.py
+# python demos/demo_shell_collide.py --quick       # 320 triangles (what tests run)
+# ```
+
+# +
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+from _shells import fragment_areas, render_shell, write_summary
+
+from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.frames import gather_surface
+from vnode_dolfinx.collisions.intersect import surface_self_intersections
+from vnode_dolfinx.collisions.self_scene import SelfCollider
+from vnode_dolfinx.core.meshgen import sphere_triangles
+from vnode_dolfinx.dynamics import PaperNewmark, Scene
+from vnode_dolfinx.physics import NeoHookean
+from vnode_dolfinx.shells import ShellModel
+
+# -
+
+# ## Parameters (SI units)
+
+# +
+RADIUS = 0.1  # m
+THICKNESS = 1.0e-3  # m, shell thickness
+MATERIAL = NeoHookean(E=2.0e5, nu=0.3, density=1000.0)  # soft rubber
+CUT_POINT = (0.0, 0.0, 0.0013)  # m, the fracture plane (off the mesh's vertices)
+CUT_NORMAL = np.array([0.25, 0.0, 1.0]) / np.linalg.norm([0.25, 0.0, 1.0])
+COLLISION_THICKNESS = 1.0e-3  # m, proximity distance of the repulsions
+PERTURBATION = 3.0e-3  # m, in-plane separation of the rims after fracture
+THROW = np.array([0.3, 0.0, -0.3])  # m/s, velocity of the upper piece
+FRAME_STEPS = 10
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description="Edge-edge collision of a broken shell.")
+    parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
+    parser.add_argument("--frames", type=int, default=14, help="frames of 10 steps")
+    parser.add_argument("--quick", action="store_true", help="320 triangles, 4 frames")
+    parser.add_argument("--out", type=Path, default=Path("out_shell_collide"))
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.n, args.frames = 4, 4
+    return args
+
+
+def upper_blocks(sys):
+    """Local dof blocks of the upper piece (the fragment with the larger mean height)."""
+    body = sys.body
+    labels, nfrag = body.fragment_labels()
+    dofs = _compat.dofmap_array(sys.V)[: len(labels)]
+    z = sys.kin.X[dofs].mean(axis=1)[:, 2]
+    zsum = body.comm.allreduce(np.bincount(labels, weights=z, minlength=nfrag), op=MPI.SUM)
+    count = body.comm.allreduce(np.bincount(labels, minlength=nfrag), op=MPI.SUM)
+    top = int(np.argmax(zsum / count))
+    return np.unique(dofs[labels == top])
+
+
+# -
+
+# ## The run
+
+
+# +
+def main(argv=None, comm=MPI.COMM_WORLD):
+    args = parse_args(argv)
+    out = args.out
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    x, cells = sphere_triangles(args.n, RADIUS)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    body.cut_plane(CUT_POINT, CUT_NORMAL)  # the fracture: two pieces, coincident rims
+    collider = SelfCollider(thickness=COLLISION_THICKNESS)
+    scene = Scene(
+        body,
+        MATERIAL,
+        PaperNewmark(),
+        shell=ShellModel(thickness=THICKNESS),
+        self_collision=collider,
+    )
+    sys_ = scene.system
+    top = upper_blocks(sys_)
+    sys_.arr(sys_.u)[top] += PERTURBATION * CUT_NORMAL  # separate the rims (section 6.2)
+    sys_.arr(sys_.v)[top] = THROW
+    bounds = np.array([[-1.2, -1.1, -1.1], [1.4, 1.1, 1.2]]) * RADIUS
+    rows = []
+    t0 = time.perf_counter()
+    for k in range(1, args.frames + 1):
+        scene.run(steps=FRAME_STEPS)
+        hist = collider.stats.history[-FRAME_STEPS:]
+        faces, xs = collider.saved_surface
+        frame = gather_surface(body, sys_.u)
+        if comm.rank == 0:
+            rows.append(
+                dict(
+                    frame=k,
+                    t=sys_.t,
+                    proximity_pairs=sum(h["proximity"] for h in hist),
+                    ccd_pairs=sum(h["ccd_pairs"] for h in hist),
+                    collision_free=all(h["collision_free"] for h in hist),
+                    intersections=int(len(surface_self_intersections(faces, xs))),
+                    intersections_synced=int(len(surface_self_intersections(frame.faces, frame.x))),
+                )
+            )
+            if not args.quick or k == args.frames:
+                render_shell(
+                    out / f"frame_{k:04d}.png",
+                    frame,
+                    None,
+                    bounds=bounds,
+                    view=(10.0, -60.0),
+                    title=f"t = {1e3 * sys_.t:.1f} ms: {rows[-1]['proximity_pairs']} "
+                    f"close pairs, {rows[-1]['ccd_pairs']} collisions this frame",
+                )
+    seconds = time.perf_counter() - t0
+    areas = fragment_areas(body)
+    hist = collider.stats.history
+    result = dict(
+        demo="shell_collide",
+        ranks=comm.size,
+        triangles=int(len(cells)),
+        steps=len(hist),
+        frames=args.frames,
+        t_end=sys_.t,
+        fragments=int(len(areas)),
+        fragment_areas=[float(a) for a in areas],
+        surface_faces=collider.stats.num_faces,
+        steps_with_contact=sum(h["proximity"] > 0 or h["ccd_pairs"] > 0 for h in hist),
+        all_collision_free=all(h["collision_free"] for h in hist),
+        collision_seconds=sum(h["seconds"] for h in hist),
+        seconds=seconds,
+        seconds_per_frame=seconds / args.frames,
+    )
+    if comm.rank == 0:
+        result["max_intersections"] = max(r["intersections"] for r in rows)
+        result["frames_table"] = rows
+    write_summary(out, "shell_collide", result, comm)
+    if comm.rank == 0:
+        assert result["fragments"] == 2 and result["max_intersections"] == 0, result
+    return result
+
+
+if __name__ == "__main__":
+    main()
+# -
