@@ -14,8 +14,9 @@
 # prescored cells (where `phi` changes sign) it is `phi` that decides *how*: the cut
 # is the one the signs of `phi` at the corners give, with the embedded nodes where
 # `phi` interpolates to zero. The slab is pulled by grips on both ends
-# (quasi-static `Scene`); the first crack starts in the prescored band (initiation
-# only there, budget 1), runs around the star, and the star falls out.
+# (quasi-static `Scene`); cracks start in the prescored band (initiation only there,
+# at most `INITIATIONS` of them, where the stress is largest), run around the star
+# and join, and the star falls out.
 #
 # ```
 # python demos/demo_prescored_slab.py                 # writes out_prescored_slab/
@@ -49,6 +50,7 @@ POISSON_RATIO = 0.3
 TENSILE_THRESHOLD = 5.0e3  # Pa
 PROPAGATION_BIAS = 5.0e3  # Pa
 PULL = 0.003  # m per load step, each end
+INITIATIONS = 5  # cracks that may start in the prescored band
 
 
 def parse_args(argv=None):
@@ -101,7 +103,7 @@ def main(argv=None):
             beta1=PROPAGATION_BIAS,
             prescore_phi=phi,
             initiation_cells=band,
-            initiation_budget=1,
+            initiation_budget=INITIATIONS,
             no_crack=~band,
         )
     )
@@ -165,7 +167,7 @@ if __name__ == "__main__":
     main()
 # -
 
-# The crack starts where the pull opens the star's outline most, follows the
+# The cracks start where the pull opens the star's outline most, follow the
 # prescored band all around (the embedded nodes lie on `phi = 0` up to the
 # interpolation error of `phi`, `max_phi_at_crack_in_elements` well below one), and
 # the star comes out as the second piece.
