@@ -332,6 +332,19 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
                 color=color,
                 label=label,
             )
+        # below about 0.5 % the handbook formulas themselves are not more accurate
+        ylim = ax.get_ylim()
+        ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
+        ax.set_ylim(ylim)
+        ax.annotate(
+            "below the handbook's accuracy (0.5 %)",
+            (0.99, 0.0045),
+            xycoords=("axes fraction", "data"),
+            fontsize=7,
+            color="0.4",
+            ha="right",
+            va="top",
+        )
         for tol in (0.02, 0.01):
             ax.axhline(tol, color="0.6", lw=0.8, ls=":")
             ax.annotate(
@@ -346,7 +359,7 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
         ax.set_ylabel("|K_I / K_ref - 1|")
         ax.set_title(title, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, loc="lower left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(str(path), dpi=110)
