@@ -291,13 +291,23 @@ def test_bad_input_raises_on_all_ranks_before_solving(comm, assert_all, kw, mess
 # ------------------------------------------------------------------ ranks
 @pytest.mark.mpi(2)
 @pytest.mark.parametrize(
-    "method, mesh",
-    [("embedded", "structured"), ("embedded", "unstructured"), ("conforming", "unstructured")],
+    "method, mesh, refine",
+    [
+        ("embedded", "structured", 1),
+        ("embedded", "unstructured", 1),
+        ("conforming", "unstructured", 1),
+        ("embedded", "structured", 8),
+        ("embedded", "unstructured", 8),
+    ],
 )
-def test_same_K_on_any_number_of_ranks(comm, assert_all, method, mesh):
+def test_same_K_on_any_number_of_ranks(comm, assert_all, method, mesh, refine):
     """COMM_WORLD result == the serial result each rank computes on COMM_SELF."""
     case = SifCase(
-        interior_crack(1.0, 2.0, (0.3, 0.9), (0.7, 1.1)), h=1.0 / 30, method=method, mesh=mesh
+        interior_crack(1.0, 2.0, (0.3, 0.9), (0.7, 1.1)),
+        h=1.0 / 30 * min(refine, 2),
+        method=method,
+        mesh=mesh,
+        refine=refine,
     )
     par = run_sif(case, comm)
     ser = run_sif(case, MPI.COMM_SELF)
