@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from vnode_dolfinx.bridge._mpi import exchange_rows
 
-__all__ = ["BlockGather", "RowSum", "ownership_ranges"]
+__all__ = ["BlockGather", "BlockRowSum", "RowSum", "ownership_ranges"]
 
 
 class _Exchange:
@@ -151,3 +151,78 @@ class BlockGather:
         out = np.empty((self.num_unique, q))
         out[self.order] = got
         return out[self.inv]
+
+
+class BlockRowSum:
+    """Sum dense ``bs x bs`` blocks into the owned rows of a distributed PETSc AIJ matrix.
+
+    The pattern is built on blocks (``bs^2`` times fewer entries than scalars), then
+    expanded to the scalar CSR PETSc stores.
+
+    Args:
+        comm: communicator.
+        block_ranges: ``(size + 1,)`` block ownership offsets.
+        row_blocks, col_blocks: ``(m,)`` global block row and column of each block.
+        bs: block size.
+    """
+
+    def __init__(self, comm: MPI.Comm, block_ranges, row_blocks, col_blocks, bs: int = 3):
+        self.comm, self.bs = comm, bs
+        rank = comm.rank
+        R = np.asarray(row_blocks, dtype=np.int64)
+        C = np.asarray(col_blocks, dtype=np.int64)
+        owner = np.searchsorted(block_ranges, R, side="right") - 1
+        self.local = owner == rank
+        dest = owner[~self.local]
+        self._ex = _Exchange(comm, dest)
+        got, _ = exchange_rows(comm, dest, np.column_stack([R, C])[~self.local])
+        rstart = int(block_ranges[rank])
+        nb_rows = int(block_ranges[rank + 1] - block_ranges[rank])
+        NB = max(int(block_ranges[-1]), 1)
+        r_all = np.concatenate([R[self.local], got[:, 0]]) - rstart
+        c_all = np.concatenate([C[self.local], got[:, 1]])
+        uk, inv = np.unique(r_all * NB + c_all, return_inverse=True)
+        ru, cu = uk // NB, uk % NB
+        nb = np.bincount(ru, minlength=nb_rows)
+        bstart = np.r_[0, np.cumsum(nb)[:-1]]
+        k = np.arange(len(uk)) - bstart[ru]
+        i = np.arange(bs)
+        # scalar CSR position of entry (i, j) of each unique block
+        P = (
+            (bs * bs * bstart[ru])[:, None, None]
+            + i[None, :, None] * (bs * nb[ru])[:, None, None]
+            + (bs * k)[:, None, None]
+            + i[None, None, :]
+        )
+        self.pos = P[inv.ravel()].reshape(-1)
+        self.nnz = bs * bs * len(uk)
+        self.n = nb_rows * bs
+        self.N = int(block_ranges[-1]) * bs
+        rows_per = np.repeat(bs * nb, bs)
+        self.indptr = np.r_[0, np.cumsum(rows_per)].astype(PETSc.IntType)
+        indices = np.empty(self.nnz, dtype=np.int64)
+        indices[P.reshape(-1)] = np.broadcast_to(
+            (bs * cu)[:, None, None] + i[None, None, :], P.shape
+        ).reshape(-1)
+        self.indices = indices.astype(PETSc.IntType)
+        self.mat = None
+
+    def matrix(self, blocks: npt.ArrayLike) -> PETSc.Mat:
+        """The PETSc matrix with these summed ``(m, bs, bs)`` blocks (created once, then
+        updated in place; collective)."""
+        bs = self.bs
+        blocks = np.asarray(blocks, dtype=np.float64).reshape(-1, bs * bs)
+        got = self._ex.send(blocks[~self.local])
+        v = np.concatenate([blocks[self.local], got]).reshape(-1)
+        data = np.bincount(self.pos, weights=v, minlength=self.nnz)
+        if self.mat is None:
+            self.mat = PETSc.Mat().createAIJ(
+                ((self.n, self.N), (self.n, self.N)),
+                bsize=bs,
+                csr=(self.indptr, self.indices, data),
+                comm=self.comm,
+            )
+        else:
+            self.mat.setValuesCSR(self.indptr, self.indices, data)
+        self.mat.assemble()
+        return self.mat

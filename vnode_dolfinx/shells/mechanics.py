@@ -57,7 +57,7 @@ from vnode_dolfinx.physics import materials as _materials
 
 from . import bending as _bending
 from . import membrane as _membrane
-from ._parallel import BlockGather, RowSum, ownership_ranges
+from ._parallel import BlockGather, BlockRowSum, RowSum, ownership_ranges
 
 __all__ = ["ShellMechanics", "ShellModel", "check_shell_orientation"]
 
@@ -511,27 +511,23 @@ class ShellMechanics(Mechanics):
         self._vec_sum = RowSum(
             self.comm, ranges, np.concatenate([cell_rows.ravel(), hinge_rows.ravel()])
         )
+        # block pattern: 3 x 3 node pairs per cell, 4 x 4 per hinge, the owned diagonal
+        cb = self._l2g[self.kin.dofs]
+        hb = self.hinges.blocks
         own = np.arange(
-            self._block_ranges[self.comm.rank] * d,
-            self._block_ranges[self.comm.rank + 1] * d,
+            self._block_ranges[self.comm.rank],
+            self._block_ranges[self.comm.rank + 1],
             dtype=np.int64,
         )
         rows = np.concatenate(
-            [
-                np.repeat(cell_rows, 9, axis=1).ravel(),
-                np.repeat(hinge_rows, 12, axis=1).ravel(),
-                own,
-            ]
+            [np.repeat(cb, 3, axis=1).ravel(), np.repeat(hb, 4, axis=1).ravel(), own]
         )
-        cols = np.concatenate(
-            [np.tile(cell_rows, (1, 9)).ravel(), np.tile(hinge_rows, (1, 12)).ravel(), own]
-        )
+        cols = np.concatenate([np.tile(cb, (1, 3)).ravel(), np.tile(hb, (1, 4)).ravel(), own])
         self._pattern = (rows, cols)
-        self._mat_sum = RowSum(self.comm, ranges, rows, cols)
+        self._mat_sum = BlockRowSum(self.comm, self._block_ranges, rows, cols)
         # held flags of the hinge nodes (grips act on owned and ghost blocks alike)
         held_owned = self.held[: self.n_owned].astype(np.float64)[:, None]
         self._hinge_held = self._gather(held_owned)[:, 0].reshape(-1, 4) > 0.5
-        self._own_rows = own
 
     # ------------------------------------------------------------------ forces
     def _hinge_positions(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -574,13 +570,18 @@ class ShellMechanics(Mechanics):
                 self._assemble_damping(xh)
         return self._to_local(f_owned)
 
-    def _eliminate(self, Kc, Hh, diag_value: float):
-        held_c = np.repeat(self.held[self.kin.dofs], 3, axis=1)  # (n, 9)
-        Kc = np.where(held_c[:, :, None] | held_c[:, None, :], 0.0, Kc)
-        held_h = np.repeat(self._hinge_held, 3, axis=1)  # (h, 12)
-        Hh = np.where(held_h[:, :, None] | held_h[:, None, :], 0.0, Hh)
-        diag = np.repeat(self.held[: self.n_owned], 3).astype(np.float64) * diag_value
-        return np.concatenate([Kc.ravel(), Hh.ravel(), diag])
+    def _eliminate(self, Kc, Hh, diag_value: float) -> npt.NDArray[np.float64]:
+        """``(m, 3, 3)`` blocks in the order of the pattern: cell and hinge blocks with
+        grip rows and columns zeroed, then ``diag_value`` on held owned diagonals."""
+        n, h = len(Kc), len(Hh)
+        Kb = Kc.reshape(n, 3, 3, 3, 3).transpose(0, 1, 3, 2, 4)  # (cell, a, b, i, k)
+        hc = self.held[self.kin.dofs]
+        Kb = np.where((hc[:, :, None] | hc[:, None, :])[:, :, :, None, None], 0.0, Kb)
+        Hb = Hh.reshape(h, 4, 3, 4, 3).transpose(0, 1, 3, 2, 4)
+        hh = self._hinge_held
+        Hb = np.where((hh[:, :, None] | hh[:, None, :])[:, :, :, None, None], 0.0, Hb)
+        diag = (self.held[: self.n_owned] * diag_value)[:, None, None] * np.eye(3)
+        return np.concatenate([Kb.reshape(-1, 3, 3), Hb.reshape(-1, 3, 3), diag])
 
     def _assemble(self, Kc, Hh) -> None:
         self._K = self._mat_sum.matrix(self._eliminate(Kc, Hh, 1.0))
@@ -597,7 +598,7 @@ class ShellMechanics(Mechanics):
         Ch = (2 * self.hinges.damp)[:, None, None] * np.einsum("ni,nj->nij", g, g)
         Kc = np.zeros((len(self.kin.dofs), 9, 9))
         if self._damp_sum is None:
-            self._damp_sum = RowSum(self.comm, self._block_ranges * 3, *self._pattern)
+            self._damp_sum = BlockRowSum(self.comm, self._block_ranges, *self._pattern)
         self._C = self._damp_sum.matrix(self._eliminate(Kc, Ch, 0.0))
 
     @property
