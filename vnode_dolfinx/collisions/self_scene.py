@@ -12,6 +12,7 @@ position and the velocity update of the paper's Newmark scheme) and per call:
 3. maps the corrections ``x1_new - x1`` to the dof blocks with the ``"average"`` map
    (a real surface node takes its own correction, any other node the average of its
    embedded children's) and changes the velocities by the same amount over ``dt``;
+   ``sync_passes`` further passes map what the re-interpolated surface still misses;
 4. saves ``x1_new`` as the collision-free state, *not* the re-interpolated surface:
    re-interpolating can introduce self-interference, so the saved mesh stays unsynced
    and returns to the synced one in the following steps when nothing collides.
@@ -39,7 +40,7 @@ import numpy.typing as npt
 from .intersect import surface_self_intersections
 from .selfcollision import SelfCollisionInfo, resolve
 from .surface_map import SurfaceMap, _raise_on_all
-from .untangle import interfering_faces, untangle_displacements
+from .untangle import facing_pairs, interfering_faces, untangle_displacements
 
 __all__ = ["SelfCollider", "SelfStats"]
 
@@ -55,6 +56,8 @@ class SelfStats:
         rebuilt: the saved state was created in this call (first call or new surface).
         num_faces, num_vertices: size of the gathered surface.
         gather_bytes, gather_seconds: cost of gathering the surface on this rank.
+        drift: largest coordinate difference between the saved surface and the
+            re-interpolated one after the call [m].
         seconds: wall seconds of the whole call on this rank.
     """
 
@@ -66,6 +69,7 @@ class SelfStats:
     num_vertices: int = 0
     gather_bytes: int = 0
     gather_seconds: float = 0.0
+    drift: float = 0.0
     seconds: float = 0.0
     history: list = field(default_factory=list)
 
@@ -78,11 +82,16 @@ class SelfCollider:
         friction: Coulomb coefficient of repulsions and impulses.
         repulsion: separation rate of close pairs (fraction of the overlap per step).
         margin: faces closer than this to another primitive at a new surface are
-            ignored until they separate; default ``max(thickness, 1e-4 L)`` (``L`` the
-            diagonal of the surface's bounding box).
+            ignored until they separate; default ``1e-5 L`` (``L`` the diagonal of the
+            surface's bounding box; the CCD tolerance is ``1e-6 L``).
         untangle_thickness: separation the untangling pushes aim for; default
-            ``2 margin``.
+            ``max(thickness, 10 margin)``.
         max_impulse_passes, max_zone_passes: limits of :func:`.selfcollision.resolve`.
+        untangle_iterations: untangling pushes per call while faces are ignored (each
+            mapped to the sim nodes and the surface interpolated again).
+        sync_passes: extra passes of the ``"average"`` map applied to what the
+            re-interpolated surface still misses of the collision result (0: the paper's
+            single pass); the rest is the drift of the saved, unsynced surface.
         dt: step length used when the system has no ``t_next`` (set by ``Scene``).
     """
 
@@ -95,6 +104,8 @@ class SelfCollider:
         untangle_thickness: float | None = None,
         max_impulse_passes: int = 20,
         max_zone_passes: int = 200,
+        untangle_iterations: int = 10,
+        sync_passes: int = 3,
         dt: float | None = None,
     ):
         for name, val in (
@@ -120,6 +131,8 @@ class SelfCollider:
         self.untangle_thickness = untangle_thickness
         self.max_impulse_passes = int(max_impulse_passes)
         self.max_zone_passes = int(max_zone_passes)
+        self.untangle_iterations = int(untangle_iterations)
+        self.sync_passes = int(sync_passes)
         self.dt = dt
         self.stats = SelfStats()
         self._map: SurfaceMap | None = None
@@ -165,9 +178,7 @@ class SelfCollider:
         """Save the state of a new surface: interfering faces are ignored."""
         lo, hi = x_start.min(axis=0), x_start.max(axis=0)
         diag = float(np.linalg.norm(hi - lo)) if len(x_start) else 1.0
-        self._margin = (
-            float(self.margin) if self.margin is not None else max(self.thickness, 1e-4 * diag)
-        )
+        self._margin = float(self.margin) if self.margin is not None else 1e-5 * diag
         self._faces = faces
         self._saved = x_start.copy()
         self._ignore = interfering_faces(faces, x_start, self._margin)
@@ -198,13 +209,24 @@ class SelfCollider:
         if self._saved is None:
             st.rebuilt = True
             self._start(faces, smap.gather(sys.positions).x)
-        x_target = x1
         ignore = self._ignore
-        if ignore.any():
-            pairs = surface_self_intersections(faces, x1)
-            st.untangle_pairs = len(pairs)
-            ut = self.untangle_thickness or 2.0 * self._margin
-            x_target = x1 + untangle_displacements(faces, x1, pairs, ut)
+        if ignore.any():  # push interfering faces apart, through the sim nodes
+            ut = self.untangle_thickness or max(self.thickness, 10.0 * self._margin)
+            for _ in range(self.untangle_iterations):
+                pairs = np.concatenate(
+                    (
+                        surface_self_intersections(faces, x1),
+                        facing_pairs(faces, x1, self._margin, ignore),
+                    )
+                )
+                st.untangle_pairs += len(pairs)
+                if not len(pairs):
+                    break
+                dxs = untangle_displacements(faces, x1, pairs, ut)
+                dp = smap.to_parents(smap.scatter(dxs), "average")
+                x, v = x + dp, v + dp / dt
+                x1 = smap.gather(x).x
+        x_target = x1
         x_new, _, info = resolve(
             faces,
             self._saved,
@@ -223,8 +245,16 @@ class SelfCollider:
         self._saved = x_new
         st.info = info
         st.ignored = int(self._ignore.sum())
-        dxs = smap.scatter(x_new - x1)
-        dp = smap.to_parents(dxs, "average")
+        # corrections to the sim nodes; further passes map what the re-interpolated
+        # surface still misses (the drift between the synced and the saved surface)
+        dp = np.zeros_like(x)
+        resid = x_new - x_target
+        for _ in range(1 + self.sync_passes):
+            if not np.any(resid):
+                break
+            dp += smap.to_parents(smap.scatter(resid), "average")
+            resid = x_new - smap.gather(x + dp).x
+        st.drift = float(np.abs(resid).max()) if len(resid) else 0.0
         x_out = x + dp
         v_out = v + dp / dt
         st.seconds = time.perf_counter() - t0
@@ -236,6 +266,7 @@ class SelfCollider:
                 "zones": info.zones,
                 "collision_free": info.collision_free,
                 "ignored": st.ignored,
+                "drift": st.drift,
                 "seconds": st.seconds,
             }
         )

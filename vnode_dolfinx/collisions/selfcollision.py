@@ -135,9 +135,9 @@ def closest_point_triangle(
     d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
     d20, d21 = _dot(v2, v0), _dot(v2, v1)
     den = d00 * d11 - d01 * d01
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bv = (d11 * d20 - d01 * d21) / den
-        bw = (d00 * d21 - d01 * d20) / den
+    safe = np.where(den > 0.0, den, 1.0)
+    bv = np.where(den > 0.0, (d11 * d20 - d01 * d21) / safe, -1.0)
+    bw = np.where(den > 0.0, (d00 * d21 - d01 * d20) / safe, -1.0)
     bu = 1.0 - bv - bw
     inside = (den > 0.0) & (bu >= 0.0) & (bv >= 0.0) & (bw >= 0.0)
     best = np.full(n, np.inf)

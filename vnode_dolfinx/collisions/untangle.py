@@ -29,12 +29,13 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from .broadphase import _check_faces, _check_positions, candidates
+from .broadphase import _check_faces, _check_positions, aabb_overlaps, candidates, swept_aabbs
 from .intersect import surface_self_intersections
 from .selfcollision import _ee_contacts, _vf_contacts, closest_point_triangle
 
 __all__ = [
     "UntangleInfo",
+    "facing_pairs",
     "interfering_faces",
     "perturb",
     "untangle",
@@ -100,6 +101,43 @@ def interfering_faces(
         vf_faces = np.asarray(inc[close_vf[:, 0]].sum(axis=0)).ravel() if len(close_vf) else 0
         out |= np.asarray(vf_faces) > 0
     return out
+
+
+def facing_pairs(
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    margin: float,
+    mask: npt.ArrayLike | None = None,
+) -> npt.NDArray[np.int64]:
+    """Face pairs facing each other within ``margin``: the two sides of a fresh crack.
+
+    Pairs ``(f, g)`` of masked faces that share no vertex, whose boxes inflated by
+    ``margin`` overlap, and whose unit normals are nearly opposite (``n_f . n_g < -0.5``).
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        margin: Distance (> 0).
+        mask: Faces to consider, bool ``(num_faces,)``; default all.
+
+    Returns:
+        Pairs ``(k, 2)``, ``f < g``.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    a = np.asarray(x, dtype=np.float64)
+    ids = np.arange(len(f)) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+    if ids.size < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    lo, hi = swept_aabbs(a, None, f[ids], inflation=margin)
+    pr = ids[aabb_overlaps(lo, hi)]
+    shared = (f[pr[:, 0]][:, :, None] == f[pr[:, 1]][:, None, :]).any(axis=(1, 2))
+    pr = pr[~shared]
+    tri = a[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    nn = np.linalg.norm(n, axis=1)
+    n = n / np.where(nn > 0, nn, 1.0)[:, None]
+    facing = np.einsum("ij,ij->i", n[pr[:, 0]], n[pr[:, 1]]) < -0.5
+    return pr[facing]
 
 
 def vertex_normals(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
