@@ -334,17 +334,18 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
             )
         # below about 0.5 % the handbook formulas themselves are not more accurate
         ylim = ax.get_ylim()
-        ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
-        ax.set_ylim(ylim)
-        ax.annotate(
-            "below the handbook's accuracy (0.5 %)",
-            (0.99, 0.0045),
-            xycoords=("axes fraction", "data"),
-            fontsize=7,
-            color="0.4",
-            ha="right",
-            va="top",
-        )
+        if ylim[0] < 0.005:
+            ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
+            ax.set_ylim(ylim)
+            ax.annotate(
+                "below the handbook's accuracy (0.5 %)",
+                (0.99, 0.0045),
+                xycoords=("axes fraction", "data"),
+                fontsize=7,
+                color="0.4",
+                ha="right",
+                va="top",
+            )
         for tol in (0.02, 0.01):
             ax.axhline(tol, color="0.6", lw=0.8, ls=":")
             ax.annotate(
