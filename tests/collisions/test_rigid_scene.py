@@ -234,3 +234,26 @@ def test_2d_body_cut_during_the_run_lands_on_the_ground(assert_all):
     ok = cut.done and worst >= -1e-9 and hits > 0 and smap.faces.shape[1] == 2
     ok = ok and bool((~smap.is_real).any())
     assert_all(ok, f"cut {cut.done}, min phi {worst}, hits {hits}")
+
+
+def test_a_rising_floor_lifts_the_block_at_its_speed():
+    from vnode_dolfinx.collisions.obstacles import Moving, linear_motion
+    from vnode_dolfinx.dynamics import PaperNewmark, Scene
+    from vnode_dolfinx.physics import NeoHookean
+
+    speed = 0.5
+    body = _body(MPI.COMM_SELF, n=(4, 2, 2), upper=(0.4, 0.2, 0.1), lift=0.0, cut=False)
+    lift = Moving(GROUND, linear_motion((0.0, 0.0, speed)))  # the floor rises
+    rc = RigidCollider(lift, friction=0.0, report_min_phi=True)
+    scene = Scene(
+        body, NeoHookean(E=1e5, nu=0.3, density=1e3), PaperNewmark(), dt=1e-3, obstacles=[rc]
+    )
+    sysm = scene.system
+    for _ in range(40):
+        scene.step()
+        # the floor is evaluated at the end of each step: nothing below it then
+        assert rc.min_phi(rc.surface_map(sysm), sysm.positions, sysm.t) >= -1e-9
+    assert sysm.positions[:, 2].min() >= speed * sysm.t - 1e-9  # at or above the floor
+    m = sysm.mass
+    vz = float((m * sysm.arr(sysm.v)[:, 2]).sum() / m.sum())
+    assert 0.2 * speed < vz < 2.0 * speed  # the block was pushed up (it rings elastically)
