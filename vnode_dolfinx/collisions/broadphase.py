@@ -54,13 +54,13 @@ __all__ = [
 ]
 
 #: Cell width as a multiple of the mean box extent (largest grid axis).
-_CELL_FACTOR = 1.5
+_CELL_FACTOR = 2.0
 #: Boxes covering more cells than this are paired by direct tests instead.
 _MAX_CELLS = 16
 #: Up to this many large boxes are tested against all boxes directly.
 _DIRECT_MAX = 256
 #: Largest number of (entry, entry) pairs expanded at once (bounds memory).
-_PAIR_CHUNK = 1 << 15
+_PAIR_CHUNK = 1 << 16
 #: Bits of the quantised cross-axis coordinates (at most 29: the fields of _pairs).
 _QBITS = 29
 #: Fewest bits of the quantised sweep coordinate before the columns are coarsened.
