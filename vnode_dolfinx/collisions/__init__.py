@@ -14,13 +14,28 @@
   restitution, Coulomb friction).
 - :mod:`.rigid`: :class:`RigidCollider`, the Scene adapter colliding the material
   surface with obstacles in the order of section 6.1.
+- :mod:`.selfcollision`, :mod:`.intersect`, :mod:`.untangle`, :mod:`.self_scene`:
+  self-collision of the surface (Bridson et al. 2002: repulsions, CCD impulses, rigid
+  impact zones), the exact intersection test, untangling after fracture, and the
+  :class:`SelfCollider` scene adapter (paper section 6.2).
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
 """
 
 from __future__ import annotations
 
-from . import broadphase, ccd, continuous, ipc_backend, obstacles, rigid, surface_map
+from . import (
+    broadphase,
+    ccd,
+    continuous,
+    intersect,
+    ipc_backend,
+    obstacles,
+    rigid,
+    selfcollision,
+    surface_map,
+    untangle,
+)
 from .broadphase import (
     Candidates,
     aabb_overlaps,
@@ -32,6 +47,7 @@ from .broadphase import (
 )
 from .ccd import CCDResult, edge_edge, vertex_face
 from .continuous import SurfaceCCDResult, build_queries, surface_ccd
+from .intersect import surface_self_intersections, triangle_pairs_intersect
 from .ipc_backend import IPCBackend, ipctk_available
 from .obstacles import (
     Box,
@@ -48,9 +64,25 @@ from .obstacles import (
     spin_motion,
 )
 from .rigid import RigidCollider, RigidStats
+from .self_scene import SelfCollider, SelfStats
+from .selfcollision import SelfCollisionInfo, resolve, rigid_zone_velocities
 from .surface_map import GlobalSurface, SurfaceMap
+from .untangle import interfering_faces, perturb, untangle_displacements
 
 __all__ = [
+    "SelfCollider",
+    "SelfCollisionInfo",
+    "SelfStats",
+    "interfering_faces",
+    "intersect",
+    "perturb",
+    "resolve",
+    "rigid_zone_velocities",
+    "selfcollision",
+    "surface_self_intersections",
+    "triangle_pairs_intersect",
+    "untangle",
+    "untangle_displacements",
     "Box",
     "CCDResult",
     "Candidates",
