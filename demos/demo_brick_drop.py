@@ -104,9 +104,11 @@ def frame_record(scene, collider, out, index, title, bounds):
     return rec
 
 
-def main(argv=None):
+def main(argv=None, comm=None):
+    """Run the demo (collective on ``comm``, default ``COMM_WORLD``); returns the summary
+    with the final saved collision surface under ``"surface"`` (not written)."""
     args = parse_args(argv)
-    comm = MPI.COMM_WORLD
+    comm = MPI.COMM_WORLD if comm is None else comm
     out = args.out
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
@@ -151,6 +153,7 @@ def main(argv=None):
     if comm.rank == 0:
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
         print(json.dumps({k: v for k, v in summary.items() if k != "frames"}))
+    summary["surface"] = collider.saved_surface
     return summary
 
 

@@ -154,3 +154,15 @@ def test_bad_input_raises_before_anything():
         resolve(f, x0, x0, m, thickness=-1.0)
     with pytest.raises(ValueError, match="ignore"):
         resolve(f, x0, x0, m, ignore=np.zeros(2, bool))
+
+
+def test_docs_self_collision_example_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "collisions.md").read_text()
+    start = text.index("## Self-collision\n")
+    section = text[start : text.find("\n## ", start + 1)]
+    blocks = re.findall(r"^```python\n(.*?)^```$", section, flags=re.S | re.M)
+    assert blocks, "docs/collisions.md lost its self-collision example"
+    exec(compile(blocks[0], "docs/collisions.md", "exec"), {"__name__": "__doc_example__"})

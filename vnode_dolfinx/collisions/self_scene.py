@@ -266,6 +266,7 @@ class SelfCollider:
                 "zones": info.zones,
                 "collision_free": info.collision_free,
                 "ignored": st.ignored,
+                "rebuilt": st.rebuilt,
                 "drift": st.drift,
                 "seconds": st.seconds,
             }

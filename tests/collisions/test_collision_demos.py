@@ -1,0 +1,72 @@
+"""Short runs of the self-collision demos: no surface triangle pair intersects at any
+saved frame (exact test), every step is collision free, every rank holds the same
+saved surface; agreement with the serial run is a known failure (xfail)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+DEMOS = Path(__file__).resolve().parents[2] / "demos"
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(f"_demo_{name}", DEMOS / f"demo_{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def check(summary, assert_all):
+    frames = summary["frames"]
+    assert_all(len(frames) >= 3, f"only {len(frames)} frames")
+    bad = [(f["t"], f["intersections"]) for f in frames if f["intersections"]]
+    assert_all(not bad, f"{summary['demo']}: intersecting surface triangles at {bad}")
+    assert_all(summary["all_collision_free"], f"{summary['demo']}: a step was not collision free")
+    assert_all(
+        summary["steps_with_repulsions"] + summary["steps_with_impulses"] > 0,
+        f"{summary['demo']}: nothing collided",
+    )
+
+
+@pytest.mark.mpi(2, 3)
+def test_five_tets_no_intersections(mpi_tmp_path, assert_all, comm):
+    summary = load("five_tets").main(["--quick", "--out", str(mpi_tmp_path)], comm=comm)
+    check(summary, assert_all)
+    faces, x = summary["surface"]
+    same = comm.allgather((faces.tobytes(), x.tobytes()))
+    assert_all(all(s == same[0] for s in same), "ranks hold different saved surfaces")
+
+
+@pytest.mark.mpi(min_size=2)
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: the saved surface differs from the serial "
+    "run by up to 1e-3 m on 2 ranks (not yet traced)",
+)
+def test_five_tets_rank_independent(mpi_tmp_path, comm):
+    mod = load("five_tets")
+    summary = mod.main(["--quick", "--out", str(mpi_tmp_path / "world")], comm=comm)
+    faces, x = summary["surface"]
+    ok = True
+    if comm.rank == 0:  # the same scene on one rank
+        ref = mod.main(["--quick", "--out", str(mpi_tmp_path / "self")], comm=MPI.COMM_SELF)
+        f1, x1 = ref["surface"]
+        ok = np.array_equal(f1, faces) and np.allclose(x1, x, rtol=0, atol=1e-9)
+    assert comm.bcast(ok, root=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["brick_drop", "fracture_pile"])
+def test_demo_no_intersections(name, tmp_path, assert_all):
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("serial (the slow tests run serially)")
+    summary = load(name).main(["--quick", "--out", str(tmp_path)], comm=MPI.COMM_SELF)
+    check(summary, assert_all)
+    if name == "fracture_pile":
+        assert summary["surface_rebuilds"] == 2 and summary["fragments"] == 3
