@@ -21,7 +21,8 @@ and grading (``<tag>`` = ``structured``, ``structured_graded``, ...):
 ``params`` hold the whole ladder (n, dofs, wall time, K_I, error per method).
 
 Run: ``python benchmarks/bench_sif.py [--quick]`` (``--quick``: graded structured only,
-n = 10, 20).
+n = 10, 20, one run per point: a smoke run; its times sit at the fixed-cost floor, so
+its ratios mean little).
 """
 
 from __future__ import annotations
