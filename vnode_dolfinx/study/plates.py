@@ -4,21 +4,24 @@ representations, the solve and the stress intensity factors.
 Two ways to put a straight crack into a rectangular plate ``[0, W] x [0, H]``:
 
 - ``method="embedded"``: a background mesh that does not follow the crack, cut with
-  the virtual node algorithm (:func:`cut_crack`): every cell the crack segment
+  the virtual node algorithm (:func:`crack_cuts`, given to the body's constructor, or
+  :func:`cut_crack` on a live body): every cell the crack segment
   crosses completely is cut by the crack line, so the crack opens only there and the
   discrete tip is the point where the crack leaves the last cut cell.
   ``tip_placement`` decides where that point lies:
 
   - ``"mesh"`` (default): the background mesh is made so that each tip lies on an
     element edge (structured: a grid line through the tip, the crack crossing the
-    middle of a row of cells) or is a vertex (unstructured: the tip is an embedded
-    point of the gmsh surface). The discrete crack then has exactly the given length.
+    middle of a row of cells; unstructured: one gmsh edge across the crack with the
+    tip at its middle). The discrete crack then has exactly the given length.
   - ``"inside"``: a mesh that ignores the tips; only cells the crack crosses
     completely are cut, so the crack is shorter by up to one cell.
   - ``"snap"``: the same mesh; the cell holding the tip is cut when more than half
     of its chord lies on the crack, so the discrete tip is within half a chord.
 
   K is always extracted at the discrete tip; the JSON reports its position.
+- ``SifCase.refine > 1`` grades either mesh towards the tips (cells of ``h / refine``
+  there), the same for both methods.
 - ``method="conforming"``: the crack is a line of the mesh (a grid line, or a line
   embedded in the gmsh surface) and its nodes, except the tips, are duplicated: cells
   on the negative side of the crack line take the copies.
