@@ -1,6 +1,6 @@
 """Short runs of the self-collision demos: no surface triangle pair intersects at any
 saved frame (exact test), every step is collision free, every rank holds the same
-saved surface; agreement with the serial run is a known failure (xfail)."""
+saved surface, and it is the serial run's to round-off on 2 and 3 ranks."""
 
 from __future__ import annotations
 
@@ -43,12 +43,7 @@ def test_five_tets_no_intersections(mpi_tmp_path, assert_all, comm):
     assert_all(all(s == same[0] for s in same), "ranks hold different saved surfaces")
 
 
-@pytest.mark.mpi(min_size=2)
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: the saved surface differs from the serial "
-    "run by up to 1e-3 m on 2 ranks (not yet traced)",
-)
+@pytest.mark.mpi(2, 3, min_size=2)
 def test_five_tets_rank_independent(mpi_tmp_path, comm):
     mod = load("five_tets")
     summary = mod.main(["--quick", "--out", str(mpi_tmp_path / "world")], comm=comm)

@@ -183,6 +183,25 @@ class SelfCollider:
         self._saved = x_start.copy()
         self._ignore = interfering_faces(faces, x_start, self._margin)
 
+    # ------------------------------------------------------------ gathering
+    @staticmethod
+    def _global_values(smap: SurfaceMap, a_blocks, num_global: int):
+        """``(num_global, m)`` surface values ``W a`` of the whole surface, the same bits on
+        every rank and for any number of ranks: each vertex sums its parents in ascending
+        block-key order (``smap.parents``), and the lowest rank holding it sends it."""
+        a = np.asarray(a_blocks, dtype=np.float64)
+        a = a.reshape(len(a), -1)
+        p = smap.parents
+        w = smap.weights
+        vals = np.zeros((len(p), a.shape[1]))
+        for j in range(p.shape[1]):
+            vals += w[:, j : j + 1] * a[np.maximum(p[:, j], 0)]
+        parts = smap.comm.allgather((smap.global_index, vals))
+        full = np.zeros((num_global, a.shape[1]))
+        for i, b in reversed(parts):
+            full[i] = b
+        return full
+
     # ------------------------------------------------------------ scene hook
     def __call__(self, sys, x: npt.ArrayLike, v: npt.ArrayLike):
         t0 = time.perf_counter()
@@ -200,15 +219,18 @@ class SelfCollider:
         elif dt is None:
             err = ValueError("SelfCollider: no step length (sys.t_next unset; pass dt=...)")
         _raise_on_all(smap.comm, err)
-        mass = np.asarray(sys.mass, dtype=np.float64).reshape(-1, 1)
-        g = smap.gather(x, mass)
+        t1 = time.perf_counter()
+        g = smap.gather()
+        ng = g.num_vertices
+        xm = self._global_values(smap, np.column_stack((x, sys.mass)), ng)
         st = SelfStats(history=self.stats.history)
-        st.gather_bytes, st.gather_seconds = g.nbytes, g.seconds
-        faces, x1, m = g.faces, g.x, g.v[:, 0]
-        st.num_faces, st.num_vertices = len(faces), len(x1)
+        st.gather_bytes = g.nbytes + (smap.comm.size - 1) * xm.nbytes
+        st.gather_seconds = time.perf_counter() - t1
+        faces, x1, m = g.faces, xm[:, :3], xm[:, 3]
+        st.num_faces, st.num_vertices = len(faces), ng
         if self._saved is None:
             st.rebuilt = True
-            self._start(faces, smap.gather(sys.positions).x)
+            self._start(faces, self._global_values(smap, sys.positions, ng))
         ignore = self._ignore
         if ignore.any():  # push interfering faces apart, through the sim nodes
             ut = self.untangle_thickness or max(self.thickness, 10.0 * self._margin)
@@ -225,7 +247,7 @@ class SelfCollider:
                 dxs = untangle_displacements(faces, x1, pairs, ut)
                 dp = smap.to_parents(smap.scatter(dxs), "average")
                 x, v = x + dp, v + dp / dt
-                x1 = smap.gather(x).x
+                x1 = self._global_values(smap, x, ng)
         x_target = x1
         x_new, _, info = resolve(
             faces,
@@ -253,7 +275,7 @@ class SelfCollider:
             if not np.any(resid):
                 break
             dp += smap.to_parents(smap.scatter(resid), "average")
-            resid = x_new - smap.gather(x + dp).x
+            resid = x_new - self._global_values(smap, x + dp, ng)
         st.drift = float(np.abs(resid).max()) if len(resid) else 0.0
         x_out = x + dp
         v_out = v + dp / dt
