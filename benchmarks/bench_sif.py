@@ -12,8 +12,9 @@ and grading (``<tag>`` = ``structured``, ``structured_graded``, ...):
    interpolation between ladder points, extrapolation from the last two when not
    reached). Target: ratio <= 1 (the issue's goal).
 2. ``sif_error_at_equal_time_<tag>``: value = embedded |error| at the run time of the
-   conforming mesh's finest point (log-log interpolation on the embedded curve),
-   baseline = the conforming |error| there. Target: ratio <= 1 (at equal run time the
+   conforming mesh's finest point with an error of at least 0.5 % (below it the
+   handbook formula is not more accurate; log-log interpolation on the embedded
+   curve), baseline = the conforming |error| there. Target: ratio <= 1 (at equal run time the
    embedded method is at least as accurate).
 3. ``sif_error_finest_<tag>``: value = embedded |error| at the finest mesh, baseline =
    conforming |error| there (informative; equal n, not equal time).
@@ -102,16 +103,19 @@ def main() -> None:
             notes="value: wall time [s] at which the embedded crack reaches 2 % error in "
             "K_I; baseline: the same for the conforming crack mesh",
         )
-        t_ref = con[-1]["wall_time"]
+        # the finest conforming point still above the handbook's accuracy (0.5 %)
+        ref = ([r for r in con if r["error"] >= 0.005] or con[:1])[-1]
+        t_ref = ref["wall_time"]
         emit(
             f"sif_error_at_equal_time_{tag}",
             value=error_at(emb, t_ref),
-            baseline=con[-1]["error"],
+            baseline=ref["error"],
             target=1.0,
             unit="1",
             params={**params, "wall_time": t_ref},
             notes=f"value: embedded |K_I error| at the conforming mesh's run time at n = "
-            f"{ns[-1]} ({t_ref:.3g} s); baseline: conforming |error| there",
+            f"{ref['n']} ({t_ref:.3g} s, its finest point with an error >= 0.5 %, the "
+            "handbook's accuracy); baseline: conforming |error| there",
         )
         emit(
             f"sif_error_finest_{tag}",
