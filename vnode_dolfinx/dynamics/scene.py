@@ -140,6 +140,8 @@ class Scene:
             default ``pc`` becomes MUMPS LU for implicit integrators and CG + Jacobi
             for the paper's scheme: bending makes CG + GAMG slow).
         progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
+        after_topology_change: callables ``hook(scene)`` run after every rebuild, once
+            the state is on the new mesh and before the integrator is re-prepared.
     """
 
     def __init__(self, body, material, integrator: Integrator | None = None, *,
@@ -148,7 +150,7 @@ class Scene:
                  pc: str = "gamg", cuts: Sequence[ScheduledCut] = (), fracture=None,
                  obstacles: Sequence = (), self_collision=None, outputs: Sequence = (),
                  track_surface: bool = False, progress_min_steps: int = 200,
-                 shell=None):
+                 shell=None, after_topology_change: Sequence[Callable] = ()):
         from vnode_dolfinx.bridge._mpi import raise_on_all
 
         err = None
@@ -179,6 +181,7 @@ class Scene:
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
         self.outputs = list(outputs)
+        self.after_topology_change = list(after_topology_change)
         self.progress_min_steps = progress_min_steps
         if self.colliders and isinstance(self.integrator, PaperNewmark):
             self.integrator.collision_hook = self._collide
@@ -205,6 +208,8 @@ class Scene:
             return False
         t0 = time.perf_counter()
         self.system.on_topology_change(transfer)
+        for hook in self.after_topology_change:  # e.g. shells.CrackPerturbation
+            hook(self)
         self.integrator.prepare(self.system)
         self._time("transfer", t0)
         return True
