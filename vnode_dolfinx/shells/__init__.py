@@ -22,8 +22,12 @@ from .membrane import (
     membrane_stress,
     membrane_stress_and_tangent,
 )
+from .perturb import CrackPerturbation, PerturbInfo, perturb_cracks
 
 __all__ = [
+    "CrackPerturbation",
+    "PerturbInfo",
+    "perturb_cracks",
     "MembraneFrame",
     "ShellMechanics",
     "ShellModel",
