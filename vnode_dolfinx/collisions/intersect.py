@@ -12,18 +12,18 @@ vertices of a pair already imply:
 The decisions are exact for the given ``float64`` coordinates. They use only the signs
 of two predicates, ``orient3d`` (sign of ``det[a - d, b - d, c - d]``) and ``orient2d``
 on a coordinate projection, evaluated in floating point with Shewchuk's static error
-bound; the (few) signs the bound cannot certify are recomputed in exact rational
-arithmetic. Non-coplanar triangles meet iff an edge of one meets the other (the six
-segment-triangle tests); coplanar ones are tested in a projection onto the coordinate
-plane where the triangle's projection is largest (an affine bijection of their plane).
+bound; the (few) signs the bound cannot certify are
+recomputed exactly in integer arithmetic (every float is an integer times a power of
+two; one power per query, Python integers in object arrays). Non-coplanar triangles
+meet iff an edge of one meets the other (the six segment-triangle tests); coplanar
+ones are tested in a projection onto the coordinate plane where the triangle's
+projection is largest (an affine bijection of their plane).
 
 Candidate pairs come from the broad phase (:func:`.broadphase.aabb_overlaps` on the
 face boxes), so the cost is ``O(n log n)`` plus the overlapping pairs.
 """
 
 from __future__ import annotations
-
-from fractions import Fraction
 
 import numpy as np
 import numpy.typing as npt
@@ -45,28 +45,41 @@ _O2D_BOUND = 1.01 * (3.0 + 16.0 * _EPS) * _EPS
 _TINY = float(np.finfo(np.float64).tiny)
 
 
-def _exact_orient3d(a, b, c, d) -> int:
-    fa = [Fraction(float(t)) for t in a]
-    fb = [Fraction(float(t)) for t in b]
-    fc = [Fraction(float(t)) for t in c]
-    fd = [Fraction(float(t)) for t in d]
-    u = [fa[k] - fd[k] for k in range(3)]
-    v = [fb[k] - fd[k] for k in range(3)]
-    w = [fc[k] - fd[k] for k in range(3)]
+def _exact_integers(points: npt.NDArray[np.float64]) -> npt.NDArray[np.object_]:
+    """Exact integer images of float rows: ``points (k, m, d)`` times ``2^-E_k`` (one
+    power of two per row ``k``, so signs of polynomials that are homogeneous in the
+    points are unchanged), as Python integers in an object array."""
+    mant, ex = np.frexp(points)
+    whole = (mant * 2.0**53).astype(np.int64)  # exact: |mant| < 1
+    ex = ex.astype(np.int64) - 53
+    big = np.iinfo(np.int64).max
+    lowest = np.where(whole == 0, big, ex).min(axis=(1, 2))
+    lowest[lowest == big] = 0
+    shift = np.where(whole == 0, 0, ex - lowest[:, None, None])
+    return np.left_shift(whole.astype(object), shift.astype(object))
+
+
+def _sign(values: npt.NDArray[np.object_]) -> npt.NDArray[np.int8]:
+    return ((values > 0).astype(np.int8) - (values < 0).astype(np.int8)).astype(np.int8)
+
+
+def _exact_orient3d(a, b, c, d) -> npt.NDArray[np.int8]:
+    """Exact signs of ``det[a - d, b - d, c - d]`` for rows ``(k, 3)`` (integer arithmetic)."""
+    ints = _exact_integers(np.stack((a, b, c, d), axis=1))
+    u, v, w = (ints[:, j] - ints[:, 3] for j in range(3))
     det = (
-        u[0] * (v[1] * w[2] - v[2] * w[1])
-        + u[1] * (v[2] * w[0] - v[0] * w[2])
-        + u[2] * (v[0] * w[1] - v[1] * w[0])
+        u[:, 0] * (v[:, 1] * w[:, 2] - v[:, 2] * w[:, 1])
+        + u[:, 1] * (v[:, 2] * w[:, 0] - v[:, 0] * w[:, 2])
+        + u[:, 2] * (v[:, 0] * w[:, 1] - v[:, 1] * w[:, 0])
     )
-    return (det > 0) - (det < 0)
+    return _sign(det)
 
 
-def _exact_orient2d(a, b, c) -> int:
-    ax, ay = Fraction(float(a[0])), Fraction(float(a[1]))
-    det = (Fraction(float(b[0])) - ax) * (Fraction(float(c[1])) - ay) - (
-        Fraction(float(b[1])) - ay
-    ) * (Fraction(float(c[0])) - ax)
-    return (det > 0) - (det < 0)
+def _exact_orient2d(a, b, c) -> npt.NDArray[np.int8]:
+    """Exact signs of ``(b - a) x (c - a)`` for rows ``(k, 2)``."""
+    ints = _exact_integers(np.stack((a, b, c), axis=1))
+    u, v = ints[:, 1] - ints[:, 0], ints[:, 2] - ints[:, 0]
+    return _sign(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
 
 
 def orient3d(
@@ -101,7 +114,8 @@ def orient3d(
     sign = np.sign(det).astype(np.int8)
     unsure = ~(np.abs(det) > bound)
     sign[unsure & (perm == 0.0)] = 0  # some difference vanished exactly: det is 0
-    for i in np.flatnonzero(unsure & (perm != 0.0)):
+    i = np.flatnonzero(unsure & (perm != 0.0))
+    if i.size:
         sign[i] = _exact_orient3d(a[i], b[i], c[i], d[i])
     return sign
 
@@ -124,7 +138,8 @@ def orient2d(a: npt.ArrayLike, b: npt.ArrayLike, c: npt.ArrayLike) -> npt.NDArra
     unsure = ~(np.abs(det) > bound)
     zero = unsure & (left == 0.0) & (right == 0.0)
     sign[zero] = 0
-    for i in np.flatnonzero(unsure & ~zero):
+    i = np.flatnonzero(unsure & ~zero)
+    if i.size:
         sign[i] = _exact_orient2d(a[i], b[i], c[i])
     return sign
 

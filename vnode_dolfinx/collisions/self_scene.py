@@ -85,7 +85,7 @@ class SelfCollider:
             ignored until they separate; default ``1e-5 L`` (``L`` the diagonal of the
             surface's bounding box; the CCD tolerance is ``1e-6 L``).
         untangle_thickness: separation the untangling pushes aim for; default
-            ``max(thickness, 10 margin)``.
+            ``max(2 thickness, 10 margin)`` (beyond the proximity distance).
         max_impulse_passes, max_zone_passes: limits of :func:`.selfcollision.resolve`.
         untangle_iterations: untangling pushes per call while faces are ignored (each
             mapped to the sim nodes and the surface interpolated again).
@@ -233,7 +233,7 @@ class SelfCollider:
             self._start(faces, self._global_values(smap, sys.positions, ng))
         ignore = self._ignore
         if ignore.any():  # push interfering faces apart, through the sim nodes
-            ut = self.untangle_thickness or max(self.thickness, 10.0 * self._margin)
+            ut = self.untangle_thickness or max(2.0 * self.thickness, 10.0 * self._margin)
             for _ in range(self.untangle_iterations):
                 pairs = np.concatenate(
                     (
