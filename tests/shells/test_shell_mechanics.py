@@ -58,8 +58,14 @@ def test_rest_and_rigid_motions_have_zero_energy_and_force(assert_all):
 
 
 @pytest.mark.mpi(2, 3)
-def test_force_and_tangent_match_finite_differences(assert_all):
-    sys = ShellMechanics(make(), MAT, ShellModel(0.02, bending_stiffness=0.5), definite=False)
+@pytest.mark.parametrize("rule", ["paper", "fraction"])
+def test_force_and_tangent_match_finite_differences(rule, assert_all):
+    body = make()
+    if rule == "fraction":  # a cut: virtual nodes, weighted replicas and hinges
+        body.cut_plane((0.4 + 0.01, 0.5, 0.0), (1.0, 0.4, 0.0))
+    sys = ShellMechanics(
+        body, MAT, ShellModel(0.02, bending_stiffness=0.5), definite=False, mass_rule=rule
+    )
     X = sys.kin.X
     u, d, h = 5 * field(X), field(X, 2.0), 1e-6
 
