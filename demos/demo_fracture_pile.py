@@ -56,7 +56,7 @@ def parse_args(argv=None):
     parser.add_argument("--out", type=Path, default=Path("out_fracture_pile"), help="output dir")
     args = parser.parse_args(argv)
     if args.quick:
-        args.steps, args.every = 24, 6
+        args.steps, args.every = 24, 8
     return args
 
 
@@ -94,7 +94,7 @@ def frame_record(scene, collider, out, index, title, bounds):
     faces, xs = collider.saved_surface
     n_saved = len(surface_self_intersections(faces, xs))
     synced = gather_surface(scene.body, scene.system.u)
-    rec = {"t": scene.system.t, "intersections": n_saved}
+    rec = {"t": scene.system.t, "intersections": n_saved, "ignored": collider.stats.ignored}
     if scene.body.comm.rank == 0:
         rec["intersections_synced"] = len(surface_self_intersections(synced.faces, synced.x))
         rec["min_z"] = float(xs[:, 2].min())

@@ -104,7 +104,7 @@ class SelfCollider:
         untangle_thickness: float | None = None,
         max_impulse_passes: int = 20,
         max_zone_passes: int = 200,
-        untangle_iterations: int = 10,
+        untangle_iterations: int = 20,
         sync_passes: int = 3,
         dt: float | None = None,
     ):
@@ -234,20 +234,27 @@ class SelfCollider:
         ignore = self._ignore
         if ignore.any():  # push interfering faces apart, through the sim nodes
             ut = self.untangle_thickness or max(2.0 * self.thickness, 10.0 * self._margin)
-            for _ in range(self.untangle_iterations):
-                pairs = np.concatenate(
-                    (
-                        surface_self_intersections(faces, x1),
-                        facing_pairs(faces, x1, self._margin, ignore),
-                    )
+            scale = 1.0  # halved whenever a push makes more pairs intersect (then undone)
+
+            def tangled(xg):
+                return surface_self_intersections(faces, xg), facing_pairs(
+                    faces, xg, self._margin, ignore
                 )
+
+            crossing, facing = tangled(x1)
+            for _ in range(self.untangle_iterations):
+                pairs = np.concatenate((crossing, facing))
                 st.untangle_pairs += len(pairs)
                 if not len(pairs):
                     break
-                dxs = untangle_displacements(faces, x1, pairs, ut)
+                dxs = scale * untangle_displacements(faces, x1, pairs, ut)
                 dp = smap.to_parents(smap.scatter(dxs), "average")
-                x, v = x + dp, v + dp / dt
-                x1 = self._global_values(smap, x, ng)
+                x_try = self._global_values(smap, x + dp, ng)
+                c_try, f_try = tangled(x_try)
+                if len(c_try) > len(crossing):
+                    scale *= 0.5
+                    continue
+                x, v, x1, crossing, facing = x + dp, v + dp / dt, x_try, c_try, f_try
         x_target = x1
         x_new, _, info = resolve(
             faces,
