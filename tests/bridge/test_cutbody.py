@@ -238,6 +238,20 @@ def test_inconsistent_cuts_across_ranks_raise_everywhere(comm, assert_all):
     assert_all(body.summary() == before, "state changed")
 
 
+@pytest.mark.mpi(3)
+def test_rank_without_cells_is_a_clear_error_everywhere(comm):
+    """Fewer parent cells than ranks: a MeshError naming the empty rank, on every rank."""
+    from vnode_dolfinx.core.mesh import MeshError
+
+    if comm.size < 3:
+        pytest.skip("needs 3 ranks for 2 cells")
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    cells = np.array([[0, 1, 2], [0, 2, 3]])
+    root = comm.rank == 0
+    with pytest.raises(MeshError, match="owns no cell of the parent mesh"):
+        CutBody.from_arrays(comm, x if root else None, cells if root else None)
+
+
 def test_user_written_ufl_form_on_a_cut_body(comm, assert_all):
     """docs/cutting.md: a user writes their own UFL elasticity on the cut mesh."""
     import ufl

@@ -104,6 +104,12 @@ def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid:
     cgid = np.asarray(cells_gid, dtype=np.int64).ravel()
     cv = np.asarray(cell_vertex_gid, dtype=np.int64)
     cx = np.asarray(cell_x, dtype=np.float64)
+    empty = comm.allgather(len(cgid) == 0)
+    if any(empty):
+        raise MeshError(
+            f"rank {empty.index(True)} of {comm.size} owns no cell of the parent mesh "
+            f"({comm.allreduce(len(cgid))} cells in all): run on fewer ranks or use a "
+            "finer mesh")
     k = comm.allreduce(cv.shape[1] if len(cv) else 0, op=MPI.MAX)
     gdim = comm.allreduce(cx.shape[2] if len(cx) else 0, op=MPI.MAX)
     cv = cv.reshape(-1, k)
