@@ -74,13 +74,11 @@ def _check(sys, amount) -> float:
 
 def _body_size(sys) -> float:
     """Bounding-box diagonal of the rest shape (collective)."""
-    from mpi4py import MPI
-
     X = sys.kin.X
-    lo = X.min(axis=0) if len(X) else np.full(3, np.inf)
-    hi = X.max(axis=0) if len(X) else np.full(3, -np.inf)
-    lo = sys.comm.allreduce(lo, op=MPI.MIN)
-    hi = sys.comm.allreduce(hi, op=MPI.MAX)
+    boxes = sys.comm.allgather((X.min(axis=0), X.max(axis=0)) if len(X) else None)
+    boxes = [b for b in boxes if b is not None]
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
     return float(np.linalg.norm(hi - lo))
 
 
@@ -102,7 +100,7 @@ def cut_cells(body) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     return lp.cell_gid[sel].astype(np.int64), mask[sel].astype(np.int64)
 
 
-def _replica_directions(sys, cells_gid):
+def _replica_directions(sys, cells_gid, block_keys):
     """Rows of this rank's owned cut replicas: node keys ``(n, 3)``, the parent cell's
     global id ``(n,)`` and the unit directions ``m_r`` ``(n, 3)``."""
     body = sys.body
@@ -117,7 +115,7 @@ def _replica_directions(sys, cells_gid):
     rep = np.flatnonzero(sel)
     cp = cp_all[rep]
     blocks = _sim_to_block(sys)[topo.cells[rep]]  # (n, 3), owned replicas: all >= 0
-    keys = sys.block_keys()[blocks] if len(rep) else np.zeros((0, 3), np.int64)
+    keys = block_keys[blocks]
     x = (sys.kin.X + sys.arr(sys.u))[blocks]  # (n, 3, 3) current corners
     mat = ((topo.cell_material[rep, None] >> np.arange(3)) & 1) == 1  # (n, 3)
     gv = parent.cells[cp]  # (n, 3) local parent vertex ids
@@ -196,7 +194,8 @@ def perturb_cracks(
     if a < 0.0:
         a = DEFAULT_RELATIVE_AMOUNT * _body_size(sys)
     sel = None if cells is None else np.asarray(cells, dtype=np.int64).ravel()
-    keys, cgid, m = _replica_directions(sys, sel)
+    bk = sys.block_keys()  # collective
+    keys, cgid, m = _replica_directions(sys, sel, bk)
     parts = comm.allgather((keys, cgid, m))
     keys = np.concatenate([p[0] for p in parts])
     cgid = np.concatenate([p[1] for p in parts])
@@ -216,7 +215,6 @@ def perturb_cracks(
     disp = np.zeros((len(unode), 3))
     disp[moving] = a * total[moving] / size[moving, None]
     if a > 0.0 and len(unode):
-        bk = sys.block_keys()
         pos = np.minimum(np.searchsorted(unode, bk), len(unode) - 1)
         hit = unode[pos] == bk
         u = sys.arr(sys.u)
