@@ -52,7 +52,8 @@ class Grip:
         displacement: ``(gdim,)`` constant offset, or ``(t, X) -> (n, gdim)``.
         velocity: ``(gdim,)`` constant velocity added to a constant displacement
             (``u = displacement + velocity t``); ignored for a callable displacement.
-        components: the constrained components (default all).
+        components: must stay None (all components): the dynamics holds whole
+            nodes and rejects a component subset with a ValueError.
     """
 
     where: Callable[[npt.NDArray[np.float64]], npt.ArrayLike]

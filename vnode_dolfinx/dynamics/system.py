@@ -139,9 +139,13 @@ class Mechanics:
                     ld.vector(d)
                 elif not isinstance(ld, BodyForce):
                     raise ValueError(f"unknown load {ld!r}")
-            for g in grips:
+            for i, g in enumerate(grips):
                 if not isinstance(g, Grip):
                     raise ValueError(f"grips must be Grip instances, got {g!r}")
+                if g.components is not None:
+                    raise ValueError(
+                        f"grip {i}: components={g.components!r} is not supported by the "
+                        "dynamics (a grip holds whole nodes, all components)")
         except ValueError as e:
             err = e
         raise_on_all(comm, err)
