@@ -15,10 +15,10 @@
 #   neo-Hookean membrane with hinge bending) broken in two along a tilted plane by
 #   virtual nodes: the two rims coincide;
 # - the paper's remedy for shells: after fracture the material is perturbed in its
-#   plane, so the collision loop starts from a collision-free state. Here the upper
-#   piece is moved by `PERTURBATION` along the cut's normal (which lies nearly in the
-#   shell's plane at the rim), more than the collision thickness, so nothing starts
-#   in contact;
+#   plane, so the collision loop starts from a collision-free state:
+#   `perturb_cracks(sys)` moves the nodes of the cut triangles in their plane, away
+#   from the crack, by "an amount just larger than round-off" (1e-9 of the sphere's
+#   size); the exact intersection test of the surface then finds nothing;
 # - the upper piece is thrown sideways and down onto the lower one
 #   (`Scene(..., self_collision=SelfCollider(...))`: proximity repulsions, CCD
 #   impulses and rigid impact zones on the gathered material surface, between the
@@ -56,7 +56,7 @@ from vnode_dolfinx.collisions.self_scene import SelfCollider
 from vnode_dolfinx.core.meshgen import sphere_triangles
 from vnode_dolfinx.dynamics import PaperNewmark, Scene
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellModel
+from vnode_dolfinx.shells import ShellModel, perturb_cracks
 
 # -
 
@@ -69,7 +69,6 @@ MATERIAL = NeoHookean(E=2.0e5, nu=0.3, density=1000.0)  # soft rubber
 CUT_POINT = (0.0, 0.0, 0.0013)  # m, the fracture plane (off the mesh's vertices)
 CUT_NORMAL = np.array([0.25, 0.0, 1.0]) / np.linalg.norm([0.25, 0.0, 1.0])
 COLLISION_THICKNESS = 1.0e-3  # m, proximity distance of the repulsions
-PERTURBATION = 3.0e-3  # m, in-plane separation of the rims after fracture
 THROW = np.array([0.3, 0.0, -0.3])  # m/s, velocity of the upper piece
 FRAME_STEPS = 10
 
@@ -124,7 +123,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
     )
     sys_ = scene.system
     top = upper_blocks(sys_)
-    sys_.arr(sys_.u)[top] += PERTURBATION * CUT_NORMAL  # separate the rims (section 6.2)
+    perturbed = perturb_cracks(sys_, check=True)  # separate the rims (section 6.2)
     sys_.arr(sys_.v)[top] = THROW
     bounds = np.array([[-1.2, -1.1, -1.1], [1.4, 1.1, 1.2]]) * RADIUS
     rows = []
@@ -167,6 +166,9 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         frames=args.frames,
         t_end=sys_.t,
         fragments=int(len(areas)),
+        perturbation=perturbed.amount,
+        perturbed_nodes=perturbed.moved_nodes,
+        intersections_after_perturbation=perturbed.intersections,
         fragment_areas=[float(a) for a in areas],
         surface_faces=collider.stats.num_faces,
         steps_with_contact=sum(h["proximity"] > 0 or h["ccd_pairs"] > 0 for h in hist),
@@ -181,6 +183,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
     write_summary(out, "shell_collide", result, comm)
     if comm.rank == 0:
         assert result["fragments"] == 2 and result["max_intersections"] == 0, result
+        assert result["intersections_after_perturbation"] == 0, result
     return result
 
 
