@@ -185,15 +185,20 @@ def perturb_cracks(
     from vnode_dolfinx.bridge._mpi import raise_on_all
 
     comm = sys.comm
-    err, a = None, 0.0
+    err, a, sel = None, 0.0, None
     try:
         a = _check(sys, amount)
+        if cells is not None:
+            try:
+                sel = np.asarray(cells, dtype=np.int64).ravel()
+            except (TypeError, ValueError):
+                msg = f"cells must be global cell ids (integers), got {cells!r}"
+                raise ValueError(msg) from None
     except ValueError as e:
         err = e
     raise_on_all(comm, err)
     if a < 0.0:
         a = DEFAULT_RELATIVE_AMOUNT * _body_size(sys)
-    sel = None if cells is None else np.asarray(cells, dtype=np.int64).ravel()
     bk = sys.block_keys()  # collective
     keys, cgid, m = _replica_directions(sys, sel, bk)
     parts = comm.allgather((keys, cgid, m))
