@@ -19,6 +19,8 @@ obstacles      ``obstacle(sys, x, v) -> (x, v) | None``         between the posi
 self_collision ``self_collision(sys, x, v) -> (x, v) | None``   after the obstacles
 outputs        ``output(scene)`` (``every`` steps, if set),     after every step;
                ``output.close()`` if it has one                 at the end
+hooks          ``after_topology_change``: ``hook(scene)``       after every rebuild,
+               each hook, e.g. ``shells.CrackPerturbation``     before re-preparing
 ============== ================================================ =======================
 
 After a topology change (a cut or fracture), the state moves exactly to the new mesh
