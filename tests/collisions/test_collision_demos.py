@@ -5,6 +5,7 @@ saved surface, and it is the serial run's to round-off on 2 and 3 ranks."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 from mpi4py import MPI
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 
 DEMOS = Path(__file__).resolve().parents[2] / "demos"
+sys.path.insert(0, str(DEMOS))  # the demos import their helper module demos/_collide.py
 
 
 def load(name):
