@@ -199,18 +199,9 @@ class Mechanics:
                         else _mass.nominal_mass(V, self.weight, self.density))
         self.n_owned = V.dofmap.index_map.size_local
         self.num_dofs = V.dofmap.index_map.size_global * d
-        # grips: real nodes in the region, found again on every mesh
-        X = self.kin.X
-        real = real_node_dofs(body, V)
-        self._grip_sel = []
-        held = np.zeros(len(X), dtype=bool)
-        for g in self.grips:
-            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
-            self._grip_sel.append(sel)
-            held[sel] = True
-        self.held = held
+        self._select_grips(body, V)
         self._zero = dolfinx.fem.Function(V)
-        blocks = np.flatnonzero(held).astype(np.int32)
+        blocks = np.flatnonzero(self.held).astype(np.int32)
         self.bcs = [dolfinx.fem.dirichletbc(self._zero, blocks)] if self.grips else []
         # body forces per unit volume: assembled with the stiffness weight
         self._bf_forms = []
@@ -228,6 +219,19 @@ class Mechanics:
         if getattr(self, "_K", None) is not None:
             self._K.destroy()
         self._K = None
+
+    def _select_grips(self, body, V) -> None:
+        """Grips hold the real nodes in their region, found again on every mesh: sets
+        ``_grip_sel`` (one array of local node blocks per grip) and ``held (n_blocks,)``."""
+        X = self.kin.X
+        real = real_node_dofs(body, V)
+        self._grip_sel = []
+        held = np.zeros(len(X), dtype=bool)
+        for g in self.grips:
+            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
+            self._grip_sel.append(sel)
+            held[sel] = True
+        self.held = held
 
     def on_topology_change(self, transfer) -> None:
         """Move the state to ``body.mesh`` after a cut (exact copy) and rebuild mass,
