@@ -49,7 +49,6 @@ import ufl
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
 from vnode_dolfinx.bridge.output import geometry_to_dof
-from vnode_dolfinx.bridge.quasistatic import real_node_dofs
 from vnode_dolfinx.dynamics import mass as _mass
 from vnode_dolfinx.dynamics.loads import BodyForce, Gravity, Grip
 from vnode_dolfinx.dynamics.system import Mechanics
@@ -324,16 +323,7 @@ class ShellMechanics(Mechanics):
             im.local_to_global(np.arange(n_local, dtype=np.int32)), dtype=np.int64
         )
         self._block_ranges = ownership_ranges(self.comm, im.size_local)
-        # grips: real nodes in the region, found again on every mesh
-        X = self.kin.X
-        real = real_node_dofs(body, V)
-        self._grip_sel = []
-        held = np.zeros(len(X), dtype=bool)
-        for g in self.grips:
-            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
-            self._grip_sel.append(sel)
-            held[sel] = True
-        self.held = held
+        self._select_grips(body, V)
         self._zero = dolfinx.fem.Function(V)
         self.bcs = []
         self._bf_forms = []
