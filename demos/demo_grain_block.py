@@ -27,21 +27,22 @@
 # +
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from mpi4py import MPI
 
 import numpy as np
+from _fracture import (
+    distribute,
+    output_dir,
+    parse_args,
+    pull_grips,
+    quasi_static_scene,
+    write_result,
+)
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
 from vnode_dolfinx.core import ParentMesh
 from vnode_dolfinx.core.meshgen import box_tetrahedra
-from vnode_dolfinx.dynamics import Grip, QuasiStatic, Scene
 from vnode_dolfinx.fracture import Fracture, SceneFracture, cut_normals, grain_regions
-from vnode_dolfinx.physics import LinearElastic
 
 LENGTH, HEIGHT, THICKNESS = 3.0, 1.0, 0.25  # m
 YOUNG_MODULUS = 1.0e6  # Pa
@@ -51,20 +52,6 @@ GRAIN_BIAS = 1.5e4  # Pa, beta2
 PULL = 0.008  # m per load step, each end
 SEEDS = np.array([[0.5, 0.5, 0.125], [1.5, 0.5, 0.125], [2.5, 0.5, 0.125]])  # m
 GRAIN_DEG = np.array([35.0, -10.0, -40.0])  # grain normal angle from the x axis [deg]
-
-
-def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="A block fracturing along grains.")
-    parser.add_argument("--n", type=int, default=24, help="cells along the block")
-    parser.add_argument("--steps", type=int, default=40, help="maximum load steps")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument(
-        "--out", type=Path, default=Path("out_grain_block"), help="output directory"
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 18
-    return args
 
 
 # -
@@ -83,17 +70,21 @@ def grain_field(x, cells):
 
 
 def main(argv=None):
-    args = parse_args(argv)
+    args = parse_args(
+        argv,
+        "A block fracturing along grains.",
+        out="out_grain_block",
+        n=24,
+        quick_n=18,
+        along="along the block",
+        steps=(40, "maximum load steps"),
+    )
     comm = MPI.COMM_WORLD
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     n = args.n
     x, cells = box_tetrahedra((n, n // 3, 1), (LENGTH, HEIGHT, THICKNESS))
     field = grain_field(x, cells)
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body = distribute(comm, x, cells)
     gid = body.local.cell_gid
     h = LENGTH / n
     fracture = SceneFracture(
@@ -109,20 +100,8 @@ def main(argv=None):
             min_quality=0.6,
         )
     )
-    grips = [
-        Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
-        Grip(lambda X: X[:, 0] > LENGTH - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0)),
-    ]
-    scene = Scene(
-        body,
-        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-        QuasiStatic(),
-        dt=1.0,
-        grips=grips,
-        pc="lu",
-        fracture=fracture,
-        progress_min_steps=10**6,
-    )
+    grips = pull_grips(LENGTH, PULL)
+    scene = quasi_static_scene(body, YOUNG_MODULUS, POISSON_RATIO, fracture, grips)
     for _ in range(args.steps):
         scene.step()
         if body.summary()["fragments"] >= 2:
@@ -159,8 +138,7 @@ def main(argv=None):
             f"{summary['fragments']} pieces (displacement x5)",
         )
         result["png"] = str(png)
-        (out / "summary.json").write_text(json.dumps(result, indent=2))
-        print(json.dumps(result))
+    write_result(comm, out, result)
     assert summary["fragments"] >= 2, summary
     assert all(v["min_alignment"] >= 0.6 for v in per_region.values()), per_region
     return result

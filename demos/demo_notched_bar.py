@@ -42,34 +42,16 @@
 # +
 from __future__ import annotations
 
-import argparse
 import csv
-import json
-from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _fracture import distribute, notch_cut, output_dir, parse_args, write_result
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
-from vnode_dolfinx.core import cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 from vnode_dolfinx.fracture import Fracture, fracture_body_step
-
-
-def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Notched bar cracking in mode I.")
-    parser.add_argument("--n", type=int, default=24, help="cells along the bar (default 24)")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument(
-        "--out", type=Path, default=Path("out_notched_bar"), help="output directory"
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 12
-    return args
-
 
 # -
 
@@ -88,15 +70,6 @@ stress = 2.0e6  # s [Pa]
 tilt_deg = 20.0  # tilt of the principal direction from the bar axis [deg]
 thresholds = (1.0e6, 1.0e7, 1.0e7)  # tensile thresholds of the 1st, 2nd, 3rd cut [Pa]
 propagation_bias = 1.0e7  # beta1 [Pa]
-
-
-def notch(state, x0):
-    """Cut the cells of the notch layer below ``notch_depth`` by the plane x = x0."""
-    xv = state.parent.x[state.parent.cells]
-    layer = (xv[:, :, 0].min(axis=1) < x0) & (xv[:, :, 0].max(axis=1) > x0)
-    cells = np.flatnonzero(layer & (xv[:, :, 1].mean(axis=1) < notch_depth))
-    nrm = np.tile([1.0, 0.0, 0.0], (len(cells), 1))
-    return cut_cells_with_planes(state, cells, x0 * nrm, nrm)
 
 
 def gather_cut_centroids(body):
@@ -131,20 +104,23 @@ def plot(path, frame, x0, gap):
 
 # +
 def main(argv=None):
-    args = parse_args(argv)
+    args = parse_args(
+        argv,
+        "Notched bar cracking in mode I.",
+        out="out_notched_bar",
+        n=24,
+        quick_n=12,
+        along="along the bar",
+    )
     comm = MPI.COMM_WORLD
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     nx = args.n
     ny = max(nx // 3, 2)
     h = length / nx
     x0 = length / 2 + 0.5 * h
     x, cells = box_tetrahedra((nx, ny, ny), (length, width, width))
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
-    body._after(body._apply(notch, x0))
+    body = distribute(comm, x, cells)
+    body._after(body._apply(notch_cut, x0, 0, 1, notch_depth))  # plane x = x0, y < a
 
     lp = body.local.parent
     a = np.deg2rad(tilt_deg)
@@ -176,8 +152,7 @@ def main(argv=None):
             max_offset_in_elements=offset,
         )
         result["png"] = str(plot(out / "fractured_bar.png", frame, x0, 0.3 * width))
-        (out / "summary.json").write_text(json.dumps(result, indent=2))
-        print(json.dumps(result))
+        write_result(comm, out, result)
         assert summary["fragments"] == 2, summary
         assert offset <= 1.5, offset  # every cut cell within one layer of the notch
     return summary

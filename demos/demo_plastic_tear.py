@@ -33,17 +33,12 @@
 # +
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from mpi4py import MPI
 
 import numpy as np
+from _fracture import distribute, max_cut_offset, notch_cut, output_dir, parse_args, write_result
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
-from vnode_dolfinx.core import cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 from vnode_dolfinx.dynamics import BackwardEuler, Grip, Scene
 from vnode_dolfinx.fracture import Fracture, SceneFracture
@@ -67,36 +62,12 @@ PULL_SPEED = 0.05  # m/s, each grip
 DT = 0.15  # s
 
 
-def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Ductile tearing of a notched slab.")
-    parser.add_argument("--n", type=int, default=20, help="cells along the slab (default 20)")
-    parser.add_argument("--steps", type=int, default=40, help="maximum time steps")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument(
-        "--out", type=Path, default=Path("out_plastic_tear"), help="output directory"
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 10
-    return args
-
-
 def make_body(comm, n):
     ny = 2 * max(n // 4, 1)  # even: the notch plane is mid-layer
     x, cells = box_tetrahedra((n, ny, 1), (WIDTH, HEIGHT, THICKNESS))
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body = distribute(comm, x, cells)
     y0 = 0.5 * HEIGHT + 0.5 * HEIGHT / ny  # mid-layer: no vertex on the notch plane
-
-    def notch(state):
-        xv = state.parent.x[state.parent.cells]
-        layer = (xv[:, :, 1].min(axis=1) < y0) & (xv[:, :, 1].max(axis=1) > y0)
-        c = np.flatnonzero(layer & (xv[:, :, 0].mean(axis=1) < NOTCH_LENGTH))
-        nrm = np.tile([0.0, 1.0, 0.0], (len(c), 1))
-        return cut_cells_with_planes(state, c, y0 * nrm, nrm)
-
-    body._after(body._apply(notch))
+    body._after(body._apply(notch_cut, y0, 1, 0, NOTCH_LENGTH))  # plane y = y0, x < notch
     return body, y0, HEIGHT / ny
 
 
@@ -113,11 +84,17 @@ def max_plastic_strain(sys):
 
 # +
 def main(argv=None):
-    args = parse_args(argv)
+    args = parse_args(
+        argv,
+        "Ductile tearing of a notched slab.",
+        out="out_plastic_tear",
+        n=20,
+        quick_n=10,
+        along="along the slab",
+        steps=(40, "maximum time steps"),
+    )
     comm = MPI.COMM_WORLD
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     body, y0, h = make_body(comm, args.n)
     fracture = SceneFracture(
         Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12), beta1=PROPAGATION_BIAS)
@@ -175,10 +152,7 @@ def main(argv=None):
     picture("torn")
 
     ev = fracture.events
-    lp = body.local.parent
-    own = np.flatnonzero((body.state.mask != 0) & body.local.owned)
-    off = np.abs(lp.x[lp.cells[own]].mean(axis=1)[:, 1] - y0).max(initial=0.0)
-    off = comm.allreduce(float(off), op=MPI.MAX) / h
+    off = max_cut_offset(body, y0, 1, h)
     result = dict(
         ranks=comm.size,
         steps=scene.system.step_count,
@@ -191,9 +165,7 @@ def main(argv=None):
         pictures=pictures,
         **body_summary,
     )
-    if comm.rank == 0:
-        (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
-        print(json.dumps(result))
+    write_result(comm, out, result, history=rows)
     assert ev and ev[0].max_plastic_strain > 0, "the slab did not yield before tearing"
     assert body_summary["fragments"] == 2, body_summary
     return result

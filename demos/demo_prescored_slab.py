@@ -27,20 +27,21 @@
 # +
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from mpi4py import MPI
 
 import numpy as np
+from _fracture import (
+    distribute,
+    output_dir,
+    parse_args,
+    pull_grips,
+    quasi_static_scene,
+    write_result,
+)
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
 from vnode_dolfinx.core.meshgen import box_tetrahedra
-from vnode_dolfinx.dynamics import Grip, QuasiStatic, Scene
 from vnode_dolfinx.fracture import Fracture, SceneFracture
-from vnode_dolfinx.physics import LinearElastic
 
 SIDE, THICKNESS = 1.0, 0.1  # m
 CENTRE = np.array([0.5, 0.5])  # m
@@ -51,20 +52,6 @@ TENSILE_THRESHOLD = 5.0e3  # Pa
 PROPAGATION_BIAS = 5.0e3  # Pa
 PULL = 0.003  # m per load step, each end
 INITIATIONS = 5  # cracks that may start in the prescored band
-
-
-def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="A slab prescored with a star.")
-    parser.add_argument("--n", type=int, default=32, help="cells per side (default 32)")
-    parser.add_argument("--steps", type=int, default=60, help="maximum load steps")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument(
-        "--out", type=Path, default=Path("out_prescored_slab"), help="output directory"
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 14
-    return args
 
 
 def star_phi(p):
@@ -82,16 +69,20 @@ def star_phi(p):
 
 # +
 def main(argv=None):
-    args = parse_args(argv)
+    args = parse_args(
+        argv,
+        "A slab prescored with a star.",
+        out="out_prescored_slab",
+        n=32,
+        quick_n=14,
+        along="per side",
+        steps=(60, "maximum load steps"),
+    )
     comm = MPI.COMM_WORLD
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     n = args.n
     x, cells = box_tetrahedra((n, n, 1), (SIDE, SIDE, THICKNESS))
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body = distribute(comm, x, cells)
     lp = body.local.parent
     phi = star_phi(lp.x)  # one value per local parent vertex
     pv = phi[lp.cells]
@@ -107,20 +98,8 @@ def main(argv=None):
             no_crack=~band,
         )
     )
-    grips = [
-        Grip(lambda X: X[:, 0] < 1e-9, 0.0, velocity=(-PULL, 0.0, 0.0)),
-        Grip(lambda X: X[:, 0] > SIDE - 1e-9, 0.0, velocity=(PULL, 0.0, 0.0)),
-    ]
-    scene = Scene(
-        body,
-        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-        QuasiStatic(),
-        dt=1.0,
-        grips=grips,
-        pc="lu",
-        fracture=fracture,
-        progress_min_steps=10**6,
-    )
+    grips = pull_grips(SIDE, PULL)
+    scene = quasi_static_scene(body, YOUNG_MODULUS, POISSON_RATIO, fracture, grips)
     rows = []
     for _ in range(args.steps):
         scene.step()
@@ -156,8 +135,7 @@ def main(argv=None):
             f"after {result['load_steps']} load steps",
         )
         result["png"] = str(png)
-        (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
-        print(json.dumps(result))
+    write_result(comm, out, result, history=rows)
     assert summary["fragments"] == 2, summary
     assert err <= h, err / h  # the crack follows phi = 0 within one element size
     return result

@@ -38,21 +38,23 @@
 # +
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 from mpi4py import MPI
 
 import numpy as np
+from _fracture import (
+    distribute,
+    max_cut_offset,
+    notch_cut,
+    output_dir,
+    parse_args,
+    quasi_static_scene,
+    write_result,
+)
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface, render_surface_png
-from vnode_dolfinx.core import cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import box_tetrahedra
-from vnode_dolfinx.dynamics import BodyForce, Grip, QuasiStatic, Scene
+from vnode_dolfinx.dynamics import BodyForce, Grip
 from vnode_dolfinx.fracture import Fracture, SceneFracture, propagation_direction
-from vnode_dolfinx.physics import LinearElastic
 
 LENGTH, DEPTH, THICKNESS = 4.0, 0.5, 0.25  # m
 NOTCH_DEPTH = 0.125  # m
@@ -64,37 +66,13 @@ FIRST_LOAD = 1.0e4  # N/m^3, the load of the first step
 LOAD_FACTOR = 1.2  # the load grows by this factor after a step in which nothing broke
 
 
-def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Notched beam in three-point bending.")
-    parser.add_argument("--n", type=int, default=24, help="cells along the beam (default 24)")
-    parser.add_argument("--steps", type=int, default=60, help="maximum load steps")
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument(
-        "--out", type=Path, default=Path("out_three_point_bending"), help="output directory"
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 16
-    return args
-
-
 def make_body(comm, n):
     ny = max(n // 4, 2)
     x, cells = box_tetrahedra((n, ny, max(ny // 2, 1)), (LENGTH, DEPTH, THICKNESS))
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body = distribute(comm, x, cells)
     h = LENGTH / n
     x0 = 0.5 * LENGTH + 0.5 * h
-
-    def notch(state):
-        xv = state.parent.x[state.parent.cells]
-        layer = (xv[:, :, 0].min(axis=1) < x0) & (xv[:, :, 0].max(axis=1) > x0)
-        c = np.flatnonzero(layer & (xv[:, :, 1].mean(axis=1) < NOTCH_DEPTH))
-        nrm = np.tile([1.0, 0.0, 0.0], (len(c), 1))
-        return cut_cells_with_planes(state, c, x0 * nrm, nrm)
-
-    body._after(body._apply(notch))
+    body._after(body._apply(notch_cut, x0, 0, 1, NOTCH_DEPTH))  # plane x = x0, y < a
     return body, x0, h
 
 
@@ -128,11 +106,17 @@ def load(h, magnitude):
 
 # +
 def main(argv=None):
-    args = parse_args(argv)
+    args = parse_args(
+        argv,
+        "Notched beam in three-point bending.",
+        out="out_three_point_bending",
+        n=24,
+        quick_n=16,
+        along="along the beam",
+        steps=(60, "maximum load steps"),
+    )
     comm = MPI.COMM_WORLD
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     body, x0, h = make_body(comm, args.n)
     # the crack must break out of the notch by the stress alone (no bias in the cells at
     # the notch); once it runs, the bias stands in for the stress concentration at its
@@ -149,16 +133,8 @@ def main(argv=None):
         )
     )
     magnitude = [FIRST_LOAD]
-    scene = Scene(
-        body,
-        LinearElastic(E=YOUNG_MODULUS, nu=POISSON_RATIO, density=1.0),
-        QuasiStatic(),
-        dt=1.0,
-        grips=supports(),
-        loads=[load(h, magnitude)],
-        pc="lu",
-        fracture=fracture,
-        progress_min_steps=10**6,
+    scene = quasi_static_scene(
+        body, YOUNG_MODULUS, POISSON_RATIO, fracture, supports(), loads=[load(h, magnitude)]
     )
     rows = []
     for _ in range(args.steps):
@@ -181,7 +157,7 @@ def main(argv=None):
     lp = body.local.parent
     own = np.flatnonzero((body.state.mask != 0) & body.local.owned)
     cen = lp.x[lp.cells[own]].mean(axis=1)
-    off = comm.allreduce(float(np.abs(cen[:, 0] - x0).max(initial=0.0)), op=MPI.MAX) / h
+    off = max_cut_offset(body, x0, 0, h)
     top = comm.allreduce(float(cen[:, 1].max(initial=0.0)), op=MPI.MAX)
     frame = gather_surface(body, scene.system.u, scale=3.0)
     summary = body.summary()
@@ -204,8 +180,7 @@ def main(argv=None):
             f"(displacement x3): {summary['fragments']} pieces",
         )
         result["png"] = str(png)
-        (out / "summary.json").write_text(json.dumps(dict(result, history=rows), indent=2))
-        print(json.dumps(result))
+    write_result(comm, out, result, history=rows)
     assert summary["fragments"] == 2, summary
     assert off <= 1.5, off  # the crack stays within one element layer of the notch plane
     return result
