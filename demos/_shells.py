@@ -7,7 +7,9 @@ where it says so, and its results do not depend on the number of ranks.
   embedded nodes (this rank's owned replicas).
 - :func:`cut_cell_gids`, :func:`fragment_areas`: rank-independent fingerprints of a
   cut body (which parent cells are cut; the material area of each fragment).
-- :func:`render_shell`: a PNG of a gathered shell surface with its crack drawn on top.
+- :func:`fracture_fingerprint`: the summary fields those two give (counts, areas, digest).
+- :func:`render_shell`: a PNG of a gathered shell surface with its crack drawn on top;
+  :func:`render_state` gathers the body's surface and crack and draws them.
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ __all__ = [
     "cut_cell_gids",
     "explode",
     "fragment_areas",
+    "fracture_fingerprint",
     "gather_crack",
     "quantized_cauchy",
     "render_shell",
+    "render_state",
     "sphere_membrane_stress",
     "write_summary",
 ]
@@ -257,6 +261,30 @@ def render_shell(
         fig.suptitle(title)
     fig.savefig(path)
     return path
+
+
+def render_state(path: str | Path, body, u=None, **render_kwargs):
+    """Gather ``body``'s surface and crack (displaced by ``u``; collective) and draw them
+    with :func:`render_shell` on rank 0; returns ``(frame, crack)`` (None off rank 0)."""
+    from vnode_dolfinx.bridge.frames import gather_surface
+
+    frame, crack = gather_surface(body, u), gather_crack(body, u)
+    if body.comm.rank == 0:
+        render_shell(path, frame, crack, **render_kwargs)
+    return frame, crack
+
+
+def fracture_fingerprint(body) -> dict:
+    """``cut_cells``, ``fragments``, ``fragment_areas`` and ``cut_cell_gid_digest`` of a
+    cut shell body, the same on every rank for any number of ranks (collective)."""
+    areas = fragment_areas(body)
+    gids = cut_cell_gids(body)
+    return dict(
+        cut_cells=int(len(gids)),
+        fragments=int(len(areas)),
+        fragment_areas=[float(a) for a in areas],
+        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+    )
 
 
 def write_summary(out: Path, name: str, summary: dict, comm) -> None:

@@ -46,10 +46,9 @@ from pathlib import Path
 from mpi4py import MPI
 
 import numpy as np
-from _shells import cut_cell_gids, fragment_areas, gather_crack, render_shell, write_summary
+from _shells import cut_cell_gids, fragment_areas, render_shell, render_state, write_summary
 
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.core import Scalpel
 from vnode_dolfinx.core.meshgen import curved_sheet_triangles
 
@@ -192,20 +191,17 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         body.cut_blade(scalpel.move_to(edge_at(travel)))
         comm.barrier()
         t1 = time.perf_counter()
-        frame = gather_surface(body)
-        crack = gather_crack(body)
         summary = body.summary()
+        frame, crack = render_state(
+            out / f"frame_{k:04d}.png",
+            body,
+            bounds=bounds,
+            edges=args.n <= 48,
+            view=(35.0, -70.0),
+            title=f"scalpel travel {travel:.2f} m: {summary['cut_cells']} cut "
+            f"triangles, {summary['fragments']} fragment(s)",
+        )
         if comm.rank == 0:
-            render_shell(
-                out / f"frame_{k:04d}.png",
-                frame,
-                crack,
-                bounds=bounds,
-                edges=args.n <= 48,
-                view=(35.0, -70.0),
-                title=f"scalpel travel {travel:.2f} m: {summary['cut_cells']} cut "
-                f"triangles, {summary['fragments']} fragment(s)",
-            )
             rows.append(dict(frame=k, travel=travel, **summary, **crack_metrics(crack, h, travel)))
         t_out += time.perf_counter() - t1
         t_cut += t1 - t0

@@ -69,12 +69,11 @@ from mpi4py import MPI
 
 import numpy as np
 from _shells import (
-    cut_cell_gids,
     explode,
-    fragment_areas,
-    gather_crack,
+    fracture_fingerprint,
     quantized_cauchy,
     render_shell,
+    render_state,
     sphere_membrane_stress,
     write_summary,
 )
@@ -162,33 +161,24 @@ def quasistatic(args, comm):
         s = body.summary()
         rows.append(dict(step=step, cut_cells=s["cut_cells"], fragments=s["fragments"]))
         if step % every == 0:
-            frame, crack = gather_surface(body), gather_crack(body)
-            if comm.rank == 0:
-                pictures += 1
-                render_shell(
-                    out / f"frame_{pictures:04d}.png",
-                    frame,
-                    crack,
-                    bounds=bounds,
-                    view=(15.0, -20.0),
-                    front_of=(0, 0, 0),
-                    title=f"step {step}: {s['cut_cells']} cut triangles, "
-                    f"{s['fragments']} fragment(s)",
-                )
+            pictures += 1
+            render_state(
+                out / f"frame_{pictures:04d}.png",
+                body,
+                bounds=bounds,
+                view=(15.0, -20.0),
+                front_of=(0, 0, 0),
+                title=f"step {step}: {s['cut_cells']} cut triangles, {s['fragments']} fragment(s)",
+            )
     seconds = time.perf_counter() - t0
     frame = gather_surface(body)
-    areas = fragment_areas(body)
-    gids = cut_cell_gids(body)
     result = dict(
         demo="shell_crack",
         mode="quasistatic",
         ranks=comm.size,
         triangles=int(len(cells)),
         steps=len(rows),
-        cut_cells=int(len(gids)),
-        fragments=int(len(areas)),
-        fragment_areas=[float(a) for a in areas],
-        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+        **fracture_fingerprint(body),
         seconds=seconds,
         seconds_per_step=seconds / max(len(rows), 1),
     )
@@ -198,7 +188,7 @@ def quasistatic(args, comm):
             explode(frame, (0, 0, 0), 0.4 * RADIUS),
             None,
             view=(15.0, -20.0),
-            title=f"{len(areas)} pieces after {len(rows)} steps (exploded view)",
+            title=f"{result['fragments']} pieces after {len(rows)} steps (exploded view)",
         )
         result["growth"] = rows
     if comm.rank == 0:
@@ -250,20 +240,15 @@ def burst(args, comm):
         )
         if args.quick and k < args.frames:
             continue  # the tests' run draws only its last frame
-        frame = gather_surface(body, scene.system.u)
-        crack = gather_crack(body, scene.system.u)
-        if comm.rank == 0:
-            render_shell(
-                out / f"frame_{k:04d}.png",
-                frame,
-                crack,
-                bounds=bounds,
-                view=(15.0, -20.0),
-                title=f"t = {1e3 * scene.system.t:.1f} ms: {s['cut_cells']} cut triangles",
-            )
+        render_state(
+            out / f"frame_{k:04d}.png",
+            body,
+            scene.system.u,
+            bounds=bounds,
+            view=(15.0, -20.0),
+            title=f"t = {1e3 * scene.system.t:.1f} ms: {s['cut_cells']} cut triangles",
+        )
     seconds = time.perf_counter() - t0
-    areas = fragment_areas(body)
-    gids = cut_cell_gids(body)
     result = dict(
         demo="shell_crack",
         mode="dynamic",
@@ -272,10 +257,7 @@ def burst(args, comm):
         steps=steps,
         frames=args.frames,
         t_end=scene.system.t,
-        cut_cells=int(len(gids)),
-        fragments=int(len(areas)),
-        fragment_areas=[float(a) for a in areas],
-        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+        **fracture_fingerprint(body),
         fracture_events=len(fracture.events),
         first_fracture_t=fracture.events[0].t if fracture.events else None,
         seconds=seconds,

@@ -48,16 +48,13 @@ from mpi4py import MPI
 
 import numpy as np
 from _shells import (
-    cut_cell_gids,
-    fragment_areas,
-    gather_crack,
+    fracture_fingerprint,
     quantized_cauchy,
-    render_shell,
+    render_state,
     write_summary,
 )
 
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.core.meshgen import sphere_triangles
 from vnode_dolfinx.dynamics import PaperNewmark, Scene, moving_grip
 from vnode_dolfinx.fracture import Fracture, SceneFracture
@@ -147,21 +144,16 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         )
         if args.quick and k < args.frames:
             continue  # the tests' run draws only its last frame
-        frame = gather_surface(body, scene.system.u)
-        crack = gather_crack(body, scene.system.u)
-        if comm.rank == 0:
-            render_shell(
-                out / f"frame_{k:04d}.png",
-                frame,
-                crack,
-                bounds=bounds,
-                view=(10.0, -30.0),
-                title=f"t = {1e3 * scene.system.t:.1f} ms: {s['cut_cells']} cut triangles, "
-                f"{s['fragments']} fragment(s)",
-            )
+        render_state(
+            out / f"frame_{k:04d}.png",
+            body,
+            scene.system.u,
+            bounds=bounds,
+            view=(10.0, -30.0),
+            title=f"t = {1e3 * scene.system.t:.1f} ms: {s['cut_cells']} cut triangles, "
+            f"{s['fragments']} fragment(s)",
+        )
     seconds = time.perf_counter() - t0
-    areas = fragment_areas(body)
-    gids = cut_cell_gids(body)
     result = dict(
         demo="shell_ductile",
         ranks=comm.size,
@@ -169,10 +161,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         steps=steps,
         frames=args.frames,
         t_end=scene.system.t,
-        cut_cells=int(len(gids)),
-        fragments=int(len(areas)),
-        fragment_areas=[float(a) for a in areas],
-        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+        **fracture_fingerprint(body),
         fracture_events=len(fracture.events),
         first_fracture_t=fracture.events[0].t if fracture.events else None,
         seconds=seconds,

@@ -42,11 +42,10 @@ from mpi4py import MPI
 
 import numpy as np
 from _shells import (
-    cut_cell_gids,
     explode,
-    fragment_areas,
-    gather_crack,
+    fracture_fingerprint,
     render_shell,
+    render_state,
     sphere_membrane_stress,
     write_summary,
 )
@@ -136,23 +135,17 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         s = body.summary()
         rows.append(dict(step=step, cut_cells=s["cut_cells"], fragments=s["fragments"]))
         if step % every == 0:
-            frame, crack = gather_surface(body), gather_crack(body)
-            if comm.rank == 0:
-                pictures += 1
-                render_shell(
-                    out / f"frame_{pictures:04d}.png",
-                    frame,
-                    crack,
-                    bounds=bounds,
-                    view=view,
-                    front_of=(0, 0, 0),
-                    title=f"step {step}: {s['cut_cells']} cut triangles, "
-                    f"{s['fragments']} fragment(s)",
-                )
+            pictures += 1
+            render_state(
+                out / f"frame_{pictures:04d}.png",
+                body,
+                bounds=bounds,
+                view=view,
+                front_of=(0, 0, 0),
+                title=f"step {step}: {s['cut_cells']} cut triangles, {s['fragments']} fragment(s)",
+            )
     seconds = time.perf_counter() - t0
     frame = gather_surface(body)
-    areas = fragment_areas(body)
-    gids = cut_cell_gids(body)
     n_prescored = int(comm.allreduce(int((prescored & body.local.owned).sum()), op=MPI.SUM))
     result = dict(
         demo="shell_prescored",
@@ -160,10 +153,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         triangles=int(len(cells)),
         steps=len(rows),
         prescored_cells=n_prescored,
-        cut_cells=int(len(gids)),
-        fragments=int(len(areas)),
-        fragment_areas=[float(a) for a in areas],
-        cut_cell_gid_digest=int(np.sum((gids + 1) * 7919 % 1000003)),
+        **fracture_fingerprint(body),
         seconds=seconds,
         seconds_per_step=seconds / max(len(rows), 1),
     )
