@@ -7,6 +7,7 @@ steps and writes a JSON summary; the pieces here are that common loop.
 
 - :func:`parse_args`: the demos' command line (``--steps``, ``--every``, ``--quick``,
   ``--out``).
+- :func:`output_dir`, :func:`throw`: the output directory; the initial velocity.
 - :func:`ground_scene`: the scene (gravity, a frictional ground plane, self-collision).
 - :func:`run_frames`: step the scene, recording a frame every ``every`` steps.
 - :func:`collision_summary`, :func:`finish`: the summary's collision figures; write it.
@@ -34,8 +35,10 @@ __all__ = [
     "finish",
     "frame_record",
     "ground_scene",
+    "output_dir",
     "parse_args",
     "run_frames",
+    "throw",
 ]
 
 
@@ -50,6 +53,20 @@ def parse_args(argv, description: str, out: str, quick_every: int):
     if args.quick:
         args.steps, args.every = 24, quick_every
     return args
+
+
+def output_dir(comm, out: Path) -> Path:
+    """Create ``out`` on rank 0; return it."""
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def throw(scene, centre, speed: float, spin) -> None:
+    """Initial velocity: ``speed`` [m/s] downwards plus the rotation ``spin (3,)``
+    [rad/s] about ``centre (3,)``."""
+    X = scene.system.kin.X
+    scene.system.arr(scene.system.v)[:] = np.cross(spin, X - centre) + [0.0, 0.0, -speed]
 
 
 def component_labels(faces: npt.NDArray[np.int64], n_vertices: int) -> npt.NDArray[np.int32]:
@@ -112,11 +129,18 @@ def run_frames(scene, collider, args, label: str, bounds) -> list[dict]:
     return frames
 
 
-def collision_summary(collider, frames: list[dict]) -> dict:
-    """The summary's frames and collision figures (steps with impulses, repulsions,
-    impact zones; whether every step was collision free; time; gathered bytes)."""
+def collision_summary(name: str, scene, collider, args, frames: list[dict], **extra) -> dict:
+    """The demo's summary: its name, ranks, steps, end time, surface size, ``extra``,
+    the frames and the collision figures (steps with impulses, repulsions, impact
+    zones; whether every step was collision free; time; gathered bytes)."""
     hist = collider.stats.history
     return {
+        "demo": name,
+        "ranks": scene.body.comm.size,
+        "steps": args.steps,
+        "t_end": scene.system.t,
+        "surface_faces": collider.stats.num_faces,
+        **extra,
         "frames": frames,
         "max_intersections": max(f["intersections"] for f in frames),
         "steps_with_impulses": sum(h["ccd_pairs"] > 0 for h in hist),

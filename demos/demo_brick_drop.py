@@ -33,7 +33,14 @@ from __future__ import annotations
 from mpi4py import MPI
 
 import numpy as np
-from _collide import collision_summary, finish, ground_scene, parse_args, run_frames
+from _collide import (
+    collision_summary,
+    finish,
+    ground_scene,
+    output_dir,
+    parse_args,
+    run_frames,
+)
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.meshes import box_simplices
@@ -58,9 +65,7 @@ def main(argv=None, comm=None):
     with the final saved collision surface under ``"surface"`` (not written)."""
     args = parse_args(argv, "A cut brick falling onto the ground.", "out_brick_drop", quick_every=6)
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     x, tets = box_simplices(
         cells, lower=(0.0, 0.0, height), upper=(size[0], size[1], height + size[2])
     )
@@ -70,14 +75,7 @@ def main(argv=None, comm=None):
     scene.system.arr(scene.system.v)[:, 2] = -speed
     bounds = np.array([[-0.05, -0.05, 0.0], [size[0] + 0.05, size[1] + 0.05, 0.25]])
     frames = run_frames(scene, collider, args, "cut brick", bounds)
-    summary = {
-        "demo": "brick_drop",
-        "ranks": comm.size,
-        "steps": args.steps,
-        "t_end": scene.system.t,
-        "surface_faces": collider.stats.num_faces,
-        **collision_summary(collider, frames),
-    }
+    summary = collision_summary("brick_drop", scene, collider, args, frames)
     return finish(summary, collider, out, comm)
 
 

@@ -34,7 +34,15 @@ from __future__ import annotations
 from mpi4py import MPI
 
 import numpy as np
-from _collide import collision_summary, finish, ground_scene, parse_args, run_frames
+from _collide import (
+    collision_summary,
+    finish,
+    ground_scene,
+    output_dir,
+    parse_args,
+    run_frames,
+    throw,
+)
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.physics import NeoHookean
@@ -71,26 +79,15 @@ def main(argv=None, comm=None):
     with the final saved collision surface under ``"surface"`` (not written)."""
     args = parse_args(argv, "Five tetrahedra with an embedded cut.", "out_five_tets", quick_every=6)
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     x, tets = five_tetrahedra()
     body = CutBody.from_arrays(comm, x, tets)
     body.cut_plane(cut_point, cut_normal)
     scene, collider = ground_scene(body, material, thickness)
-    X = scene.system.kin.X
-    centre = np.array(size) / 2 + [0.0, 0.0, height]
-    scene.system.arr(scene.system.v)[:] = np.cross(spin, X - centre) + [0.0, 0.0, -speed]
+    throw(scene, np.array(size) / 2 + [0.0, 0.0, height], speed, spin)
     bounds = np.array([[-0.05, -0.05, 0.0], [size[0] + 0.05, size[1] + 0.05, 0.25]])
     frames = run_frames(scene, collider, args, "five tetrahedra", bounds)
-    summary = {
-        "demo": "five_tets",
-        "ranks": comm.size,
-        "steps": args.steps,
-        "t_end": scene.system.t,
-        "surface_faces": collider.stats.num_faces,
-        **collision_summary(collider, frames),
-    }
+    summary = collision_summary("five_tets", scene, collider, args, frames)
     return finish(summary, collider, out, comm)
 
 

@@ -32,7 +32,15 @@ from __future__ import annotations
 from mpi4py import MPI
 
 import numpy as np
-from _collide import collision_summary, finish, ground_scene, parse_args, run_frames
+from _collide import (
+    collision_summary,
+    finish,
+    ground_scene,
+    output_dir,
+    parse_args,
+    run_frames,
+    throw,
+)
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.meshes import box_simplices
@@ -60,9 +68,7 @@ def main(argv=None, comm=None):
     with the final saved collision surface under ``"surface"`` (not written)."""
     args = parse_args(argv, "Fractured pieces colliding.", "out_fracture_pile", quick_every=8)
     comm = MPI.COMM_WORLD if comm is None else comm
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     x, tets = box_simplices(
         cells, lower=(0.0, 0.0, height), upper=(size[0], size[1], height + size[2])
     )
@@ -71,21 +77,18 @@ def main(argv=None, comm=None):
         body.cut_plane(point, normal)
     cuts = [ScheduledCut(cut_time, lambda b: b.cut_plane(*cut_later))]
     scene, collider = ground_scene(body, material, thickness, cuts)
-    X = scene.system.kin.X
-    centre = np.array(size) / 2 + [0.0, 0.0, height]
-    scene.system.arr(scene.system.v)[:] = np.cross(spin, X - centre) + [0.0, 0.0, -speed]
+    throw(scene, np.array(size) / 2 + [0.0, 0.0, height], speed, spin)
     bounds = np.array([[-0.05, -0.05, 0.0], [size[0] + 0.05, size[1] + 0.05, 0.3]])
     frames = run_frames(scene, collider, args, "fractured pieces", bounds)
-    summary = {
-        "demo": "fracture_pile",
-        "ranks": comm.size,
-        "steps": args.steps,
-        "t_end": scene.system.t,
-        "surface_faces": collider.stats.num_faces,
-        "fragments": int(scene.body.fragment_labels()[1]),
-        "surface_rebuilds": sum(1 for h in collider.stats.history if h.get("rebuilt")),
-        **collision_summary(collider, frames),
-    }
+    summary = collision_summary(
+        "fracture_pile",
+        scene,
+        collider,
+        args,
+        frames,
+        fragments=int(scene.body.fragment_labels()[1]),
+        surface_rebuilds=sum(1 for h in collider.stats.history if h.get("rebuilt")),
+    )
     return finish(summary, collider, out, comm)
 
 
