@@ -3,6 +3,8 @@
 Not a demo itself (the demo tests glob ``demo_*.py``). Everything here is collective
 where it says so, and its results do not depend on the number of ranks.
 
+- :func:`sphere_body`: a distributed sphere shell body; :func:`output_dir` (from
+  ``_fracture``): the output directory.
 - :func:`crack_segments`: the cut boundary of a shell body, as segments between
   embedded nodes (this rank's owned replicas).
 - :func:`cut_cell_gids`, :func:`fragment_areas`: rank-independent fingerprints of a
@@ -21,6 +23,7 @@ from mpi4py import MPI
 
 import numpy as np
 import numpy.typing as npt
+from _fracture import distribute, output_dir
 
 __all__ = [
     "crack_segments",
@@ -32,9 +35,20 @@ __all__ = [
     "quantized_cauchy",
     "render_shell",
     "render_state",
+    "output_dir",
+    "sphere_body",
     "sphere_membrane_stress",
     "write_summary",
 ]
+
+
+def sphere_body(comm, n: int, radius: float):
+    """``(body, cells)``: a :class:`CutBody` on ``comm`` of the sphere of frequency ``n``
+    (``cells (20 n^2, 3)``, the same on every rank) and ``radius`` [m] (collective)."""
+    from vnode_dolfinx.core.meshgen import sphere_triangles
+
+    x, cells = sphere_triangles(n, radius)
+    return distribute(comm, x, cells), cells
 
 
 def crack_segments(body) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

@@ -46,9 +46,16 @@ from pathlib import Path
 from mpi4py import MPI
 
 import numpy as np
-from _shells import cut_cell_gids, fragment_areas, render_shell, render_state, write_summary
+from _fracture import distribute
+from _shells import (
+    cut_cell_gids,
+    fragment_areas,
+    output_dir,
+    render_shell,
+    render_state,
+    write_summary,
+)
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.core import Scalpel
 from vnode_dolfinx.core.meshgen import curved_sheet_triangles
 
@@ -171,15 +178,11 @@ def closeup(path: Path, frame, crack: np.ndarray, centre: np.ndarray, half: floa
 # +
 def main(argv=None, comm=MPI.COMM_WORLD):
     args = parse_args(argv)
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(comm, args.out)
     x, cells = curved_sheet_triangles(args.n, (1.0, 1.0), radius=RADIUS)
     h = 1.0 / args.n
     t0 = time.perf_counter()
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body = distribute(comm, x, cells)
     t_setup = time.perf_counter() - t0
     scalpel = Scalpel(edge_at(0.0))
     bounds = np.array([x.min(axis=0), x.max(axis=0)])

@@ -71,16 +71,16 @@ import numpy as np
 from _shells import (
     explode,
     fracture_fingerprint,
+    output_dir,
     quantized_cauchy,
     render_shell,
     render_state,
+    sphere_body,
     sphere_membrane_stress,
     write_summary,
 )
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
-from vnode_dolfinx.core.meshgen import sphere_triangles
 from vnode_dolfinx.dynamics import BodyForce, PaperNewmark, Scene
 from vnode_dolfinx.fracture import Fracture, SceneFracture, fracture_body_step
 from vnode_dolfinx.physics import NeoHookean
@@ -134,10 +134,7 @@ def parse_args(argv=None):
 def quasistatic(args, comm):
     """The held-stress run: fracture steps until nothing breaks."""
     out = args.out
-    x, cells = sphere_triangles(args.n, RADIUS)
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body, cells = sphere_body(comm, args.n, RADIUS)
     lp = body.local.parent
     sigma = sphere_membrane_stress(lp.x, lp.cells, (0, 0, 0), PRESSURE, POLE_FORCE, THICKNESS)
     lat = np.deg2rad(SEED_LATITUDE_DEG)
@@ -199,10 +196,7 @@ def quasistatic(args, comm):
 def burst(args, comm):
     """The dynamic run: an inflated sphere, one initiation point."""
     out = args.out
-    x, cells = sphere_triangles(args.n, RADIUS)
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    body, cells = sphere_body(comm, args.n, RADIUS)
     lat = np.deg2rad(BURST_SEED_LATITUDE_DEG)
     seed = RADIUS * np.array([np.cos(lat), 0.0, np.sin(lat)])
     h = 2 * np.pi * RADIUS / (5 * args.n)
@@ -272,8 +266,7 @@ def burst(args, comm):
 
 def main(argv=None, comm=MPI.COMM_WORLD):
     args = parse_args(argv)
-    if comm.rank == 0:
-        args.out.mkdir(parents=True, exist_ok=True)
+    output_dir(comm, args.out)
     result = quasistatic(args, comm) if args.quasistatic else burst(args, comm)
     write_summary(args.out, "shell_crack", result, comm)
     return result

@@ -49,13 +49,13 @@ from mpi4py import MPI
 import numpy as np
 from _shells import (
     fracture_fingerprint,
+    output_dir,
     quantized_cauchy,
     render_state,
+    sphere_body,
     write_summary,
 )
 
-from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.core.meshgen import sphere_triangles
 from vnode_dolfinx.dynamics import PaperNewmark, Scene, moving_grip
 from vnode_dolfinx.fracture import Fracture, SceneFracture
 from vnode_dolfinx.physics import NeoHookean
@@ -103,13 +103,8 @@ def parse_args(argv=None):
 # +
 def main(argv=None, comm=MPI.COMM_WORLD):
     args = parse_args(argv)
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    x, cells = sphere_triangles(args.n, RADIUS)
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    out = output_dir(comm, args.out)
+    body, cells = sphere_body(comm, args.n, RADIUS)
     fracture = SceneFracture(
         Fracture(
             body.local.parent, THRESHOLDS, beta1=PROPAGATION_BIAS, initiation_budget=INITIATIONS

@@ -44,15 +44,15 @@ import numpy as np
 from _shells import (
     explode,
     fracture_fingerprint,
+    output_dir,
     render_shell,
     render_state,
+    sphere_body,
     sphere_membrane_stress,
     write_summary,
 )
 
-from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
-from vnode_dolfinx.core.meshgen import sphere_triangles
 from vnode_dolfinx.fracture import Fracture, fracture_body_step
 
 # -
@@ -98,13 +98,8 @@ def parse_args(argv=None):
 # +
 def main(argv=None, comm=MPI.COMM_WORLD):
     args = parse_args(argv)
-    out = args.out
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    x, cells = sphere_triangles(args.n, RADIUS)
-    body = CutBody.from_arrays(
-        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
-    )
+    out = output_dir(comm, args.out)
+    body, cells = sphere_body(comm, args.n, RADIUS)
     lp = body.local.parent
     sigma = sphere_membrane_stress(lp.x, lp.cells, (0, 0, 0), PRESSURE, 0.0, THICKNESS)
     phi = mouse_phi(lp.x)
