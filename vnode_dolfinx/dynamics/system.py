@@ -176,14 +176,7 @@ class Mechanics:
     def _setup(self, transfer) -> None:
         body, d = self.body, self.gdim
         msh = body.mesh
-        V = _compat.vector_function_space(msh)
-        self.V = V
-        if transfer is None:
-            self.u = dolfinx.fem.Function(V, name="displacement")
-            self.v = dolfinx.fem.Function(V, name="velocity")
-        else:
-            self.u = transfer(self.u, "displacement", space=V)
-            self.v = transfer(self.v, "velocity", space=V)
+        V = self._state_space(msh, transfer)
         self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
         self.forms = _forms.make_forms(V, self.material, self.weight, self.definite)
         self.kin = self.forms.kin
@@ -219,6 +212,19 @@ class Mechanics:
         if getattr(self, "_K", None) is not None:
             self._K.destroy()
         self._K = None
+
+    def _state_space(self, msh, transfer):
+        """Make ``V`` (P1 vectors on ``msh``) and the state ``u``, ``v`` on it: zero, or
+        moved from the old mesh by ``transfer`` (exact copy). Returns ``V``."""
+        V = _compat.vector_function_space(msh)
+        self.V = V
+        if transfer is None:
+            self.u = dolfinx.fem.Function(V, name="displacement")
+            self.v = dolfinx.fem.Function(V, name="velocity")
+        else:
+            self.u = transfer(self.u, "displacement", space=V)
+            self.v = transfer(self.v, "velocity", space=V)
+        return V
 
     def _select_grips(self, body, V) -> None:
         """Grips hold the real nodes in their region, found again on every mesh: sets
