@@ -292,14 +292,7 @@ class ShellMechanics(Mechanics):
         body, d = self.body, 3
         msh = body.mesh
         h = float(self.shell.thickness)
-        V = _compat.vector_function_space(msh)
-        self.V = V
-        if transfer is None:
-            self.u = dolfinx.fem.Function(V, name="displacement")
-            self.v = dolfinx.fem.Function(V, name="velocity")
-        else:
-            self.u = transfer(self.u, "displacement", space=V)
-            self.v = transfer(self.v, "velocity", space=V)
+        V = self._state_space(msh, transfer)
         self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
         self.kin = _ShellKinematics(V, body)
         self.forms = _ShellForms(self)
