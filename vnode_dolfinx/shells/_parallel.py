@@ -56,69 +56,33 @@ def ownership_ranges(comm: MPI.Comm, n_local: int) -> npt.NDArray[np.int64]:
 
 
 class RowSum:
-    """Sum contributions into the owned rows of a distributed vector or matrix.
+    """Sum contributions into the owned rows of a distributed vector.
+
+    (Matrices: :class:`BlockRowSum`.)
 
     Args:
         comm: communicator.
         ranges: ``(size + 1,)`` scalar ownership offsets (PETSc layout).
         rows: ``(m,)`` global scalar row of each contribution.
-        cols: ``(m,)`` global scalar column (a matrix), or None (a vector).
     """
 
-    def __init__(self, comm: MPI.Comm, ranges, rows, cols=None):
-        self.comm = comm
+    def __init__(self, comm: MPI.Comm, ranges, rows):
         rank = comm.rank
         rows = np.asarray(rows, dtype=np.int64)
         owner = np.searchsorted(ranges, rows, side="right") - 1
         self.local = owner == rank
-        self.dest = owner[~self.local]
-        self.rstart = int(ranges[rank])
+        dest = owner[~self.local]
         self.n = int(ranges[rank + 1] - ranges[rank])
-        self.N = int(ranges[-1])
-        self._ex = _Exchange(comm, self.dest)
-        got, _ = exchange_rows(comm, self.dest, rows[~self.local][:, None])
-        r_all = np.concatenate([rows[self.local], got[:, 0]]) - self.rstart
-        self.mat = None
-        if cols is None:
-            self.pos = r_all
-            self.nnz = self.n
-            return
-        cols = np.asarray(cols, dtype=np.int64)
-        gotc, _ = exchange_rows(comm, self.dest, cols[~self.local][:, None])
-        c_all = np.concatenate([cols[self.local], gotc[:, 0]])
-        key = r_all * max(self.N, 1) + c_all
-        uk, inv = np.unique(key, return_inverse=True)
-        self.pos = inv.ravel()
-        self.nnz = len(uk)
-        rr, cc = uk // max(self.N, 1), uk % max(self.N, 1)
-        self.indptr = np.r_[0, np.cumsum(np.bincount(rr, minlength=self.n))].astype(PETSc.IntType)
-        self.indices = cc.astype(PETSc.IntType)
-        self.row_of = rr
-        self.col_of = cc
+        self._ex = _Exchange(comm, dest)
+        got, _ = exchange_rows(comm, dest, rows[~self.local][:, None])
+        self.pos = np.concatenate([rows[self.local], got[:, 0]]) - int(ranges[rank])
 
     def sum(self, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """Summed values: ``(n_owned_rows,)`` (vector) or ``(nnz,)`` CSR data (matrix)
-        (collective)."""
+        """Summed values ``(n_owned_rows,)`` (collective)."""
         values = np.asarray(values, dtype=np.float64)
         got = self._ex.send(values[~self.local][:, None])
         v = np.concatenate([values[self.local], got[:, 0]])
-        return np.bincount(self.pos, weights=v, minlength=self.nnz)
-
-    def matrix(self, values: npt.ArrayLike, bsize: int = 3) -> PETSc.Mat:
-        """The PETSc AIJ matrix with these summed values (created once, then updated in
-        place; collective)."""
-        data = self.sum(values)
-        if self.mat is None:
-            self.mat = PETSc.Mat().createAIJ(
-                ((self.n, self.N), (self.n, self.N)),
-                bsize=bsize,
-                csr=(self.indptr, self.indices, data),
-                comm=self.comm,
-            )
-        else:
-            self.mat.setValuesCSR(self.indptr, self.indices, data)
-        self.mat.assemble()
-        return self.mat
+        return np.bincount(self.pos, weights=v, minlength=self.n)
 
 
 class BlockGather:
