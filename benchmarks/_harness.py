@@ -166,3 +166,50 @@ def emit(
               f"ratio {ratio:.3g} (target {'<=' if better == 'lower' else '>='} {target:g}, "
               f"{verdict}) -> {path}")
     return record
+
+
+CHILD_ENV = "VNODE_BENCH_CHILD"
+
+
+def is_child() -> bool:
+    """True inside the ``mpirun`` re-run started by :func:`run_on_ranks`."""
+    return bool(os.environ.get(CHILD_ENV))
+
+
+def report_to_parent(comm: typing.Any, record: dict) -> None:
+    """Print ``record`` for :func:`run_on_ranks` (rank 0 only)."""
+    if comm.rank == 0:
+        print("CHILD " + json.dumps(record), flush=True)
+
+
+def run_on_ranks(script: str | Path, argv: typing.Sequence[str], ranks: int = 2) -> dict:
+    """Re-run ``script`` under ``mpirun -n ranks`` and return the record its rank 0
+    passed to :func:`report_to_parent`.
+
+    The launcher is ``$VNODE_MPIRUN``, else the venv's own ``mpirun`` (MPICH on the
+    PyPI stack), else ``mpirun`` on PATH (Open MPI gets ``--oversubscribe``).
+    """
+    import subprocess
+    import sys
+
+    venv_mpirun = Path(sys.prefix) / "bin" / "mpirun"
+    if "VNODE_MPIRUN" in os.environ:
+        mpirun = os.environ["VNODE_MPIRUN"].split()
+    elif venv_mpirun.exists():
+        mpirun = [str(venv_mpirun)]
+    else:
+        mpirun = ["mpirun"]
+    extra = [] if venv_mpirun.exists() or "mpich" in " ".join(mpirun).lower() else [
+        "--oversubscribe"]
+    env = {**os.environ, CHILD_ENV: "1", "OMPI_ALLOW_RUN_AS_ROOT": "1",
+           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+    env = {k: v for k, v in env.items()
+           if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))}
+    t0 = time.perf_counter()
+    out = subprocess.run([*mpirun, *extra, "-n", str(ranks), sys.executable, str(script),
+                          *argv], env=env, capture_output=True, text=True, timeout=3600)
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")]
+    if out.returncode != 0 or not line:
+        raise SystemExit(f"{ranks}-rank run failed ({time.perf_counter() - t0:.0f} s):\n"
+                         f"{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
+    return json.loads(line[0][6:])

@@ -15,12 +15,8 @@
 
 from __future__ import annotations
 
-import json
-import os
 import resource
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from mpi4py import MPI
@@ -28,7 +24,7 @@ from mpi4py import MPI
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _harness import emit, parse_args, timer
+from _harness import emit, is_child, parse_args, report_to_parent, run_on_ranks, timer
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Grip, solve_quasistatic
@@ -66,10 +62,8 @@ def main() -> None:
     args = parse_args(__doc__.splitlines()[0])
     n = 12 if args.quick else 40
     comm = MPI.COMM_WORLD
-    if os.environ.get("VNODE_BENCH_CHILD"):
-        rec = event(n)
-        if comm.rank == 0:
-            print("CHILD " + json.dumps(rec), flush=True)
+    if is_child():
+        report_to_parent(comm, event(n))
         return
     if comm.size != 1:
         raise SystemExit("run this benchmark serially; it starts its own 2-rank run")
@@ -82,22 +76,7 @@ def main() -> None:
           "transfer_s": one["transfer"], "topology": one["summary"]},
          notes="value: rebuild + transfer + assemble + solve after a cut; baseline: "
                "assemble + solve of the uncut mesh")
-    mpirun = os.environ.get("VNODE_MPIRUN", "mpirun").split()
-    env = {**os.environ, "VNODE_BENCH_CHILD": "1", "OMPI_ALLOW_RUN_AS_ROOT": "1",
-           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    env = {k: v for k, v in env.items()
-           if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))}
-    venv_mpirun = Path(sys.prefix) / "bin" / "mpirun"
-    if venv_mpirun.exists() and "VNODE_MPIRUN" not in os.environ:
-        mpirun = [str(venv_mpirun)]
-    t0 = time.perf_counter()
-    out = subprocess.run([*mpirun, "-n", "2", sys.executable, __file__] + sys.argv[1:],
-                         env=env, capture_output=True, text=True, timeout=3600)
-    line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")]
-    if out.returncode != 0 or not line:
-        raise SystemExit(f"2-rank run failed ({time.perf_counter() - t0:.0f} s):\n"
-                         f"{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
-    two = json.loads(line[0][6:])
+    two = run_on_ranks(__file__, sys.argv[1:])
     t1 = one["rebuild"] + one["solve_cut"]
     t2 = two["rebuild"] + two["solve_cut"]
     emit("bridge_parallel_speedup", t1 / t2, 1.0, 1.6,

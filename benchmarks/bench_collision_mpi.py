@@ -19,11 +19,7 @@ The script re-runs itself under ``mpirun -n 2`` (as ``bench_bridge_event.py``).
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from mpi4py import MPI
@@ -31,7 +27,7 @@ from mpi4py import MPI
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _harness import emit, parse_args, timer
+from _harness import emit, is_child, parse_args, report_to_parent, run_on_ranks, timer
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.collisions import SurfaceMap
@@ -85,56 +81,17 @@ def measure(n: int) -> dict:
     }
 
 
-def two_ranks(argv: list[str]) -> dict:
-    """Run this script under ``mpirun -n 2`` and return its measurement."""
-    mpirun = os.environ.get("VNODE_MPIRUN", "mpirun").split()
-    venv_mpirun = Path(sys.prefix) / "bin" / "mpirun"
-    if venv_mpirun.exists() and "VNODE_MPIRUN" not in os.environ:
-        mpirun = [str(venv_mpirun)]
-    env = {
-        **os.environ,
-        "VNODE_BENCH_CHILD": "1",
-        "OMPI_ALLOW_RUN_AS_ROOT": "1",
-        "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-    }
-    env = {
-        k: v for k, v in env.items() if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))
-    }
-    extra = (
-        ["--oversubscribe"]
-        if "mpich" not in " ".join(mpirun).lower() and not venv_mpirun.exists()
-        else []
-    )
-    t0 = time.perf_counter()
-    out = subprocess.run(
-        [*mpirun, *extra, "-n", "2", sys.executable, __file__, *argv],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=3600,
-    )
-    line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")]
-    if out.returncode != 0 or not line:
-        raise SystemExit(
-            f"2-rank run failed ({time.perf_counter() - t0:.0f} s):\n"
-            f"{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
-        )
-    return json.loads(line[0][6:])
-
-
 def main() -> None:
     args = parse_args(__doc__.splitlines()[0])
     n = 8 if args.quick else 26
     comm = MPI.COMM_WORLD
-    if os.environ.get("VNODE_BENCH_CHILD"):
-        rec = measure(n)
-        if comm.rank == 0:
-            print("CHILD " + json.dumps(rec), flush=True)
+    if is_child():
+        report_to_parent(comm, measure(n))
         return
     if comm.size != 1:
         raise SystemExit("run this benchmark serially; it starts its own 2-rank run")
     one = measure(n)
-    two = two_ranks(sys.argv[1:])
+    two = run_on_ranks(__file__, sys.argv[1:])
     params = {
         "one_rank": one,
         "two_ranks": two,
