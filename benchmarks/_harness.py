@@ -162,9 +162,11 @@ def emit(
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(record, indent=2) + "\n")
         verdict = "met" if met else "MISSED"
-        print(f"{name}: value {value:.4g} {unit}, baseline {baseline:.4g} {unit}, "
-              f"ratio {ratio:.3g} (target {'<=' if better == 'lower' else '>='} {target:g}, "
-              f"{verdict}) -> {path}")
+        print(
+            f"{name}: value {value:.4g} {unit}, baseline {baseline:.4g} {unit}, "
+            f"ratio {ratio:.3g} (target {'<=' if better == 'lower' else '>='} {target:g}, "
+            f"{verdict}) -> {path}"
+        )
     return record
 
 
@@ -199,17 +201,30 @@ def run_on_ranks(script: str | Path, argv: typing.Sequence[str], ranks: int = 2)
         mpirun = [str(venv_mpirun)]
     else:
         mpirun = ["mpirun"]
-    extra = [] if venv_mpirun.exists() or "mpich" in " ".join(mpirun).lower() else [
-        "--oversubscribe"]
-    env = {**os.environ, CHILD_ENV: "1", "OMPI_ALLOW_RUN_AS_ROOT": "1",
-           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    env = {k: v for k, v in env.items()
-           if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))}
+    extra = (
+        [] if venv_mpirun.exists() or "mpich" in " ".join(mpirun).lower() else ["--oversubscribe"]
+    )
+    env = {
+        **os.environ,
+        CHILD_ENV: "1",
+        "OMPI_ALLOW_RUN_AS_ROOT": "1",
+        "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+    }
+    env = {
+        k: v for k, v in env.items() if not k.startswith(("PMIX_", "OMPI_COMM", "OMPI_MCA_orte"))
+    }
     t0 = time.perf_counter()
-    out = subprocess.run([*mpirun, *extra, "-n", str(ranks), sys.executable, str(script),
-                          *argv], env=env, capture_output=True, text=True, timeout=3600)
+    out = subprocess.run(
+        [*mpirun, *extra, "-n", str(ranks), sys.executable, str(script), *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
     line = [ln for ln in out.stdout.splitlines() if ln.startswith("CHILD ")]
     if out.returncode != 0 or not line:
-        raise SystemExit(f"{ranks}-rank run failed ({time.perf_counter() - t0:.0f} s):\n"
-                         f"{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
+        raise SystemExit(
+            f"{ranks}-rank run failed ({time.perf_counter() - t0:.0f} s):\n"
+            f"{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
+        )
     return json.loads(line[0][6:])

@@ -31,8 +31,7 @@ from vnode_dolfinx.bridge.quasistatic import Grip, solve_quasistatic
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 
 E, NU = 1.0e6, 0.3
-GRIPS = [Grip(lambda x: x[:, 0] < 1e-9, 0.0),
-         Grip(lambda x: x[:, 0] > 1 - 1e-9, [0.01, 0.0, 0.0])]
+GRIPS = [Grip(lambda x: x[:, 0] < 1e-9, 0.0), Grip(lambda x: x[:, 0] > 1 - 1e-9, [0.01, 0.0, 0.0])]
 PLANE = ([0.5013, 0.5, 0.5], [0.2, 1.0, 0.05])  # along the pull: two pieces, both held
 
 
@@ -51,11 +50,18 @@ def event(n: int) -> dict:
     with timer(comm) as t_solve:
         r1 = solve_quasistatic(body, E, NU, GRIPS)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    return {"cells": 6 * n ** 3, "uncut": t_uncut.seconds, "rebuild": t_rebuild.seconds,
-            "transfer": t_transfer.seconds, "solve_cut": t_solve.seconds,
-            "it_uncut": r0.iterations, "it_cut": r1.iterations,
-            "rss_kib": comm.gather(rss, root=0), "ranks": comm.size,
-            "summary": body.summary()}
+    return {
+        "cells": 6 * n**3,
+        "uncut": t_uncut.seconds,
+        "rebuild": t_rebuild.seconds,
+        "transfer": t_transfer.seconds,
+        "solve_cut": t_solve.seconds,
+        "it_uncut": r0.iterations,
+        "it_cut": r1.iterations,
+        "rss_kib": comm.gather(rss, root=0),
+        "ranks": comm.size,
+        "summary": body.summary(),
+    }
 
 
 def main() -> None:
@@ -69,23 +75,51 @@ def main() -> None:
         raise SystemExit("run this benchmark serially; it starts its own 2-rank run")
     one = event(n)
     event_time = one["rebuild"] + one["transfer"] + one["solve_cut"]
-    emit("bridge_event_vs_uncut", event_time, one["uncut"], 1.15,
-         {"cells": one["cells"], "iterations_uncut": one["it_uncut"],
-          "iterations_cut": one["it_cut"],
-          "extra_iterations": one["it_cut"] - one["it_uncut"], "rebuild_s": one["rebuild"],
-          "transfer_s": one["transfer"], "topology": one["summary"]},
-         notes="value: rebuild + transfer + assemble + solve after a cut; baseline: "
-               "assemble + solve of the uncut mesh")
+    emit(
+        "bridge_event_vs_uncut",
+        event_time,
+        one["uncut"],
+        1.15,
+        {
+            "cells": one["cells"],
+            "iterations_uncut": one["it_uncut"],
+            "iterations_cut": one["it_cut"],
+            "extra_iterations": one["it_cut"] - one["it_uncut"],
+            "rebuild_s": one["rebuild"],
+            "transfer_s": one["transfer"],
+            "topology": one["summary"],
+        },
+        notes="value: rebuild + transfer + assemble + solve after a cut; baseline: "
+        "assemble + solve of the uncut mesh",
+    )
     two = run_on_ranks(__file__, sys.argv[1:])
     t1 = one["rebuild"] + one["solve_cut"]
     t2 = two["rebuild"] + two["solve_cut"]
-    emit("bridge_parallel_speedup", t1 / t2, 1.0, 1.6,
-         {"cells": one["cells"], "one_rank_s": t1, "two_ranks_s": t2,
-          "same_topology": one["summary"] == two["summary"]}, better="higher", unit="x",
-         notes="value: (rebuild + solve on 1 rank) / (the same on 2 ranks)")
+    emit(
+        "bridge_parallel_speedup",
+        t1 / t2,
+        1.0,
+        1.6,
+        {
+            "cells": one["cells"],
+            "one_rank_s": t1,
+            "two_ranks_s": t2,
+            "same_topology": one["summary"] == two["summary"],
+        },
+        better="higher",
+        unit="x",
+        notes="value: (rebuild + solve on 1 rank) / (the same on 2 ranks)",
+    )
     r0, r1 = two["rss_kib"]
-    emit("bridge_rank_memory", r0 / 1024.0, r1 / 1024.0, 1.3, {"cells": one["cells"]},
-         unit="MiB", notes="peak RSS of rank 0 (value) and rank 1 (baseline) under mpirun -n 2")
+    emit(
+        "bridge_rank_memory",
+        r0 / 1024.0,
+        r1 / 1024.0,
+        1.3,
+        {"cells": one["cells"]},
+        unit="MiB",
+        notes="peak RSS of rank 0 (value) and rank 1 (baseline) under mpirun -n 2",
+    )
 
 
 if __name__ == "__main__":

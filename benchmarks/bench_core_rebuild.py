@@ -55,29 +55,46 @@ def bench_vs_create_mesh(n: int) -> None:
     t_vna = best_of(lambda: build_topology(state))
     topo = build_topology(state)
     t_cm = best_of(lambda: _compat.create_mesh(MPI.COMM_SELF, topo.cells, topo.x), repeat=2)
-    emit("vna_vs_create_mesh", t_vna, t_cm, 0.3,
-         {"num_cells": parent.num_cells, "replicas": topo.num_replicas,
-          "cut_cells": len(state.cut_cells)},
-         notes="value: virtual node algorithm after a planar cut; baseline: dolfinx "
-               "create_mesh of the same replica mesh on one rank")
+    emit(
+        "vna_vs_create_mesh",
+        t_vna,
+        t_cm,
+        0.3,
+        {
+            "num_cells": parent.num_cells,
+            "replicas": topo.num_replicas,
+            "cut_cells": len(state.cut_cells),
+        },
+        notes="value: virtual node algorithm after a planar cut; baseline: dolfinx "
+        "create_mesh of the same replica mesh on one rank",
+    )
 
 
 def bench_locality(n: int) -> None:
     parent = parent_box(n)
     x = parent.x
-    small = cut_level_set(CutState.empty(parent),
-                          np.linalg.norm(x - [0.5013, 0.4987, 0.5021], axis=1) - 0.17)
+    small = cut_level_set(
+        CutState.empty(parent), np.linalg.norm(x - [0.5013, 0.4987, 0.5021], axis=1) - 0.17
+    )
     waves = 0.5 * n  # sheets close enough to cross about half of the cells
-    half = cut_level_set(CutState.empty(parent), np.sin(np.pi * waves * x[:, 0] + 0.3)
-                         + 1e-3 * x[:, 1])
+    half = cut_level_set(
+        CutState.empty(parent), np.sin(np.pi * waves * x[:, 0] + 0.3) + 1e-3 * x[:, 1]
+    )
     t_small = best_of(lambda: build_topology(small))
     t_half = best_of(lambda: build_topology(half), repeat=2)
-    emit("vna_locality", t_small, t_half, 0.1,
-         {"num_cells": parent.num_cells,
-          "small_fraction": len(small.cut_cells) / parent.num_cells,
-          "half_fraction": len(half.cut_cells) / parent.num_cells},
-         notes="value: rebuild after a cut touching about 1 % of the cells; baseline: "
-               "one touching about half of them, same mesh")
+    emit(
+        "vna_locality",
+        t_small,
+        t_half,
+        0.1,
+        {
+            "num_cells": parent.num_cells,
+            "small_fraction": len(small.cut_cells) / parent.num_cells,
+            "half_fraction": len(half.cut_cells) / parent.num_cells,
+        },
+        notes="value: rebuild after a cut touching about 1 % of the cells; baseline: "
+        "one touching about half of them, same mesh",
+    )
 
 
 def bench_time_per_cell(sizes: list[int]) -> None:
@@ -92,10 +109,16 @@ def bench_time_per_cell(sizes: list[int]) -> None:
         cells.append(parent.num_cells)
     per_cell = np.array(per_cell)
     dev = float(np.max(np.abs(per_cell / per_cell.mean() - 1.0)))
-    emit("vna_time_per_cell", dev, 1.0, 0.3,
-         {"num_cells": cells, "seconds_per_cell": per_cell.tolist()}, unit="1",
-         notes="value: largest relative deviation of the rebuild time per cell from the "
-               "mean over the sizes; baseline 1")
+    emit(
+        "vna_time_per_cell",
+        dev,
+        1.0,
+        0.3,
+        {"num_cells": cells, "seconds_per_cell": per_cell.tolist()},
+        unit="1",
+        notes="value: largest relative deviation of the rebuild time per cell from the "
+        "mean over the sizes; baseline 1",
+    )
 
 
 def main() -> None:

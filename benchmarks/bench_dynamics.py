@@ -52,8 +52,9 @@ def main() -> None:
     n = (8, 4, 4) if args.quick else (24, 8, 8)
     n_steps = 10 if args.quick else 20
     x, cells = box_simplices(n, upper=(3.0, 1.0, 1.0))
-    body = CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     sys_, t_step = _steps(comm, body, n_steps)
     f = sys_._f
     with timer(comm) as t_asm:
@@ -67,19 +68,38 @@ def main() -> None:
             MAT.P(F)
     t_p = t_p.seconds / n_steps
     ncells = 6 * n[0] * n[1] * n[2]
-    emit("dynamics_explicit_step", value=t_step, baseline=t_asm + t_p, target=1.5,
-         params={"cells": ncells, "dofs": sys_.num_dofs, "steps": n_steps,
-                 "assembly_s": t_asm, "material_P_s": t_p},
-         notes="value: one paper-Newmark step [s]; baseline: material P(F) + one residual "
-               "assembly [s]")
+    emit(
+        "dynamics_explicit_step",
+        value=t_step,
+        baseline=t_asm + t_p,
+        target=1.5,
+        params={
+            "cells": ncells,
+            "dofs": sys_.num_dofs,
+            "steps": n_steps,
+            "assembly_s": t_asm,
+            "material_P_s": t_p,
+        },
+        notes="value: one paper-Newmark step [s]; baseline: material P(F) + one residual "
+        "assembly [s]",
+    )
     h = 3.0 / n[0]
     body.cut_plane((1.5 + 1e-6 * h, 0.0, 0.0), (1.0, 0.0, 0.0))
     summary = body.summary()
     _, t_cut = _steps(comm, body, n_steps)
-    emit("dynamics_cut_step", value=t_cut, baseline=t_step, target=1.25,
-         params={"cells": ncells, "replicas": summary["replicas"],
-                 "virtual_nodes": summary["virtual_nodes"], "steps": n_steps},
-         notes="value: step after a sliver cut [s]; baseline: uncut step [s]")
+    emit(
+        "dynamics_cut_step",
+        value=t_cut,
+        baseline=t_step,
+        target=1.25,
+        params={
+            "cells": ncells,
+            "replicas": summary["replicas"],
+            "virtual_nodes": summary["virtual_nodes"],
+            "steps": n_steps,
+        },
+        notes="value: step after a sliver cut [s]; baseline: uncut step [s]",
+    )
 
 
 if __name__ == "__main__":

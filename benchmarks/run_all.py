@@ -81,14 +81,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per benchmark")
     args = parser.parse_args(argv)
 
-    scripts = [p for p in sorted(HERE.glob("bench_*.py"))
-               if fnmatch.fnmatch(p.stem[len("bench_"):], args.only)]
+    scripts = [
+        p
+        for p in sorted(HERE.glob("bench_*.py"))
+        if fnmatch.fnmatch(p.stem[len("bench_") :], args.only)
+    ]
     if not scripts:
         print(f"no benchmarks/bench_*.py match {args.only!r}")
         return 1
     args.out.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, VNODE_BENCH_OUT=str(args.out), MPLBACKEND="Agg",
-               OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    env = dict(
+        os.environ,
+        VNODE_BENCH_OUT=str(args.out),
+        MPLBACKEND="Agg",
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+    )
     rows, failed = [], []
     for script in scripts:
         before = {p: p.stat().st_mtime for p in args.out.glob("*.json")}
@@ -100,8 +108,11 @@ def main(argv: list[str] | None = None) -> int:
         rc, printed = _run(cmd, env, args.timeout)
         wall = time.perf_counter() - t0
         _adopt_printed_records(printed, args.out)
-        new = [p for p in args.out.glob("*.json")
-               if p.name != "summary.json" and before.get(p) != p.stat().st_mtime]
+        new = [
+            p
+            for p in args.out.glob("*.json")
+            if p.name != "summary.json" and before.get(p) != p.stat().st_mtime
+        ]
         if rc != 0 or not new:
             failed.append(script.name)
             print(f"=== {script.name}: FAILED (exit {rc}, {len(new)} records)")
@@ -113,10 +124,13 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"{'benchmark':32s} {'value':>10s} {'baseline':>10s} {'ratio':>8s} {'target':>8s}  met")
     for r in rows:
-        print(f"{r['name']:32s} {r['value']:10.4g} {r['baseline']:10.4g} {r['ratio']:8.3g} "
-              f"{r['target']:8.3g}  {'yes' if r['met'] else 'NO'}")
-    (args.out / "summary.json").write_text(json.dumps(
-        {"records": rows, "failed": failed}, indent=2) + "\n")
+        print(
+            f"{r['name']:32s} {r['value']:10.4g} {r['baseline']:10.4g} {r['ratio']:8.3g} "
+            f"{r['target']:8.3g}  {'yes' if r['met'] else 'NO'}"
+        )
+    (args.out / "summary.json").write_text(
+        json.dumps({"records": rows, "failed": failed}, indent=2) + "\n"
+    )
     missed = [r["name"] for r in rows if not r["met"]]
     if failed:
         print(f"failed: {', '.join(failed)}")

@@ -82,13 +82,24 @@ PICTURE_SCALE = 5.0  # displacement magnification in the PNG
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description="Cantilever under gravity (elasticity slice).")
-    parser.add_argument("--mesh", type=Path, default=meshes.MESH_DIR / "box.msh",
-                        help="mesh file (any format meshio reads; default meshes/box.msh)")
+    parser.add_argument(
+        "--mesh",
+        type=Path,
+        default=meshes.MESH_DIR / "box.msh",
+        help="mesh file (any format meshio reads; default meshes/box.msh)",
+    )
     parser.add_argument("--steps", type=int, default=4, help="load increments (default 4)")
-    parser.add_argument("--quick", action="store_true",
-                        help="shortest meaningful run (one load step), as the tests use")
-    parser.add_argument("--out", type=Path, default=Path("out_elasticity"),
-                        help="output directory (default out_elasticity/)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="shortest meaningful run (one load step), as the tests use",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out_elasticity"),
+        help="output directory (default out_elasticity/)",
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.steps = 1
@@ -132,7 +143,9 @@ def main(argv=None) -> dict:
     # Output: XDMF (+ .h5) for ParaView, a PNG, and the key numbers as JSON.
     xdmf = output.write_xdmf(args.out / "elasticity.xdmf", msh, series)
     png = output.plot_deformed(
-        args.out / "elasticity.png", sol.uh, scale=PICTURE_SCALE,
+        args.out / "elasticity.png",
+        sol.uh,
+        scale=PICTURE_SCALE,
         title=f"cantilever under gravity, {num_cells} tetrahedra, {comm.size} rank(s)",
     )
 

@@ -106,8 +106,10 @@ def main(argv=None) -> dict:
     comm = MPI.COMM_WORLD
 
     body = CutBody.from_file(comm, args.mesh)
-    grips = [Grip(lambda x: x[:, 0] < 1e-9, 0.0),
-             Grip(lambda x: x[:, 0] > LENGTH - 1e-9, [PULL, 0.0, 0.0])]
+    grips = [
+        Grip(lambda x: x[:, 0] < 1e-9, 0.0),
+        Grip(lambda x: x[:, 0] > LENGTH - 1e-9, [PULL, 0.0, 0.0]),
+    ]
     writer = FrameWriter(args.out, comm, bounds=[[-0.05, -0.1, -0.05], [2.2, 0.6, 0.55]])
     scale = 3.0  # displacement magnification in the pictures
     history = []
@@ -126,12 +128,27 @@ def main(argv=None) -> dict:
             del carried
         result = solve_quasistatic(body, YOUNG, POISSON, grips)
         summary = body.summary()
-        title = (f"stage {s}: blade {min(depth, TOP) / TOP:.0%} through, "
-                 f"{summary['fragments']} fragment(s), {summary['virtual_nodes']} virtual nodes")
-        writer.write(body, float(s), result.u, [body.volume_fraction(), body.fragment()],
-                     title=title, scale=scale)
-        history.append({"stage": s, "depth": float(depth), **summary, "energy": result.energy,
-                        "iterations": result.iterations})
+        title = (
+            f"stage {s}: blade {min(depth, TOP) / TOP:.0%} through, "
+            f"{summary['fragments']} fragment(s), {summary['virtual_nodes']} virtual nodes"
+        )
+        writer.write(
+            body,
+            float(s),
+            result.u,
+            [body.volume_fraction(), body.fragment()],
+            title=title,
+            scale=scale,
+        )
+        history.append(
+            {
+                "stage": s,
+                "depth": float(depth),
+                **summary,
+                "energy": result.energy,
+                "iterations": result.iterations,
+            }
+        )
     writer.close()
     if comm.rank == 0:
         (args.out / "summary.json").write_text(json.dumps(history, indent=2))

@@ -18,9 +18,18 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_run_all_quick_elasticity(tmp_path):
     out = tmp_path / "bench"
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "run_all.py"), "--quick",
-         "--only", "elasticity_slice", "--out", str(out)],
-        capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "run_all.py"),
+            "--quick",
+            "--only",
+            "elasticity_slice",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     rec = json.loads((out / "elasticity_slice.json").read_text())
@@ -39,8 +48,9 @@ def test_harness_emit(tmp_path, monkeypatch, comm):
         import _harness
     finally:
         sys.path.pop(0)
-    rec = _harness.emit("unit_test_bench", value=2.0, baseline=4.0, target=1.0,
-                        params={"cells": 10}, better="lower")
+    rec = _harness.emit(
+        "unit_test_bench", value=2.0, baseline=4.0, target=1.0, params={"cells": 10}, better="lower"
+    )
     assert rec["ratio"] == 0.5 and rec["met"] is True
     assert rec["params"]["cells"] == 10 and rec["params"]["ranks"] == comm.size
     if comm.rank == 0:

@@ -23,11 +23,18 @@ def test_scalpel_demo_is_rank_independent(tmp_path):
         cmd = [sys.executable, str(DEMO), "--stages", "3", "--out", str(out)]
         if n > 1:
             launcher = mpirun_command()
-            extra = ["--oversubscribe"] if "open" in subprocess.run(
-                [*launcher, "--version"], capture_output=True, text=True).stdout.lower() else []
+            extra = (
+                ["--oversubscribe"]
+                if "open"
+                in subprocess.run(
+                    [*launcher, "--version"], capture_output=True, text=True
+                ).stdout.lower()
+                else []
+            )
             cmd = [*launcher, "-n", str(n), *extra, *cmd]
-        proc = subprocess.run(cmd, cwd=tmp_path, env=_child_env(), capture_output=True,
-                              text=True, timeout=600)
+        proc = subprocess.run(
+            cmd, cwd=tmp_path, env=_child_env(), capture_output=True, text=True, timeout=600
+        )
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[n] = json.loads((out / "summary.json").read_text())
     keys = ("nodes", "virtual_nodes", "replicas", "fragments", "cut_cells")

@@ -142,8 +142,7 @@ def _simplex_name(tdim: int, nodes_per_cell: int) -> str:
         return _CELL_NAMES[(tdim, nodes_per_cell)]
     except KeyError:
         raise ValueError(
-            f"only P1 simplices are supported, got tdim={tdim} with {nodes_per_cell} "
-            "nodes per cell"
+            f"only P1 simplices are supported, got tdim={tdim} with {nodes_per_cell} nodes per cell"
         ) from None
 
 
@@ -287,8 +286,10 @@ def _sharing_ranks(
     reps = end - pos
     cell_of = np.repeat(np.repeat(np.arange(num_cells), npc), reps)
     idx = np.repeat(pos - (np.cumsum(reps) - reps), reps) + np.arange(reps.sum())
-    cr = np.unique(np.column_stack([cell_of, pairs[idx, 1]]), axis=0) if reps.sum() else (
-        np.empty((0, 2), dtype=np.int64)
+    cr = (
+        np.unique(np.column_stack([cell_of, pairs[idx, 1]]), axis=0)
+        if reps.sum()
+        else (np.empty((0, 2), dtype=np.int64))
     )
     cr = cr[cr[:, 1] != rank]
     offsets = np.zeros(num_cells + 1, dtype=np.int64)
@@ -344,8 +345,11 @@ def _symmetric_ghosts(
         ghost_ranks = np.asarray(ghost_ranks, dtype=np.int32)
         sends = set(np.unique(ghost_ranks[ghost_offsets[0] : ghost_offsets[-1]]).tolist())
     everyone = comm.allgather(sends)
-    missing = sorted(a for a, targets in enumerate(everyone) if comm.rank in targets
-                     and a not in sends and a != comm.rank)
+    missing = sorted(
+        a
+        for a, targets in enumerate(everyone)
+        if comm.rank in targets and a not in sends and a != comm.rank
+    )
     if not missing:
         return ghost_offsets, ghost_ranks
     if num_cells == 0:
@@ -590,9 +594,7 @@ class GmshMeshData(typing.NamedTuple):
     facet_tags: typing.Any
 
 
-def model_to_mesh(
-    model: typing.Any, comm: MPI.Comm, rank: int = 0, gdim: int = 3
-) -> GmshMeshData:
+def model_to_mesh(model: typing.Any, comm: MPI.Comm, rank: int = 0, gdim: int = 3) -> GmshMeshData:
     """Convert a gmsh model (held on ``rank``) into a distributed dolfinx mesh.
 
     The model must have physical groups for its cells (0.5.2 requires them).
@@ -764,8 +766,10 @@ def form(
     params = inspect.signature(dolfinx.fem.form).parameters
     kwargs: dict[str, typing.Any] = {}
     if form_compiler_options:
-        key = "form_compiler_options" if "form_compiler_options" in params else (
-            "form_compiler_params"
+        key = (
+            "form_compiler_options"
+            if "form_compiler_options" in params
+            else ("form_compiler_params")
         )
         kwargs[key] = form_compiler_options
     if jit_options:
@@ -872,4 +876,3 @@ def same_space(msh: dolfinx.mesh.Mesh, V: dolfinx.fem.FunctionSpace) -> dolfinx.
     if hasattr(dolfinx.fem, "functionspace"):
         return dolfinx.fem.functionspace(msh, element)
     return dolfinx.fem.FunctionSpace(msh, element)
-

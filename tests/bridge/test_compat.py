@@ -11,8 +11,12 @@ from vnode_dolfinx.bridge import meshes
 
 @pytest.mark.parametrize(
     "text, expected",
-    [("0.5.2", (0, 5, 2)), ("0.11.0.post0", (0, 11, 0)), ("0.10", (0, 10, 0)),
-     ("0.9.0.dev0", (0, 9, 0))],
+    [
+        ("0.5.2", (0, 5, 2)),
+        ("0.11.0.post0", (0, 11, 0)),
+        ("0.10", (0, 10, 0)),
+        ("0.9.0.dev0", (0, 9, 0)),
+    ],
 )
 def test_version_tuple(text, expected):
     assert _compat.version_tuple(text) == expected
@@ -24,15 +28,19 @@ def _local_block(comm, n):
     cell_ranges = np.linspace(0, len(cells), comm.size + 1).astype(int)
     node_ranges = np.linspace(0, len(x), comm.size + 1).astype(int)
     r = comm.rank
-    return (x, cells, cells[cell_ranges[r]:cell_ranges[r + 1]],
-            x[node_ranges[r]:node_ranges[r + 1]], cell_ranges)
+    return (
+        x,
+        cells,
+        cells[cell_ranges[r] : cell_ranges[r + 1]],
+        x[node_ranges[r] : node_ranges[r + 1]],
+        cell_ranges,
+    )
 
 
 @pytest.mark.mpi(2, 3)
 def test_keep_in_place_partitioner(comm, assert_all):
     x, cells, my_cells, my_x, cell_ranges = _local_block(comm, (4, 2, 2))
-    msh = _compat.create_mesh(comm, my_cells, my_x,
-                              partitioner=_compat.keep_in_place_partitioner())
+    msh = _compat.create_mesh(comm, my_cells, my_x, partitioner=_compat.keep_in_place_partitioner())
     tdim = msh.topology.dim
     n_owned = msh.topology.index_map(tdim).size_local
     oci = _compat.original_cell_index(msh)
@@ -41,8 +49,10 @@ def test_keep_in_place_partitioner(comm, assert_all):
     assert_all(kept and n_owned == len(my_cells), "cells moved")
     assert_all(len(oci) == n_owned, "no ghost cells without ghost ranks")
     # One connected mesh (0.5.2 needs the sharing ranks, which the partitioner adds).
-    assert_all(msh.topology.index_map(0).size_global == len(x),
-               f"{msh.topology.index_map(0).size_global} vertices, expected {len(x)}")
+    assert_all(
+        msh.topology.index_map(0).size_global == len(x),
+        f"{msh.topology.index_map(0).size_global} vertices, expected {len(x)}",
+    )
 
 
 @pytest.mark.mpi(min_size=2)
@@ -53,7 +63,10 @@ def test_keep_in_place_partitioner_with_ghosts(comm, assert_all):
     offsets = np.arange(len(my_cells) + 1, dtype=np.int32)
     ranks = np.full(len(my_cells), nxt, dtype=np.int32)
     msh = _compat.create_mesh(
-        comm, my_cells, my_x, partitioner=_compat.keep_in_place_partitioner(offsets, ranks),
+        comm,
+        my_cells,
+        my_x,
+        partitioner=_compat.keep_in_place_partitioner(offsets, ranks),
         ghost="shared_facet",
     )
     tdim = msh.topology.dim
@@ -66,8 +79,10 @@ def test_keep_in_place_partitioner_with_ghosts(comm, assert_all):
     # Exactly the previous rank's cells; on dolfinx 0.5.2 also the cells that share a
     # vertex with another rank (see keep_in_place_partitioner).
     extra = np.setdiff1d(ghosts, expected)
-    assert_all(np.all(np.isin(expected, ghosts)), f"ghosts {ghosts.tolist()[:6]}... lack "
-               "the previous rank's cells")
+    assert_all(
+        np.all(np.isin(expected, ghosts)),
+        f"ghosts {ghosts.tolist()[:6]}... lack the previous rank's cells",
+    )
     assert_all(len(extra) == 0 or _compat.DOLFINX_VERSION < (0, 6, 0), f"extra ghosts {extra}")
     assert_all(msh.topology.index_map(0).size_global == len(x), "one connected mesh")
 
@@ -122,7 +137,9 @@ def test_linear_problem_p1_poisson():
     bc = dolfinx.fem.dirichletbc(g, dofs)
     zero = dolfinx.fem.Constant(msh, _compat.ScalarType(0.0))
     problem = _compat.linear_problem(
-        ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx, zero * v * ufl.dx, [bc],
+        ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx,
+        zero * v * ufl.dx,
+        [bc],
         petsc_options={"ksp_type": "preonly", "pc_type": "lu"},
     )
     uh = problem.solve()
@@ -138,8 +155,9 @@ def test_keep_in_place_with_an_empty_rank(comm, assert_all):
     cr = np.linspace(0, len(cells), nparts + 1).astype(int)
     nr = np.linspace(0, len(x), comm.size + 1).astype(int)
     r = comm.rank
-    my_cells = cells[cr[r]:cr[r + 1]] if r < nparts else np.empty((0, 4), dtype=np.int64)
-    msh = _compat.create_mesh(comm, my_cells, x[nr[r]:nr[r + 1]],
-                              partitioner=_compat.keep_in_place_partitioner())
+    my_cells = cells[cr[r] : cr[r + 1]] if r < nparts else np.empty((0, 4), dtype=np.int64)
+    msh = _compat.create_mesh(
+        comm, my_cells, x[nr[r] : nr[r + 1]], partitioner=_compat.keep_in_place_partitioner()
+    )
     assert_all(msh.topology.index_map(3).size_local == len(my_cells), "cells moved")
     assert_all(msh.topology.index_map(0).size_global == len(x), "one connected mesh")

@@ -98,13 +98,16 @@ def test_transfer_is_exact_for_p1_and_dg0(comm, assert_all):
         frag = body.fragment()
         dm = _compat.dofmap_array(V)
         vals = u.x.array.reshape(-1, 3)
-        vals[dm.ravel(), 0] = 100.0 * np.repeat(frag.x.array[_compat.dofmap_array(
-            frag.function_space)[:, 0]], dm.shape[1]) + _linear(
-            V.tabulate_dof_coordinates())[dm.ravel(), 0]
+        vals[dm.ravel(), 0] = (
+            100.0
+            * np.repeat(frag.x.array[_compat.dofmap_array(frag.function_space)[:, 0]], dm.shape[1])
+            + _linear(V.tabulate_dof_coordinates())[dm.ravel(), 0]
+        )
         u.x.scatter_forward()
         old_frag_of_parent = {}
-        for cg, f in zip(body.cell_parent_gid, frag.x.array[_compat.dofmap_array(
-                frag.function_space)[:, 0]]):
+        for cg, f in zip(
+            body.cell_parent_gid, frag.x.array[_compat.dofmap_array(frag.function_space)[:, 0]]
+        ):
             old_frag_of_parent.setdefault(int(cg), set()).add(float(f))
         tr = body.cut_plane(p, n)
         u, d = tr(u), tr(d)
@@ -120,12 +123,15 @@ def test_transfer_is_exact_for_p1_and_dg0(comm, assert_all):
         cell_old_frag = old_f[dmn[:, 0]]
         same_in_cell = np.all(old_f[dmn] == cell_old_frag[:, None])
         assert_all(same_in_cell, "corners of a cell inherited from different fragments")
-        allowed = all(cell_old_frag[i] in old_frag_of_parent[int(g)]
-                      for i, g in enumerate(body.cell_parent_gid))
+        allowed = all(
+            cell_old_frag[i] in old_frag_of_parent[int(g)]
+            for i, g in enumerate(body.cell_parent_gid)
+        )
         assert_all(allowed, "a cell inherited from a fragment its parent did not have")
         ddm = _compat.dofmap_array(d.function_space)[:, 0]
-        assert_all(np.array_equal(d.x.array[ddm], body.cell_parent_gid * 1.5),
-                   "DG0 not copied exactly")
+        assert_all(
+            np.array_equal(d.x.array[ddm], body.cell_parent_gid * 1.5), "DG0 not copied exactly"
+        )
         V = u.function_space
 
 
@@ -138,8 +144,11 @@ def test_fragment_and_fraction_functions(comm, assert_all):
     frag = body.fragment()
     W = frac.function_space
     dm = _compat.dofmap_array(W)[:, 0]
-    vol = dolfinx.fem.assemble_scalar(_compat.form(frac * dolfinx.fem.Constant(
-        body.mesh, _compat.ScalarType(1.0)) * __import__("ufl").dx))
+    vol = dolfinx.fem.assemble_scalar(
+        _compat.form(
+            frac * dolfinx.fem.Constant(body.mesh, _compat.ScalarType(1.0)) * __import__("ufl").dx
+        )
+    )
     vol = comm.allreduce(vol, op=MPI.SUM)
     assert_all(abs(vol - 1.0) < 1e-12, f"integral of the volume fraction {vol}")
     labels = set(np.unique(frag.x.array[dm]).tolist())
@@ -150,8 +159,10 @@ def test_fragment_and_fraction_functions(comm, assert_all):
 @pytest.mark.mpi(2, 3)
 def test_quasistatic_free_fragments_and_rank_independence(comm, assert_all):
     x, c = box_tetrahedra((8, 3, 3), lengths=(2.0, 1.0, 1.0))
-    grips = [Grip(lambda p: p[:, 0] < 1e-9, 0.0), Grip(lambda p: p[:, 0] > 2 - 1e-9,
-                                                       [0.01, 0.0, 0.0])]
+    grips = [
+        Grip(lambda p: p[:, 0] < 1e-9, 0.0),
+        Grip(lambda p: p[:, 0] > 2 - 1e-9, [0.01, 0.0, 0.0]),
+    ]
     energies = {}
     for name, cm in (("self", MPI.COMM_SELF), ("world", comm)):
         body = CutBody.from_arrays(cm, x if cm.rank == 0 else None, c if cm.rank == 0 else None)
@@ -160,23 +171,27 @@ def test_quasistatic_free_fragments_and_rank_independence(comm, assert_all):
         r1 = solve_quasistatic(body, 1e6, 0.3, grips)  # two halves, each held
         body.cut_plane([0.51, 0.5, 0.5], [1.0, 0.0, 0.1])  # a middle piece floats free
         r2 = solve_quasistatic(body, 1e6, 0.3, grips, body_force=[0.0, 0.0, -1e3])
-        energies[name] = (r0.energy, r1.energy, r2.energy, r2.free_fragments,
-                          r2.unbalanced_load)
+        energies[name] = (r0.energy, r1.energy, r2.energy, r2.free_fragments, r2.unbalanced_load)
     s, w = energies["self"], energies["world"]
     assert_all(s[1] < 1e-10 * s[0], f"separated halves store energy {s[1]}")
     assert_all(len(w[3]) == 1 and w[4] > 0, f"free fragments {w[3]}, unbalanced {w[4]}")
     assert_all(np.isfinite(w[2]) and w[2] > 0, f"energy with a free fragment {w[2]}")
     for a, b in zip(s[:3], w[:3]):
-        assert_all(abs(a - b) <= 1e-7 * max(abs(a), 1e-300) + 1e-14,
-                   f"serial {a} vs {comm.size} ranks {b}")
+        assert_all(
+            abs(a - b) <= 1e-7 * max(abs(a), 1e-300) + 1e-14, f"serial {a} vs {comm.size} ranks {b}"
+        )
 
 
 @pytest.mark.mpi(2, 3)
 def test_outputs_round_trip(comm, assert_all, mpi_tmp_path):
     body = _body(comm, "tet")
     body.cut_plane(*PLANE_A)
-    r = solve_quasistatic(body, 1e6, 0.3, [Grip(lambda p: p[:, 0] < 1e-9, 0.0),
-                                           Grip(lambda p: p[:, 0] > 1 - 1e-9, [0.01, 0, 0])])
+    r = solve_quasistatic(
+        body,
+        1e6,
+        0.3,
+        [Grip(lambda p: p[:, 0] < 1e-9, 0.0), Grip(lambda p: p[:, 0] > 1 - 1e-9, [0.01, 0, 0])],
+    )
     frame = gather_surface(body, r.u)
     writer = FrameWriter(mpi_tmp_path, comm, png=True)
     writer.write(body, 0.0, r.u, [body.volume_fraction()], title="test")
@@ -184,12 +199,16 @@ def test_outputs_round_trip(comm, assert_all, mpi_tmp_path):
     comm.barrier()
     if comm.rank == 0:
         m = meshio.read(mpi_tmp_path / "surface_0000.vtu")
-        ok = (np.allclose(m.points, frame.x) and np.array_equal(m.cells[0].data, frame.faces)
-              and np.allclose(m.point_data["u"], frame.u))
+        ok = (
+            np.allclose(m.points, frame.x)
+            and np.array_equal(m.cells[0].data, frame.faces)
+            and np.allclose(m.point_data["u"], frame.u)
+        )
         # the gathered surface equals the serial core surface: closed, same area
         x, c = _arrays("tet")
-        ref = material_surface(build_topology(cut_plane(CutState.empty(
-            ParentMesh.from_arrays(x, c)), *PLANE_A)))
+        ref = material_surface(
+            build_topology(cut_plane(CutState.empty(ParentMesh.from_arrays(x, c)), *PLANE_A))
+        )
         ok = ok and len(frame.faces) == ref.num_faces and len(frame.x) == ref.num_vertices
         ok = ok and (mpi_tmp_path / "frame_0000.png").stat().st_size > 1000
         ok = ok and (mpi_tmp_path / "surface.pvd").exists()
@@ -271,10 +290,19 @@ def test_user_written_ufl_form_on_a_cut_body(comm, assert_all):
     L = w * ufl.inner(dolfinx.fem.Constant(msh, np.array([0.0, 0.0, -1.0])), v) * ufl.dx
     fdim = msh.topology.dim - 1
     facets = dolfinx.mesh.locate_entities_boundary(msh, fdim, lambda x: np.isclose(x[0], 0.0))
-    bc = dolfinx.fem.dirichletbc(np.zeros(3), dolfinx.fem.locate_dofs_topological(
-        V, fdim, facets), V)
-    problem = _compat.linear_problem(a, L, [bc], petsc_options={
-        "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
+    bc = dolfinx.fem.dirichletbc(
+        np.zeros(3), dolfinx.fem.locate_dofs_topological(V, fdim, facets), V
+    )
+    problem = _compat.linear_problem(
+        a,
+        L,
+        [bc],
+        petsc_options={
+            "ksp_type": "preonly",
+            "pc_type": "lu",
+            "pc_factor_mat_solver_type": "mumps",
+        },
+    )
     uh = problem.solve()
     uh = uh[0] if isinstance(uh, tuple) else uh
     # both slabs hang from x = 0: each sags like a cantilever, by the same amount

@@ -18,8 +18,9 @@ _CASES = {
 
 def _solve(comm, case, load_factor=1.0):
     x, cells = meshes.box_simplices(**_CASES[case])
-    msh = meshes.mesh_from_arrays(comm, x if comm.rank == 0 else None,
-                                  cells if comm.rank == 0 else None)
+    msh = meshes.mesh_from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     return elasticity.solve_elasticity(msh, load_factor=load_factor)
 
 
@@ -34,10 +35,13 @@ def test_same_result_on_any_number_of_ranks(comm, assert_all, case):
     par = _solve(comm, case)
     ser = _solve(MPI.COMM_SELF, case)
     assert_all(par.num_dofs == ser.num_dofs, "dof count")
-    assert_all(_rel(par.energy, ser.energy) < 1e-10,
-               f"energy {par.energy!r} vs serial {ser.energy!r}")
-    assert_all(_rel(par.max_displacement, ser.max_displacement) < 1e-10,
-               f"max |u| {par.max_displacement!r} vs serial {ser.max_displacement!r}")
+    assert_all(
+        _rel(par.energy, ser.energy) < 1e-10, f"energy {par.energy!r} vs serial {ser.energy!r}"
+    )
+    assert_all(
+        _rel(par.max_displacement, ser.max_displacement) < 1e-10,
+        f"max |u| {par.max_displacement!r} vs serial {ser.max_displacement!r}",
+    )
     # Same numbers on every rank.
     values = comm.allgather((par.energy, par.max_displacement))
     assert_all(all(v == values[0] for v in values), "ranks disagree")
@@ -52,8 +56,9 @@ def test_regression_and_clapeyron(comm, assert_all):
     from vnode_dolfinx import _compat
 
     x, cells = meshes.box_simplices(**_CASES["3d"])
-    msh = meshes.mesh_from_arrays(comm, x if comm.rank == 0 else None,
-                                  cells if comm.rank == 0 else None)
+    msh = meshes.mesh_from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     problem = elasticity.LinearElasticity(msh)
     sol = problem.solve(1.0)
     p = problem.params
@@ -66,8 +71,9 @@ def test_regression_and_clapeyron(comm, assert_all):
     assert_all(_rel(half.energy, 0.25 * sol.energy) < 1e-9, "energy ~ load^2")
     # Regression against the value of the first implementation (both stacks agree).
     assert_all(_rel(sol.energy, 53.7396151370) < 1e-8, f"energy {sol.energy!r}")
-    assert_all(_rel(sol.max_displacement, 5.32113039357e-02) < 1e-8,
-               f"max |u| {sol.max_displacement!r}")
+    assert_all(
+        _rel(sol.max_displacement, 5.32113039357e-02) < 1e-8, f"max |u| {sol.max_displacement!r}"
+    )
 
 
 def test_rigid_body_modes_orthonormal_and_in_kernel(comm):

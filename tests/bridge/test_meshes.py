@@ -44,18 +44,25 @@ def _interior_facet(cells):
 
 _BAD = {
     "nan": (lambda x, c: (np.where(np.arange(len(x))[:, None] == 3, np.nan, x), c), "node 3"),
-    "out_of_range": (lambda x, c: (x, np.where(np.arange(len(c))[:, None] == 1, len(x), c)),
-                     "cell 1"),
+    "out_of_range": (
+        lambda x, c: (x, np.where(np.arange(len(c))[:, None] == 1, len(x), c)),
+        "cell 1",
+    ),
     "negative": (lambda x, c: (x, np.where(np.arange(len(c))[:, None] == 2, -1, c)), "cell 2"),
     "repeated": (lambda x, c: (x, np.vstack([c[:4], [[0, 0, 1, 2]], c[4:]])), "cell 4"),
-    "degenerate": (lambda x, c: (np.vstack([x, x[0] + [0.5, 0, 0], x[0] + [1.0, 0, 0],
-                                            x[0] + [1.5, 0, 0]]),
-                                 np.vstack([c, [[0, len(x), len(x) + 1, len(x) + 2]]])),
-                   "degenerate"),
+    "degenerate": (
+        lambda x, c: (
+            np.vstack([x, x[0] + [0.5, 0, 0], x[0] + [1.0, 0, 0], x[0] + [1.5, 0, 0]]),
+            np.vstack([c, [[0, len(x), len(x) + 1, len(x) + 2]]]),
+        ),
+        "degenerate",
+    ),
     "duplicate": (lambda x, c: (x, np.vstack([c, c[5:6]])), "more than once"),
     "three_cells_on_facet": (
-        lambda x, c: (np.vstack([x, [[5.0, 3.0, 1.0]]]),
-                      np.vstack([c, [[*_interior_facet(c), len(x)]]])),
+        lambda x, c: (
+            np.vstack([x, [[5.0, 3.0, 1.0]]]),
+            np.vstack([c, [[*_interior_facet(c), len(x)]]]),
+        ),
         "shared by 3 cells",
     ),
     "shape": (lambda x, c: (x, c[:, :2]), "cells must have shape"),
@@ -83,8 +90,9 @@ def test_invalid_mesh_raises_on_all_ranks(comm, assert_all, case):
 def test_mesh_from_arrays_keeps_numbering(comm, assert_all, n):
     """Every input cell exists once globally, with the input nodes it was given."""
     x, cells = meshes.box_simplices(n, upper=[3.0, 1.0, 1.0][: len(n)])
-    msh = meshes.mesh_from_arrays(comm, x if comm.rank == 0 else None,
-                                  cells if comm.rank == 0 else None)
+    msh = meshes.mesh_from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
     tdim = msh.topology.dim
     n_owned = msh.topology.index_map(tdim).size_local
     assert_all(msh.topology.index_map(tdim).size_global == len(cells), "global cell count")

@@ -13,8 +13,9 @@ from vnode_dolfinx.bridge import elasticity, meshes, output
 
 def _mesh(comm, n):
     x, cells = meshes.box_simplices(n, upper=[2.0, 0.5, 0.5][: len(n)])
-    return meshes.mesh_from_arrays(comm, x if comm.rank == 0 else None,
-                                   cells if comm.rank == 0 else None)
+    return meshes.mesh_from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
 
 
 @pytest.mark.mpi(2, 3)
@@ -50,8 +51,10 @@ def test_xdmf_and_png(comm, assert_all, mpi_tmp_path, n):
     with dolfinx.io.XDMFFile(comm, str(xdmf), "r") as f:
         back = f.read_mesh(name="mesh")
     tdim = msh.topology.dim
-    assert_all(back.topology.index_map(tdim).size_global
-               == msh.topology.index_map(tdim).size_global, "cells read back")
+    assert_all(
+        back.topology.index_map(tdim).size_global == msh.topology.index_map(tdim).size_global,
+        "cells read back",
+    )
 
 
 @pytest.mark.mpi(2, 3)
@@ -67,7 +70,8 @@ def test_boundary_triangles_cover_box_surface(comm, assert_all):
         area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
         expected = 2 * (2.0 * 0.5 + 2.0 * 0.5 + 0.5 * 0.5)
         ok = np.isclose(area.sum(), expected) and len(surf.triangles) == 2 * (
-            2 * 4 * 2 + 2 * 4 * 2 + 2 * 2 * 2)
+            2 * 4 * 2 + 2 * 4 * 2 + 2 * 2 * 2
+        )
     else:
         ok = surf is None
     assert_all(ok, "boundary surface area / triangle count")

@@ -31,8 +31,11 @@ TET = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
         ([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 0, 1]], [[0, 1, 2, 3]], "cell 0 is degenerate"),
         (TET, [[0, 1, 2, 4]], "cell 0 has vertex ids .* out of range"),
         (TET, [[0, 1, 2, -1]], "cell 0 has vertex ids .* out of range"),
-        ([[0, 0, 0], [1, 0, 0], [0, np.nan, 0], [0, 0, 1]], [[0, 1, 2, 3]],
-         "node 2 has a non-finite coordinate"),
+        (
+            [[0, 0, 0], [1, 0, 0], [0, np.nan, 0], [0, 0, 1]],
+            [[0, 1, 2, 3]],
+            "node 2 has a non-finite coordinate",
+        ),
         (TET, [[0, 1, 2, 2]], "cell 0 repeats a vertex"),
         (TET, [[0, 1, 2, 3], [0, 1, 2, 3]], "appears more than once"),
         (TET, [[0.5, 1, 2, 3]], "integer"),
@@ -90,10 +93,11 @@ def test_state_arrays_are_read_only(state):
         (lambda s: cut_level_set(s, np.zeros(3)), "one value per parent vertex"),
         (lambda s: cut_level_set(s, np.full(s.parent.num_vertices, np.nan)), "node 0"),
         (lambda s: cut_plane(s, [0, 0, 0], [0, 0, 0]), "normal must be finite and non-zero"),
-        (lambda s: cut_cells_with_planes(s, [0], [[9, 9, 9]], [[1, 0, 0]]),
-         "does not separate"),
-        (lambda s: sculpt(s, np.ones(s.parent.num_vertices), indelible=[10**6]),
-         "indelible node 1000000 out of range"),
+        (lambda s: cut_cells_with_planes(s, [0], [[9, 9, 9]], [[1, 0, 0]]), "does not separate"),
+        (
+            lambda s: sculpt(s, np.ones(s.parent.num_vertices), indelible=[10**6]),
+            "indelible node 1000000 out of range",
+        ),
         (lambda s: CutState.empty(s.parent, eps=0.7), "eps must lie in"),
     ],
 )
@@ -106,8 +110,11 @@ def test_bad_cuts_raise_and_leave_state_unchanged(state, call, match):
 
 def test_missing_embedded_node_names_cell_and_edge():
     s = CutState.empty(ParentMesh.from_arrays(*box_tetrahedra(2)))
-    with pytest.raises(CutError, match=r"cell 5: a cut needs an embedded node on edge \d+ "
-                                       r"\(vertices \[\d+, \d+\]\)"):
+    with pytest.raises(
+        CutError,
+        match=r"cell 5: a cut needs an embedded node on edge \d+ "
+        r"\(vertices \[\d+, \d+\]\)",
+    ):
         cut_elements(s, [5], [1])
 
 

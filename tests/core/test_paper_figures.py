@@ -132,9 +132,12 @@ def test_complete_fragmentation_gives_one_fragment_per_node(kind):
         bits = 0b0111
     parent = ParentMesh.from_arrays(x, cells)
     tab = parent.tables
-    state = cut_elements(CutState.empty(parent), np.arange(parent.num_cells),
-                         np.full(parent.num_cells, bits),
-                         np.full((parent.num_cells, len(tab.local_edges)), 0.5))
+    state = cut_elements(
+        CutState.empty(parent),
+        np.arange(parent.num_cells),
+        np.full(parent.num_cells, bits),
+        np.full((parent.num_cells, len(tab.local_edges)), 0.5),
+    )
     topo = build_topology(state)
     assert topo.num_fragments == parent.num_vertices
     assert topo.num_virtual == 2 * parent.num_edges
@@ -194,8 +197,9 @@ def test_figure12_centre_subtriangle_split():
     assert len(octa) == 2
 
     def shared(r):
-        return {int(n) for n, p in zip(topo.cells[r], topo.node_parent[topo.cells[r]])
-                if p in (1, 2, 3)}
+        return {
+            int(n) for n, p in zip(topo.cells[r], topo.node_parent[topo.cells[r]]) if p in (1, 2, 3)
+        }
 
     assert shared(octa[0]).isdisjoint(shared(octa[1]))
     assert topo.fragment[octa[0]] != topo.fragment[octa[1]]

@@ -20,8 +20,7 @@ from vnode_dolfinx.core import (
 )
 from vnode_dolfinx.core.meshgen import box_tetrahedra, rectangle_triangles, sheet_triangles
 
-SETTINGS = settings(max_examples=25, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _unstructured(k: int, h: float) -> ParentMesh:
@@ -55,8 +54,9 @@ def check_valid(topo, closed_manifold: bool = True):
     assert np.all(topo.volume_fraction <= 1 + 1e-12)
     assert np.all(np.isfinite(topo.volume_fraction))
     # each parent cell's replicas hold exactly its material
-    per_cell = np.bincount(topo.cell_parent, weights=topo.volume_fraction,
-                           minlength=parent.num_cells)
+    per_cell = np.bincount(
+        topo.cell_parent, weights=topo.volume_fraction, minlength=parent.num_cells
+    )
     kept = per_cell > 0
     if not topo.state.void.any():
         np.testing.assert_allclose(per_cell, 1.0, rtol=1e-12)
@@ -70,8 +70,9 @@ def check_valid(topo, closed_manifold: bool = True):
     fv = topo.fragment_volumes()
     for frag in range(topo.num_fragments):
         faces = s.faces[s.face_fragment == frag]
-        np.testing.assert_allclose(s.enclosed_measure(faces=faces), fv[frag],
-                                   rtol=1e-9, atol=1e-12 * total)
+        np.testing.assert_allclose(
+            s.enclosed_measure(faces=faces), fv[frag], rtol=1e-9, atol=1e-12 * total
+        )
     # virtual nodes never appear on the surface
     vn = s.vertex_node[s.vertex_node >= 0]
     assert topo.node_is_real[vn].all()
@@ -150,18 +151,21 @@ def test_order_relabelling_and_rigid_motion_invariance():
     rel = ParentMesh.from_arrays(x2, cells2)
     r = build_topology(cut_plane(cut_plane(CutState.empty(rel), p1, n1), p2, n2))
     assert r.summary() == ab.summary()
-    np.testing.assert_allclose(np.sort(r.fragment_volumes()), np.sort(ab.fragment_volumes()),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        np.sort(r.fragment_volumes()), np.sort(ab.fragment_volumes()), rtol=1e-12
+    )
     # rigid motion of the mesh and the planes
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     q *= np.sign(np.linalg.det(q))
     t = np.array([3.0, -1.0, 2.0])
     moved = ParentMesh.from_arrays(parent.x @ q.T + t, parent.cells)
-    m = build_topology(cut_plane(cut_plane(CutState.empty(moved), q @ p1 + t, q @ n1),
-                                 q @ p2 + t, q @ n2))
+    m = build_topology(
+        cut_plane(cut_plane(CutState.empty(moved), q @ p1 + t, q @ n1), q @ p2 + t, q @ n2)
+    )
     assert m.summary() == ab.summary()
-    np.testing.assert_allclose(np.sort(m.fragment_volumes()), np.sort(ab.fragment_volumes()),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        np.sort(m.fragment_volumes()), np.sort(ab.fragment_volumes()), rtol=1e-9
+    )
 
 
 def test_cutting_twice_changes_nothing_and_incremental_equals_all_at_once():
@@ -209,7 +213,8 @@ def test_new_to_old_maps_are_exact(name):
         real_new = new.node_is_real
         # real nodes keep the state of the real node of their vertex
         np.testing.assert_array_equal(
-            inherited[real_new], field[old.real_of_vertex[new.node_parent[real_new]]])
+            inherited[real_new], field[old.real_of_vertex[new.node_parent[real_new]]]
+        )
     # virtual nodes that split from a real node take its state (paper section 3)
     split = ~t1.node_is_real
     assert t0.node_is_real[t1.node_old[split]].all()
@@ -232,8 +237,7 @@ def test_slivers_at_tiny_lambda_are_valid(name, lam):
     assert topo.num_fragments == 2
     check_valid(topo)
     fv = np.sort(topo.fragment_volumes())
-    np.testing.assert_allclose(fv[0], 2 * h + lam * h,
-                               rtol=1e-9)
+    np.testing.assert_allclose(fv[0], 2 * h + lam * h, rtol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["tet-structured", "tri-structured", "tet-unstructured"])
@@ -269,11 +273,12 @@ def test_level_set_sphere_sculpting_volume_converges():
     for n in (6, 12):
         parent = ParentMesh.from_arrays(*box_tetrahedra(n))
         r = 0.37
-        topo = build_topology(sculpt(CutState.empty(parent),
-                                     lambda x: np.linalg.norm(x - 0.5, axis=1) - r))
+        topo = build_topology(
+            sculpt(CutState.empty(parent), lambda x: np.linalg.norm(x - 0.5, axis=1) - r)
+        )
         assert topo.num_fragments == 1
         s = check_valid(topo)
-        exact = 4.0 / 3.0 * np.pi * r ** 3
+        exact = 4.0 / 3.0 * np.pi * r**3
         vol = topo.material_volume.sum()
         np.testing.assert_allclose(s.enclosed_measure(), vol, rtol=1e-10)
         errs.append(abs(vol - exact) / exact)
@@ -342,8 +347,10 @@ def test_blade_through_vertices_edges_and_faces_cuts_like_a_plane(name):
     on one side, so no cell is left with three crossed edges."""
     parent = mesh(name)
     if parent.gdim == 2:
-        cases = [(np.array([[-0.1, 0.2], [1.1, 0.8]]), [0.5, 0.5], [-0.5, 1.0]),
-                 (np.array([[0.5, -0.1], [0.5, 1.1]]), [0.5, 0.5], [1.0, 0.0])]
+        cases = [
+            (np.array([[-0.1, 0.2], [1.1, 0.8]]), [0.5, 0.5], [-0.5, 1.0]),
+            (np.array([[0.5, -0.1], [0.5, 1.1]]), [0.5, 0.5], [1.0, 0.0]),
+        ]
         blades = [swept_blade(c[0]) for c in cases]
     else:
         e0 = np.array([[0.4, -0.1, 1.1], [0.4, 1.1, 1.1]])
@@ -353,6 +360,7 @@ def test_blade_through_vertices_edges_and_faces_cuts_like_a_plane(name):
         by_blade = build_topology(cut_blade(CutState.empty(parent), blade))
         by_plane = build_topology(cut_plane(CutState.empty(parent), p, n))
         assert by_blade.num_fragments == by_plane.num_fragments == 2
-        np.testing.assert_allclose(np.sort(by_blade.fragment_volumes()),
-                                   np.sort(by_plane.fragment_volumes()), atol=1e-9)
+        np.testing.assert_allclose(
+            np.sort(by_blade.fragment_volumes()), np.sort(by_plane.fragment_volumes()), atol=1e-9
+        )
         check_valid(by_blade)

@@ -13,8 +13,9 @@ from vnode_dolfinx.bridge.meshes import box_simplices
 def make_body(n=(8, 4), upper=(2.0, 1.0)):
     comm = MPI.COMM_WORLD
     x, cells = box_simplices(n, upper=upper)
-    return CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    return CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
 
 
 @pytest.fixture

@@ -37,13 +37,17 @@ LEFT = fixed_grip(lambda X: X[:, 0] < 1e-9)
 @pytest.mark.parametrize("rule", ["paper", "fraction"])
 def test_free_fall_is_exact(body2d, rule, assert_all):
     body2d.cut_plane((1.0 + 0.25e-6, 0.0), (1.0, 0.0))
-    sys = Mechanics(body2d, NeoHookean(E=1e6, nu=0.3, density=1000.0), mass_rule=rule,
-                    loads=[Gravity((0.0, -9.81))])
+    sys = Mechanics(
+        body2d,
+        NeoHookean(E=1e6, nu=0.3, density=1000.0),
+        mass_rule=rule,
+        loads=[Gravity((0.0, -9.81))],
+    )
     integ = PaperNewmark(cfl=0.5)
     for _ in range(20):
         integ.step(sys, integ.suggested_dt(sys))
     uy = sys.arr(sys.u)[:, 1]
-    exact = -0.5 * 9.81 * sys.t ** 2
+    exact = -0.5 * 9.81 * sys.t**2
     assert_all(np.allclose(uy, exact, rtol=1e-12), f"{uy.min()} {uy.max()} vs {exact}")
 
 
@@ -114,8 +118,9 @@ def test_backward_euler_dissipates_monotonically(body2d, assert_all):
 
 @pytest.mark.mpi(2, 3)
 def test_damped_paper_newmark_loses_energy(body2d, assert_all):
-    sys = Mechanics(body2d, LIN, grips=[LEFT], damping=RayleighDamping(alpha=1.0, beta=1e-4),
-                    pc="jacobi")
+    sys = Mechanics(
+        body2d, LIN, grips=[LEFT], damping=RayleighDamping(alpha=1.0, beta=1e-4), pc="jacobi"
+    )
     sys.arr(sys.v)[:, 1] = 0.5 * (sys.kin.X[:, 0] / 2.0) ** 2
     sys.arr(sys.v)[sys.held] = 0.0
     e0 = sys.energy().total
@@ -129,8 +134,13 @@ def test_damped_paper_newmark_loses_energy(body2d, assert_all):
 @pytest.mark.mpi(2, 3)
 def test_grips_survive_a_cut_and_state_is_copied(body2d, assert_all):
     pull = moving_grip(lambda X: X[:, 0] > 2 - 1e-9, (0.1, 0.0))
-    sys = Mechanics(body2d, Corotated(E=1e5, nu=0.3, density=1000.0), grips=[LEFT, pull],
-                    mass_rule="fraction", pc="lu")
+    sys = Mechanics(
+        body2d,
+        Corotated(E=1e5, nu=0.3, density=1000.0),
+        grips=[LEFT, pull],
+        mass_rule="fraction",
+        pc="lu",
+    )
     integ = BackwardEuler()
     for _ in range(3):
         integ.step(sys, 1e-3)
@@ -148,16 +158,24 @@ def test_grips_survive_a_cut_and_state_is_copied(body2d, assert_all):
     integ.step(sys, 1e-3)
     ux = sys.arr(sys.u)[sys.held & (X[:, 0] > 1), 0]
     ok &= np.allclose(ux, 0.1 * sys.t)
-    assert_all(ok and after.strain == pytest.approx(before.strain, rel=1e-10)
-               and after.kinetic == pytest.approx(before.kinetic, rel=1e-10),
-               f"{before} {after}")
+    assert_all(
+        ok
+        and after.strain == pytest.approx(before.strain, rel=1e-10)
+        and after.kinetic == pytest.approx(before.kinetic, rel=1e-10),
+        f"{before} {after}",
+    )
 
 
 @pytest.mark.mpi(2, 3)
 def test_plastic_flow_under_a_pulling_grip(body2d, assert_all):
     pull = moving_grip(lambda X: X[:, 0] > 2 - 1e-9, (1.0, 0.0))
-    sys = Mechanics(body2d, NeoHookean(E=1e5, nu=0.3, density=1000.0), grips=[LEFT, pull],
-                    plasticity=HenckyPlasticity(yield_strain=0.01, hardening=0.1), pc="lu")
+    sys = Mechanics(
+        body2d,
+        NeoHookean(E=1e5, nu=0.3, density=1000.0),
+        grips=[LEFT, pull],
+        plasticity=HenckyPlasticity(yield_strain=0.01, hardening=0.1),
+        pc="lu",
+    )
     integ = BackwardEuler()
     yielded = 0
     for _ in range(5):
@@ -174,10 +192,17 @@ def test_quasistatic_matches_the_bridge(body2d, assert_all):
 
     body2d.cut_plane((1.0 + 0.25 * 0.4, 0.0), (1.0, 0.0))  # right piece floats free
     shift = 1e-3
-    ref = solve_quasistatic(body2d, 1e6, 0.3, [QGrip(lambda X: X[:, 0] < 1e-9),
-                                               QGrip(lambda X: np.abs(X[:, 0] - 0.5) < 1e-9,
-                                                     (shift, 0.0))],
-                            weighting="full", pc="lu")
+    ref = solve_quasistatic(
+        body2d,
+        1e6,
+        0.3,
+        [
+            QGrip(lambda X: X[:, 0] < 1e-9),
+            QGrip(lambda X: np.abs(X[:, 0] - 0.5) < 1e-9, (shift, 0.0)),
+        ],
+        weighting="full",
+        pc="lu",
+    )
     grips = [LEFT, Grip(lambda X: np.abs(X[:, 0] - 0.5) < 1e-9, (shift, 0.0))]
     sys = Mechanics(body2d, LIN, grips=grips, pc="lu")
     QuasiStatic().step(sys, 1.0)
@@ -202,12 +227,15 @@ def test_bad_input_is_rejected_before_any_change(body2d, assert_all):
     assert_all(np.array_equal(sys.arr(sys.u), u0) and sys.t == 0.0, "state changed")
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"E": -1.0, "nu": 0.3, "density": 1.0}, "E"),
-    ({"E": 1.0, "nu": 0.5, "density": 1.0}, "nu"),
-    ({"E": 1.0, "nu": -1.0, "density": 1.0}, "nu"),
-    ({"E": 1.0, "nu": 0.3, "density": -1.0}, "density"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"E": -1.0, "nu": 0.3, "density": 1.0}, "E"),
+        ({"E": 1.0, "nu": 0.5, "density": 1.0}, "nu"),
+        ({"E": 1.0, "nu": -1.0, "density": 1.0}, "nu"),
+        ({"E": 1.0, "nu": 0.3, "density": -1.0}, "density"),
+    ],
+)
 def test_bad_material_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         NeoHookean(**kwargs)

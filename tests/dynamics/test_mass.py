@@ -13,7 +13,7 @@ MAT = LinearElastic(E=1e6, nu=0.3, density=1000.0)
 
 
 def _total(sys):
-    return sys.gsum(sys.mass[:sys.n_owned].sum())
+    return sys.gsum(sys.mass[: sys.n_owned].sum())
 
 
 @pytest.mark.mpi(2, 3)

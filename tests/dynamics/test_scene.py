@@ -29,9 +29,16 @@ MAT = NeoHookean(E=1e5, nu=0.3, density=1000.0)
 def test_scene_with_a_scheduled_cut(body2d, assert_all):
     log = EnergyLog(every=5)
     cut = ScheduledCut(0.02, lambda body: body.cut_plane((1.0 + 0.25 * 0.5, 0.0), (1.0, 0.0)))
-    scene = Scene(body2d, MAT, PaperNewmark(cfl=0.5), loads=[Gravity((0.0, -9.81))],
-                  grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)], cuts=[cut], outputs=[log],
-                  track_surface=True)
+    scene = Scene(
+        body2d,
+        MAT,
+        PaperNewmark(cfl=0.5),
+        loads=[Gravity((0.0, -9.81))],
+        grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)],
+        cuts=[cut],
+        outputs=[log],
+        track_surface=True,
+    )
     report = scene.run(t_end=0.05)
     ok = report.topology_changes == 1 and abs(report.t - 0.05) < 1e-12
     ok &= {"integrator", "cuts", "outputs", "transfer"} <= set(report.timings)
@@ -55,12 +62,15 @@ def test_obstacle_hook_between_position_and_velocity(body2d, assert_all):
         v[below, 1] = np.maximum(v[below, 1], 0.0)
         return x, v
 
-    scene = Scene(body2d, MAT, PaperNewmark(cfl=0.5), loads=[Gravity((0.0, -9.81))],
-                  obstacles=[floor])
+    scene = Scene(
+        body2d, MAT, PaperNewmark(cfl=0.5), loads=[Gravity((0.0, -9.81))], obstacles=[floor]
+    )
     report = scene.run(steps=60)
     ymin = MPI.COMM_WORLD.allreduce(float(scene.system.positions[:, 1].min()), op=MPI.MIN)
-    assert_all(len(calls) == 60 and ymin >= -0.01 - 1e-12 and "collisions" in report.timings,
-               f"{len(calls)} {ymin}")
+    assert_all(
+        len(calls) == 60 and ymin >= -0.01 - 1e-12 and "collisions" in report.timings,
+        f"{len(calls)} {ymin}",
+    )
 
 
 def test_scene_rejects_bad_dt(body2d):
@@ -84,8 +94,7 @@ def test_unnamed_components_are_not_imported():
                "vnode_dolfinx.study", "matplotlib"))]
         assert not bad, bad
     """)
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 

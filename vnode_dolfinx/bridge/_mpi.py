@@ -10,8 +10,9 @@ import numpy.typing as npt
 __all__ = ["exchange_rows", "exscan", "raise_on_all"]
 
 
-def exchange_rows(comm: MPI.Comm, dest: npt.NDArray[np.integer],
-                  rows: npt.NDArray) -> tuple[npt.NDArray, npt.NDArray[np.int32]]:
+def exchange_rows(
+    comm: MPI.Comm, dest: npt.NDArray[np.integer], rows: npt.NDArray
+) -> tuple[npt.NDArray, npt.NDArray[np.int32]]:
     """Send row ``i`` of ``rows`` to rank ``dest[i]`` (all-to-all, collective).
 
     Args:
@@ -36,8 +37,9 @@ def exchange_rows(comm: MPI.Comm, dest: npt.NDArray[np.integer],
         mpitype = MPI._typedict[rows.dtype.char]
         sdispl = np.r_[0, np.cumsum(counts)[:-1]] * m
         rdispl = np.r_[0, np.cumsum(rcounts)[:-1]] * m
-        comm.Alltoallv([send, (counts * m, sdispl), mpitype],
-                       [recv, (rcounts * m, rdispl), mpitype])
+        comm.Alltoallv(
+            [send, (counts * m, sdispl), mpitype], [recv, (rcounts * m, rdispl), mpitype]
+        )
     src = np.repeat(np.arange(comm.size, dtype=np.int32), rcounts)
     return recv, src
 

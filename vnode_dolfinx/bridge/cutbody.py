@@ -88,8 +88,9 @@ class LocalParent:
     num_global_cells: int
 
 
-def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid: npt.ArrayLike,
-                      cell_x: npt.ArrayLike) -> LocalParent:
+def distribute_parent(
+    comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid: npt.ArrayLike, cell_x: npt.ArrayLike
+) -> LocalParent:
     """Build this rank's :class:`LocalParent` from the cells it owns (collective).
 
     Args:
@@ -109,7 +110,8 @@ def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid:
         raise MeshError(
             f"rank {empty.index(True)} of {comm.size} owns no cell of the parent mesh "
             f"({comm.allreduce(len(cgid))} cells in all): run on fewer ranks or use a "
-            "finer mesh")
+            "finer mesh"
+        )
     k = comm.allreduce(cv.shape[1] if len(cv) else 0, op=MPI.MAX)
     gdim = comm.allreduce(cx.shape[2] if len(cx) else 0, op=MPI.MAX)
     cv = cv.reshape(-1, k)
@@ -144,18 +146,23 @@ def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid:
     nrep = vcount[vflat]
     c_rep = np.repeat(cell_idx, nrep)
     r_idx = np.repeat(vstart[vflat], nrep) + (
-        np.arange(nrep.sum()) - np.repeat(np.cumsum(nrep) - nrep, nrep))
+        np.arange(nrep.sum()) - np.repeat(np.cumsum(nrep) - nrep, nrep)
+    )
     dest = reply[r_idx, 1]
     keep = dest != rank
     pairs = np.unique(np.column_stack([c_rep[keep], dest[keep]]), axis=0)
-    payload = np.column_stack([cgid[pairs[:, 0]].astype(np.float64),
-                               cv[pairs[:, 0]].astype(np.float64),
-                               cx[pairs[:, 0]].reshape(len(pairs), k * gdim)])
+    payload = np.column_stack(
+        [
+            cgid[pairs[:, 0]].astype(np.float64),
+            cv[pairs[:, 0]].astype(np.float64),
+            cx[pairs[:, 0]].reshape(len(pairs), k * gdim),
+        ]
+    )
     got, _ = exchange_rows(comm, pairs[:, 1], payload.reshape(len(pairs), 1 + k + k * gdim))
 
     all_gid = np.concatenate([cgid, got[:, 0].astype(np.int64)])
-    all_cv = np.concatenate([cv, got[:, 1:1 + k].astype(np.int64)])
-    all_cx = np.concatenate([cx, got[:, 1 + k:].reshape(-1, k, gdim)])
+    all_cv = np.concatenate([cv, got[:, 1 : 1 + k].astype(np.int64)])
+    all_cx = np.concatenate([cx, got[:, 1 + k :].reshape(-1, k, gdim)])
     owned_flag = np.r_[np.ones(len(cgid), bool), np.zeros(len(got), bool)]
     # an owned copy wins over a received one (they are equal anyway)
     o = np.lexsort((~owned_flag, all_gid))
@@ -192,10 +199,17 @@ def distribute_parent(comm: MPI.Comm, cells_gid: npt.ArrayLike, cell_vertex_gid:
     np.cumsum(np.bincount(sh_v, minlength=len(vertex_gid)), out=share_offsets[1:])
     nv_glob = comm.allreduce(int(vertex_gid.max()) + 1 if len(vertex_gid) else 0, op=MPI.MAX)
     nc_glob = comm.allreduce(len(cgid), op=MPI.SUM)
-    return LocalParent(parent=parent, vertex_gid=vertex_gid, cell_gid=cell_gid, owned=owned,
-                       vertex_owner=vertex_owner, share_offsets=share_offsets,
-                       share_ranks=sh_r.astype(np.int64), num_global_vertices=nv_glob,
-                       num_global_cells=nc_glob)
+    return LocalParent(
+        parent=parent,
+        vertex_gid=vertex_gid,
+        cell_gid=cell_gid,
+        owned=owned,
+        vertex_owner=vertex_owner,
+        share_offsets=share_offsets,
+        share_ranks=sh_r.astype(np.int64),
+        num_global_vertices=nv_glob,
+        num_global_cells=nc_glob,
+    )
 
 
 def _digest(obj) -> str:
@@ -254,8 +268,12 @@ class Transfer:
     cell_old: npt.NDArray[np.int64]
     vertex_pos: npt.NDArray[np.int64]
 
-    def __call__(self, f_old: dolfinx.fem.Function, name: str | None = None,
-                 space: dolfinx.fem.FunctionSpace | None = None) -> dolfinx.fem.Function:
+    def __call__(
+        self,
+        f_old: dolfinx.fem.Function,
+        name: str | None = None,
+        space: dolfinx.fem.FunctionSpace | None = None,
+    ) -> dolfinx.fem.Function:
         """Copy a P1 or DG0 Function (any value shape) to the new mesh, exactly.
 
         Args:
@@ -274,9 +292,11 @@ class Transfer:
         kind = None
         try:
             if V.mesh is not self.old_mesh and _compat.cpp_mesh(V.mesh) is not _compat.cpp_mesh(
-                    self.old_mesh):
-                raise ValueError("the Function lives on another mesh than the previous "
-                                 "simulation mesh")
+                self.old_mesh
+            ):
+                raise ValueError(
+                    "the Function lives on another mesh than the previous simulation mesh"
+                )
             kind = _space_kind(V)
         except ValueError as e:
             error = e
@@ -307,8 +327,7 @@ def _space_kind(V) -> str:
         return "P1"
     if n == 1 and _compat.num_entity_dofs(layout, tdim) == 1:
         return "DG0"
-    raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs "
-                     "per cell")
+    raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs per cell")
 
 
 class CutBody:
@@ -327,8 +346,13 @@ class CutBody:
         epoch: number of topology changes so far.
     """
 
-    def __init__(self, comm: MPI.Comm, local: LocalParent, eps: float = DEFAULT_EPS,
-                 cuts: tuple | None = None):
+    def __init__(
+        self,
+        comm: MPI.Comm,
+        local: LocalParent,
+        eps: float = DEFAULT_EPS,
+        cuts: tuple | None = None,
+    ):
         """``cuts``: optional initial cuts ``(cells, points, normals)`` as in
         :meth:`cut_cells`, applied before the first simulation mesh is made (one
         ``create_mesh`` instead of two)."""
@@ -348,8 +372,9 @@ class CutBody:
 
     # ------------------------------------------------------------ construction
     @classmethod
-    def from_mesh(cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS,
-                  cuts: tuple | None = None) -> CutBody:
+    def from_mesh(
+        cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS, cuts: tuple | None = None
+    ) -> CutBody:
         """A body whose parent is a (distributed) dolfinx simplex mesh; global ids are
         its input (original) numbering. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
         comm = msh.comm
@@ -366,9 +391,15 @@ class CutBody:
         return body
 
     @classmethod
-    def from_arrays(cls, comm: MPI.Comm, x: npt.ArrayLike | None, cells: npt.ArrayLike | None,
-                    root: int = 0, eps: float = DEFAULT_EPS,
-                    cuts: tuple | None = None) -> CutBody:
+    def from_arrays(
+        cls,
+        comm: MPI.Comm,
+        x: npt.ArrayLike | None,
+        cells: npt.ArrayLike | None,
+        root: int = 0,
+        eps: float = DEFAULT_EPS,
+        cuts: tuple | None = None,
+    ) -> CutBody:
         """A body from arrays held on ``root`` (``x (n, gdim)``, ``cells (m, 3|4)``);
         global ids are row numbers. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
         from .meshes import mesh_from_arrays
@@ -376,16 +407,18 @@ class CutBody:
         return cls.from_mesh(mesh_from_arrays(comm, x, cells, root=root), eps, cuts=cuts)
 
     @classmethod
-    def from_file(cls, comm: MPI.Comm, path: str | Path, eps: float = DEFAULT_EPS,
-                  gdim: int | None = None) -> CutBody:
+    def from_file(
+        cls, comm: MPI.Comm, path: str | Path, eps: float = DEFAULT_EPS, gdim: int | None = None
+    ) -> CutBody:
         """A body from a mesh file read with meshio (highest-dimensional simplices)."""
         from .meshes import mesh_from_file
 
         return cls.from_mesh(mesh_from_file(comm, path, gdim=gdim), eps)
 
     @classmethod
-    def from_gmsh(cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0,
-                  eps: float = DEFAULT_EPS) -> CutBody:
+    def from_gmsh(
+        cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0, eps: float = DEFAULT_EPS
+    ) -> CutBody:
         """A body from a gmsh model (the current one by default) on ``root``."""
         from .meshes import mesh_from_gmsh
 
@@ -396,9 +429,13 @@ class CutBody:
         digests = self.comm.allgather(_digest((name, args)))
         if len(set(digests)) > 1:
             bad = [r for r, d in enumerate(digests) if d != digests[0]]
-            raise_on_all(self.comm, CutError(
-                f"{name}: the arguments differ between ranks (rank 0 and rank "
-                f"{bad[0]}); every rank must pass the same cut"))
+            raise_on_all(
+                self.comm,
+                CutError(
+                    f"{name}: the arguments differ between ranks (rank 0 and rank "
+                    f"{bad[0]}); every rank must pass the same cut"
+                ),
+            )
 
     def _apply(self, fn, *args, **kwargs) -> bool:
         """Apply a core cut source to the local state; collective error handling.
@@ -420,8 +457,10 @@ class CutBody:
             return phi
         a = np.asarray(phi, dtype=np.float64).ravel()
         if a.shape != (self.local.num_global_vertices,):
-            err = CutError(f"phi must have one value per global parent vertex "
-                           f"({self.local.num_global_vertices}), got {a.shape[0]}")
+            err = CutError(
+                f"phi must have one value per global parent vertex "
+                f"({self.local.num_global_vertices}), got {a.shape[0]}"
+            )
             raise_on_all(self.comm, err)
         return a[self.local.vertex_gid]
 
@@ -452,12 +491,15 @@ class CutBody:
             pts = np.asarray(points, dtype=np.float64)
             nrm = np.asarray(normals, dtype=np.float64)
             if pts.shape != (m, gdim) or nrm.shape != (m, gdim):
-                raise CutError(f"cut_cells: points and normals must have shape ({m}, {gdim}), "
-                               f"got {pts.shape} and {nrm.shape}")
+                raise CutError(
+                    f"cut_cells: points and normals must have shape ({m}, {gdim}), "
+                    f"got {pts.shape} and {nrm.shape}"
+                )
             out = (gid < 0) | (gid >= lp.num_global_cells)
             if out.any():
-                raise CutError(f"cut_cells: cell {int(gid[out][0])} out of range "
-                               f"[0, {lp.num_global_cells})")
+                raise CutError(
+                    f"cut_cells: cell {int(gid[out][0])} out of range [0, {lp.num_global_cells})"
+                )
         except (CutError, ValueError, TypeError) as e:
             err = CutError(str(e))
         raise_on_all(self.comm, err)
@@ -522,8 +564,9 @@ class CutBody:
         pv_old = old_maps["cell_parent_vertex"][cell_old]
         match = pv_new[:, :, None] == pv_old[:, None, :]
         vertex_pos = np.argmax(match, axis=2)
-        return Transfer(old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old,
-                        vertex_pos=vertex_pos)
+        return Transfer(
+            old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old, vertex_pos=vertex_pos
+        )
 
     def _make_mesh(self) -> None:
         comm, lp, topo = self.comm, self.local, self.topology
@@ -583,10 +626,16 @@ class CutBody:
         geo_local_node = gid_to_local[np.searchsorted(sorted_gid, igi)]
         cell_parent_vertex = lp.vertex_gid[npar[geo_local_node[gdm]]]
         self.mesh = msh
-        self._maps = {"cell_replica": cell_replica, "replica_cell": replica_cell,
-                      "cell_parent_vertex": cell_parent_vertex, "node_gid": node_gid,
-                      "geometry_node": geo_local_node, "num_global_nodes": total,
-                      "num_global_replicas": rep_total, "owned_replicas": owned_rep}
+        self._maps = {
+            "cell_replica": cell_replica,
+            "replica_cell": replica_cell,
+            "cell_parent_vertex": cell_parent_vertex,
+            "node_gid": node_gid,
+            "geometry_node": geo_local_node,
+            "num_global_nodes": total,
+            "num_global_replicas": rep_total,
+            "owned_replicas": owned_rep,
+        }
         self._fragments = None
 
     # --------------------------------------------------------------- queries
@@ -630,7 +679,8 @@ class CutBody:
         loc = loc.ravel()
         n_loc = int(loc.max()) + 1 if n else 0
         key = self.cell_parent_gid * 64 + np.log2(
-            (topo.cell_material[rep] & -topo.cell_material[rep]).clip(1)).astype(np.int64)
+            (topo.cell_material[rep] & -topo.cell_material[rep]).clip(1)
+        ).astype(np.int64)
         kmin = np.full(n_loc, np.iinfo(np.int64).max)
         np.minimum.at(kmin, loc, key)
         # interface nodes: nodes whose parent vertex is shared with another rank
@@ -643,9 +693,13 @@ class CutBody:
         all_iface = comm.allgather(iface)
         all_kmin = comm.allgather(kmin)
         offs = np.r_[0, np.cumsum([len(a) for a in all_kmin])]
-        node_rows = np.concatenate([np.column_stack([a[:, 0], a[:, 1] + offs[r]])
-                                    for r, a in enumerate(all_iface)]) if any(
-            len(a) for a in all_iface) else np.zeros((0, 2), dtype=np.int64)
+        node_rows = (
+            np.concatenate(
+                [np.column_stack([a[:, 0], a[:, 1] + offs[r]]) for r, a in enumerate(all_iface)]
+            )
+            if any(len(a) for a in all_iface)
+            else np.zeros((0, 2), dtype=np.int64)
+        )
         ntot = int(offs[-1])
         if len(node_rows):
             o = np.argsort(node_rows[:, 0], kind="stable")
@@ -686,11 +740,16 @@ class CutBody:
         owned_rep = self._maps["owned_replicas"]
         mine = lp.vertex_owner[topo.node_parent] == comm.rank
         nvirt = comm.allreduce(int((mine & ~topo.node_is_real).sum()), op=MPI.SUM)
-        ncut = comm.allreduce(int(((self.state.mask != 0) | (self.state.void != 0))[
-            lp.owned].sum()), op=MPI.SUM)
-        return {"nodes": int(self._maps["num_global_nodes"]), "virtual_nodes": nvirt,
-                "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
-                "fragments": self.fragment_labels()[1], "cut_cells": ncut}
+        ncut = comm.allreduce(
+            int(((self.state.mask != 0) | (self.state.void != 0))[lp.owned].sum()), op=MPI.SUM
+        )
+        return {
+            "nodes": int(self._maps["num_global_nodes"]),
+            "virtual_nodes": nvirt,
+            "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
+            "fragments": self.fragment_labels()[1],
+            "cut_cells": ncut,
+        }
 
     def material_volume(self) -> float:
         """Total material volume (area) of the body (collective)."""

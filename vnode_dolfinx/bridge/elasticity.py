@@ -197,12 +197,8 @@ class LinearElasticity:
 
         with timed("vnode: elasticity forms", _log) as t:
             self.a = _compat.form(ufl.inner(sigma(u), eps(v)) * ufl.dx)
-            self.L = _compat.form(
-                self._load_factor * ufl.inner(self._body_force, v) * ufl.dx
-            )
-            self._energy = _compat.form(
-                0.5 * ufl.inner(sigma(self.uh), eps(self.uh)) * ufl.dx
-            )
+            self.L = _compat.form(self._load_factor * ufl.inner(self._body_force, v) * ufl.dx)
+            self._energy = _compat.form(0.5 * ufl.inner(sigma(self.uh), eps(self.uh)) * ufl.dx)
         self.timings["forms"] = t.seconds
 
         fp = _compat.fem_petsc()
@@ -324,4 +320,3 @@ def solve_elasticity(
         The solution.
     """
     return LinearElasticity(msh, params).solve(load_factor)
-

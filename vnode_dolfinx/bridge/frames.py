@@ -26,8 +26,13 @@ import dolfinx.io
 from .cutbody import CutBody
 from .output import _colormap, geometry_to_dof
 
-__all__ = ["SurfaceFrame", "gather_surface", "write_surface_vtu", "render_surface_png",
-           "FrameWriter"]
+__all__ = [
+    "SurfaceFrame",
+    "gather_surface",
+    "write_surface_vtu",
+    "render_surface_png",
+    "FrameWriter",
+]
 
 
 @dataclass
@@ -59,8 +64,9 @@ def _sim_displacement(body: CutBody, u: dolfinx.fem.Function | None) -> npt.NDAr
     return disp
 
 
-def gather_surface(body: CutBody, u: dolfinx.fem.Function | None = None, root: int = 0,
-                   scale: float = 1.0) -> SurfaceFrame | None:
+def gather_surface(
+    body: CutBody, u: dolfinx.fem.Function | None = None, root: int = 0, scale: float = 1.0
+) -> SurfaceFrame | None:
     """The deformed material surface on ``root`` (collective).
 
     Args:
@@ -113,8 +119,12 @@ def gather_surface(body: CutBody, u: dolfinx.fem.Function | None = None, root: i
     frs = np.concatenate([p[4] for p in parts])
     uk, first_i, ginv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     ginv = np.ravel(ginv)
-    return SurfaceFrame(x=xs[first_i], faces=ginv[fcs].reshape(fcs.shape), u=uu[first_i],
-                        fragment=frs.astype(np.int64))
+    return SurfaceFrame(
+        x=xs[first_i],
+        faces=ginv[fcs].reshape(fcs.shape),
+        u=uu[first_i],
+        fragment=frs.astype(np.int64),
+    )
 
 
 def write_surface_vtu(path: str | Path, frame: SurfaceFrame) -> Path:
@@ -126,14 +136,21 @@ def write_surface_vtu(path: str | Path, frame: SurfaceFrame) -> Path:
     x = frame.x if frame.x.shape[1] == 3 else np.column_stack([frame.x, np.zeros(len(frame.x))])
     u = frame.u if frame.u.shape[1] == 3 else np.column_stack([frame.u, np.zeros(len(frame.u))])
     kind = "triangle" if frame.faces.shape[1] == 3 else "line"
-    meshio.Mesh(x, [(kind, frame.faces)], point_data={"u": u},
-                cell_data={"fragment": [frame.fragment]}).write(path)
+    meshio.Mesh(
+        x, [(kind, frame.faces)], point_data={"u": u}, cell_data={"fragment": [frame.fragment]}
+    ).write(path)
     return path
 
 
-def render_surface_png(path: str | Path, frame: SurfaceFrame, *, title: str | None = None,
-                       view: tuple[float, float] = (22.0, -58.0), dpi: int = 120,
-                       bounds: npt.ArrayLike | None = None) -> Path:
+def render_surface_png(
+    path: str | Path,
+    frame: SurfaceFrame,
+    *,
+    title: str | None = None,
+    view: tuple[float, float] = (22.0, -58.0),
+    dpi: int = 120,
+    bounds: npt.ArrayLike | None = None,
+) -> Path:
     """A headless PNG of the surface: faces coloured by fragment and shaded by their
     orientation (3D), or segments coloured by fragment (2D).
 
@@ -161,8 +178,9 @@ def render_surface_png(path: str | Path, frame: SurfaceFrame, *, title: str | No
         shade = 0.45 + 0.55 * np.clip(n @ (light / np.linalg.norm(light)), 0, 1)
         base = cmap(frame.fragment % 10)[:, :3]
         colors = np.column_stack([base * shade[:, None], np.ones(len(f))])
-        ax.add_collection3d(Poly3DCollection(tri, facecolors=colors, edgecolors=(0, 0, 0, 0.25),
-                                             linewidths=0.1))
+        ax.add_collection3d(
+            Poly3DCollection(tri, facecolors=colors, edgecolors=(0, 0, 0, 0.25), linewidths=0.1)
+        )
         span = np.maximum(hi - lo, 1e-3 * float(np.max(hi - lo)))
         for setter, a, s in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, span):
             setter(a, a + s)
@@ -195,8 +213,13 @@ class FrameWriter:
     passed to :meth:`write`), and ``frame_NNNN.png`` when ``png=True``.
     """
 
-    def __init__(self, outdir: str | Path, comm: MPI.Comm, png: bool = True,
-                 bounds: npt.ArrayLike | None = None):
+    def __init__(
+        self,
+        outdir: str | Path,
+        comm: MPI.Comm,
+        png: bool = True,
+        bounds: npt.ArrayLike | None = None,
+    ):
         self.outdir = Path(outdir)
         self.comm = comm
         self.png = png
@@ -208,9 +231,15 @@ class FrameWriter:
             self.outdir.mkdir(parents=True, exist_ok=True)
         comm.barrier()
 
-    def write(self, body: CutBody, t: float, u: dolfinx.fem.Function | None = None,
-              functions: typing.Sequence[dolfinx.fem.Function] = (), title: str | None = None,
-              scale: float = 1.0) -> None:
+    def write(
+        self,
+        body: CutBody,
+        t: float,
+        u: dolfinx.fem.Function | None = None,
+        functions: typing.Sequence[dolfinx.fem.Function] = (),
+        title: str | None = None,
+        scale: float = 1.0,
+    ) -> None:
         """Write one frame at time ``t``."""
         frame = gather_surface(body, u, scale=scale)
         i = len(self.frames)
@@ -220,14 +249,16 @@ class FrameWriter:
             write_surface_vtu(self.outdir / name, frame)
             self._write_pvd()
             if self.png:
-                render_surface_png(self.outdir / f"frame_{i:04d}.png", frame, title=title,
-                                   bounds=self.bounds)
+                render_surface_png(
+                    self.outdir / f"frame_{i:04d}.png", frame, title=title, bounds=self.bounds
+                )
         fs = [f for f in ([u] if u is not None else []) + list(functions)]
         if fs:
             if self._xdmf_epoch != body.epoch:
                 self.close()
                 self._xdmf = dolfinx.io.XDMFFile(
-                    self.comm, str(self.outdir / f"volume_epoch{body.epoch}.xdmf"), "w")
+                    self.comm, str(self.outdir / f"volume_epoch{body.epoch}.xdmf"), "w"
+                )
                 self._xdmf.write_mesh(body.mesh)
                 self._xdmf_epoch = body.epoch
             for f in fs:
@@ -241,8 +272,10 @@ class FrameWriter:
             self._xdmf_epoch = -1
 
     def _write_pvd(self) -> None:
-        rows = "\n".join(f'    <DataSet timestep="{t:.12g}" part="0" file="{n}"/>'
-                         for t, n in self.frames)
+        rows = "\n".join(
+            f'    <DataSet timestep="{t:.12g}" part="0" file="{n}"/>' for t, n in self.frames
+        )
         (self.outdir / "surface.pvd").write_text(
             '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-            f"  <Collection>\n{rows}\n  </Collection>\n</VTKFile>\n")
+            f"  <Collection>\n{rows}\n  </Collection>\n</VTKFile>\n"
+        )

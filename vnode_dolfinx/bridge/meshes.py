@@ -72,9 +72,12 @@ def box_simplices(
     # Fortran order makes the first index run fastest: i + (nx+1) * (j + ...).
     x = np.stack([g.ravel(order="F") for g in grid], axis=1)
     strides = np.cumprod(np.concatenate([[1], n[:-1] + 1]))
-    base = np.stack(
-        np.meshgrid(*[np.arange(m) for m in n], indexing="ij"), axis=-1
-    ).reshape(-1, dim, order="F") @ strides  # lowest corner of every box
+    base = (
+        np.stack(np.meshgrid(*[np.arange(m) for m in n], indexing="ij"), axis=-1).reshape(
+            -1, dim, order="F"
+        )
+        @ strides
+    )  # lowest corner of every box
     simplices = []
     for perm in itertools.permutations(range(dim)):
         # Path from corner 0 to corner (1, ..., 1) adding one unit vector at a time.
@@ -196,9 +199,7 @@ def mesh_from_arrays(
         x_local = np.empty((0, 0), dtype=np.float64)
         cells_local = np.empty((0, 0), dtype=np.int64)
     with timed("vnode: create_mesh", _log):
-        msh = _compat.create_mesh(
-            comm, cells_local, x_local, partitioner=partitioner, ghost=ghost
-        )
+        msh = _compat.create_mesh(comm, cells_local, x_local, partitioner=partitioner, ghost=ghost)
     return msh
 
 

@@ -223,4 +223,3 @@ def _colormap(name: str) -> typing.Any:
     from matplotlib import cm  # pragma: no cover - matplotlib < 3.5
 
     return cm.get_cmap(name)
-

@@ -212,8 +212,9 @@ def solve_quasistatic(
             tags.append(np.full(len(fa), i + 1, dtype=np.int32))
         fa = np.concatenate(facets)
         order = np.argsort(fa)
-        mt = dolfinx.mesh.meshtags(msh, fdim, fa[order].astype(np.int32),
-                                   np.concatenate(tags)[order])
+        mt = dolfinx.mesh.meshtags(
+            msh, fdim, fa[order].astype(np.int32), np.concatenate(tags)[order]
+        )
         ds = ufl.Measure("ds", domain=msh, subdomain_data=mt)
         for i, t in enumerate(tractions):
             tv = dolfinx.fem.Constant(msh, np.asarray(t.value, dtype=_compat.ScalarType))
@@ -228,8 +229,11 @@ def solve_quasistatic(
         sel = np.flatnonzero(real & np.asarray(g.where(xg), dtype=bool))
         held[sel] = True
         ubc = dolfinx.fem.Function(V)
-        disp = g.displacement(xg) if callable(g.displacement) else np.broadcast_to(
-            np.asarray(g.displacement, dtype=float), (len(xg), gdim))
+        disp = (
+            g.displacement(xg)
+            if callable(g.displacement)
+            else np.broadcast_to(np.asarray(g.displacement, dtype=float), (len(xg), gdim))
+        )
         ubc.x.array[:] = np.asarray(disp, dtype=float).reshape(-1)
         bcs.append(dolfinx.fem.dirichletbc(ubc, sel.astype(np.int32)))
 
@@ -264,24 +268,32 @@ def solve_quasistatic(
         A.setNullSpace(ns)
         before = b.norm()
         ns.remove(b)
-        unbalanced = float(np.sqrt(max(before ** 2 - b.norm() ** 2, 0.0)))
+        unbalanced = float(np.sqrt(max(before**2 - b.norm() ** 2, 0.0)))
 
     ksp = PETSc.KSP().create(comm)
     prefix = f"vnode_qs_{next(_count)}_"
     ksp.setOptionsPrefix(prefix)
     opts = PETSc.Options()
     if pc == "lu":
-        settings = {"ksp_type": "preonly", "pc_type": "lu",
-                    "pc_factor_mat_solver_type": "mumps"}
+        settings = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
         if null_vecs:
             settings.update({"mat_mumps_icntl_24": 1, "mat_mumps_icntl_25": 0})
     else:
         settings = {"ksp_type": "cg", "ksp_rtol": rtol, "ksp_atol": 0.0, "ksp_max_it": max_it}
         if pc == "gamg":
-            settings.update({"pc_type": "gamg", "pc_gamg_type": "agg",
-                             "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi",
-                             **({"mg_coarse_pc_type": "svd", "mg_coarse_sub_pc_type": "svd"}
-                                if null_vecs else {})})
+            settings.update(
+                {
+                    "pc_type": "gamg",
+                    "pc_gamg_type": "agg",
+                    "mg_levels_ksp_type": "chebyshev",
+                    "mg_levels_pc_type": "jacobi",
+                    **(
+                        {"mg_coarse_pc_type": "svd", "mg_coarse_sub_pc_type": "svd"}
+                        if null_vecs
+                        else {}
+                    ),
+                }
+            )
         else:
             settings.update({"pc_type": "hypre", "pc_hypre_type": "boomeramg"})
     for key, val in settings.items():
@@ -299,16 +311,23 @@ def solve_quasistatic(
     timings["solve"] = t.seconds
     reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
     if reason < 0:
-        raise RuntimeError(f"the elasticity solver did not converge (reason {reason}, "
-                           f"{its} iterations)")
+        raise RuntimeError(
+            f"the elasticity solver did not converge (reason {reason}, {its} iterations)"
+        )
     energy_form = _compat.form(0.5 * w * ufl.inner(sigma(uh), eps(uh)) * ufl.dx)
     energy = comm.allreduce(dolfinx.fem.assemble_scalar(energy_form), op=MPI.SUM)
     ndofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
     for obj in (ksp, A, b, *near, *null_vecs):
         obj.destroy()
-    return QuasiStaticResult(u=uh, iterations=int(its), energy=float(energy), num_dofs=ndofs,
-                             free_fragments=free.tolist(), unbalanced_load=unbalanced,
-                             timings=timings)
+    return QuasiStaticResult(
+        u=uh,
+        iterations=int(its),
+        energy=float(energy),
+        num_dofs=ndofs,
+        free_fragments=free.tolist(),
+        unbalanced_load=unbalanced,
+        timings=timings,
+    )
 
 
 def _fragment_modes(V, dof_frag, free, comm) -> list:

@@ -120,19 +120,25 @@ class SimTopology:
 
     def fragment_volumes(self) -> npt.NDArray[np.float64]:
         """``(num_fragments,)`` material volume of each fragment."""
-        return np.bincount(self.fragment, weights=self.material_volume,
-                           minlength=self.num_fragments)
+        return np.bincount(
+            self.fragment, weights=self.material_volume, minlength=self.num_fragments
+        )
 
     def summary(self) -> dict[str, int]:
         """Counts that do not depend on numbering (for tests and MPI checks)."""
-        return {"nodes": self.num_nodes, "virtual_nodes": self.num_virtual,
-                "replicas": self.num_replicas, "fragments": self.num_fragments,
-                "cut_cells": int(len(self.state.cut_cells))}
+        return {
+            "nodes": self.num_nodes,
+            "virtual_nodes": self.num_virtual,
+            "replicas": self.num_replicas,
+            "fragments": self.num_fragments,
+            "cut_cells": int(len(self.state.cut_cells)),
+        }
 
 
 # ----------------------------------------------------------------- geometry
-def sub_simplex_points(parent: ParentMesh, state: CutState,
-                       cells: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+def sub_simplex_points(
+    parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
     """Rest positions of the local points of cells (corners, edge points, centre).
 
     Edges without an embedded node get a dummy point at their midpoint (region
@@ -172,8 +178,9 @@ def sub_simplex_points(parent: ParentMesh, state: CutState,
     return np.concatenate(pts, axis=1)
 
 
-def sub_simplex_measures(parent: ParentMesh, state: CutState,
-                         cells: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+def sub_simplex_measures(
+    parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
     """``(m, n_sub)`` measures of the sub-simplices of cells (see
     :func:`sub_simplex_points`)."""
     from .mesh import simplex_measures
@@ -182,12 +189,12 @@ def sub_simplex_measures(parent: ParentMesh, state: CutState,
     pts = sub_simplex_points(parent, state, cells)
     sp_ = pts[:, tab.sub_points, :]  # (m, n_sub, k, gdim)
     m = len(cells)
-    return simplex_measures(sp_.reshape(m * tab.n_sub, tab.k, parent.gdim)).reshape(
-        m, tab.n_sub)
+    return simplex_measures(sp_.reshape(m * tab.n_sub, tab.k, parent.gdim)).reshape(m, tab.n_sub)
 
 
-def _bits_to_measure(meas: npt.NDArray[np.float64], bits: npt.NDArray[np.int64],
-                     n_sub: int) -> npt.NDArray[np.float64]:
+def _bits_to_measure(
+    meas: npt.NDArray[np.float64], bits: npt.NDArray[np.int64], n_sub: int
+) -> npt.NDArray[np.float64]:
     sel = (bits[:, None] >> np.arange(n_sub)) & 1
     return (meas * sel).sum(axis=1)
 
@@ -247,7 +254,7 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
     if m:
         cand = np.unique(parent.cell_facets[rel].ravel())
         fc = parent.facet_cells[cand]
-        both = (fc[:, 1] >= 0)
+        both = fc[:, 1] >= 0
         cand, fc = cand[both], fc[both]
         both = (relpos[fc[:, 0]] >= 0) & (relpos[fc[:, 1]] >= 0)
         cand, fc = cand[both], fc[both]
@@ -263,8 +270,9 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         ok = in_a[w] & (r1 >= 0) & (r2 >= 0)
         s1 = slot(t1[:, None], j1w, r1)[ok]
         s2 = slot(t2[:, None], j2w, r2)[ok]
-        graph = sp.coo_matrix((np.ones(len(s1), dtype=np.int8), (s1, s2)),
-                              shape=(n_slots, n_slots)).tocsr()
+        graph = sp.coo_matrix(
+            (np.ones(len(s1), dtype=np.int8), (s1, s2)), shape=(n_slots, n_slots)
+        ).tocsr()
         _, label = connected_components(graph, directed=False)
     else:
         label = np.zeros(0, dtype=np.int64)
@@ -350,8 +358,9 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
     cells[cell_start[:-1][plain]] = real_of_vertex[parent.cells[plain]]
     if len(rt):
         first = cell_start[rel]
-        pos = first[rt] + (np.arange(len(rt)) - np.repeat(
-            np.cumsum(counts[rel]) - counts[rel], counts[rel]))
+        pos = first[rt] + (
+            np.arange(len(rt)) - np.repeat(np.cumsum(counts[rel]) - counts[rel], counts[rel])
+        )
         cells[pos] = rnodes
         cell_material[pos] = rsub
     else:
@@ -364,8 +373,10 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         pc = cell_parent[partial]
         uc, ui = np.unique(pc, return_inverse=True)
         meas = sub_simplex_measures(parent, state, uc)
-        volume_fraction[partial] = _bits_to_measure(
-            meas[ui.ravel()], cell_material[partial], tab.n_sub) / parent.volume[pc]
+        volume_fraction[partial] = (
+            _bits_to_measure(meas[ui.ravel()], cell_material[partial], tab.n_sub)
+            / parent.volume[pc]
+        )
 
     # Fragments: material-connected replicas share sim nodes and vice versa.
     nn = len(node_parent)
@@ -379,17 +390,40 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
     node_old = cell_old = None
     if previous is not None:
         node_old, cell_old = _maps_to_previous(
-            previous, state, k, in_a, vs_key, comp_of, comp_node, node_parent,
-            cell_parent, cell_material)
+            previous,
+            state,
+            k,
+            in_a,
+            vs_key,
+            comp_of,
+            comp_node,
+            node_parent,
+            cell_parent,
+            cell_material,
+        )
 
-    stats = {"affected_vertices": int(len(a_vertices)), "relevant_cells": int(m),
-             "slots": int(n_slots), "components": int(ncomp)}
+    stats = {
+        "affected_vertices": int(len(a_vertices)),
+        "relevant_cells": int(m),
+        "slots": int(n_slots),
+        "components": int(ncomp),
+    }
     return SimTopology(
-        state=state, cells=cells, cell_parent=cell_parent, cell_material=cell_material,
-        cell_start=cell_start, node_parent=node_parent, node_is_real=node_is_real,
-        real_of_vertex=real_of_vertex, volume_fraction=volume_fraction,
-        fragment=fragment, num_fragments=int(len(used)), node_old=node_old,
-        cell_old=cell_old, stats=stats)
+        state=state,
+        cells=cells,
+        cell_parent=cell_parent,
+        cell_material=cell_material,
+        cell_start=cell_start,
+        node_parent=node_parent,
+        node_is_real=node_is_real,
+        real_of_vertex=real_of_vertex,
+        volume_fraction=volume_fraction,
+        fragment=fragment,
+        num_fragments=int(len(used)),
+        node_old=node_old,
+        cell_old=cell_old,
+        stats=stats,
+    )
 
 
 def _check_previous(state: CutState, previous: SimTopology) -> None:
@@ -399,16 +433,18 @@ def _check_previous(state: CutState, previous: SimTopology) -> None:
     lost = (old.mask & ~state.mask) | (old.void & ~state.void)
     if lost.any():
         c = int(np.flatnonzero(lost)[0])
-        raise CutError(f"cell {c}: the previous topology has cuts the new state lacks; "
-                       "cuts only accumulate")
+        raise CutError(
+            f"cell {c}: the previous topology has cuts the new state lacks; cuts only accumulate"
+        )
     had = ~np.isnan(old.lam)
     if had.any() and not np.array_equal(old.lam[had], state.lam[had]):
         e = int(np.flatnonzero(had)[np.flatnonzero(old.lam[had] != state.lam[had])[0]])
         raise CutError(f"edge {e}: its embedded node moved since the previous topology")
 
 
-def _old_replica(previous: SimTopology, cells: npt.NDArray[np.int64],
-                 sub: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+def _old_replica(
+    previous: SimTopology, cells: npt.NDArray[np.int64], sub: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
     """Replica of ``previous`` of parent cell ``cells[i]`` holding sub-simplex
     ``sub[i]``."""
     start = previous.cell_start[cells]
@@ -422,8 +458,9 @@ def _old_replica(previous: SimTopology, cells: npt.NDArray[np.int64],
     return out
 
 
-def _maps_to_previous(previous, state, k, in_a, vs_key, comp_of, comp_node, node_parent,
-                      cell_parent, cell_material):
+def _maps_to_previous(
+    previous, state, k, in_a, vs_key, comp_of, comp_node, node_parent, cell_parent, cell_material
+):
     """Exact maps new -> old of nodes and replicas (see the module docstring)."""
     tab = state.parent.tables
     R = k

@@ -58,11 +58,13 @@ class CutState:
         """The uncut state of ``parent``."""
         if not (0.0 < eps < 0.5) or not np.isfinite(eps):
             raise CutError(f"eps must lie in (0, 0.5), got {eps!r}")
-        return cls(parent=parent,
-                   lam=_readonly(np.full(parent.num_edges, np.nan)),
-                   mask=_readonly(np.zeros(parent.num_cells, dtype=np.int64)),
-                   void=_readonly(np.zeros(parent.num_cells, dtype=np.int64)),
-                   eps=float(eps))
+        return cls(
+            parent=parent,
+            lam=_readonly(np.full(parent.num_edges, np.nan)),
+            mask=_readonly(np.zeros(parent.num_cells, dtype=np.int64)),
+            void=_readonly(np.zeros(parent.num_cells, dtype=np.int64)),
+            eps=float(eps),
+        )
 
     # ---------------------------------------------------------------- queries
     @property
@@ -84,12 +86,13 @@ class CutState:
 
     def is_same(self, other: CutState) -> bool:
         """True when both states hold the same cuts (same nodes, masks and voids)."""
-        return (self.parent is other.parent
-                and np.array_equal(self.mask, other.mask)
-                and np.array_equal(self.void, other.void)
-                and np.array_equal(np.isnan(self.lam), np.isnan(other.lam))
-                and np.allclose(np.nan_to_num(self.lam), np.nan_to_num(other.lam),
-                                rtol=0, atol=0))
+        return (
+            self.parent is other.parent
+            and np.array_equal(self.mask, other.mask)
+            and np.array_equal(self.void, other.void)
+            and np.array_equal(np.isnan(self.lam), np.isnan(other.lam))
+            and np.allclose(np.nan_to_num(self.lam), np.nan_to_num(other.lam), rtol=0, atol=0)
+        )
 
     # ---------------------------------------------------------------- updates
     def with_cuts(
@@ -127,8 +130,10 @@ class CutState:
         cells_a = np.asarray(cells)
         bits_a = np.asarray(bits)
         if cells_a.ndim != 1 or bits_a.shape != cells_a.shape:
-            raise CutError(f"cells and bits must be 1D of equal length, got shapes "
-                           f"{cells_a.shape} and {bits_a.shape}")
+            raise CutError(
+                f"cells and bits must be 1D of equal length, got shapes "
+                f"{cells_a.shape} and {bits_a.shape}"
+            )
         cells_a = cells_a.astype(np.int64)
         bits_a = bits_a.astype(np.int64)
         nc = parent.num_cells
@@ -138,15 +143,18 @@ class CutState:
         bad = (bits_a < 0) | (bits_a >= tab.n_masks)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise CutError(f"cell {int(cells_a[i])}: cut bitmask {int(bits_a[i])} out of "
-                           f"range [0, {tab.n_masks})")
+            raise CutError(
+                f"cell {int(cells_a[i])}: cut bitmask {int(bits_a[i])} out of "
+                f"range [0, {tab.n_masks})"
+            )
         void_a = np.zeros_like(bits_a) if void is None else np.asarray(void).astype(np.int64)
         if void_a.shape != cells_a.shape:
             raise CutError(f"void must have shape {cells_a.shape}, got {void_a.shape}")
         if ((void_a < 0) | (void_a >= (1 << tab.k))).any():
             i = int(np.flatnonzero((void_a < 0) | (void_a >= (1 << tab.k)))[0])
-            raise CutError(f"cell {int(cells_a[i])}: void corner mask {int(void_a[i])} "
-                           "out of range")
+            raise CutError(
+                f"cell {int(cells_a[i])}: void corner mask {int(void_a[i])} out of range"
+            )
 
         offered = np.full(parent.num_edges, np.nan)
         if edge_ids is not None:
@@ -156,13 +164,13 @@ class CutState:
                 raise CutError("edge_ids and edge_lam must have equal length")
             bad = (e_a < 0) | (e_a >= parent.num_edges)
             if bad.any():
-                raise CutError(f"edge id {int(e_a[bad][0])} out of range "
-                               f"[0, {parent.num_edges})")
+                raise CutError(f"edge id {int(e_a[bad][0])} out of range [0, {parent.num_edges})")
             bad = ~((l_a > 0) & (l_a < 1))
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                raise CutError(f"edge {int(e_a[i])}: interpolation fraction {float(l_a[i])!r} "
-                               "is not in (0, 1)")
+                raise CutError(
+                    f"edge {int(e_a[i])}: interpolation fraction {float(l_a[i])!r} is not in (0, 1)"
+                )
             offered[e_a] = np.clip(l_a, self.eps, 1.0 - self.eps)
 
         # Merge duplicate cell entries.
@@ -179,13 +187,13 @@ class CutState:
         if not ok.all():
             if on_conflict == "raise":
                 i = int(np.flatnonzero(~ok)[0])
-                names = [tab.cut_name(b) for b in range(tab.n_cut_types)
-                         if (new_mask[i] >> b) & 1]
+                names = [tab.cut_name(b) for b in range(tab.n_cut_types) if (new_mask[i] >> b) & 1]
                 raise CutError(
                     f"cell {int(ucells[i])}: cut combination {names} with void corners "
                     f"{int(new_void[i]):#b} is not allowed (every material region must "
                     "keep a corner: at most 2 cuts per triangle, at most 3 per "
-                    "tetrahedron as in the paper's figures 9 and 11)")
+                    "tetrahedron as in the paper's figures 9 and 11)"
+                )
             ucells, ubits, uvoid = ucells[ok], ubits[ok], uvoid[ok]
             new_mask, new_void = new_mask[ok], new_void[ok]
 
@@ -205,7 +213,8 @@ class CutState:
             e = int(need_edges[i])
             raise CutError(
                 f"cell {int(ucells[rows[i]])}: a cut needs an embedded node on edge {e} "
-                f"(vertices {parent.edges[e].tolist()}) and none exists or was given")
+                f"(vertices {parent.edges[e].tolist()}) and none exists or was given"
+            )
         fresh = np.isnan(lam[need_edges])
         lam[need_edges[fresh]] = offered[need_edges[fresh]]
 
@@ -213,8 +222,13 @@ class CutState:
         voidm = self.void.copy()
         mask[ucells] = new_mask
         voidm[ucells] = new_void
-        return CutState(parent=parent, lam=_readonly(lam), mask=_readonly(mask),
-                        void=_readonly(voidm), eps=self.eps)
+        return CutState(
+            parent=parent,
+            lam=_readonly(lam),
+            mask=_readonly(mask),
+            void=_readonly(voidm),
+            eps=self.eps,
+        )
 
     def merged(self, other: CutState) -> CutState:
         """The union of the cuts of two states on the same parent; where both have an
@@ -223,5 +237,4 @@ class CutState:
             raise CutError("cannot merge cut states of different parent meshes")
         cells = other.cut_cells
         e = np.flatnonzero(other.has_node)
-        return self.with_cuts(cells, other.mask[cells], e, other.lam[e],
-                              void=other.void[cells])
+        return self.with_cuts(cells, other.mask[cells], e, other.lam[e], void=other.void[cells])

@@ -17,8 +17,9 @@ def _pad3(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return x if x.shape[1] == 3 else np.column_stack([x, np.zeros(len(x))])
 
 
-def surface_mesh(surface: MaterialSurface, x_sim: npt.ArrayLike | None = None,
-                 point_data: dict | None = None):
+def surface_mesh(
+    surface: MaterialSurface, x_sim: npt.ArrayLike | None = None, point_data: dict | None = None
+):
     """The material surface as a ``meshio.Mesh`` (triangles, or lines in 2D).
 
     Args:
@@ -36,11 +37,15 @@ def surface_mesh(surface: MaterialSurface, x_sim: npt.ArrayLike | None = None,
     for name, v in (point_data or {}).items():
         v = np.asarray(v, dtype=np.float64)
         pdata[name] = np.asarray(surface.W @ v.reshape(v.shape[0], -1)).reshape(
-            (surface.num_vertices,) + v.shape[1:])
+            (surface.num_vertices,) + v.shape[1:]
+        )
     kind = "triangle" if surface.faces.shape[1] == 3 else "line"
-    return meshio.Mesh(_pad3(x), [(kind, surface.faces)], point_data=pdata,
-                       cell_data={"fragment": [surface.face_fragment],
-                                  "replica": [surface.face_replica]})
+    return meshio.Mesh(
+        _pad3(x),
+        [(kind, surface.faces)],
+        point_data=pdata,
+        cell_data={"fragment": [surface.face_fragment], "replica": [surface.face_replica]},
+    )
 
 
 def replica_mesh(topo: SimTopology, x_sim: npt.ArrayLike | None = None):
@@ -52,15 +57,26 @@ def replica_mesh(topo: SimTopology, x_sim: npt.ArrayLike | None = None):
     x = topo.x if x_sim is None else np.asarray(x_sim, dtype=np.float64)
     kind = "tetra" if topo.parent.k == 4 else "triangle"
     return meshio.Mesh(
-        _pad3(x), [(kind, topo.cells)],
-        point_data={"parent_vertex": topo.node_parent.astype(np.float64),
-                    "is_real": topo.node_is_real.astype(np.float64)},
-        cell_data={"parent_cell": [topo.cell_parent], "volume_fraction":
-                   [topo.volume_fraction], "fragment": [topo.fragment]})
+        _pad3(x),
+        [(kind, topo.cells)],
+        point_data={
+            "parent_vertex": topo.node_parent.astype(np.float64),
+            "is_real": topo.node_is_real.astype(np.float64),
+        },
+        cell_data={
+            "parent_cell": [topo.cell_parent],
+            "volume_fraction": [topo.volume_fraction],
+            "fragment": [topo.fragment],
+        },
+    )
 
 
-def write_surface(path: str | Path, surface: MaterialSurface,
-                  x_sim: npt.ArrayLike | None = None, point_data: dict | None = None) -> Path:
+def write_surface(
+    path: str | Path,
+    surface: MaterialSurface,
+    x_sim: npt.ArrayLike | None = None,
+    point_data: dict | None = None,
+) -> Path:
     """Write the material surface (``.vtu``, ``.vtk``, ``.xdmf``, ``.obj``... by suffix)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -68,8 +84,7 @@ def write_surface(path: str | Path, surface: MaterialSurface,
     return path
 
 
-def write_replicas(path: str | Path, topo: SimTopology,
-                   x_sim: npt.ArrayLike | None = None) -> Path:
+def write_replicas(path: str | Path, topo: SimTopology, x_sim: npt.ArrayLike | None = None) -> Path:
     """Write the replica mesh (``.vtu`` recommended)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

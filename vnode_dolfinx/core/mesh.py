@@ -31,15 +31,17 @@ def unique_rows(a: npt.NDArray[np.int64]):
     """
     n, p = a.shape
     top = int(a.max()) + 1 if n else 1
-    if top ** p < 2 ** 62:
+    if top**p < 2**62:
         key = np.zeros(n, dtype=np.int64)
         for j in range(p):
             key = key * top + a[:, j]
-        _, first, inv, counts = np.unique(key, return_index=True, return_inverse=True,
-                                          return_counts=True)
+        _, first, inv, counts = np.unique(
+            key, return_index=True, return_inverse=True, return_counts=True
+        )
         return a[first], first, inv.ravel(), counts
-    uniq, first, inv, counts = np.unique(a, axis=0, return_index=True, return_inverse=True,
-                                         return_counts=True)
+    uniq, first, inv, counts = np.unique(
+        a, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
     return uniq, first, inv.ravel(), counts
 
 
@@ -145,8 +147,7 @@ class ParentMesh:
         bad = ((cells_a < 0) | (cells_a >= nv)).any(axis=1)
         if bad.any():
             c = int(np.flatnonzero(bad)[0])
-            raise MeshError(
-                f"cell {c} has vertex ids {cells_a[c].tolist()} out of range [0, {nv})")
+            raise MeshError(f"cell {c} has vertex ids {cells_a[c].tolist()} out of range [0, {nv})")
         srt = np.sort(cells_a, axis=1)
         bad = (srt[:, 1:] == srt[:, :-1]).any(axis=1)
         if bad.any():
@@ -162,7 +163,7 @@ class ParentMesh:
         pts = x[cells_a]
         le = tables_for(k).local_edges
         h = np.sqrt(np.max(((pts[:, le[:, 0]] - pts[:, le[:, 1]]) ** 2).sum(axis=2), axis=1))
-        small = np.abs(vol) <= degenerate_tol * h ** tdim
+        small = np.abs(vol) <= degenerate_tol * h**tdim
         if small.any():
             c = int(np.flatnonzero(small)[0])
             raise MeshError(f"cell {c} is degenerate (measure {vol[c]:.3e})")
@@ -173,7 +174,8 @@ class ParentMesh:
                     c = int(np.flatnonzero(neg)[0])
                     raise MeshError(
                         f"cell {c} is inverted (signed measure {vol[c]:.3e}); pass "
-                        "reorient=True to fix the orientation of input cells")
+                        "reorient=True to fix the orientation of input cells"
+                    )
                 cells_a[neg, 0], cells_a[neg, 1] = cells_a[neg, 1].copy(), cells_a[neg, 0].copy()
                 vol = np.abs(vol)
 
@@ -191,7 +193,8 @@ class ParentMesh:
             owners = np.flatnonzero(finv == f) // k
             raise MeshError(
                 f"non-manifold input: facet {facets[f].tolist()} is shared by cells "
-                f"{owners.tolist()}")
+                f"{owners.tolist()}"
+            )
         cell_facets = finv.reshape(cells_a.shape[0], k).astype(np.int64)
         order = np.argsort(finv, kind="stable")
         sf = finv[order]
@@ -200,9 +203,16 @@ class ParentMesh:
         first_pos = np.r_[True, sf[1:] != sf[:-1]]
         facet_cells[sf[first_pos], 0] = owner[first_pos]
         facet_cells[sf[~first_pos], 1] = owner[~first_pos]
-        return cls(x=x, cells=cells_a, edges=edges.astype(np.int64), cell_edges=cell_edges,
-                   facets=facets.astype(np.int64), facet_cells=facet_cells,
-                   cell_facets=cell_facets, volume=np.abs(vol))
+        return cls(
+            x=x,
+            cells=cells_a,
+            edges=edges.astype(np.int64),
+            cell_edges=cell_edges,
+            facets=facets.astype(np.int64),
+            facet_cells=facet_cells,
+            cell_facets=cell_facets,
+            volume=np.abs(vol),
+        )
 
     # ------------------------------------------------------------- properties
     @property
@@ -245,8 +255,9 @@ class ParentMesh:
         the one ring of ``v``."""
         nc, k = self.cells.shape
         data = np.ones(nc * k, dtype=np.int8)
-        return sp.csr_matrix((data, (self.cells.ravel(), np.repeat(np.arange(nc), k))),
-                             shape=(self.num_vertices, nc))
+        return sp.csr_matrix(
+            (data, (self.cells.ravel(), np.repeat(np.arange(nc), k))), shape=(self.num_vertices, nc)
+        )
 
     @cached_property
     def interior_facets(self) -> npt.NDArray[np.int64]:
@@ -272,6 +283,10 @@ class ParentMesh:
     def fingerprint(self) -> tuple[int, int, int, int]:
         """A cheap identity of the mesh (sizes and a hash of the cells), used to catch
         a cut state or topology that belongs to a different parent mesh."""
-        h = int(np.bitwise_xor.reduce((self.cells * np.array(
-            [1, 1000003, 998244353, 7919][: self.k])).sum(axis=1) % (1 << 61)))
+        h = int(
+            np.bitwise_xor.reduce(
+                (self.cells * np.array([1, 1000003, 998244353, 7919][: self.k])).sum(axis=1)
+                % (1 << 61)
+            )
+        )
         return (self.num_vertices, self.num_cells, self.gdim, h)

@@ -5,18 +5,24 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["box_tetrahedra", "curved_sheet_triangles", "rectangle_triangles", "sheet_triangles",
-           "sphere_triangles"]
+__all__ = [
+    "box_tetrahedra",
+    "curved_sheet_triangles",
+    "rectangle_triangles",
+    "sheet_triangles",
+    "sphere_triangles",
+]
 
 # Kuhn (Freudenthal) split of the unit cube into 6 positively oriented tetrahedra,
 # by cube corner index i + 2 j + 4 k.
-_KUHN = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7],
-                  [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
+_KUHN = np.array(
+    [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]]
+)
 
 
-def box_tetrahedra(n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0),
-                   origin=(0.0, 0.0, 0.0)) -> tuple[npt.NDArray[np.float64],
-                                                    npt.NDArray[np.int64]]:
+def box_tetrahedra(
+    n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0)
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """A box split into ``6 * nx * ny * nz`` tetrahedra (conforming Kuhn split).
 
     Returns:
@@ -34,8 +40,9 @@ def box_tetrahedra(n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0),
 
     I, J, K = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     I, J, K = I.ravel(), J.ravel(), K.ravel()
-    corners = np.stack([vid(I + (c & 1), J + ((c >> 1) & 1), K + ((c >> 2) & 1))
-                        for c in range(8)], axis=1)
+    corners = np.stack(
+        [vid(I + (c & 1), J + ((c >> 1) & 1), K + ((c >> 2) & 1)) for c in range(8)], axis=1
+    )
     cells = corners[:, _KUHN].reshape(-1, 4)
     d = x[cells[:, 1:]] - x[cells[:, :1]]
     vol = np.einsum("ij,ij->i", d[:, 0], np.cross(d[:, 1], d[:, 2]))
@@ -44,8 +51,9 @@ def box_tetrahedra(n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0),
     return x, cells.astype(np.int64)
 
 
-def rectangle_triangles(n: tuple[int, int] | int, lengths=(1.0, 1.0), origin=(0.0, 0.0),
-                        diagonal: str = "right"):
+def rectangle_triangles(
+    n: tuple[int, int] | int, lengths=(1.0, 1.0), origin=(0.0, 0.0), diagonal: str = "right"
+):
     """A rectangle split into ``2 * nx * ny`` counter-clockwise triangles.
 
     Args:
@@ -67,10 +75,8 @@ def rectangle_triangles(n: tuple[int, int] | int, lengths=(1.0, 1.0), origin=(0.
         alt = (I + J) % 2 == 1
     else:
         alt = np.zeros(len(I), dtype=bool)
-    t1 = np.where(alt[:, None], np.column_stack([v00, v10, v01]),
-                  np.column_stack([v00, v10, v11]))
-    t2 = np.where(alt[:, None], np.column_stack([v10, v11, v01]),
-                  np.column_stack([v00, v11, v01]))
+    t1 = np.where(alt[:, None], np.column_stack([v00, v10, v01]), np.column_stack([v00, v10, v11]))
+    t2 = np.where(alt[:, None], np.column_stack([v10, v11, v01]), np.column_stack([v00, v11, v01]))
     return x, np.concatenate([t1, t2]).astype(np.int64)
 
 
@@ -105,22 +111,55 @@ def curved_sheet_triangles(n: tuple[int, int] | int, lengths=(1.0, 1.0), radius:
 
 
 # Icosahedron (circumradius 1): 12 vertices, 20 faces counter-clockwise seen from outside.
-_PHI = (1.0 + 5.0 ** 0.5) / 2.0
-_ICO_X = np.array([[-1, _PHI, 0], [1, _PHI, 0], [-1, -_PHI, 0], [1, -_PHI, 0],
-                   [0, -1, _PHI], [0, 1, _PHI], [0, -1, -_PHI], [0, 1, -_PHI],
-                   [_PHI, 0, -1], [_PHI, 0, 1], [-_PHI, 0, -1], [-_PHI, 0, 1]])
+_PHI = (1.0 + 5.0**0.5) / 2.0
+_ICO_X = np.array(
+    [
+        [-1, _PHI, 0],
+        [1, _PHI, 0],
+        [-1, -_PHI, 0],
+        [1, -_PHI, 0],
+        [0, -1, _PHI],
+        [0, 1, _PHI],
+        [0, -1, -_PHI],
+        [0, 1, -_PHI],
+        [_PHI, 0, -1],
+        [_PHI, 0, 1],
+        [-_PHI, 0, -1],
+        [-_PHI, 0, 1],
+    ]
+)
 _ICO_X = _ICO_X / np.linalg.norm(_ICO_X, axis=1, keepdims=True)
-_ICO_F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-                   [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-                   [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-                   [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+_ICO_F = np.array(
+    [
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ]
+)
 #: Edge length of the unit-circumradius icosahedron.
 _ICO_EDGE = float(np.linalg.norm(_ICO_X[0] - _ICO_X[11]))
 
 
-def sphere_triangles(n_or_h: int | float, radius: float = 1.0,
-                     center=(0.0, 0.0, 0.0)) -> tuple[npt.NDArray[np.float64],
-                                                      npt.NDArray[np.int64]]:
+def sphere_triangles(
+    n_or_h: int | float, radius: float = 1.0, center=(0.0, 0.0, 0.0)
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """A geodesic sphere: each icosahedron face split into ``n**2`` triangles, projected
     onto the sphere (a closed shell parent mesh).
 

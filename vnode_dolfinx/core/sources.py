@@ -49,8 +49,9 @@ def nodal_values(state: CutState, phi: LevelSet, name: str = "phi") -> npt.NDArr
     vals = phi(x) if callable(phi) else phi
     vals = np.asarray(vals, dtype=np.float64).ravel()
     if vals.shape != (x.shape[0],):
-        raise CutError(f"{name} must have one value per parent vertex "
-                       f"({x.shape[0]}), got {vals.shape[0]}")
+        raise CutError(
+            f"{name} must have one value per parent vertex ({x.shape[0]}), got {vals.shape[0]}"
+        )
     bad = ~np.isfinite(vals)
     if bad.any():
         raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
@@ -92,8 +93,7 @@ def cut_level_set(state: CutState, phi: LevelSet, *, on_conflict: str = "skip") 
     return state.with_cuts(cells, bits[cells], ids, lam, on_conflict=on_conflict)
 
 
-def cut_plane(state: CutState, point: npt.ArrayLike, normal: npt.ArrayLike,
-              **kwargs) -> CutState:
+def cut_plane(state: CutState, point: npt.ArrayLike, normal: npt.ArrayLike, **kwargs) -> CutState:
     """Cut along an infinite plane (a line in 2D) through ``point`` with ``normal``."""
     p = np.asarray(point, dtype=np.float64)
     n = np.asarray(normal, dtype=np.float64)
@@ -156,8 +156,12 @@ def swept_blade(edge_poses: npt.ArrayLike) -> Blade:
     n = len(p)
     v = p.reshape(-1, 3)  # pose i: vertices 2i (end 0), 2i+1 (end 1)
     i = np.arange(n - 1)
-    f = np.concatenate([np.column_stack([2 * i, 2 * i + 2, 2 * i + 1]),
-                        np.column_stack([2 * i + 1, 2 * i + 2, 2 * i + 3])])
+    f = np.concatenate(
+        [
+            np.column_stack([2 * i, 2 * i + 2, 2 * i + 1]),
+            np.column_stack([2 * i + 1, 2 * i + 2, 2 * i + 3]),
+        ]
+    )
     return Blade(v, f)
 
 
@@ -297,14 +301,24 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
     bits = lookup[cbits]
     cells = np.flatnonzero(bits)
     ids = np.flatnonzero(crossed)
-    return state.with_cuts(cells, bits[cells], ids,
-                           np.clip(lam[ids], state.eps, 1 - state.eps),
-                           on_conflict=on_conflict)
+    return state.with_cuts(
+        cells,
+        bits[cells],
+        ids,
+        np.clip(lam[ids], state.eps, 1 - state.eps),
+        on_conflict=on_conflict,
+    )
 
 
 # ------------------------------------------------------------ explicit cuts
-def cut_cells_with_planes(state: CutState, cells: npt.ArrayLike, points: npt.ArrayLike,
-                          normals: npt.ArrayLike, *, on_conflict: str = "raise") -> CutState:
+def cut_cells_with_planes(
+    state: CutState,
+    cells: npt.ArrayLike,
+    points: npt.ArrayLike,
+    normals: npt.ArrayLike,
+    *,
+    on_conflict: str = "raise",
+) -> CutState:
     """Cut given cells, each by its own plane (what fracture uses).
 
     Each cell gets the cut type that separates its corners on the two sides of its
@@ -324,13 +338,14 @@ def cut_cells_with_planes(state: CutState, cells: npt.ArrayLike, points: npt.Arr
     pts = np.asarray(points, dtype=np.float64).reshape(m, parent.gdim)
     nrm = np.asarray(normals, dtype=np.float64).reshape(m, parent.gdim)
     if ((cells_a < 0) | (cells_a >= parent.num_cells)).any():
-        raise CutError(f"cell id {int(cells_a[(cells_a < 0) | (cells_a >= parent.num_cells)][0])}"
-                       f" out of range [0, {parent.num_cells})")
+        raise CutError(
+            f"cell id {int(cells_a[(cells_a < 0) | (cells_a >= parent.num_cells)][0])}"
+            f" out of range [0, {parent.num_cells})"
+        )
     ln = np.linalg.norm(nrm, axis=1)
     bad = ~np.isfinite(ln) | (ln == 0) | ~np.isfinite(pts).all(axis=1)
     if bad.any():
-        raise CutError(f"cell {int(cells_a[bad][0])}: plane normal must be finite and "
-                       "non-zero")
+        raise CutError(f"cell {int(cells_a[bad][0])}: plane normal must be finite and non-zero")
     cv = parent.cells[cells_a]
     phi = np.einsum("mkd,md->mk", parent.x[cv] - pts[:, None, :], nrm / ln[:, None])
     side = ((phi > 0) * (1 << np.arange(tab.k))).sum(axis=1)
@@ -350,8 +365,9 @@ def cut_cells_with_planes(state: CutState, cells: npt.ArrayLike, points: npt.Arr
     return state.with_cuts(cells_a, bits, eids, lam, on_conflict=on_conflict)
 
 
-def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
-                 lam: npt.ArrayLike | None = None) -> CutState:
+def cut_elements(
+    state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike, lam: npt.ArrayLike | None = None
+) -> CutState:
     """Add explicit cuts to cells.
 
     Args:
@@ -385,8 +401,10 @@ def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
     bad = given & ~((la > 0) & (la < 1))
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise CutError(f"cell {int(cells_a[i])}: fraction {float(la[i, j])!r} on local "
-                       f"edge {int(j)} is not in (0, 1)")
+        raise CutError(
+            f"cell {int(cells_a[i])}: fraction {float(la[i, j])!r} on local "
+            f"edge {int(j)} is not in (0, 1)"
+        )
     la = np.clip(la, state.eps, 1.0 - state.eps)
     cv = parent.cells[cells_a]
     ga, gb = cv[:, tab.local_edges[:, 0]], cv[:, tab.local_edges[:, 1]]
@@ -395,8 +413,7 @@ def cut_elements(state: CutState, cells: npt.ArrayLike, cut_bits: npt.ArrayLike,
 
 
 # ----------------------------------------------------------------- sculpting
-def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = None
-           ) -> CutState:
+def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = None) -> CutState:
     """Keep the material where ``phi <= 0`` and remove the rest (paper section 8).
 
     Args:
@@ -434,5 +451,4 @@ def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = 
         all_pos = (p | ~in_r).all(axis=1) & in_r.any(axis=1)
         void_bits |= np.where(all_pos, (in_r * (1 << np.arange(k))).sum(axis=1), 0)
     sel = void_bits != 0
-    return cut.with_cuts(cand[sel], np.zeros(int(sel.sum()), dtype=np.int64),
-                         void=void_bits[sel])
+    return cut.with_cuts(cand[sel], np.zeros(int(sel.sum()), dtype=np.int64), void=void_bits[sel])

@@ -38,8 +38,10 @@ _TET_OUT = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 # Counter-clockwise boundary edges of a positively oriented triangle, by opposite vertex.
 _TRI_OUT = np.array([[1, 2], [2, 0], [0, 1]])
 # Local edge index of each local vertex pair, by cell size.
-_PAIR_EDGE = {3: {(0, 1): 0, (0, 2): 1, (1, 2): 2},
-              4: {(0, 1): 0, (0, 2): 1, (0, 3): 2, (1, 2): 3, (1, 3): 4, (2, 3): 5}}
+_PAIR_EDGE = {
+    3: {(0, 1): 0, (0, 2): 1, (1, 2): 2},
+    4: {(0, 1): 0, (0, 2): 1, (0, 3): 2, (1, 2): 3, (1, 3): 4, (2, 3): 5},
+}
 
 
 def _local_edge_table(k: int) -> npt.NDArray[np.int64]:
@@ -97,8 +99,7 @@ class MaterialSurface:
         """
         x_sim = np.asarray(x_sim, dtype=np.float64)
         if x_sim.ndim != 2 or x_sim.shape[0] != self.W.shape[1]:
-            raise ValueError(f"x_sim must have shape ({self.W.shape[1]}, d), got "
-                             f"{x_sim.shape}")
+            raise ValueError(f"x_sim must have shape ({self.W.shape[1]}, d), got {x_sim.shape}")
         return np.asarray(self.W @ x_sim)
 
     @cached_property
@@ -130,8 +131,11 @@ class MaterialSurface:
         d = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         fw = np.unique(d, axis=0, return_counts=True)
         bw = np.unique(d[:, ::-1], axis=0, return_counts=True)
-        return (len(fw[0]) == len(bw[0]) and bool(np.array_equal(fw[0], bw[0]))
-                and bool(np.array_equal(fw[1], bw[1])))
+        return (
+            len(fw[0]) == len(bw[0])
+            and bool(np.array_equal(fw[0], bw[0]))
+            and bool(np.array_equal(fw[1], bw[1]))
+        )
 
     def nonmanifold_edges(self) -> npt.NDArray[np.int64]:
         """``(m, 2)`` edges used by more than two triangles (pinches where a partial
@@ -143,8 +147,9 @@ class MaterialSurface:
         """Connected components of the surface: count and ``(num_faces,)`` labels."""
         nf, p = self.faces.shape
         rows = np.repeat(np.arange(nf), p)
-        g = sp.coo_matrix((np.ones(nf * p), (rows, self.faces.ravel())),
-                          shape=(nf, self.num_vertices)).tocsr()
+        g = sp.coo_matrix(
+            (np.ones(nf * p), (rows, self.faces.ravel())), shape=(nf, self.num_vertices)
+        ).tocsr()
         adj = g @ g.T
         return connected_components(adj, directed=False)
 
@@ -154,12 +159,18 @@ class MaterialSurface:
         if f.shape[1] == 2:
             return len(np.unique(f)) - len(f)
         v = len(np.unique(f))
-        e = len(np.unique(np.sort(np.concatenate(
-            [f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0))
+        e = len(
+            np.unique(
+                np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0
+            )
+        )
         return v - e + len(f)
 
-    def enclosed_measure(self, x_surf: npt.NDArray[np.float64] | None = None,
-                         faces: npt.NDArray[np.int64] | None = None) -> float:
+    def enclosed_measure(
+        self,
+        x_surf: npt.NDArray[np.float64] | None = None,
+        faces: npt.NDArray[np.int64] | None = None,
+    ) -> float:
         """Volume (area in 2D) enclosed by closed faces, by the divergence theorem."""
         x = self.rest_positions if x_surf is None else x_surf
         f = self.faces if faces is None else faces
@@ -175,8 +186,12 @@ class MaterialSurface:
         f = self.faces
         if f.shape[1] == 2:
             return float(np.linalg.norm(x[f[:, 1]] - x[f[:, 0]], axis=1).sum())
-        return float(0.5 * np.linalg.norm(np.cross(x[f[:, 1]] - x[f[:, 0]],
-                                                   x[f[:, 2]] - x[f[:, 0]]), axis=1).sum())
+        return float(
+            0.5
+            * np.linalg.norm(
+                np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]]), axis=1
+            ).sum()
+        )
 
 
 class _Emitter:
@@ -225,8 +240,11 @@ def _face_triangles(em: _Emitter, gv, nodes, eid, lam_e, mat, reps, flip):
     has = ~np.isnan(lam_e[ce])
     pattern = has[:, 0] * 1 + has[:, 1] * 2 + has[:, 2] * 4
     # parity of the sorting permutation: odd means canonical order is reversed
-    odd = (perm[:, 0] > perm[:, 1]).astype(int) + (perm[:, 0] > perm[:, 2]) + (
-        perm[:, 1] > perm[:, 2])
+    odd = (
+        (perm[:, 0] > perm[:, 1]).astype(int)
+        + (perm[:, 0] > perm[:, 2])
+        + (perm[:, 1] > perm[:, 2])
+    )
     rev = ((odd % 2) == 1) ^ flip
     cn = np.stack([nodes[rows, a], nodes[rows, b], nodes[rows, c]], axis=1)
     cmat = np.stack([mat[rows, a], mat[rows, b], mat[rows, c], mat[:, 3]], axis=1)
@@ -235,10 +253,14 @@ def _face_triangles(em: _Emitter, gv, nodes, eid, lam_e, mat, reps, flip):
         if not len(sel):
             continue
         n0, n1, n2 = cn[sel, 0], cn[sel, 1], cn[sel, 2]
-        keys = [n0, n1, n2,
-                em.emb_key(n0, n1, lam_e[ce[sel, 0]]) if pat & 1 else None,
-                em.emb_key(n1, n2, lam_e[ce[sel, 1]]) if pat & 2 else None,
-                em.emb_key(n0, n2, lam_e[ce[sel, 2]]) if pat & 4 else None]
+        keys = [
+            n0,
+            n1,
+            n2,
+            em.emb_key(n0, n1, lam_e[ce[sel, 0]]) if pat & 1 else None,
+            em.emb_key(n1, n2, lam_e[ce[sel, 1]]) if pat & 2 else None,
+            em.emb_key(n0, n2, lam_e[ce[sel, 2]]) if pat & 4 else None,
+        ]
         for p0, p1, p2, grp in tris:
             on = cmat[sel, grp]
             if not on.any():
@@ -259,10 +281,16 @@ def _cancel(faces: np.ndarray, reps: np.ndarray) -> tuple[np.ndarray, np.ndarray
         sign = np.where(faces[:, 0] < faces[:, 1], 1, -1)
     else:
         perm = np.argsort(faces, axis=1)
-        inv = (perm[:, 0] > perm[:, 1]).astype(int) + (perm[:, 0] > perm[:, 2]) + (
-            perm[:, 1] > perm[:, 2])
+        inv = (
+            (perm[:, 0] > perm[:, 1]).astype(int)
+            + (perm[:, 0] > perm[:, 2])
+            + (perm[:, 1] > perm[:, 2])
+        )
         sign = np.where(inv % 2 == 0, 1, -1)
-    _, grp, = np.unique(srt, axis=0, return_inverse=True)[:2]
+    (
+        _,
+        grp,
+    ) = np.unique(srt, axis=0, return_inverse=True)[:2]
     grp = np.ravel(grp)
     net = np.bincount(grp, weights=sign).astype(np.int64)
     # keep, per group, |net| faces of the majority sign
@@ -299,8 +327,7 @@ def material_surface(topo: SimTopology) -> MaterialSurface:
         ce = parent.cell_edges[cp]
         eid = ce[:, [let[0, 1], let[1, 2], let[0, 2]]]
         mat = ((topo.cell_material[:, None] >> np.arange(4)) & 1) == 1
-        _face_triangles(em, gv, topo.cells, eid, lam_e, mat, reps,
-                        np.zeros(len(reps), dtype=bool))
+        _face_triangles(em, gv, topo.cells, eid, lam_e, mat, reps, np.zeros(len(reps), dtype=bool))
         return _finish(topo, em, cancel=False)
 
     # Parent facets: boundary facets, and facets next to a cut cell.
@@ -318,12 +345,27 @@ def material_surface(topo: SimTopology) -> MaterialSurface:
         gv = parent.cells[cp[:, None], out]
         nodes = topo.cells[rr[:, None], out]
         ce = parent.cell_edges[cp]
-        eid = np.stack([ce[np.arange(len(rr)), let[out[:, 0], out[:, 1]]],
-                        ce[np.arange(len(rr)), let[out[:, 1], out[:, 2]]],
-                        ce[np.arange(len(rr)), let[out[:, 0], out[:, 2]]]], axis=1)
+        eid = np.stack(
+            [
+                ce[np.arange(len(rr)), let[out[:, 0], out[:, 1]]],
+                ce[np.arange(len(rr)), let[out[:, 1], out[:, 2]]],
+                ce[np.arange(len(rr)), let[out[:, 0], out[:, 2]]],
+            ],
+            axis=1,
+        )
         cm = topo.cell_material[rr]
-        mat = np.stack([(cm >> out[:, 0]) & 1, (cm >> out[:, 1]) & 1, (cm >> out[:, 2]) & 1,
-                        (cm >> (8 + ll)) & 1], axis=1) == 1
+        mat = (
+            np.stack(
+                [
+                    (cm >> out[:, 0]) & 1,
+                    (cm >> out[:, 1]) & 1,
+                    (cm >> out[:, 2]) & 1,
+                    (cm >> (8 + ll)) & 1,
+                ],
+                axis=1,
+            )
+            == 1
+        )
         _face_triangles(em, gv, nodes, eid, lam_e, mat, rr, np.zeros(len(rr), dtype=bool))
     else:
         out = _TRI_OUT[ll]  # (n, 2)
@@ -373,8 +415,9 @@ def material_surface(topo: SimTopology) -> MaterialSurface:
                 ga, gb = gcell[sel, la], gcell[sel, lb]
                 na, nb = topo.cells[srep[sel], la], topo.cells[srep[sel], lb]
                 lo = ga < gb
-                keys.append(em.emb_key(np.where(lo, na, nb), np.where(lo, nb, na),
-                                       lam_e[ce[sel, p - k]]))
+                keys.append(
+                    em.emb_key(np.where(lo, na, nb), np.where(lo, nb, na), lam_e[ce[sel, p - k]])
+                )
             f = np.stack(keys, axis=1)
             flip = ~m1[sel]
             if f.shape[1] == 3:
@@ -396,8 +439,7 @@ def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
     faces_v = inv.reshape(faces.shape).astype(np.int64)
     N = em.N
     nsv = len(keys)
-    kind = np.where(keys < N, KIND_NODE, np.where(keys < N + N * N, KIND_EMBEDDED,
-                                                  KIND_CENTRE))
+    kind = np.where(keys < N, KIND_NODE, np.where(keys < N + N * N, KIND_EMBEDDED, KIND_CENTRE))
     rows, cols, vals = [], [], []
     iv = np.flatnonzero(kind == KIND_NODE)
     rows.append(iv), cols.append(keys[iv]), vals.append(np.ones(len(iv)))
@@ -432,10 +474,18 @@ def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
             rows += [ic, ic]
             cols += [topo.cells[rep, la], topo.cells[rep, lb]]
             vals += [w * (1.0 - t), w * t]
-    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(nsv, topo.num_nodes)).tocsr()
+    W = sp.coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(nsv, topo.num_nodes),
+    ).tocsr()
     W.sum_duplicates()
     W.eliminate_zeros()
     vnode = np.where(kind == KIND_NODE, keys, -1)
-    return MaterialSurface(topology=topo, faces=faces_v, face_replica=reps, W=W,
-                           vertex_kind=kind.astype(np.int64), vertex_node=vnode)
+    return MaterialSurface(
+        topology=topo,
+        faces=faces_v,
+        face_replica=reps,
+        W=W,
+        vertex_kind=kind.astype(np.int64),
+        vertex_node=vnode,
+    )

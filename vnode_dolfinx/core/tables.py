@@ -53,9 +53,11 @@ __all__ = [
 LOCAL_EDGES_TRI = np.array([(0, 1), (0, 2), (1, 2)], dtype=np.int64)
 LOCAL_EDGES_TET = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)], dtype=np.int64)
 # Quad cut q separates the corner pair QUAD_SPLITS[q][0] from QUAD_SPLITS[q][1].
-QUAD_SPLITS = ((frozenset((0, 1)), frozenset((2, 3))),
-               (frozenset((0, 2)), frozenset((1, 3))),
-               (frozenset((0, 3)), frozenset((1, 2))))
+QUAD_SPLITS = (
+    (frozenset((0, 1)), frozenset((2, 3))),
+    (frozenset((0, 2)), frozenset((1, 3))),
+    (frozenset((0, 3)), frozenset((1, 2))),
+)
 
 
 def _edge_index(local_edges: npt.NDArray[np.int64]) -> dict[frozenset, int]:
@@ -205,7 +207,7 @@ def _build(k: int) -> CellTables:
     face_of: dict[frozenset, list[int]] = {}
     for si, s in enumerate(subs):
         for drop in range(k):
-            f = frozenset(s[:drop] + s[drop + 1:])
+            f = frozenset(s[:drop] + s[drop + 1 :])
             face_of.setdefault(f, []).append(si)
     internal = {f: v for f, v in face_of.items() if len(v) == 2}
 
@@ -256,8 +258,7 @@ def _build(k: int) -> CellTables:
         for s in range(n_sub):
             comps.setdefault(find(s), []).append(s)
         comp_list = list(comps.values())
-        corners_of = [frozenset(sub_corner[s] for s in c if sub_corner[s] >= 0)
-                      for c in comp_list]
+        corners_of = [frozenset(sub_corner[s] for s in c if sub_corner[s] >= 0) for c in comp_list]
         base_ok = all(len(cs) > 0 for cs in corners_of)
         for void in range(n_void):
             vset = {i for i in range(k) if (void >> i) & 1}

@@ -73,8 +73,7 @@ class UFLMaterial:
 
     @property
     def lam(self) -> float:
-        return float(_materials.lame_parameters(self.E, self.nu,
-                                                plane_stress=self.plane_stress)[1])
+        return float(_materials.lame_parameters(self.E, self.nu, plane_stress=self.plane_stress)[1])
 
 
 class Kinematics:
@@ -95,8 +94,9 @@ class Kinematics:
         msh = V.mesh
         d = msh.geometry.dim
         if msh.topology.dim != d:
-            raise ValueError("dynamics needs a volumetric mesh (tdim == gdim); shells are not "
-                             "supported here")
+            raise ValueError(
+                "dynamics needs a volumetric mesh (tdim == gdim); shells are not supported here"
+            )
         self.d = d
         self.dofs = _compat.dofmap_array(V).astype(np.int64)
         self.X = V.tabulate_dof_coordinates()[:, :d].copy()
@@ -149,7 +149,8 @@ class CellForms:
         d = self.kin.d
         self.P_fun = dolfinx.fem.Function(_compat.tensor_function_space(msh, "DG", 0), name="P")
         self.C_fun = dolfinx.fem.Function(
-            _compat.tensor_function_space(msh, "DG", 0, shape=(d * d, d * d)), name="dPdF")
+            _compat.tensor_function_space(msh, "DG", 0, shape=(d * d, d * d)), name="dPdF"
+        )
         self._pd = _dg0_dofs(self.P_fun)
         self._cd = _dg0_dofs(self.C_fun)
         self._wd = _dg0_dofs(weight)
@@ -158,14 +159,19 @@ class CellForms:
         flat = lambda g: ufl.as_vector([g[i, j] for i in range(d) for j in range(d)])  # noqa: E731
         self.residual_form = _compat.form(w * ufl.inner(self.P_fun, ufl.grad(v)) * ufl.dx)
         self.tangent_form = _compat.form(
-            w * ufl.inner(ufl.dot(self.C_fun, flat(ufl.grad(du))), flat(ufl.grad(v))) * ufl.dx)
+            w * ufl.inner(ufl.dot(self.C_fun, flat(ufl.grad(du))), flat(ufl.grad(v))) * ufl.dx
+        )
 
     def cell_weight(self) -> npt.NDArray[np.float64]:
         """``(num_local_cells,)`` stiffness weight."""
         return self.weight.x.array[self._wd]
 
-    def update(self, u: npt.NDArray[np.float64], Fp: npt.NDArray[np.float64] | None = None,
-               tangent: bool = False) -> npt.NDArray[np.float64]:
+    def update(
+        self,
+        u: npt.NDArray[np.float64],
+        Fp: npt.NDArray[np.float64] | None = None,
+        tangent: bool = False,
+    ) -> npt.NDArray[np.float64]:
         """Evaluate ``P`` (and ``dP/dF``) at displacement ``u`` into the DG0 coefficients.
 
         Args:
@@ -183,18 +189,24 @@ class CellForms:
                 P, C = self.material.stress_and_tangent(F, self.definite)
             else:
                 P, C = _plasticity.tangent_with_plasticity(self.material, F, Fp, self.definite)
-            self.C_fun.x.array.reshape(-1, d ** 4)[self._cd] = C.reshape(n, d ** 4)
+            self.C_fun.x.array.reshape(-1, d**4)[self._cd] = C.reshape(n, d**4)
         else:
-            P = (self.material.P(F) if Fp is None
-                 else _plasticity.stress_with_plasticity(self.material, F, Fp))
+            P = (
+                self.material.P(F)
+                if Fp is None
+                else _plasticity.stress_with_plasticity(self.material, F, Fp)
+            )
         self.P_fun.x.array.reshape(-1, d * d)[self._pd] = P.reshape(n, d * d)
         return F
 
     def strain_energy(self, F: npt.NDArray[np.float64], Fp=None) -> float:
         """This rank's strain energy ``sum w psi vol`` over owned cells [J]."""
         n = self.kin.num_owned_cells
-        psi = (self.material.energy_density(F[:n]) if Fp is None else
-               _plasticity.energy_density_with_plasticity(self.material, F[:n], Fp[:n]))
+        psi = (
+            self.material.energy_density(F[:n])
+            if Fp is None
+            else _plasticity.energy_density_with_plasticity(self.material, F[:n], Fp[:n])
+        )
         return float(np.sum(self.cell_weight()[:n] * psi * self.kin.volume[:n]))
 
     def small_strain_tangent(self, F: npt.NDArray[np.float64] | None = None):
@@ -215,8 +227,9 @@ class UFLForms:
 
     kind = "ufl"
 
-    def __init__(self, V, material: UFLMaterial, weight: dolfinx.fem.Function,
-                 definite: bool = True):
+    def __init__(
+        self, V, material: UFLMaterial, weight: dolfinx.fem.Function, definite: bool = True
+    ):
         self.V = V
         self.material = material
         self.weight = weight
@@ -254,8 +267,9 @@ class UFLForms:
     def small_strain_tangent(self, F=None):
         n, d = len(self.kin.dofs), self.kin.d
         I = np.eye(d)
-        C = (self._mu * (np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I))
-             + self._lam * np.einsum("ij,kl->ijkl", I, I))
+        C = self._mu * (
+            np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I)
+        ) + self._lam * np.einsum("ij,kl->ijkl", I, I)
         return np.broadcast_to(C.reshape(d * d, d * d), (n, d * d, d * d))
 
 
@@ -264,6 +278,7 @@ def make_forms(V, material, weight, definite: bool = True):
     if isinstance(material, UFLMaterial):
         return UFLForms(V, material, weight, definite)
     if not isinstance(material, _materials.Material):
-        raise ValueError(f"material must be a physics Material or a UFLMaterial, got "
-                         f"{type(material).__name__}")
+        raise ValueError(
+            f"material must be a physics Material or a UFLMaterial, got {type(material).__name__}"
+        )
     return CellForms(V, material, weight, definite)

@@ -56,8 +56,10 @@ __all__ = [
     "lanczos_critical_step",
 ]
 
-CollisionHook = Callable[[Mechanics, npt.NDArray[np.float64], npt.NDArray[np.float64]],
-                         "tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None"]
+CollisionHook = Callable[
+    [Mechanics, npt.NDArray[np.float64], npt.NDArray[np.float64]],
+    "tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None",
+]
 
 
 def _extra_damping(sys) -> bool:
@@ -141,8 +143,13 @@ class PaperNewmark(Integrator):
 
     name = "paper-newmark"
 
-    def __init__(self, cfl: float = 0.5, collision_hook: CollisionHook | None = None,
-                 estimate: str = "element", adapt_every: int = 20):
+    def __init__(
+        self,
+        cfl: float = 0.5,
+        collision_hook: CollisionHook | None = None,
+        estimate: str = "element",
+        adapt_every: int = 20,
+    ):
         if not (0 < cfl <= 1):
             raise ValueError(f"cfl must lie in (0, 1], got {cfl!r}")
         if estimate not in ("element", "lanczos"):
@@ -192,10 +199,15 @@ class PaperNewmark(Integrator):
         extra = _extra_damping(sys)
         krylov: list[int] = []
         # the force at x_n is the last step's f(x_{n+1}) unless u, Fp or the mesh changed
-        fresh = (self._f_int is not None and self._f_key is not None and beta == 0
-                 and not extra
-                 and self._f_key[0] is sys.forms and np.array_equal(self._f_key[1], u)
-                 and self._f_key[2] is (sys.plastic.Fp if sys.plastic is not None else None))
+        fresh = (
+            self._f_int is not None
+            and self._f_key is not None
+            and beta == 0
+            and not extra
+            and self._f_key[0] is sys.forms
+            and np.array_equal(self._f_key[1], u)
+            and self._f_key[2] is (sys.plastic.Fp if sys.plastic is not None else None)
+        )
         if not fresh:
             self._f_int = sys.internal_force(u, tangent=beta > 0 or extra)
         f0 = sys.external_force(t) - self._f_int
@@ -258,8 +270,15 @@ class _Newton(Integrator):
             most this many times (then RuntimeError on every rank).
     """
 
-    def __init__(self, rtol: float = 1e-9, atol: float = 1e-12, max_iterations: int = 30,
-                 line_search: int = 10, max_halvings: int = 6, stol: float = 1e-10):
+    def __init__(
+        self,
+        rtol: float = 1e-9,
+        atol: float = 1e-12,
+        max_iterations: int = 30,
+        line_search: int = 10,
+        max_halvings: int = 6,
+        stol: float = 1e-10,
+    ):
         if not (0 < rtol < 1):
             raise ValueError(f"rtol must lie in (0, 1), got {rtol!r}")
         if not atol >= 0:
@@ -292,7 +311,7 @@ class _Newton(Integrator):
         damping): ``a.M a / (2 ca) + alpha v.M v / (2 cv) + E(u) - f_ext . u``."""
         ca, cv = self._coefficients(dt)
         a, v = self._av(sys, u_new, dt)
-        n, m = sys.n_owned, sys.mass[:sys.n_owned, None]
+        n, m = sys.n_owned, sys.mass[: sys.n_owned, None]
         val = 0.0
         if ca > 0:
             val += np.sum(m * a[:n] ** 2) / (2 * ca)
@@ -308,7 +327,7 @@ class _Newton(Integrator):
     def _line_search(self, sys, u, du, R, rn, t1, dt):
         """Backtracking: Armijo on the incremental potential (when there is one and
         ``du`` descends), else a decrease of the residual norm."""
-        slope = sys.gsum(np.sum(R[:sys.n_owned] * du[:sys.n_owned]))
+        slope = sys.gsum(np.sum(R[: sys.n_owned] * du[: sys.n_owned]))
         use_merit = sys.damping.beta == 0 and not _extra_damping(sys) and slope < 0
         pi0 = self._merit(sys, u, t1, dt) if use_merit else 0.0
         s = 1.0
@@ -318,8 +337,7 @@ class _Newton(Integrator):
             R_t, scale_t = self._residual(sys, trial, t1, dt, tangent=True)
             rn_t = sys.norm(R_t)
             # a merit decrease below its round-off says nothing: then the residual decides
-            merit_ok = use_merit and pi <= pi0 + 1e-4 * s * slope and \
-                pi0 - pi > 1e-11 * abs(pi0)
+            merit_ok = use_merit and pi <= pi0 + 1e-4 * s * slope and pi0 - pi > 1e-11 * abs(pi0)
             ok = np.isfinite(rn_t) and (merit_ok or rn_t < (1 - 1e-4 * s) * rn)
             if ok or k == self.line_search:
                 return trial, R_t, rn_t, scale_t
@@ -359,12 +377,14 @@ class _Newton(Integrator):
             second = self._substep(sys, 0.5 * dt, depth + 1)
         finally:
             sys.t = t0
-        return StepInfo(dt=dt, newton_iterations=first.newton_iterations
-                        + second.newton_iterations,
-                        krylov_iterations=first.krylov_iterations + second.krylov_iterations,
-                        residual=second.residual, yielded=first.yielded + second.yielded,
-                        extra={"substeps": first.extra.get("substeps", 1)
-                               + second.extra.get("substeps", 1)})
+        return StepInfo(
+            dt=dt,
+            newton_iterations=first.newton_iterations + second.newton_iterations,
+            krylov_iterations=first.krylov_iterations + second.krylov_iterations,
+            residual=second.residual,
+            yielded=first.yielded + second.yielded,
+            extra={"substeps": first.extra.get("substeps", 1) + second.extra.get("substeps", 1)},
+        )
 
     def _newton(self, sys: Mechanics, dt: float) -> StepInfo:
         t1 = sys.t + dt
@@ -384,7 +404,8 @@ class _Newton(Integrator):
                 raise _NewtonFailure(
                     f"{self.name}: Newton did not converge in {it} iterations at t = {t1:g} "
                     f"(residual {rn:.3e}, force scale {scale:.3e}), even with the step "
-                    f"halved {self.max_halvings} times")
+                    f"halved {self.max_halvings} times"
+                )
             A = _matrix(sys, 1.0 + cv * be, ca + cv * al, cv)
             du, its = self._solve(sys, A, -R)
             A.destroy()
@@ -401,8 +422,9 @@ class _Newton(Integrator):
                 break  # the correction is negligible against the step's displacement
         self._finish(sys, u_new, dt)
         yielded = sys.plastic_update(sys.arr(sys.u))
-        return StepInfo(dt=dt, newton_iterations=it, krylov_iterations=krylov, residual=rn,
-                        yielded=yielded)
+        return StepInfo(
+            dt=dt, newton_iterations=it, krylov_iterations=krylov, residual=rn, yielded=yielded
+        )
 
 
 class ImplicitNewmark(_Newton):
@@ -420,8 +442,10 @@ class ImplicitNewmark(_Newton):
     def __init__(self, beta: float = 0.25, gamma: float = 0.5, **newton):
         super().__init__(**newton)
         if not (0 < beta <= 0.5 and 0.5 <= gamma <= 1):
-            raise ValueError(f"Newmark needs 0 < beta <= 1/2 and 1/2 <= gamma <= 1, got "
-                             f"beta={beta!r}, gamma={gamma!r}")
+            raise ValueError(
+                f"Newmark needs 0 < beta <= 1/2 and 1/2 <= gamma <= 1, got "
+                f"beta={beta!r}, gamma={gamma!r}"
+            )
         self.beta, self.gamma = float(beta), float(gamma)
         self._a = None
 
@@ -432,8 +456,7 @@ class ImplicitNewmark(_Newton):
         u, v = sys.arr(sys.u), sys.arr(sys.v)
         m = sys.mass[:, None]
         extra = _extra_damping(sys)
-        f = sys.external_force(sys.t) - sys.internal_force(
-            u, tangent=sys.damping.beta > 0 or extra)
+        f = sys.external_force(sys.t) - sys.internal_force(u, tangent=sys.damping.beta > 0 or extra)
         f = f - sys.damping.alpha * m * v
         if sys.damping.beta > 0:
             f = f - sys.damping.beta * sys.K_mult(v)
@@ -551,10 +574,10 @@ class QuasiStatic(_Newton):
 
 def _remove(sys: Mechanics, ns: PETSc.NullSpace, a: np.ndarray) -> np.ndarray:
     vec = sys.K.createVecs()[0]
-    vec.array[:] = a[:sys.n_owned].ravel()
+    vec.array[:] = a[: sys.n_owned].ravel()
     ns.remove(vec)
     out = a.copy()
-    out[:sys.n_owned] = vec.array.reshape(-1, sys.gdim)
+    out[: sys.n_owned] = vec.array.reshape(-1, sys.gdim)
     vec.destroy()
     import dolfinx.fem
 
@@ -668,8 +691,9 @@ def lanczos_critical_step(sys: Mechanics, iterations: int = 80, tol: float = 1e-
         b = np.sqrt(max(dot(w, w), 0.0))
         T = np.diag(alpha) + np.diag(beta, 1) + np.diag(beta, -1)
         top = float(np.linalg.eigvalsh(T)[-1])
-        if b <= 1e-14 * abs(top) or (prev is not None and abs(top - prev) <= tol * abs(top)
-                                     and j > 10):
+        if b <= 1e-14 * abs(top) or (
+            prev is not None and abs(top - prev) <= tol * abs(top) and j > 10
+        ):
             break
         prev = top
         beta.append(b)

@@ -105,12 +105,19 @@ def parent_vertex_mass(body, density: float) -> npt.NDArray[np.float64]:
     cells = parent.cells
     k = cells.shape[1]
     vol = np.abs(simplex_measures(parent.x[cells]))
-    return np.bincount(cells.ravel(), weights=np.repeat(density * vol / k, k),
-                       minlength=parent.num_vertices)
+    return np.bincount(
+        cells.ravel(), weights=np.repeat(density * vol / k, k), minlength=parent.num_vertices
+    )
 
 
-def lumped_mass(body, V, density: float, rule: str = "paper", floor: float = 1e-3,
-                weight: dolfinx.fem.Function | None = None) -> npt.NDArray[np.float64]:
+def lumped_mass(
+    body,
+    V,
+    density: float,
+    rule: str = "paper",
+    floor: float = 1e-3,
+    weight: dolfinx.fem.Function | None = None,
+) -> npt.NDArray[np.float64]:
     """Nodal lumped mass under a mass rule.
 
     Args:

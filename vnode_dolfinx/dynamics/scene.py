@@ -83,8 +83,9 @@ class EmbeddedNodes:
         W = surf.W.tocoo()
         col = sim2dof[W.col]
         ok = col >= 0
-        self.W = sp.csr_matrix((W.data[ok], (W.row[ok], col[ok])),
-                               shape=(W.shape[0], len(sys.kin.X)))
+        self.W = sp.csr_matrix(
+            (W.data[ok], (W.row[ok], col[ok])), shape=(W.shape[0], len(sys.kin.X))
+        )
         self.faces = surf.faces[keep]
         self.update(sys.arr(sys.u), sys.arr(sys.v))
 
@@ -146,13 +147,30 @@ class Scene:
             the state is on the new mesh and before the integrator is re-prepared.
     """
 
-    def __init__(self, body, material, integrator: Integrator | None = None, *,
-                 dt: float | None = None, mass_rule: str = "paper", floor: float = 1e-3,
-                 damping=None, plasticity=None, loads: Sequence = (), grips: Sequence = (),
-                 pc: str = "gamg", cuts: Sequence[ScheduledCut] = (), fracture=None,
-                 obstacles: Sequence = (), self_collision=None, outputs: Sequence = (),
-                 track_surface: bool = False, progress_min_steps: int = 200,
-                 shell=None, after_topology_change: Sequence[Callable] = ()):
+    def __init__(
+        self,
+        body,
+        material,
+        integrator: Integrator | None = None,
+        *,
+        dt: float | None = None,
+        mass_rule: str = "paper",
+        floor: float = 1e-3,
+        damping=None,
+        plasticity=None,
+        loads: Sequence = (),
+        grips: Sequence = (),
+        pc: str = "gamg",
+        cuts: Sequence[ScheduledCut] = (),
+        fracture=None,
+        obstacles: Sequence = (),
+        self_collision=None,
+        outputs: Sequence = (),
+        track_surface: bool = False,
+        progress_min_steps: int = 200,
+        shell=None,
+        after_topology_change: Sequence[Callable] = (),
+    ):
         from vnode_dolfinx.bridge._mpi import raise_on_all
 
         err = None
@@ -166,9 +184,17 @@ class Scene:
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()
         if shell is None:
-            self.system = Mechanics(body, material, mass_rule=mass_rule, floor=floor,
-                                    damping=damping, plasticity=plasticity, loads=loads,
-                                    grips=grips, pc=pc)
+            self.system = Mechanics(
+                body,
+                material,
+                mass_rule=mass_rule,
+                floor=floor,
+                damping=damping,
+                plasticity=plasticity,
+                loads=loads,
+                grips=grips,
+                pc=pc,
+            )
         else:  # a thin shell (triangles in 3D): imported only when a scene names one
             from vnode_dolfinx.shells.mechanics import ShellMechanics
 
@@ -176,9 +202,18 @@ class Scene:
             # mass-dominated damping solves of the explicit scheme
             explicit = isinstance(self.integrator, PaperNewmark)
             shell_pc = pc if pc != "gamg" else ("jacobi" if explicit else "lu")
-            self.system = ShellMechanics(body, material, shell, mass_rule=mass_rule,
-                                         floor=floor, damping=damping, plasticity=plasticity,
-                                         loads=loads, grips=grips, pc=shell_pc)
+            self.system = ShellMechanics(
+                body,
+                material,
+                shell,
+                mass_rule=mass_rule,
+                floor=floor,
+                damping=damping,
+                plasticity=plasticity,
+                loads=loads,
+                grips=grips,
+                pc=shell_pc,
+            )
         self.cuts = list(cuts)
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
@@ -225,8 +260,12 @@ class Scene:
         filled = int(width * k / n)
         bar = "#" * filled + "." * (width - filled)
         end = "\n" if k == n else ""
-        print(f"\r[{bar}] {k}/{n} steps, t = {self.system.t:.4g} s", end=end,
-              file=_sys.stderr, flush=True)
+        print(
+            f"\r[{bar}] {k}/{n} steps, t = {self.system.t:.4g} s",
+            end=end,
+            file=_sys.stderr,
+            flush=True,
+        )
 
     def step(self, dt: float | None = None) -> StepInfo:
         """One step: due cuts, the integrator (collisions inside), fracture, outputs.
@@ -279,14 +318,13 @@ class Scene:
             raise ValueError("give exactly one of steps and t_end")
         infos = []
         changes = 0
-        n = steps if steps is not None else 10 ** 7
+        n = steps if steps is not None else 10**7
         for k in range(1, n + 1):
             if t_end is not None and self.system.t >= t_end * (1 - 1e-12):
                 break
             dt = None
             if t_end is not None:
-                dt = self.dt if self.dt is not None else self.integrator.suggested_dt(
-                    self.system)
+                dt = self.dt if self.dt is not None else self.integrator.suggested_dt(self.system)
                 dt = min(dt, t_end - self.system.t)  # land on t_end
             info = self.step(dt)
             infos.append(info)
@@ -298,5 +336,10 @@ class Scene:
             if close is not None:
                 close()
         self._time("outputs", t0)
-        return RunReport(steps=len(infos), t=self.system.t, timings=dict(self.timings),
-                         infos=infos, topology_changes=changes)
+        return RunReport(
+            steps=len(infos),
+            t=self.system.t,
+            timings=dict(self.timings),
+            infos=infos,
+            topology_changes=changes,
+        )

@@ -84,12 +84,15 @@ def _material_checks(material, d: int) -> None:
     if isinstance(material, _forms.UFLMaterial):
         return
     if not isinstance(material, _materials.Material):
-        raise ValueError(f"material must be a physics Material or a UFLMaterial, got "
-                         f"{type(material).__name__}")
+        raise ValueError(
+            f"material must be a physics Material or a UFLMaterial, got {type(material).__name__}"
+        )
     for name in ("E", "nu", "density"):
         if np.ndim(getattr(material, name)) != 0:
-            raise ValueError(f"dynamics needs a scalar {name}: cellwise material parameters "
-                             "do not follow topology changes")
+            raise ValueError(
+                f"dynamics needs a scalar {name}: cellwise material parameters "
+                "do not follow topology changes"
+            )
     if material.plane_stress and d != 2:
         raise ValueError("plane_stress applies to 2D bodies only")
 
@@ -115,11 +118,21 @@ class Mechanics:
         ValueError: on every rank, before anything is built, for bad parameters.
     """
 
-    def __init__(self, body, material, *, mass_rule: str = "paper", floor: float = 1e-3,
-                 damping: _materials.RayleighDamping | None = None,
-                 plasticity: HenckyPlasticity | None = None,
-                 loads: Sequence[Gravity | BodyForce] = (), grips: Sequence[Grip] = (),
-                 pc: str = "gamg", ksp_rtol: float = 1e-10, definite: bool = True):
+    def __init__(
+        self,
+        body,
+        material,
+        *,
+        mass_rule: str = "paper",
+        floor: float = 1e-3,
+        damping: _materials.RayleighDamping | None = None,
+        plasticity: HenckyPlasticity | None = None,
+        loads: Sequence[Gravity | BodyForce] = (),
+        grips: Sequence[Grip] = (),
+        pc: str = "gamg",
+        ksp_rtol: float = 1e-10,
+        definite: bool = True,
+    ):
         comm = body.comm
         err = None
         try:
@@ -145,7 +158,8 @@ class Mechanics:
                 if g.components is not None:
                     raise ValueError(
                         f"grip {i}: components={g.components!r} is not supported by the "
-                        "dynamics (a grip holds whole nodes, all components)")
+                        "dynamics (a grip holds whole nodes, all components)"
+                    )
         except ValueError as e:
             err = e
         raise_on_all(comm, err)
@@ -186,10 +200,14 @@ class Mechanics:
                 self.plastic = PlasticState.identity(n_cells, d)
             else:
                 self.plastic = self.plastic.take(np.asarray(transfer.cell_old, dtype=np.int64))
-        self.mass = _mass.lumped_mass(body, V, self.density, self.mass_rule, self.floor,
-                                      self.weight)
-        self.nominal = (self.mass if self.mass_rule == "fraction"
-                        else _mass.nominal_mass(V, self.weight, self.density))
+        self.mass = _mass.lumped_mass(
+            body, V, self.density, self.mass_rule, self.floor, self.weight
+        )
+        self.nominal = (
+            self.mass
+            if self.mass_rule == "fraction"
+            else _mass.nominal_mass(V, self.weight, self.density)
+        )
         self.n_owned = V.dofmap.index_map.size_local
         self.num_dofs = V.dofmap.index_map.size_global * d
         self._select_grips(body, V)
@@ -202,10 +220,10 @@ class Mechanics:
         for ld in self.loads:
             if isinstance(ld, BodyForce):
                 bf = dolfinx.fem.Function(V)
-                self._bf_forms.append((ld, bf, _compat.form(
-                    self.weight * ufl.inner(bf, vt) * ufl.dx)))
-        self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)),
-                      np.zeros(d))
+                self._bf_forms.append(
+                    (ld, bf, _compat.form(self.weight * ufl.inner(bf, vt) * ufl.dx))
+                )
+        self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
         self._f = dolfinx.fem.Function(V)
         self._F = None
         self._destroy_solver()
@@ -263,7 +281,7 @@ class Mechanics:
 
     def norm(self, a: npt.NDArray[np.float64]) -> float:
         """Global Euclidean norm of an ``(num_local_blocks, gdim)`` array (owned rows)."""
-        return float(np.sqrt(self.gsum(np.sum(a[:self.n_owned] ** 2))))
+        return float(np.sqrt(self.gsum(np.sum(a[: self.n_owned] ** 2))))
 
     # ------------------------------------------------------------ checks
     def check_state(self) -> None:
@@ -273,8 +291,7 @@ class Mechanics:
             bad = ~np.isfinite(self.arr(f)).all(axis=1)
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                gid = int(self.body.node_sim_gid[self._g2geo()[i]]) if self._g2geo()[i] >= 0 \
-                    else -1
+                gid = int(self.body.node_sim_gid[self._g2geo()[i]]) if self._g2geo()[i] >= 0 else -1
                 err = ValueError(f"the state has a NaN or inf {name} at sim node {gid}")
                 break
         raise_on_all(self.comm, err)
@@ -306,8 +323,9 @@ class Mechanics:
         return out
 
     # ------------------------------------------------------------ forces
-    def internal_force(self, u: npt.NDArray[np.float64], tangent: bool = False
-                       ) -> npt.NDArray[np.float64]:
+    def internal_force(
+        self, u: npt.NDArray[np.float64], tangent: bool = False
+    ) -> npt.NDArray[np.float64]:
         """``f_int(u)``, ``(num_local_blocks, gdim)``; with ``tangent`` also assembles
         the tangent stiffness (:attr:`K`, grip rows and columns eliminated)."""
         Fp = self.plastic.Fp if self.plastic is not None else None
@@ -341,8 +359,11 @@ class Mechanics:
         f = self.mass[:, None] * self._g[None, :]
         for ld, bf, form in self._bf_forms:
             X = self.kin.X
-            val = ld.f(t, X) if callable(ld.f) else np.broadcast_to(
-                np.asarray(ld.f, dtype=float), X.shape)
+            val = (
+                ld.f(t, X)
+                if callable(ld.f)
+                else np.broadcast_to(np.asarray(ld.f, dtype=float), X.shape)
+            )
             bf.x.array[:] = np.asarray(val, dtype=float).ravel()
             g = self._f
             g.x.array[:] = 0.0
@@ -356,10 +377,10 @@ class Mechanics:
         """``K x`` with the last assembled tangent (ghosts updated)."""
         K = self._K
         xv, yv = K.createVecs()
-        xv.array[:] = x[:self.n_owned].ravel()
+        xv.array[:] = x[: self.n_owned].ravel()
         K.mult(xv, yv)
         out = dolfinx.fem.Function(self.V)
-        out.x.array[:self.n_owned * self.gdim] = yv.array
+        out.x.array[: self.n_owned * self.gdim] = yv.array
         out.x.scatter_forward()
         xv.destroy()
         yv.destroy()
@@ -415,8 +436,9 @@ class Mechanics:
                 stress lives in UFL only).
         """
         if not isinstance(self.material, _materials.Material):
-            raise ValueError("cauchy_stress: needs a physics Material (a UFLMaterial has "
-                             "no NumPy stress)")
+            raise ValueError(
+                "cauchy_stress: needs a physics Material (a UFLMaterial has no NumPy stress)"
+            )
         F = self.deformation_gradient()
         if self.plastic is not None:
             F = F @ self.plastic.Fp_inverse()
@@ -443,15 +465,27 @@ class Mechanics:
         ksp.setOptionsPrefix(prefix)
         opts = PETSc.Options()
         if self.pc == "lu":
-            settings = {"ksp_type": "preonly", "pc_type": "lu",
-                        "pc_factor_mat_solver_type": "mumps"}
+            settings = {
+                "ksp_type": "preonly",
+                "pc_type": "lu",
+                "pc_factor_mat_solver_type": "mumps",
+            }
         else:
-            settings = {"ksp_type": "cg", "ksp_rtol": self.ksp_rtol, "ksp_atol": 1e-300,
-                        "ksp_max_it": 2000}
+            settings = {
+                "ksp_type": "cg",
+                "ksp_rtol": self.ksp_rtol,
+                "ksp_atol": 1e-300,
+                "ksp_max_it": 2000,
+            }
             if self.pc == "gamg":
-                settings.update({"pc_type": "gamg", "pc_gamg_type": "agg",
-                                 "mg_levels_ksp_type": "chebyshev",
-                                 "mg_levels_pc_type": "jacobi"})
+                settings.update(
+                    {
+                        "pc_type": "gamg",
+                        "pc_gamg_type": "agg",
+                        "mg_levels_ksp_type": "chebyshev",
+                        "mg_levels_pc_type": "jacobi",
+                    }
+                )
             else:
                 settings["pc_type"] = "jacobi"
         for key, val in settings.items():
@@ -481,17 +515,18 @@ class Mechanics:
             A.setNearNullSpace(PETSc.NullSpace().create(vectors=self._near, comm=self.comm))
         ksp.setOperators(A)
         b, x = A.createVecs()
-        b.array[:] = rhs[:self.n_owned].ravel()
+        b.array[:] = rhs[: self.n_owned].ravel()
         ksp.solve(b, x)
         reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
         out = dolfinx.fem.Function(self.V)
-        out.x.array[:self.n_owned * self.gdim] = x.array
+        out.x.array[: self.n_owned * self.gdim] = x.array
         out.x.scatter_forward()
         b.destroy()
         x.destroy()
         if reason < 0:
-            raise RuntimeError(f"the linear solver did not converge (reason {reason}, {its} "
-                               "iterations)")
+            raise RuntimeError(
+                f"the linear solver did not converge (reason {reason}, {its} iterations)"
+            )
         return self.arr(out).copy(), int(its)
 
     def system_matrix(self, cK: float, cM: float) -> PETSc.Mat:
@@ -501,7 +536,7 @@ class Mechanics:
         A = K.copy()
         A.scale(cK)
         dvec = A.createVecs()[0]
-        dvec.array[:] = np.repeat(cM * self.mass[:self.n_owned], self.gdim)
+        dvec.array[:] = np.repeat(cM * self.mass[: self.n_owned], self.gdim)
         A.setDiagonal(dvec, addv=PETSc.InsertMode.ADD)
         dvec.destroy()
         return A
