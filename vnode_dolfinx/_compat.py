@@ -675,6 +675,25 @@ def vector_function_space(
     return dolfinx.fem.VectorFunctionSpace(msh, (family, degree), dim=dim)
 
 
+def component_dirichletbc(
+    V: dolfinx.fem.FunctionSpace, component: int, blocks: npt.NDArray[np.integer]
+) -> typing.Any:
+    """Homogeneous Dirichlet condition on one component of a blocked P1 vector space.
+
+    Args:
+        V: The blocked space (block size ``bs``).
+        component: The held component ``c`` in ``[0, bs)``.
+        blocks: Local node blocks whose component ``c`` is held, shape ``(k,)``.
+
+    Returns:
+        A ``DirichletBC`` on ``V.sub(c)`` whose dofs are ``bs * blocks + c`` (the
+        sub-space's dofs are the parent's unrolled dofs in both dolfinx versions).
+    """
+    bs = V.dofmap.index_map_bs
+    dofs = (np.asarray(blocks, dtype=np.int32) * bs + component).astype(np.int32)
+    return dolfinx.fem.dirichletbc(ScalarType(0), dofs, V.sub(component))
+
+
 def tensor_function_space(
     msh: dolfinx.mesh.Mesh,
     family: str = "DG",

@@ -96,18 +96,3 @@ def test_unnamed_components_are_not_imported():
     """)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-
-
-def test_grip_with_a_component_subset_is_rejected(comm):
-    """A grip holds whole nodes; a component subset is a clear error, not ignored."""
-    from vnode_dolfinx.bridge.cutbody import CutBody
-    from vnode_dolfinx.core.meshgen import box_tetrahedra
-    from vnode_dolfinx.dynamics import Grip, Mechanics
-    from vnode_dolfinx.physics import LinearElastic
-
-    x, cells = box_tetrahedra(2)
-    root = comm.rank == 0
-    body = CutBody.from_arrays(comm, x if root else None, cells if root else None)
-    roller = Grip(lambda X: X[:, 0] < 1e-9, components=(1,))
-    with pytest.raises(ValueError, match=r"grip 0: components=\(1,\) is not supported"):
-        Mechanics(body, LinearElastic(E=1e3, nu=0.3, density=1.0), grips=[roller])

@@ -356,7 +356,7 @@ class _Newton(Integrator):
             damp = damp + sys.extra_damping_force(v)
         inertia = m * a
         R = inertia + damp + f_int - f_ext
-        R[sys.held] = 0.0
+        R[sys.held_dofs] = 0.0
         scale = max(sys.norm(f_int), sys.norm(f_ext), sys.norm(inertia), sys.norm(damp))
         return R, scale
 
@@ -410,7 +410,7 @@ class _Newton(Integrator):
             du, its = self._solve(sys, A, -R)
             A.destroy()
             krylov += its
-            du[sys.held] = 0.0
+            du[sys.held_dofs] = 0.0
             trial, R_t, rn_t, scale_t = self._line_search(sys, u_new, du, R, rn, t1, dt)
             stalled = not rn_t < rn
             correction = sys.norm(trial - u_new)
@@ -463,7 +463,7 @@ class ImplicitNewmark(_Newton):
         if extra:
             f = f - sys.extra_damping_force(v)
         a = f / m
-        a[sys.held] = 0.0
+        a[sys.held_dofs] = 0.0
         return a
 
     def _coefficients(self, dt):
@@ -483,7 +483,7 @@ class ImplicitNewmark(_Newton):
     def _finish(self, sys, u_new, dt):
         a, v_new = self._av(sys, u_new, dt)
         sys.apply_grips(None, v_new, sys.t + dt)
-        a[sys.held] = 0.0
+        a[sys.held_dofs] = 0.0
         sys.arr(sys.u)[:] = u_new
         sys.arr(sys.v)[:] = v_new
         self._a = a
@@ -546,7 +546,7 @@ class QuasiStatic(_Newton):
         dof_frag = np.full(len(sys.kin.X), -1, dtype=np.int64)
         dof_frag[dofs.ravel()] = np.repeat(labels, dofs.shape[1])
         held_frag = np.zeros(nfrag, dtype=np.int64)
-        held_frag[dof_frag[sys.held]] = 1
+        held_frag[dof_frag[sys.held_dofs.any(axis=1)]] = 1
         held_frag = sys.comm.allreduce(held_frag, op=MPI.SUM) > 0
         free = np.flatnonzero(~held_frag)
         modes = _fragment_modes(sys.V, dof_frag, free, sys.comm)
@@ -661,7 +661,7 @@ def lanczos_critical_step(sys: Mechanics, iterations: int = 80, tol: float = 1e-
     n_own, d = sys.n_owned, sys.gdim
     dinv = 1.0 / np.sqrt(np.where(sys.mass > 0, sys.mass, np.inf))[:n_own, None]
     dinv = np.broadcast_to(dinv, (n_own, d)).copy()
-    dinv[sys.held[:n_own]] = 0.0
+    dinv[sys.held_dofs[:n_own]] = 0.0
     dinv = dinv.ravel()
     xv, yv = K.createVecs()
     comm = sys.comm

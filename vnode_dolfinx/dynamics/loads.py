@@ -52,8 +52,9 @@ class Grip:
         displacement: ``(gdim,)`` constant offset, or ``(t, X) -> (n, gdim)``.
         velocity: ``(gdim,)`` constant velocity added to a constant displacement
             (``u = displacement + velocity t``); ignored for a callable displacement.
-        components: must stay None (all components): the dynamics holds whole
-            nodes and rejects a component subset with a ValueError.
+        components: the held displacement components (e.g. ``(1,)``: a roller that
+            holds ``u_y`` and lets ``u_x``, ``u_z`` slide), or None for all of them.
+            Components that a grip does not hold keep their dynamics.
     """
 
     where: Callable[[npt.NDArray[np.float64]], npt.ArrayLike]
@@ -82,6 +83,29 @@ class Grip:
         vel = np.zeros(d) if self.velocity is None else np.asarray(self.velocity, float)
         v = np.broadcast_to(vel, (n, d))
         return u0 + t * v, v.copy()
+
+
+def grip_components(grip: Grip, gdim: int, index: int = 0) -> tuple[int, ...]:
+    """The sorted components that ``grip`` (number ``index``) holds in ``gdim``
+    dimensions; ValueError naming the grip for a bad ``components``."""
+    if grip.components is None:
+        return tuple(range(gdim))
+    try:
+        comps = [int(c) for c in grip.components]
+        exact = all(int(c) == c for c in grip.components)
+    except (TypeError, ValueError):
+        comps, exact = [], False
+    if not exact or not comps or len(set(comps)) != len(comps):
+        raise ValueError(
+            f"grip {index}: components={grip.components!r} must be a non-empty tuple of "
+            f"distinct integers in [0, {gdim})"
+        )
+    bad = [c for c in comps if not 0 <= c < gdim]
+    if bad:
+        raise ValueError(
+            f"grip {index}: component {bad[0]} is outside [0, {gdim}) for a {gdim}D body"
+        )
+    return tuple(sorted(comps))
 
 
 def fixed_grip(where: Callable) -> Grip:

@@ -43,7 +43,7 @@ from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
 
 from . import forms as _forms
 from . import mass as _mass
-from .loads import BodyForce, Gravity, Grip
+from .loads import BodyForce, Gravity, Grip, grip_components
 
 __all__ = ["Energy", "Mechanics", "check_dt"]
 
@@ -155,11 +155,7 @@ class Mechanics:
             for i, g in enumerate(grips):
                 if not isinstance(g, Grip):
                     raise ValueError(f"grips must be Grip instances, got {g!r}")
-                if g.components is not None:
-                    raise ValueError(
-                        f"grip {i}: components={g.components!r} is not supported by the "
-                        "dynamics (a grip holds whole nodes, all components)"
-                    )
+                grip_components(g, d, i)
         except ValueError as e:
             err = e
         raise_on_all(comm, err)
@@ -212,8 +208,7 @@ class Mechanics:
         self.num_dofs = V.dofmap.index_map.size_global * d
         self._select_grips(body, V)
         self._zero = dolfinx.fem.Function(V)
-        blocks = np.flatnonzero(self.held).astype(np.int32)
-        self.bcs = [dolfinx.fem.dirichletbc(self._zero, blocks)] if self.grips else []
+        self.bcs = self._grip_bcs(V)
         # body forces per unit volume: assembled with the stiffness weight
         self._bf_forms = []
         vt = ufl.TestFunction(V)
@@ -246,16 +241,34 @@ class Mechanics:
 
     def _select_grips(self, body, V) -> None:
         """Grips hold the real nodes in their region, found again on every mesh: sets
-        ``_grip_sel`` (one array of local node blocks per grip) and ``held (n_blocks,)``."""
+        ``_grip_sel`` (one array of local node blocks per grip), ``_grip_comp`` (one
+        ``(gdim,)`` bool mask of held components per grip), ``held_dofs (n_blocks,
+        gdim)`` (the held components) and ``held (n_blocks,)`` (all components held)."""
         X = self.kin.X
+        d = X.shape[1]
         real = real_node_dofs(body, V)
-        self._grip_sel = []
-        held = np.zeros(len(X), dtype=bool)
-        for g in self.grips:
+        self._grip_sel, self._grip_comp = [], []
+        held_dofs = np.zeros((len(X), d), dtype=bool)
+        for i, g in enumerate(self.grips):
             sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
+            comp = np.zeros(d, dtype=bool)
+            comp[list(grip_components(g, d, i))] = True
             self._grip_sel.append(sel)
-            held[sel] = True
-        self.held = held
+            self._grip_comp.append(comp)
+            held_dofs[np.ix_(sel, comp)] = True
+        self.held_dofs = held_dofs
+        self.held = held_dofs.all(axis=1)
+
+    def _grip_bcs(self, V) -> list:
+        """Dirichlet conditions of the held dofs for the tangent's assembly: whole blocks
+        on ``V``, single components on ``V.sub(c)``."""
+        if not self.grips:
+            return []
+        bcs = [dolfinx.fem.dirichletbc(self._zero, np.flatnonzero(self.held).astype(np.int32))]
+        partial = self.held_dofs & ~self.held[:, None]
+        for c in np.flatnonzero(partial.any(axis=0)):
+            bcs.append(_compat.component_dirichletbc(V, int(c), np.flatnonzero(partial[:, c])))
+        return bcs
 
     def on_topology_change(self, transfer) -> None:
         """Move the state to ``body.mesh`` after a cut (exact copy) and rebuild mass,
@@ -387,27 +400,17 @@ class Mechanics:
         return self.arr(out).copy()
 
     # ------------------------------------------------------------ grips
-    def prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gripped dof blocks and their displacement and velocity at time ``t``."""
-        sel_all, u_all, v_all = [], [], []
-        X = self.kin.X
-        for g, sel in zip(self.grips, self._grip_sel):
-            ug, vg = g.motion(t, X[sel])
-            sel_all.append(sel)
-            u_all.append(ug)
-            v_all.append(vg)
-        if not sel_all:
-            z = np.zeros((0, self.gdim))
-            return np.zeros(0, dtype=np.int64), z, z
-        return np.concatenate(sel_all), np.concatenate(u_all), np.concatenate(v_all)
-
     def apply_grips(self, u: np.ndarray | None, v: np.ndarray | None, t: float) -> None:
-        """Overwrite the gripped rows of ``u`` and ``v`` (in place) with the motion at ``t``."""
-        sel, ug, vg = self.prescribed(t)
-        if u is not None:
-            u[sel] = ug
-        if v is not None:
-            v[sel] = vg
+        """Overwrite the held entries of ``u`` and ``v`` ``(n_blocks, gdim)`` (in place)
+        with the grips' motion at ``t`` (only the components each grip holds)."""
+        X = self.kin.X
+        for g, sel, comp in zip(self.grips, self._grip_sel, self._grip_comp):
+            ug, vg = g.motion(t, X[sel])
+            rows = np.ix_(sel, comp)
+            if u is not None:
+                u[rows] = ug[:, comp]
+            if v is not None:
+                v[rows] = vg[:, comp]
 
     # ------------------------------------------------------------ energy
     def energy(self) -> Energy:

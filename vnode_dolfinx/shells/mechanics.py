@@ -266,6 +266,12 @@ class ShellMechanics(Mechanics):
                     "shells have no membrane plasticity; use "
                     "ShellModel(bending_yield=...) for bending plasticity"
                 )
+            for i, g in enumerate(grips):
+                if getattr(g, "components", None) is not None:
+                    raise ValueError(
+                        f"grip {i}: components={g.components!r}: a shell grip holds whole "
+                        "nodes (all components); component grips are for volumes"
+                    )
         except ValueError as e:
             err = e
         raise_on_all(body.comm, err)
