@@ -343,3 +343,11 @@ def test_orientation_check_names_the_edge_and_cells():
     assert "5" in named.replace("triangles", "").split()
     good = CutBody.from_arrays(MPI.COMM_SELF, *meshgen.sheet_triangles(4))
     assert ShellMechanics(good, MAT, SHELL).num_hinges == 4 * 3 * 2 + 16
+
+
+@pytest.mark.mpi(2)
+def test_component_grips_are_rejected_for_shells():
+    """Shell grips hold whole nodes; a component subset is an error, not ignored."""
+    roller = Grip(lambda X: X[:, 0] < 1e-9, components=(2,))
+    with pytest.raises(ValueError, match=r"grip 0: components=\(2,\): a shell grip holds"):
+        ShellMechanics(make(), MAT, SHELL, grips=[roller])
