@@ -150,6 +150,7 @@ def solve_quasistatic(
     pc: str = "gamg",
     rtol: float = 1e-10,
     max_it: int = 1000,
+    augment: Callable | None = None,
 ) -> QuasiStaticResult:
     """Solve linear elasticity on the current simulation mesh of a cut body.
 
@@ -166,6 +167,11 @@ def solve_quasistatic(
         pc: ``"gamg"`` (default), ``"hypre"`` or ``"lu"`` (direct, MUMPS).
         rtol: relative tolerance of CG.
         max_it: iteration limit.
+        augment: optional hook ``augment(V, A, b, null_vectors) -> (A', b',
+            null_vectors', finish)`` that extends the assembled system with further
+            unknowns (appended after the P1 ones, e.g. crack-tip enrichment); it owns
+            (destroys) its inputs, and ``finish(x', u) -> energy`` writes the P1 part
+            of the solution into ``u``.
 
     Raises:
         ValueError: bad parameters, on every rank, before anything is built.
@@ -261,6 +267,9 @@ def solve_quasistatic(
     near = rigid_body_modes(V)
     A.setNearNullSpace(PETSc.NullSpace().create(vectors=near, comm=comm))
     null_vecs = _fragment_modes(V, dof_frag, free, comm)
+    finish = None
+    if augment is not None:
+        A, b, null_vecs, finish = augment(V, A, b, null_vecs)
     ns = None
     unbalanced = 0.0
     if null_vecs:
@@ -304,9 +313,13 @@ def solve_quasistatic(
     ksp.setOperators(A)
     uh = dolfinx.fem.Function(V, name="displacement")
     with timed("vnode: quasistatic solve", _log) as t:
-        ksp.solve(b, _compat.petsc_vec(uh))
+        x = _compat.petsc_vec(uh) if finish is None else A.createVecRight()
+        ksp.solve(b, x)
         if ns is not None:
-            ns.remove(_compat.petsc_vec(uh))
+            ns.remove(x)
+        if finish is not None:
+            energy = finish(x, uh)
+            x.destroy()
         uh.x.scatter_forward()
     timings["solve"] = t.seconds
     reason, its = ksp.getConvergedReason(), ksp.getIterationNumber()
@@ -314,8 +327,9 @@ def solve_quasistatic(
         raise RuntimeError(
             f"the elasticity solver did not converge (reason {reason}, {its} iterations)"
         )
-    energy_form = _compat.form(0.5 * w * ufl.inner(sigma(uh), eps(uh)) * ufl.dx)
-    energy = comm.allreduce(dolfinx.fem.assemble_scalar(energy_form), op=MPI.SUM)
+    if finish is None:
+        energy_form = _compat.form(0.5 * w * ufl.inner(sigma(uh), eps(uh)) * ufl.dx)
+        energy = comm.allreduce(dolfinx.fem.assemble_scalar(energy_form), op=MPI.SUM)
     ndofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
     for obj in (ksp, A, b, *near, *null_vecs):
         obj.destroy()
