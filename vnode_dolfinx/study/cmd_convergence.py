@@ -6,6 +6,7 @@ PNG plot (error against wall time, one curve per method) into ``--out``. Example
 
     vnode-study convergence --cases sent centre --n 20 40 80 160 --out docs/sif
     vnode-study convergence --cases sent --n 10 20 40 80 --refine 16   # graded meshes
+    vnode-study convergence --cases sent --n 20 40 80 --enrich none tip  # + tip enrichment
     mpirun -n 2 vnode-study convergence --cases sent --n 20 40 --meshes structured
 """
 
@@ -67,6 +68,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "uniform); the same grading for both methods",
     )
     parser.add_argument(
+        "--enrich",
+        nargs="+",
+        default=["none"],
+        metavar="none|tip|R",
+        help="crack-tip enrichments of the embedded curves, one curve each (default none)",
+    )
+    parser.add_argument(
+        "--conforming-enrich",
+        nargs="+",
+        default=["none"],
+        metavar="none|tip|R",
+        help="crack-tip enrichments of the conforming curves (default none: the usual peer)",
+    )
+    parser.add_argument(
         "--growth", type=float, default=1.2, help="graded meshes: size growth per cell (1.2)"
     )
     parser.add_argument("--nu", type=float, default=0.3, help="Poisson's ratio (default 0.3)")
@@ -80,10 +95,13 @@ def run(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
     from .convergence import make_case, run_ladder, write_report
+    from .enrich import parse_enrich
 
     comm = MPI.COMM_WORLD
     panels = []
     try:
+        enrich = [parse_enrich(e) for e in args.enrich]
+        conforming_enrich = [parse_enrich(e) for e in args.conforming_enrich]
         for name in args.cases:
             ratio = args.a_over_w if name == "sent" else args.two_a_over_w
             base = make_case(
@@ -101,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
                 meshes=args.meshes,
                 placements=args.placements,
                 refines=args.refine,
+                enrich=enrich,
+                conforming_enrich=conforming_enrich,
                 repeat=args.repeat,
                 comm=comm,
                 log=lambda s: print(s, file=sys.stderr, flush=True),

@@ -6,6 +6,7 @@ Examples::
     vnode-study sif --edge-crack 0.3 --method conforming --mesh unstructured
     vnode-study sif --crack 0.3 1.0 0.7 1.2 --plane-stress --h 0.01
     vnode-study sif --edge-crack 0.3 --h 0.1 --refine 16      # graded towards the tip
+    vnode-study sif --edge-crack 0.3 --h 0.025 --enrich tip   # crack-tip enrichment
     vnode-study sif --penny 0.15                          # 3D penny-shaped crack
     mpirun -n 2 vnode-study sif --edge-crack 0.5
 
@@ -99,6 +100,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.2,
         help="graded mesh: cell size growth per cell away from a tip (default 1.2)",
     )
+    n.add_argument(
+        "--enrich",
+        default="none",
+        metavar="none|tip|R",
+        help="crack-tip enrichment (2D): none (default, plain P1), tip (Williams branch "
+        "functions at the nodes of the cells holding each tip) or a radius R (also every "
+        "node within R of a tip)",
+    )
     n.add_argument("--seed", type=int, default=0, help="gmsh random seed")
     n.add_argument(
         "--compliance",
@@ -112,8 +121,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def case_from_args(args: argparse.Namespace):
     """The :class:`~vnode_dolfinx.study.plates.SifCase` (2D) or
     :class:`~vnode_dolfinx.study.penny.PennyCase` (3D) of the arguments."""
+    from .enrich import parse_enrich
+
+    enrich = parse_enrich(args.enrich)
     if args.penny is not None:
         from .penny import PennyCase
+
+        if enrich != "none":
+            raise ValueError("--enrich is 2D only (not for the penny crack)")
 
         h = args.h if args.h is not None else args.penny / 6
         return PennyCase(side=args.width, a=args.penny, E=args.E, nu=args.nu, sigma=args.sigma, h=h)
@@ -140,6 +155,7 @@ def case_from_args(args: argparse.Namespace):
         seed=args.seed,
         refine=args.refine,
         growth=args.growth,
+        enrich=enrich,
     )
 
 

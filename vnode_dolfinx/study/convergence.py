@@ -31,6 +31,7 @@ from .plates import SifCase, edge_crack, interior_crack, run_sif
 __all__ = [
     "CASES",
     "curve_label",
+    "enrich_label",
     "equal_time_ratios",
     "error_at",
     "make_case",
@@ -58,10 +59,20 @@ def make_case(name: str, ratio: float | None = None, **kwargs) -> SifCase:
     return SifCase(plate=plate, **kwargs)
 
 
-def curve_label(method: str, mesh: str, placement: str = "mesh", refine: float = 1.0) -> str:
+def enrich_label(enrich) -> str:
+    """``""`` (none), ``"+tip"`` or ``"+r0.02"`` (geometric radius)."""
+    if enrich in (None, "none"):
+        return ""
+    return "+tip" if enrich == "tip" else f"+r{float(enrich):g}"
+
+
+def curve_label(
+    method: str, mesh: str, placement: str = "mesh", refine: float = 1.0, enrich="none"
+) -> str:
     """``"embedded, structured"``, ``"embedded[inside], unstructured"``,
-    ``"conforming, structured, graded 16"``, ..."""
+    ``"conforming, structured, graded 16"``, ``"embedded+tip, structured"``, ..."""
     m = method if (method == "conforming" or placement == "mesh") else f"{method}[{placement}]"
+    m += enrich_label(enrich)
     return f"{m}, {mesh}" + (f", graded {refine:g}" if refine != 1 else "")
 
 
@@ -73,6 +84,8 @@ def run_ladder(
     meshes=("structured", "unstructured"),
     placements=("mesh",),
     refines=(1.0,),
+    enrich=("none",),
+    conforming_enrich=("none",),
     repeat: int = 1,
     comm: MPI.Comm = MPI.COMM_WORLD,
     log=None,
@@ -85,6 +98,9 @@ def run_ladder(
         methods, meshes: which curves.
         placements: tip placements of the embedded method.
         refines: mesh gradings (``SifCase.refine``), the same for both methods.
+        enrich: crack-tip enrichments of the embedded curves (``SifCase.enrich``:
+            ``"none"``, ``"tip"`` or a radius), one curve each.
+        conforming_enrich: the same for the conforming curves.
         repeat: runs per point; the fastest is kept. The curves run interleaved
             (all curves at one size, then the next size).
         log: optional ``callable(str)`` for progress (rank 0).
@@ -95,14 +111,15 @@ def run_ladder(
     W = base.plate.width
     rows = []
     curves = [
-        (refine, mesh, method, placement)
+        (refine, mesh, method, placement, e)
         for refine in refines
         for mesh in meshes
         for method in methods
         for placement in (placements if method == "embedded" else ("mesh",))
+        for e in (enrich if method == "embedded" else conforming_enrich)
     ]
     bases = []
-    for refine, mesh, method, placement in curves:
+    for refine, mesh, method, placement, e in curves:
         c0 = replace(
             base,
             h=W / min(ns),
@@ -110,6 +127,7 @@ def run_ladder(
             method=method,
             tip_placement=placement,
             refine=float(refine),
+            enrich=e,
         )
         run_sif(c0, comm)  # warm-up: JIT, gmsh, imports
         bases.append(c0)
@@ -122,20 +140,23 @@ def run_ladder(
                 r = run_sif(replace(c0, h=W / n), comm)
                 if (i, n) not in best or r.wall_time < best[i, n].wall_time:
                     best[i, n] = r
-    for i, (refine, mesh, method, placement) in enumerate(curves):
-        label = curve_label(method, mesh, placement, refine)
+    for i, (refine, mesh, method, placement, e) in enumerate(curves):
+        label = curve_label(method, mesh, placement, refine, e)
         for n in ns:
             b = best[i, n]
             errs = [t.get("error_K_I", np.nan) for t in b.tips]
+            enr = b.info.get("enrichment", {})
             row = {
                 "curve": label,
                 "method": method,
                 "mesh": mesh,
                 "tip_placement": placement,
                 "refine": float(refine),
+                "enrich": str(e),
                 "n": int(n),
                 "h": W / n,
-                "dofs": b.num_dofs,
+                "dofs": b.num_dofs + enr.get("enrichment_dofs", 0),
+                "enrichment_dofs": enr.get("enrichment_dofs", 0),
                 "wall_time": b.wall_time,
                 "solve_time": b.timings["solve"],
                 "mesh_time": b.timings["mesh_generation"],
@@ -200,35 +221,58 @@ def error_at(rows: Sequence[dict], wall_time: float) -> float:
     return float(np.exp(e[i1] + slope * (x - t[i1])))
 
 
+def _peers(rows: Sequence[dict]) -> list[tuple[str, str]]:
+    """``(embedded curve, conforming curve)`` pairs to compare: same mesh kind and
+    grading, tip placement ``"mesh"``; every embedded curve against the plain
+    conforming one, and an enriched embedded curve also against the conforming curve
+    with the same enrichment."""
+    info = {}
+    for r in rows:
+        info.setdefault(
+            r["curve"],
+            (
+                r["method"],
+                r["mesh"],
+                r.get("refine", 1.0),
+                r["tip_placement"],
+                r.get("enrich", "none"),
+            ),
+        )
+    pairs = []
+    for ce, (m, mesh, ref, _, e) in info.items():
+        if m != "embedded" or info[ce][3] != "mesh":
+            continue
+        for cc, (m2, mesh2, ref2, _, e2) in info.items():
+            if m2 == "conforming" and mesh2 == mesh and ref2 == ref and e2 in ("none", e):
+                pairs.append((ce, cc))
+    return pairs
+
+
 def equal_time_ratios(
     rows: Sequence[dict], min_error: float = 0.005
-) -> dict[str, list[tuple[float, float]]]:
-    """Embedded against conforming at equal run time: for each conforming curve, the
-    embedded curve on the same mesh kind and grading, evaluated (:func:`error_at`) at
-    the run time of each conforming ladder point whose error is at least ``min_error``
-    (default 0.5 %, the accuracy of the handbook formulas: smaller errors against them
-    mean nothing).
+) -> dict[tuple[str, str], list[tuple[float, float]]]:
+    """Embedded against conforming at equal run time: for each pair of
+    :func:`_peers`, the embedded curve evaluated (:func:`error_at`) at the run time
+    of each conforming ladder point whose error is at least ``min_error`` (default
+    0.5 %, the accuracy of the handbook formulas: smaller errors against them mean
+    nothing).
 
     Returns:
-        ``{embedded curve: [(wall time, embedded error / conforming error), ...]}``.
+        ``{(embedded curve, conforming curve): [(wall time, embedded error /
+        conforming error), ...]}``.
     """
     out = {}
-    for r in rows:
-        if r["method"] != "conforming" or r["error"] < min_error:
+    for ce, cc in _peers(rows):
+        emb = [q for q in rows if q["curve"] == ce]
+        if len(emb) < 2:
             continue
-        emb = [
-            q
-            for q in rows
-            if q["method"] == "embedded"
-            and q["mesh"] == r["mesh"]
-            and q.get("refine", 1.0) == r.get("refine", 1.0)
-            and q["tip_placement"] == "mesh"
+        pts = [
+            (r["wall_time"], error_at(emb, r["wall_time"]) / r["error"])
+            for r in rows
+            if r["curve"] == cc and r["error"] >= min_error
         ]
-        if len(emb) >= 2:
-            label = emb[0]["curve"]
-            out.setdefault(label, []).append(
-                (r["wall_time"], error_at(emb, r["wall_time"]) / r["error"])
-            )
+        if pts:
+            out[ce, cc] = pts
     return out
 
 
@@ -270,27 +314,24 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
             )
         buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
     pairs = {}
-    for r in rows:
-        if r["method"] == "embedded" and r["tip_placement"] == "mesh":
+    for ce, cc in _peers(rows):
+        for r in rows:
+            if r["curve"] != ce:
+                continue
             for q in rows:
-                if (
-                    q["method"] == "conforming"
-                    and q["mesh"] == r["mesh"]
-                    and q["n"] == r["n"]
-                    and q.get("refine", 1.0) == r.get("refine", 1.0)
-                ):
-                    pairs.setdefault(r["curve"], []).append((r, q))
+                if q["curve"] == cc and q["n"] == r["n"]:
+                    pairs.setdefault((ce, cc), []).append((r, q))
     if pairs:
         buf.write(
             "\nAt equal n, embedded over conforming: error ratio / run time ratio per "
             "ladder point:\n\n"
         )
-        for label, pp in pairs.items():
+        for (ce, cc), pp in pairs.items():
             txt = ", ".join(
                 f"n={r['n']}: {r['error'] / q['error']:.2f} / {r['wall_time'] / q['wall_time']:.2f}"
                 for r, q in pp
             )
-            buf.write(f"- {label}: {txt}\n")
+            buf.write(f"- {ce} / {cc}: {txt}\n")
     ratios = equal_time_ratios(rows)
     if ratios:
         buf.write(
@@ -298,69 +339,88 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
             "interpolated (log-log) at the run time of each conforming point with an "
             "error of at least 0.5 % (< 1: the embedded crack is more accurate):\n\n"
         )
-        for label, pts in ratios.items():
+        for (ce, cc), pts in ratios.items():
             txt = ", ".join(f"{v:.2f} at {t:.2f} s" for t, v in pts)
             med = float(np.median([v for _, v in pts]))
-            buf.write(f"- {label}: {txt} (median {med:.2f})\n")
+            buf.write(f"- {ce} / {cc}: {txt} (median {med:.2f})\n")
     return buf.getvalue()
 
 
+def _style(r: dict) -> tuple[str, str, str]:
+    """Colour, marker and line style of a curve: colour by method and enrichment,
+    line by mesh kind."""
+    e = r.get("enrich", "none")
+    if r["method"] == "embedded":
+        color = {"none": "tab:blue", "tip": "tab:green"}.get(e, "tab:purple")
+        marker = "o"
+    else:
+        color = {"none": "tab:red", "tip": "tab:orange"}.get(e, "tab:brown")
+        marker = "s"
+    if r["tip_placement"] != "mesh":
+        color = "tab:cyan"
+    return color, marker, "-" if r["mesh"] == "structured" else "--"
+
+
 def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
-    """Log-log plot of error against wall time, one panel per case, one curve each."""
+    """Log-log plot of error against wall time: one row of panels per case, one
+    panel per mesh grading, one curve per method, mesh kind and enrichment."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(5.2 * len(panels), 4.2))
+    grid = []
+    for title, rows in panels:
+        refs = list(dict.fromkeys(r.get("refine", 1.0) for r in rows))
+        grid.append(
+            [(title, ref, [r for r in rows if r.get("refine", 1.0) == ref]) for ref in refs]
+        )
+    ncol = max(len(g) for g in grid)
+    fig = Figure(figsize=(5.4 * ncol, 4.4 * len(grid)))
     FigureCanvasAgg(fig)
-    styles = {"embedded": ("tab:blue", "o"), "conforming": ("tab:red", "s")}
-    for i, (title, rows) in enumerate(panels):
-        ax = fig.add_subplot(1, len(panels), i + 1)
-        for label in dict.fromkeys(r["curve"] for r in rows):
-            rr = sorted((r for r in rows if r["curve"] == label), key=lambda r: r["wall_time"])
-            color, marker = styles.get(rr[0]["method"], ("k", "x"))
-            ls = "-" if rr[0]["mesh"] == "structured" else "--"
-            if rr[0].get("refine", 1.0) != 1.0:
-                marker = "^" if rr[0]["method"] == "embedded" else "D"
-                color = "tab:green" if rr[0]["method"] == "embedded" else "tab:orange"
-            if rr[0]["tip_placement"] != "mesh":
-                color = "tab:cyan"
-            ax.loglog(
-                [r["wall_time"] for r in rr],
-                [max(r["error"], 1e-5) for r in rr],
-                ls=ls,
-                marker=marker,
-                color=color,
-                label=label,
-            )
-        # below about 0.5 % the handbook formulas themselves are not more accurate
-        ylim = ax.get_ylim()
-        if ylim[0] < 0.005:
-            ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
-            ax.set_ylim(ylim)
-            ax.annotate(
-                "below the handbook's accuracy (0.5 %)",
-                (0.99, 0.0045),
-                xycoords=("axes fraction", "data"),
-                fontsize=7,
-                color="0.4",
-                ha="right",
-                va="top",
-            )
-        for tol in (0.02, 0.01):
-            ax.axhline(tol, color="0.6", lw=0.8, ls=":")
-            ax.annotate(
-                f"{100 * tol:g} %",
-                (0.01, tol),
-                xycoords=("axes fraction", "data"),
-                fontsize=7,
-                color="0.4",
-                va="bottom",
-            )
-        ax.set_xlabel("wall time [s]")
-        ax.set_ylabel("|K_I / K_ref - 1|")
-        ax.set_title(title, fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6.5, loc="lower left")
+    for i, row_panels in enumerate(grid):
+        for j, (title, ref, rows) in enumerate(row_panels):
+            ax = fig.add_subplot(len(grid), ncol, i * ncol + j + 1)
+            for label in dict.fromkeys(r["curve"] for r in rows):
+                rr = sorted((r for r in rows if r["curve"] == label), key=lambda r: r["wall_time"])
+                color, marker, ls = _style(rr[0])
+                ax.loglog(
+                    [r["wall_time"] for r in rr],
+                    [max(r["error"], 1e-5) for r in rr],
+                    ls=ls,
+                    marker=marker,
+                    color=color,
+                    label=label,
+                    ms=4,
+                )
+            # below about 0.5 % the handbook formulas themselves are not more accurate
+            ylim = ax.get_ylim()
+            if ylim[0] < 0.005:
+                ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
+                ax.set_ylim(ylim)
+                ax.annotate(
+                    "below the handbook's accuracy (0.5 %)",
+                    (0.99, 0.0045),
+                    xycoords=("axes fraction", "data"),
+                    fontsize=7,
+                    color="0.4",
+                    ha="right",
+                    va="top",
+                )
+            for tol in (0.02, 0.01):
+                ax.axhline(tol, color="0.6", lw=0.8, ls=":")
+                ax.annotate(
+                    f"{100 * tol:g} %",
+                    (0.01, tol),
+                    xycoords=("axes fraction", "data"),
+                    fontsize=7,
+                    color="0.4",
+                    va="bottom",
+                )
+            ax.set_xlabel("wall time [s]")
+            ax.set_ylabel("|K_I / K_ref - 1|")
+            grading = "uniform" if ref == 1 else f"graded {ref:g}"
+            ax.set_title(f"{title}, {grading}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=6, loc="lower left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(str(path), dpi=110)

@@ -48,6 +48,8 @@ import numpy.typing as npt
 
 from vnode_dolfinx._log import get_logger
 
+from .enrich import TipEnrichment, check_enrich, parse_enrich
+
 __all__ = [
     "CrackedPlate",
     "SifCase",
@@ -215,6 +217,9 @@ class SifCase:
             tip and grows by ``growth`` per cell up to ``h`` (1: a uniform mesh).
             The same grading for both methods and both mesh kinds.
         growth: growth factor of the graded cell size, > 1.
+        enrich: crack-tip enrichment of the solve (:mod:`~vnode_dolfinx.study.enrich`):
+            ``"none"``, ``"tip"`` (the nodes of the cells holding each tip) or a
+            radius ``r_e`` [m] (also every node within ``r_e`` of a tip).
     """
 
     plate: CrackedPlate
@@ -232,6 +237,7 @@ class SifCase:
     extra_tips: tuple[float, ...] = ()
     refine: float = 1.0
     growth: float = 1.2
+    enrich: str | float = "none"
 
     @property
     def tip_h(self) -> float:
@@ -316,6 +322,7 @@ def check_case(case: SifCase) -> None:
         raise ValueError(f"the domain radius must be positive, got {case.radius!r}")
     for r in tips:
         R = _auto_radius(p, np.asarray(r, dtype=np.float64))
+        check_enrich(case.enrich, R, None if p.edge else 0.5 * p.length)
         if case.radius is not None and case.radius > 2 * R * (1 + 1e-12):
             raise ValueError(
                 f"the domain radius {case.radius:g} at tip {tuple(r)} reaches "
@@ -808,8 +815,18 @@ def _build_body(comm: MPI.Comm, case: SifCase):
     return body, tips, {"split_nodes": comm.bcast(nsplit, root=0), "mesh_generation": t_mesh}
 
 
-def solve_plate(body, case: SifCase):
-    """Remote tension ``sigma`` on the top and bottom sides, direct solver."""
+def solve_plate(body, case: SifCase, tips=None):
+    """Remote tension ``sigma`` on the top and bottom sides, direct solver.
+
+    Args:
+        body, case: the cut plate and its case.
+        tips: ``[(tip (2,), direction (2,)), ...]`` the discrete tips, needed when
+            ``case.enrich`` is not ``"none"``.
+
+    Returns:
+        The :class:`~vnode_dolfinx.bridge.quasistatic.QuasiStaticResult` and the
+        :class:`~vnode_dolfinx.study.enrich.TipEnrichment` (or None).
+    """
     from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 
     H = case.plate.height
@@ -817,9 +834,24 @@ def solve_plate(body, case: SifCase):
         Traction(lambda p: np.isclose(p[1], H), [0.0, case.sigma]),
         Traction(lambda p: np.isclose(p[1], 0.0), [0.0, -case.sigma]),
     ]
-    return solve_quasistatic(
-        body, case.E, case.nu, grips=[], tractions=tr, plane_stress=case.plane_stress, pc="lu"
+    enr = []
+
+    def augment(V, A, b, null_vecs):
+        e = TipEnrichment(body, V, tips, case.enrich, case.E, case.nu, case.plane_stress)
+        enr.append(e)
+        return e.augment(V, A, b, null_vecs)
+
+    res = solve_quasistatic(
+        body,
+        case.E,
+        case.nu,
+        grips=[],
+        tractions=tr,
+        plane_stress=case.plane_stress,
+        pc="lu",
+        augment=None if parse_enrich(case.enrich) == "none" else augment,
     )
+    return res, (enr[0] if enr else None)
 
 
 def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
@@ -851,20 +883,22 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     t0 = time.perf_counter()
     body, tips, built = _build_body(comm, case)
     t1 = time.perf_counter()
-    res = solve_plate(body, case)
-    t2 = time.perf_counter()
     plate = case.plate
     want = plate.tips()
+    discrete = [(q, dd) for q, (_, dd) in zip(tips, want)]
+    res, enr = solve_plate(body, case, discrete)
+    t2 = time.perf_counter()
     radii = [case.radius or _auto_radius(plate, q) for q, _ in want]
     kt = interaction_integral(
         body,
         res.u,
-        [(q, dd) for q, (_, dd) in zip(tips, want)],
+        discrete,
         case.E,
         case.nu,
         plane_stress=case.plane_stress,
         radius=radii,
         inner=case.inner,
+        enrichment=enr,
     )
     t3 = time.perf_counter()
     timings = {
@@ -905,6 +939,7 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
         "iterations": res.iterations,
         "free_fragments": len(res.free_fragments),
         "unbalanced_load": res.unbalanced_load,
+        "enrichment": {"enrich": "none"} if enr is None else enr.info,
     }
     return SifResult(
         case=case,
@@ -941,6 +976,7 @@ def compliance_G(
         plate = replace(p, p1=p1)
         c = replace(case, plate=plate, extra_tips=(L - dl, L, L + dl))
         check_case(c)
-        body, _, _ = _build_body(comm, c)
-        energies.append(solve_plate(body, c).energy)
+        body, disc, _ = _build_body(comm, c)
+        tips = [(q, dd) for q, (_, dd) in zip(disc, c.plate.tips())]
+        energies.append(solve_plate(body, c, tips)[0].energy)
     return {"G": (energies[1] - energies[0]) / (2 * dl), "delta": dl, "energies": energies}

@@ -62,6 +62,7 @@ __all__ = [
     "front_interaction_integral",
     "interaction_integral",
     "material_quadrature",
+    "material_simplices",
     "penny_K",
     "q_function",
     "sent_F",
@@ -261,18 +262,17 @@ class MaterialQuadrature:
     centroid: Array
 
 
-def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadrature:
-    """Quadrature over the material part of simulation cells, exact for the material
-    geometry: the rule of :func:`simplex_rule` on the whole cell when it is uncut, and
-    on every material sub-simplex of a replica of a cut cell.
+def material_simplices(body, cells: npt.ArrayLike) -> tuple[Array, npt.NDArray[np.int64]]:
+    """The material of simulation cells as simplices: the whole cell when it is uncut,
+    else every material sub-simplex of the replica (the core's sub-simplex tables).
 
     Args:
         body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
         cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
-        n: points per direction of the rule on each (sub-)simplex.
 
     Returns:
-        The quadrature (rank-local).
+        ``simplices (S, k, gdim)`` (corner positions) and ``owner (S,)``, the position
+        in ``cells`` of the cell each simplex belongs to.
     """
     cells = np.asarray(cells, dtype=np.int32)
     topo = body.topology
@@ -283,27 +283,40 @@ def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadr
     pcell = topo.cell_parent[rep]
     bits = topo.cell_material[rep]
     gdim = parent.gdim
-    bary, wref = simplex_rule(k - 1, n)
-    m = len(cells)
     whole = bits == tab.full_sub
     cut = np.flatnonzero(~whole)
-    # uncut cells: the cell itself
     iw = np.flatnonzero(whole)
-    sx = parent.x[parent.cells[pcell[iw]]][:, None]  # (mw, 1, k, gdim)
-    sm = np.ones((len(iw), 1))
-    so = iw
+    sx = parent.x[parent.cells[pcell[iw]]]  # (mw, k, gdim)
     if len(cut):
         pts = sub_simplex_points(parent, body.state, pcell[cut])  # (mc, npts, gdim)
         sub = pts[:, tab.sub_points, :]  # (mc, nsub, k, gdim)
-        mask = ((bits[cut, None] >> np.arange(tab.n_sub)) & 1).astype(np.float64)
+        mask = ((bits[cut, None] >> np.arange(tab.n_sub)) & 1) > 0
     else:
         sub = np.zeros((0, tab.n_sub, k, gdim))
-        mask = np.zeros((0, tab.n_sub))
-    # (simplex, owner) pairs with material
-    simp = np.concatenate([sx.reshape(-1, k, gdim), sub.reshape(-1, k, gdim)])
-    own = np.concatenate([so, np.repeat(cut, tab.n_sub)])
-    keep = np.concatenate([sm.ravel(), mask.ravel()]) > 0
-    simp, own = simp[keep], own[keep]
+        mask = np.zeros((0, tab.n_sub), dtype=bool)
+    simp = np.concatenate([sx, sub[mask]])
+    own = np.concatenate([iw, np.repeat(cut, tab.n_sub)[mask.ravel()]])
+    return simp, own
+
+
+def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadrature:
+    """Quadrature over the material part of simulation cells, exact for the material
+    geometry: the rule of :func:`simplex_rule` on every simplex of
+    :func:`material_simplices`.
+
+    Args:
+        body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
+        cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
+        n: points per direction of the rule on each (sub-)simplex.
+
+    Returns:
+        The quadrature (rank-local).
+    """
+    cells = np.asarray(cells, dtype=np.int32)
+    simp, own = material_simplices(body, cells)
+    k, gdim = simp.shape[1], simp.shape[2]
+    bary, wref = simplex_rule(k - 1, n)
+    m = len(cells)
     d = simp[:, 1:, :] - simp[:, :1, :]
     det = np.abs(np.linalg.det(d))
     qp = np.einsum("qk,skd->sqd", bary, simp)
@@ -464,6 +477,7 @@ def _domain_terms(
     nu: float,
     plane_stress: bool,
     qfun,
+    extra_grad: Array | None = None,
 ) -> tuple[Array, int]:
     """Local sums of the interaction integrals (modes I, II) and J at one tip/station.
 
@@ -472,6 +486,8 @@ def _domain_terms(
         Q: the quadrature.
         R: ``(gdim, gdim)`` tip frame; origin: ``(gdim,)`` the tip.
         qfun: ``xi (P, gdim) -> (q (P,), grad q (P, gdim))`` in the tip frame.
+        extra_grad: ``(P, gdim, gdim)`` a displacement gradient added at each point
+            of ``Q`` (the crack-tip enrichment), or None.
 
     Returns:
         ``(3,)`` local sums ``[I_1, I_2, J]`` (not yet normalised), and the number of
@@ -486,16 +502,22 @@ def _domain_terms(
     own = Q.owner[act]
     xi, dq, w = xi[act], dq[act], Q.weights[act]
     xi_ref = ((Q.centroid - origin) @ R.T)[own]
-    gc = np.einsum("ia,mab,jb->mij", R, F.grad, R)  # local frame, per cell
-    sc = np.einsum("ia,mab,jb->mij", R, F.sigma, R)
+    if extra_grad is None:
+        gc = np.einsum("ia,mab,jb->mij", R, F.grad, R)[own]  # local frame, per point
+        sc = np.einsum("ia,mab,jb->mij", R, F.sigma, R)[own]
+    else:
+        mu, lam = _lame(E, nu, plane_stress, gdim)
+        g = F.grad[own] + extra_grad[act]
+        gc = np.einsum("ia,mab,jb->mij", R, g, R)
+        sc = _hooke(gc, mu, lam)[1]
     out = np.zeros(3)
     # J: (sigma_ij u_i,1 - W delta_1j) q_,j
     Wd = 0.5 * np.einsum("mij,mij->m", sc, 0.5 * (gc + np.swapaxes(gc, 1, 2)))
     jv = np.einsum("mij,mi->mj", sc, gc[:, :, 0])
     jv[:, 0] -= Wd
-    out[2] = np.einsum("pj,pj,p->", jv[own], dq, w)
+    out[2] = np.einsum("pj,pj,p->", jv, dq, w)
     th = _branch_angle(xi, xi_ref)
-    s, g1 = sc[own], gc[own][:, :, 0]
+    s, g1 = sc, gc[:, :, 0]
     for k, mode in enumerate((1, 2)):
         _, ga, sa = williams_fields(xi, mode, E, nu, plane_stress, theta=th, gdim=gdim)
         ea = 0.5 * (ga + np.swapaxes(ga, -1, -2))
@@ -517,6 +539,7 @@ def interaction_integral(
     radius: float | Sequence[float],
     inner: float = 0.3,
     n_quad: int = 3,
+    enrichment=None,
 ) -> list[TipResult]:
     """K_I, K_II and J at 2D crack tips from the domain interaction integral
     (collective).
@@ -531,6 +554,8 @@ def interaction_integral(
             disc must hold only this tip's crack and no outer boundary.
         inner: ``q`` is 1 inside ``inner * R`` and ramps to 0 at ``R``.
         n_quad: points per direction of the rule on each material sub-simplex.
+        enrichment: the :class:`~vnode_dolfinx.study.enrich.TipEnrichment` of the
+            solve, whose branch-function gradients are added to ``grad u``, or None.
 
     Returns:
         One :class:`TipResult` per tip, equal on every rank.
@@ -564,7 +589,10 @@ def interaction_integral(
                 dq = np.where(r[..., None] > 0, dqr[..., None] * xi / r[..., None], 0.0)
             return q, dq
 
-        loc, ncell = _domain_terms(F, Q, Rm, tip, E, nu, plane_stress, qfun)
+        extra = None
+        if enrichment is not None:
+            extra = enrichment.point_gradients(Q.cells, Q.points, Q.owner, Q.centroid)
+        loc, ncell = _domain_terms(F, Q, Rm, tip, E, nu, plane_stress, qfun, extra)
         tot = comm.allreduce(loc, op=MPI.SUM)
         ncell = comm.allreduce(ncell, op=MPI.SUM)
         KI, KII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1]
