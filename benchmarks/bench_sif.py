@@ -1,22 +1,26 @@
 """Stress intensity factors: error against run time, embedded cracks vs conforming meshes.
 
 Ladders of mesh sizes ``h = W/n`` on the single edge notch plate (a/W = 0.3, H = 2W,
-plane strain; Tada's K_I as the reference) for both methods on the same mesh kind,
-uniform and graded towards the tip (``refine = 16``: cells of h/16 at the tip, the
-same grading for both), side by side in one run (one untimed warm-up per curve; the
-curves run interleaved per size, fastest of ``repeat`` runs). Records, per mesh kind
-and grading (``<tag>`` = ``structured``, ``structured_graded``, ...):
+plane strain; Tada's K_I as the reference) for three curves on the same mesh kind:
+the embedded crack with crack-tip enrichment (``enrich="tip"``), the plain embedded
+crack and the plain conforming mesh (the usual peer), uniform and graded towards the
+tip (``refine = 16``: cells of h/16 at the tip, the same grading for all), side by
+side in one run (one untimed warm-up per curve; the curves run interleaved per size,
+fastest of ``repeat`` runs). Records, per mesh kind and grading (``<tag>`` =
+``structured``, ``structured_graded``, ...), for ``<m>`` = ``enriched`` (the
+enriched embedded crack) and ``plain`` (the plain one), each against the conforming
+mesh:
 
-1. ``sif_time_to_2pct_<tag>``: value = wall time at which the embedded method reaches
+1. ``sif_<m>_time_to_2pct_<tag>``: value = wall time at which the embedded method reaches
    2 % error in K_I, baseline = the same for the conforming mesh (log-log
    interpolation between ladder points, extrapolation from the last two when not
    reached). Target: ratio <= 1 (the issue's goal).
-2. ``sif_error_at_equal_time_<tag>``: value = embedded |error| at the run time of the
+2. ``sif_<m>_error_at_equal_time_<tag>``: value = embedded |error| at the run time of the
    conforming mesh's finest point with an error of at least 0.5 % (below it the
    handbook formula is not more accurate; log-log interpolation on the embedded
    curve), baseline = the conforming |error| there. Target: ratio <= 1 (at equal run time the
    embedded method is at least as accurate).
-3. ``sif_error_finest_<tag>``: value = embedded |error| at the finest mesh, baseline =
+3. ``sif_<m>_error_finest_<tag>``: value = embedded |error| at the finest mesh, baseline =
    conforming |error| there (informative; equal n, not equal time).
 
 ``params`` hold the whole ladder (n, dofs, wall time, K_I, error per method).
@@ -77,55 +81,61 @@ def main() -> None:
             methods=("embedded", "conforming"),
             meshes=(mesh,),
             refines=(refine,),
+            enrich=("tip", "none"),
             repeat=1 if args.quick else 3,
             comm=comm,
         )
-        emb = [r for r in rows if r["method"] == "embedded"]
         con = [r for r in rows if r["method"] == "conforming"]
+        curves = {
+            "enriched": [r for r in rows if r["method"] == "embedded" and r["enrich"] == "tip"],
+            "plain": [r for r in rows if r["method"] == "embedded" and r["enrich"] == "none"],
+        }
         ladder = {
             m: [{k: r[k] for k in ("n", "dofs", "wall_time", "K_I", "signed_error")} for r in rr]
-            for m, rr in (("embedded", emb), ("conforming", con))
+            for m, rr in (*curves.items(), ("conforming", con))
         }
         params = {
             "case": "SENT a/W = 0.3, H = 2W, plane strain",
             "mesh": mesh,
             "refine": refine,
             "n": ns,
-            "K_ref": emb[0]["K_ref"],
+            "K_ref": con[0]["K_ref"],
             "ladder": ladder,
         }
-        emit(
-            f"sif_time_to_2pct_{tag}",
-            value=time_to(emb, 0.02),
-            baseline=time_to(con, 0.02),
-            target=1.0,
-            params=params,
-            notes="value: wall time [s] at which the embedded crack reaches 2 % error in "
-            "K_I; baseline: the same for the conforming crack mesh",
-        )
         # the finest conforming point still above the handbook's accuracy (0.5 %)
         ref = ([r for r in con if r["error"] >= 0.005] or con[:1])[-1]
         t_ref = ref["wall_time"]
-        emit(
-            f"sif_error_at_equal_time_{tag}",
-            value=error_at(emb, t_ref),
-            baseline=ref["error"],
-            target=1.0,
-            unit="1",
-            params={**params, "wall_time": t_ref},
-            notes=f"value: embedded |K_I error| at the conforming mesh's run time at n = "
-            f"{ref['n']} ({t_ref:.3g} s, its finest point with an error >= 0.5 %, the "
-            "handbook's accuracy); baseline: conforming |error| there",
-        )
-        emit(
-            f"sif_error_finest_{tag}",
-            value=emb[-1]["error"],
-            baseline=con[-1]["error"],
-            target=1.5,
-            unit="1",
-            params=params,
-            notes=f"value: embedded |K_I error| at n = {ns[-1]}; baseline: conforming",
-        )
+        for m, emb in curves.items():
+            what = "enriched embedded" if m == "enriched" else "plain embedded"
+            emit(
+                f"sif_{m}_time_to_2pct_{tag}",
+                value=time_to(emb, 0.02),
+                baseline=time_to(con, 0.02),
+                target=1.0,
+                params=params,
+                notes=f"value: wall time [s] at which the {what} crack reaches 2 % error "
+                "in K_I; baseline: the same for the conforming crack mesh",
+            )
+            emit(
+                f"sif_{m}_error_at_equal_time_{tag}",
+                value=error_at(emb, t_ref),
+                baseline=ref["error"],
+                target=1.0,
+                unit="1",
+                params={**params, "wall_time": t_ref},
+                notes=f"value: {what} |K_I error| at the conforming mesh's run time at "
+                f"n = {ref['n']} ({t_ref:.3g} s, its finest point with an error >= 0.5 %, "
+                "the handbook's accuracy); baseline: conforming |error| there",
+            )
+            emit(
+                f"sif_{m}_error_finest_{tag}",
+                value=emb[-1]["error"],
+                baseline=con[-1]["error"],
+                target=1.5,
+                unit="1",
+                params=params,
+                notes=f"value: {what} |K_I error| at n = {ns[-1]}; baseline: conforming",
+            )
 
 
 if __name__ == "__main__":
