@@ -37,6 +37,7 @@ node list, function ``k``, component ``c``: ``N_s + offset_t + 8 j + 2 k + c``.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 from mpi4py import MPI
@@ -201,7 +202,9 @@ class TipEnrichment:
         nodes: per tip, ``(n_t,)`` sorted global dof blocks of the enriched nodes.
         num_dofs: number of enrichment unknowns (``8 sum n_t``).
         coefficients: after the solve, ``(num_dofs,)`` the ``b_ik`` (every rank).
-        info: numbers for the report (nodes per tip, residual).
+        info: numbers for the report (enriched and dropped nodes per tip, unknowns,
+            ``build_time`` (selection, quadrature, blocks) and ``augment_time``
+            (the combined matrix) [s], the solve's ``relative_residual``).
     """
 
     def __init__(
@@ -218,6 +221,7 @@ class TipEnrichment:
     ):
         from vnode_dolfinx.bridge._mpi import raise_on_all
 
+        t0 = time.perf_counter()
         comm = body.comm
         self.comm = comm
         self.body = body
@@ -272,6 +276,7 @@ class TipEnrichment:
             "enriched_nodes": [int(len(n)) for n in self.nodes],
             "dropped_nodes": dropped,
             "enrichment_dofs": self.num_dofs,
+            "build_time": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX),
         }
 
     # ----------------------------------------------------------- geometry
@@ -431,6 +436,7 @@ class TipEnrichment:
         """
         from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
 
+        t0 = time.perf_counter()
         comm = self.comm
         last = comm.size - 1
         rs, re = A.getOwnershipRange()
@@ -460,11 +466,11 @@ class TipEnrichment:
         N = self.N_s + self.num_dofs
         r_recv = recv[:, 0].astype(np.int64)
         lrow = np.where(r_recv >= self.N_s, r_recv - self.N_s + nloc, r_recv - rs)
-        rows = np.concatenate([np.repeat(np.arange(nloc), np.diff(ai)), lrow])
-        cols = np.concatenate([np.asarray(aj, dtype=np.int64), recv[:, 1].astype(np.int64)])
-        vals = np.concatenate([np.asarray(av), recv[:, 2]])
-        C = sp.csr_matrix((vals, (rows, cols)), shape=(n_new, N))
-        C.sum_duplicates()
+        # the dolfinx rows as they are (padded with the empty enrichment rows), plus
+        # the few enrichment entries
+        indptr = np.concatenate([ai, np.full(n_new - nloc, ai[-1], dtype=ai.dtype)])
+        C = sp.csr_matrix((av, aj, indptr), shape=(n_new, N))
+        C = C + sp.csr_matrix((recv[:, 2], (lrow, recv[:, 1].astype(np.int64))), shape=(n_new, N))
         C.sort_indices()
         M = PETSc.Mat().createAIJ(
             size=((n_new, N), (n_new, N)),
@@ -487,6 +493,7 @@ class TipEnrichment:
         nulls = [widen(v) for v in null_vecs]
         for obj in (A, b, *null_vecs):
             obj.destroy()
+        self.info["augment_time"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
 
         def finish(x: PETSc.Vec, uh) -> float:
             arr = x.array_r
