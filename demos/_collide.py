@@ -8,7 +8,8 @@ steps and writes a JSON summary; the pieces here are that common loop.
 - :func:`parse_args`: the demos' command line (``--steps``, ``--every``, ``--quick``,
   ``--out``).
 - :func:`output_dir`, :func:`throw`: the output directory; the initial velocity.
-- :func:`ground_scene`: the scene (gravity, a frictional ground plane, self-collision).
+- :func:`ground_scene`: the scene (gravity, a frictional ground plane, self-collision
+  with the saved surface checked for intersections after every step).
 - :func:`run_frames`: step the scene, recording a frame every ``every`` steps.
 - :func:`collision_summary`, :func:`finish`: the summary's collision figures; write it.
 """
@@ -102,9 +103,9 @@ def frame_record(scene, collider, out: Path, index: int, title: str, bounds) -> 
 
 def ground_scene(body, material, thickness: float, cuts=()):
     """``(scene, collider)``: ``body`` of ``material`` under gravity above a frictional
-    ground plane z = 0, with self-collision at proximity ``thickness`` [m] and the
-    scheduled ``cuts``."""
-    collider = SelfCollider(thickness=thickness)
+    ground plane z = 0, with self-collision at proximity ``thickness`` [m] (its saved
+    surface checked with the exact test after every step) and the scheduled ``cuts``."""
+    collider = SelfCollider(thickness=thickness, check=True)
     scene = Scene(
         body,
         material,
@@ -131,9 +132,12 @@ def run_frames(scene, collider, args, label: str, bounds) -> list[dict]:
 
 def collision_summary(name: str, scene, collider, args, frames: list[dict], **extra) -> dict:
     """The demo's summary: its name, ranks, steps, end time, surface size, ``extra``,
-    the frames and the collision figures (steps with impulses, repulsions, impact
-    zones; whether every step was collision free; time; gathered bytes)."""
+    the frames and the collision figures: intersecting pairs of the saved surface, the
+    most at a frame and at any step (the exact check after every step); steps with
+    ignored faces, impulses, repulsions, impact zones; faces moved by the crack offset;
+    whether every step was collision free; time; gathered bytes."""
     hist = collider.stats.history
+    per_step = [h["intersections"] for h in hist]
     return {
         "demo": name,
         "ranks": scene.body.comm.size,
@@ -143,6 +147,10 @@ def collision_summary(name: str, scene, collider, args, frames: list[dict], **ex
         **extra,
         "frames": frames,
         "max_intersections": max(f["intersections"] for f in frames),
+        "max_intersections_any_step": max(per_step),
+        "steps_with_intersections": sum(n != 0 for n in per_step),
+        "steps_with_ignored": sum(h["ignored_start"] > 0 for h in hist),
+        "crack_offset_faces": sum(h["offset_faces"] for h in hist),
         "steps_with_impulses": sum(h["ccd_pairs"] > 0 for h in hist),
         "steps_with_repulsions": sum(h["proximity"] > 0 for h in hist),
         "steps_with_zones": sum(h["zones"] > 0 for h in hist),

@@ -1,6 +1,8 @@
-"""Short runs of the self-collision demos: no surface triangle pair intersects at any
-saved frame (exact test), every step is collision free, every rank holds the same
-saved surface, and it is the serial run's to round-off on 2 and 3 ranks."""
+"""Short runs of the self-collision demos: no surface triangle pair of the saved surface
+intersects after any step (exact test after every step, so also in the steps right
+after a mid-run fracture) nor at any saved frame, every step is collision free, every
+rank holds the same saved surface, and it is the serial run's to round-off on 2 and 3
+ranks (five tets)."""
 
 from __future__ import annotations
 
@@ -29,6 +31,11 @@ def check(summary, assert_all):
     assert_all(len(frames) >= 3, f"only {len(frames)} frames")
     bad = [(f["t"], f["intersections"]) for f in frames if f["intersections"]]
     assert_all(not bad, f"{summary['demo']}: intersecting surface triangles at {bad}")
+    assert_all(
+        summary["max_intersections_any_step"] == 0 and summary["steps_with_intersections"] == 0,
+        f"{summary['demo']}: {summary['max_intersections_any_step']} intersecting pairs at a "
+        f"step ({summary['steps_with_intersections']} steps)",
+    )
     assert_all(summary["all_collision_free"], f"{summary['demo']}: a step was not collision free")
     assert_all(
         summary["steps_with_repulsions"] + summary["steps_with_impulses"] > 0,
@@ -58,12 +65,18 @@ def test_five_tets_rank_independent(mpi_tmp_path, comm):
     assert comm.bcast(ok, root=0)
 
 
-@pytest.mark.slow
+@pytest.mark.mpi(2, 3)
 @pytest.mark.parametrize("name", ["brick_drop", "fracture_pile"])
-def test_demo_no_intersections(name, tmp_path, assert_all):
-    if MPI.COMM_WORLD.size > 1:
-        pytest.skip("serial (the slow tests run serially)")
-    summary = load(name).main(["--quick", "--out", str(tmp_path)], comm=MPI.COMM_SELF)
+def test_demo_no_intersections_at_any_step(name, mpi_tmp_path, assert_all, comm):
+    summary = load(name).main(["--quick", "--out", str(mpi_tmp_path)], comm=comm)
     check(summary, assert_all)
+    assert_all(summary["crack_offset_faces"] > 0, f"{name}: no crack faces were offset")
     if name == "fracture_pile":
-        assert summary["surface_rebuilds"] == 2 and summary["fragments"] == 3
+        assert_all(
+            summary["surface_rebuilds"] == 2 and summary["fragments"] == 3,
+            f"fracture_pile: {summary['surface_rebuilds']} rebuilds, "
+            f"{summary['fragments']} fragments",
+        )
+    faces, x = summary["surface"]
+    same = comm.allgather((faces.tobytes(), x.tobytes()))
+    assert_all(all(s == same[0] for s in same), "ranks hold different saved surfaces")

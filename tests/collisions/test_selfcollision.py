@@ -166,3 +166,39 @@ def test_docs_self_collision_example_runs():
     blocks = re.findall(r"^```python\n(.*?)^```$", section, flags=re.S | re.M)
     assert blocks, "docs/collisions.md lost its self-collision example"
     exec(compile(blocks[0], "docs/collisions.md", "exec"), {"__name__": "__doc_example__"})
+
+
+def test_provably_apart_never_drops_a_sample_collision():
+    from pathlib import Path
+
+    from vnode_dolfinx.collisions._samples import load_sample_queries
+    from vnode_dolfinx.collisions.selfcollision import _provably_apart
+
+    root = Path(__file__).resolve().parents[3] / "shared" / "data" / "ccd-sample-queries"
+    if not root.is_dir():
+        pytest.skip(f"CCD sample queries not found at {root}")
+    for kind, short in (("vertex-face", "vf"), ("edge-edge", "ee")):
+        data = load_sample_queries(root, kind)
+        apart = _provably_apart(data.x0, data.x1, short, 1e-6)
+        assert not (apart & data.truth).any(), f"{kind}: a true collision was dropped"
+        assert apart.sum() > len(apart) // 2  # most sample queries are decided here
+
+
+def test_fresh_crack_faces_offset_apart_stay_apart():
+    # two cubes cracked in place, each side moved 1e-5 into its own material (as the
+    # SelfCollider does at a new surface), then both moving together: the CCD of the
+    # resolve loop decides the parallel close pairs without a search and finds nothing;
+    # closing the gap through the crack is still caught
+    from vnode_dolfinx.collisions.selfcollision import _surface_ccd
+
+    x, f, n_first = two_cubes((1.0, 0.2, 0.1))
+    xs, free = perturb(f, x, 1e-5, interfering_faces(f, x, 1e-5))
+    assert free
+    res = _surface_ccd(f, xs, xs + [0.01, 0.02, -0.03], 1e-6, 2000)
+    assert len(res.vf) + len(res.ee) == 0
+    x1 = xs.copy()
+    x1[:n_first, 0] += 0.01  # the left cube moves into the right one
+    res = _surface_ccd(f, xs, x1, 1e-6, 2000)
+    assert len(res.vf) + len(res.ee) > 0
+    x_new, _, info = resolve(f, xs, x1, np.ones(len(xs)), thickness=1e-3)
+    assert info.collision_free and len(surface_self_intersections(f, x_new)) == 0

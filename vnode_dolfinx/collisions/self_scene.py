@@ -19,12 +19,21 @@ position and the velocity update of the paper's Newmark scheme) and per call:
 
 After a topology change (a cut or fracture: a new surface) the state is saved again
 from the surface at the start of the step. Fracture cracks material in place, so that
-surface may interfere: faces that intersect or come within ``margin`` of another
-primitive are *ignored* by the collision loop, the target is pushed apart by penalty
-untangling (:func:`.untangle.untangle_displacements`) until the ignored faces no longer
-interfere, and they then rejoin the loop (a version of Bridson et al. that ignores
-interfering triangles, with untangling in the manner of Baraff et al. 2003 and
-O'Brien-Hodgins 1999).
+surface interferes: the two faces of a fresh crack coincide. The faces that intersect or
+come within ``margin`` of another primitive are moved inwards, in the *saved* surface
+only, by ``crack_offset`` along their vertex normals (:func:`.untangle.perturb`: each
+side retreats into its own material, coincident crack faces separate by about twice the
+offset); the exact test then checks the saved state. Faces it still finds intersecting
+(or within a tenth of the offset of a primitive) are *ignored* by the collision loop,
+the target is pushed apart by penalty untangling
+(:func:`.untangle.untangle_displacements`) until they no longer interfere, and they
+then rejoin the loop (a version of Bridson et al. that ignores interfering triangles,
+with untangling in the manner of Baraff et al. 2003 and O'Brien-Hodgins 1999). All
+other faces, the separated crack faces included, are ordinary faces from the first step:
+CCD keeps them apart, so the saved surface stays free of intersections whenever no face
+is ignored and :func:`.selfcollision.resolve` reports the step collision free.
+``check=True`` counts the intersecting face pairs of the saved surface after every call
+(exact test; ``stats.intersections`` and the history).
 
 Only 3D triangle surfaces are handled (volumes and shells).
 """
@@ -40,7 +49,7 @@ import numpy.typing as npt
 from .intersect import surface_self_intersections
 from .selfcollision import SelfCollisionInfo, resolve
 from .surface_map import SurfaceMap, _raise_on_all
-from .untangle import facing_pairs, interfering_faces, untangle_displacements
+from .untangle import facing_pairs, interfering_faces, perturb, untangle_displacements
 
 __all__ = ["SelfCollider", "SelfStats"]
 
@@ -51,8 +60,12 @@ class SelfStats:
 
     Attributes:
         info: the :class:`.SelfCollisionInfo` of :func:`.selfcollision.resolve`.
-        ignored: faces ignored by the collision loop (interfering after fracture).
+        ignored: faces ignored by the collision loop after the call (interfering after
+            fracture); ``ignored_start``: ignored at the start of the call.
         untangle_pairs: intersecting face pairs pushed apart by untangling.
+        offset_faces: faces of a new surface moved by ``crack_offset`` (this call).
+        intersections: intersecting face pairs of the saved surface after the call
+            (exact test; -1 unless ``check``).
         rebuilt: the saved state was created in this call (first call or new surface).
         num_faces, num_vertices: size of the gathered surface.
         gather_bytes, gather_seconds: cost of gathering the surface on this rank.
@@ -63,7 +76,10 @@ class SelfStats:
 
     info: SelfCollisionInfo | None = None
     ignored: int = 0
+    ignored_start: int = 0
     untangle_pairs: int = 0
+    offset_faces: int = 0
+    intersections: int = -1
     rebuilt: bool = False
     num_faces: int = 0
     num_vertices: int = 0
@@ -84,6 +100,9 @@ class SelfCollider:
         margin: faces closer than this to another primitive at a new surface are
             ignored until they separate; default ``1e-5 L`` (``L`` the diagonal of the
             surface's bounding box; the CCD tolerance is ``1e-6 L``).
+        crack_offset: distance the interfering faces of a new surface move inwards in
+            the saved state; default ``1e-5 L`` (ten CCD tolerances: closer pairs make
+            CCD conservative and slow); 0: no offset, every interfering face is ignored.
         untangle_thickness: separation the untangling pushes aim for; default
             ``max(2 thickness, 10 margin)`` (beyond the proximity distance).
         max_impulse_passes, max_zone_passes: limits of :func:`.selfcollision.resolve`.
@@ -93,6 +112,8 @@ class SelfCollider:
             re-interpolated surface still misses of the collision result (0: the paper's
             single pass); the rest is the drift of the saved, unsynced surface.
         dt: step length used when the system has no ``t_next`` (set by ``Scene``).
+        check: count the intersecting face pairs of the saved surface after every call
+            (exact test, :func:`.intersect.surface_self_intersections`).
     """
 
     def __init__(
@@ -107,6 +128,8 @@ class SelfCollider:
         untangle_iterations: int = 20,
         sync_passes: int = 3,
         dt: float | None = None,
+        crack_offset: float | None = None,
+        check: bool = False,
     ):
         for name, val in (
             ("thickness", thickness),
@@ -122,6 +145,8 @@ class SelfCollider:
         ):
             if val is not None and not (np.isfinite(val) and val > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+        if crack_offset is not None and not (np.isfinite(crack_offset) and crack_offset >= 0):
+            raise ValueError(f"crack_offset must be a finite number >= 0, got {crack_offset!r}")
         if int(max_impulse_passes) < 0 or int(max_zone_passes) < 1:
             raise ValueError("max_impulse_passes must be >= 0 and max_zone_passes >= 1")
         self.thickness = float(thickness)
@@ -134,6 +159,8 @@ class SelfCollider:
         self.untangle_iterations = int(untangle_iterations)
         self.sync_passes = int(sync_passes)
         self.dt = dt
+        self.crack_offset = crack_offset
+        self.check = bool(check)
         self.stats = SelfStats()
         self._map: SurfaceMap | None = None
         self._key = None
@@ -174,14 +201,24 @@ class SelfCollider:
         """``(num_faces,)`` faces currently ignored by the collision loop."""
         return self._ignore
 
-    def _start(self, faces, x_start):
-        """Save the state of a new surface: interfering faces are ignored."""
+    def _start(self, faces, x_start) -> int:
+        """Save the state of a new surface: interfering faces move inwards by the crack
+        offset (saved state only); those still interfering are ignored. Returns the
+        number of faces moved."""
         lo, hi = x_start.min(axis=0), x_start.max(axis=0)
         diag = float(np.linalg.norm(hi - lo)) if len(x_start) else 1.0
         self._margin = float(self.margin) if self.margin is not None else 1e-5 * diag
+        offset = float(self.crack_offset) if self.crack_offset is not None else 1e-5 * diag
         self._faces = faces
-        self._saved = x_start.copy()
-        self._ignore = interfering_faces(faces, x_start, self._margin)
+        interfering = interfering_faces(faces, x_start, self._margin)
+        saved = x_start.copy()
+        if offset > 0.0 and interfering.any():
+            saved, _ = perturb(faces, x_start, offset, interfering)
+            self._ignore = interfering_faces(faces, saved, 0.1 * offset)
+        else:
+            self._ignore = interfering
+        self._saved = saved
+        return int(interfering.sum()) if offset > 0.0 else 0
 
     # ------------------------------------------------------------ gathering
     @staticmethod
@@ -228,10 +265,15 @@ class SelfCollider:
         st.gather_seconds = time.perf_counter() - t1
         faces, x1, m = g.faces, xm[:, :3], xm[:, 3]
         st.num_faces, st.num_vertices = len(faces), ng
+        shift = 0.0  # the crack offset of a new surface, on the target too
         if self._saved is None:
             st.rebuilt = True
-            self._start(faces, self._global_values(smap, sys.positions, ng))
+            x_start = self._global_values(smap, sys.positions, ng)
+            st.offset_faces = self._start(faces, x_start)
+            shift = self._saved - x_start
+            x1 = x1 + shift
         ignore = self._ignore
+        st.ignored_start = int(ignore.sum())
         if ignore.any():  # push interfering faces apart, through the sim nodes
             ut = self.untangle_thickness or max(2.0 * self.thickness, 10.0 * self._margin)
             scale = 1.0  # halved whenever a push makes more pairs intersect (then undone)
@@ -249,7 +291,7 @@ class SelfCollider:
                     break
                 dxs = scale * untangle_displacements(faces, x1, pairs, ut)
                 dp = smap.to_parents(smap.scatter(dxs), "average")
-                x_try = self._global_values(smap, x + dp, ng)
+                x_try = self._global_values(smap, x + dp, ng) + shift
                 c_try, f_try = tangled(x_try)
                 if len(c_try) > len(crossing):
                     scale *= 0.5
@@ -277,13 +319,15 @@ class SelfCollider:
         # corrections to the sim nodes; further passes map what the re-interpolated
         # surface still misses (the drift between the synced and the saved surface)
         dp = np.zeros_like(x)
-        resid = x_new - x_target
+        resid = x_new - (x_target - shift)  # the sim's surface is W x = x_target - shift
         for _ in range(1 + self.sync_passes):
             if not np.any(resid):
                 break
             dp += smap.to_parents(smap.scatter(resid), "average")
             resid = x_new - self._global_values(smap, x + dp, ng)
         st.drift = float(np.abs(resid).max()) if len(resid) else 0.0
+        if self.check:
+            st.intersections = len(surface_self_intersections(faces, x_new))
         x_out = x + dp
         v_out = v + dp / dt
         st.seconds = time.perf_counter() - t0
@@ -295,7 +339,10 @@ class SelfCollider:
                 "zones": info.zones,
                 "collision_free": info.collision_free,
                 "ignored": st.ignored,
+                "ignored_start": st.ignored_start,
                 "rebuilt": st.rebuilt,
+                "offset_faces": st.offset_faces,
+                "intersections": st.intersections,
                 "drift": st.drift,
                 "seconds": st.seconds,
             }

@@ -448,18 +448,69 @@ def _check(faces, x0, x1, mass, dt, thickness, friction, repulsion, ignore):
     return f, a, b, m, active
 
 
+def _corner_gaps(q, n, kind):
+    """``(k,)`` smallest ``n . (first - second)`` over the corner pairs of queries ``q``."""
+    if kind == "vf":
+        d = q[:, :1] - q[:, 1:]  # p - f_k, (k, 3, 3)
+    else:
+        d = (q[:, :2, None] - q[:, None, 2:]).reshape(len(q), 4, 3)  # a_i - b_j
+    return np.einsum("kjd,kd->kj", d, n).min(axis=1)
+
+
+def _closest_direction(q, kind):
+    """``(k, 3)`` unit direction from the second primitive's closest point to the first's
+    for queries ``q (k, 4, 3)`` (``"vf"``: ``p, f0, f1, f2``; ``"ee"``: ``a0, a1, b0, b1``);
+    the face normal or the common edge normal where they touch."""
+    if kind == "vf":
+        p, a, b, c = (q[:, j] for j in range(4))
+        bary, _ = closest_point_triangle(p, a, b, c)
+        sep = p - (bary[:, :1] * a + bary[:, 1:2] * b + bary[:, 2:] * c)
+        fallback, _ = _unit(np.cross(b - a, c - a), np.array([0.0, 0.0, 1.0]))
+    else:
+        p0, p1, q0, q1 = (q[:, j] for j in range(4))
+        s, t, _ = closest_edge_edge(p0, p1, q0, q1)
+        sep = (p0 + s[:, None] * (p1 - p0)) - (q0 + t[:, None] * (q1 - q0))
+        fallback, _ = _unit(np.cross(p1 - p0, q1 - q0), np.array([0.0, 0.0, 1.0]))
+    n, _ = _unit(sep, fallback)
+    return n
+
+
+def _provably_apart(q0, q1, kind, gap):
+    """``(k,)`` queries ``(k, 4, 3)`` at ``t = 0`` (``q0``) and ``t = 1`` (``q1``) that
+    cannot come within ``gap``: along the closest-point direction at ``t = 0`` or at
+    ``t = 1``, every corner value of the offset exceeds ``gap`` (see
+    :func:`_surface_ccd`)."""
+    out = np.zeros(len(q0), dtype=bool)
+    if not len(q0):
+        return out
+    for n in (_closest_direction(q0, kind), _closest_direction(q1, kind)):
+        out |= (_corner_gaps(q0, n, kind) > gap) & (_corner_gaps(q1, n, kind) > gap)
+    return out
+
+
 def _surface_ccd(faces, x0, x1, tol, max_checks):
     """Colliding pairs like :func:`.continuous.surface_ccd`, with a small CCD budget:
-    a query over budget is a (conservative) hit at its earliest undecided time."""
+    a query over budget is a (conservative) hit at its earliest undecided time.
+
+    Before the CCD, queries provably apart are dropped: the offset ``F(t, u, v)``
+    between the primitives is multilinear in ``(t, u, v)``, so along a fixed unit
+    direction ``n`` it is smallest at a corner (a vertex against the face vertices, an
+    edge end against the other edge's ends, at ``t = 0`` or ``1``); if every corner
+    value ``n . F`` exceeds ``tol`` (far above rounding), ``F`` has no zero. ``n`` is the
+    closest-point direction at ``x0`` or at ``x1``. This spares the inclusion search
+    the parallel, close, separating pairs of a fresh crack, which exhaust its budget."""
     cand = candidates(faces, x0, x1)
     vf0, vf1, ee0, ee1 = build_queries(cand, faces, x0, x1)
-    rv = ccd.vertex_face(vf0, vf1, tol, max_checks=max_checks)
-    re = ccd.edge_edge(ee0, ee1, tol, max_checks=max_checks)
+    vf_keep = ~_provably_apart(vf0, vf1, "vf", tol)
+    ee_keep = ~_provably_apart(ee0, ee1, "ee", tol)
+    vf_ids, ee_ids = np.flatnonzero(vf_keep), np.flatnonzero(ee_keep)
+    rv = ccd.vertex_face(vf0[vf_ids], vf1[vf_ids], tol, max_checks=max_checks)
+    re = ccd.edge_edge(ee0[ee_ids], ee1[ee_ids], tol, max_checks=max_checks)
     toi = min(np.min(rv.toi, initial=np.inf), np.min(re.toi, initial=np.inf))
     return SurfaceCCDResult(
-        cand.vf[rv.hit],
+        cand.vf[vf_ids[rv.hit]],
         rv.toi[rv.hit],
-        cand.ee[re.hit],
+        cand.ee[ee_ids[re.hit]],
         re.toi[re.hit],
         cand.edges,
         float(toi),
