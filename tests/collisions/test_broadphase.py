@@ -200,12 +200,11 @@ def test_surface_ccd_min_distance_and_bad_input():
         surface_ccd(faces, bad, x0)
 
 
-@pytest.mark.parametrize("qbits, zbits", [(29, 16), (2, 16), (29, 60)])
-def test_coarse_quantisation_equals_brute_force(monkeypatch, qbits, zbits):
-    """Few quantisation bits (ties everywhere, settled exactly) or a demand for many
-    sweep bits (columns coarsened to a single one) give the same set."""
-    monkeypatch.setattr(bp, "_QBITS", qbits)
-    monkeypatch.setattr(bp, "_MIN_Z_BITS", zbits)
+@pytest.mark.parametrize("key_bits", [62, 26, 22])
+def test_coarsened_columns_equal_brute_force(monkeypatch, key_bits):
+    """Too few bits for the packed sort keys coarsens the columns (down to a single one
+    here) and gives the same set; too many boxes for a single column is a clear error."""
+    monkeypatch.setattr(bp, "_KEY_BITS", key_bits)
     rng = np.random.default_rng(11)
     la, ha = random_boxes(rng, 500, 1.0, 0.08)
     lb, hb = random_boxes(rng, 300, 1.0, 0.03)
@@ -214,12 +213,30 @@ def test_coarse_quantisation_equals_brute_force(monkeypatch, qbits, zbits):
     f, x0, x1 = perturbed_torus(rng, 16, 8, 0.05)
     c, r = bp.candidates(f, x0, x1), bp.brute_force_candidates(f, x0, x1)
     assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+    monkeypatch.setattr(bp, "_KEY_BITS", 10)
+    with pytest.raises(ValueError, match="too many boxes"):
+        bp.aabb_overlaps(la, ha)
 
 
-def test_touching_lattice_and_chunks(monkeypatch):
+def test_ordinals_are_exact():
+    """Ranks keep order and equality exactly, also for values closer than any
+    quantisation of the range would resolve (and -0.0 == 0.0)."""
+    v = np.array([1.0, np.nextafter(1.0, 2.0), -0.0, 0.0, 1e300, -1e-300, 1.0, 5e-324])
+    r, table = bp._ordinals(v)
+    assert np.array_equal(table[r], v)
+    assert np.array_equal(r[:, None] < r[None, :], v[:, None] < v[None, :])
+    assert np.array_equal(r[:, None] == r[None, :], v[:, None] == v[None, :])
+    # boxes a rounding apart: apart, not touching
+    lo = np.array([[0.0, 0.0, 0.0], [np.nextafter(1.0, 2.0), 0.0, 0.0]])
+    hi = lo + np.array([[1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
+    assert bp.aabb_overlaps(lo, hi).shape == (0, 2)
+    lo[1, 0] = 1.0
+    assert bp.aabb_overlaps(lo, hi).tolist() == [[0, 1]]
+
+
+def test_touching_lattice():
     """Unit cubes on a lattice touch along faces, edges and corners (every closed
-    contact counts); tiny chunks split the pair ranges anywhere."""
-    monkeypatch.setattr(bp, "_PAIR_CHUNK", 7)
+    contact counts)."""
     g = np.stack(np.meshgrid(*[np.arange(6.0)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
     lo, hi = g, g + 1.0
     got = bp.aabb_overlaps(lo, hi)
@@ -242,7 +259,7 @@ def test_bimodal_box_sizes(monkeypatch):
     hi[:20] = lo[:20] + 40.0  # a few huge even at the coarse scale
     calls = []
     inner = bp._big_pairs
-    monkeypatch.setattr(bp, "_big_pairs", lambda *a: calls.append(a[0].shape[1]) or inner(*a))
+    monkeypatch.setattr(bp, "_big_pairs", lambda *a: calls.append(a[0].lo.shape[1]) or inner(*a))
     assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
     assert np.array_equal(
         bp.aabb_overlaps(lo[:700], hi[:700], lo[700:], hi[700:]),

@@ -37,7 +37,6 @@ are local (``int64``).
 
 from __future__ import annotations
 
-import itertools
 from typing import NamedTuple
 
 import numpy as np
@@ -54,17 +53,15 @@ __all__ = [
 ]
 
 #: Cell width as a multiple of the mean box extent (largest grid axis).
-_CELL_FACTOR = 2.0
+_CELL_FACTOR = 3.0
 #: Boxes covering more cells than this are paired by direct tests instead.
 _MAX_CELLS = 16
+#: Bits of the packed sort keys of :func:`_entries` (columns are coarsened to fit).
+_KEY_BITS = 62
+#: Boxes sampled (per set) for the mean box extent.
+_SAMPLE = 1 << 13
 #: Up to this many large boxes are tested against all boxes directly.
 _DIRECT_MAX = 256
-#: Largest number of (entry, entry) pairs expanded at once (bounds memory).
-_PAIR_CHUNK = 1 << 16
-#: Bits of the quantised cross-axis coordinates (at most 29: the fields of _pairs).
-_QBITS = 29
-#: Fewest bits of the quantised sweep coordinate before the columns are coarsened.
-_MIN_Z_BITS = 16
 
 
 class Candidates(NamedTuple):
@@ -218,20 +215,64 @@ def brute_force_overlaps(
     return np.concatenate(out).astype(np.int64)
 
 
+def _ordinals(values: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], np.ndarray]:
+    """Exact integer image of coordinates: ``r(a) < r(b)`` iff ``a < b`` (and equal iff equal).
+
+    Args:
+        values: Coordinates, shape ``(m,)``.
+
+    Returns:
+        ``(ranks, table)``: the dense rank of every value, ``int64`` of shape ``(m,)``,
+        and the distinct values in increasing order (``table[ranks] == values``).
+    """
+    order = np.argsort(values)
+    s = values[order]
+    new = np.empty(s.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(s[1:], s[:-1], out=new[1:])
+    ranks = np.empty(s.size, dtype=np.int64)
+    ranks[order] = np.cumsum(new) - 1
+    return ranks, s[new]
+
+
+def _cols(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[:, idx]`` (``np.take`` along axis 1: several times faster than fancy indexing)."""
+    return np.take(a, idx, axis=1)
+
+
+class _Boxes(NamedTuple):
+    """Boxes as exact ranks of their coordinates (see :func:`_ordinals`).
+
+    Attributes:
+        lo: Ranks of the lower corners per axis, shape ``(3, n)``.
+        hi: Ranks of the upper corners per axis, shape ``(3, n)``.
+        verts: Vertex indices of each box's primitive, shape ``(k, n)``, or ``None``.
+    """
+
+    lo: npt.NDArray[np.int64]
+    hi: npt.NDArray[np.int64]
+    verts: npt.NDArray[np.int64] | None
+
+    def take(self, ids):
+        verts = None if self.verts is None else _cols(self.verts, ids)
+        return _Boxes(_cols(self.lo, ids), _cols(self.hi, ids), verts)
+
+
 class _Entries(NamedTuple):
     """Column entries of one set of boxes, sorted by column, then lower sweep end.
 
     Attributes:
-        key: ``column << B | z(lo)`` of every entry (``z`` the quantised sweep
-            coordinate), non-decreasing, shape ``(n,)``.
-        lim: ``column << B | z(hi)``: a later entry ``j`` of the same column can
-            overlap this one along the sweep axis only if ``key[j] <= lim``, ``(n,)``.
-        pw: Per cross axis ``a``, the entry's quantised bounds and corner bit packed
-            for it as the first of a pair: ``(G + q(hi)) << 32 | (M - q(lo) + G) << 2
-            | (2 + corner)``, ``uint64``, shape ``(2, n)`` (see :func:`_pairs`).
-        qw: The same as the second of a pair: ``q(lo) << 32 | (M - q(hi)) << 2 |
+        key: ``column << B | r(lo)`` of every entry (``r`` the sweep-axis rank),
+            non-decreasing, shape ``(n,)``.
+        lim: ``column << B | r(hi)``: a later entry ``j`` of the same column overlaps
+            this one along the sweep axis iff ``key[j] <= lim``, shape ``(n,)``.
+        pw: Per cross axis ``a``, the entry's ranks and corner bit packed for it as
+            the first of a pair: ``(G + r(hi)) << 32 | (M - r(lo) + G) << 2 |
+            (2 + corner)``, ``uint64``, shape ``(2, n)`` (see :func:`_pairs`).
+        qw: The same as the second of a pair: ``r(lo) << 32 | (M - r(hi)) << 2 |
             (1 - corner)``.
-        verts: Vertex indices of the entry's primitive, shape ``(k, n)``, or ``None``.
+        verts: Vertex indices of the primitive of every box (not entry), shape ``(k,
+            N)``, or ``None``.
         box: Box of every entry, shape ``(n,)``.
     """
 
@@ -243,48 +284,23 @@ class _Entries(NamedTuple):
     box: npt.NDArray[np.int64]
 
 
-def _quantise(x, origin, span, bits):
-    """Monotone ``bits``-bit integer image ``floor((x - origin) * scale)`` of ``x``.
-
-    Non-decreasing in ``x`` (every rounding is), so ``q(a) < q(b)`` implies
-    ``a < b``: a quantised test that fails fails exactly, and only ties
-    (``q(a) == q(b)``) need the exact test.
-
-    Args:
-        x: Coordinates, shape ``(k, n)``.
-        origin: Lowest coordinate per row, shape ``(k,)``.
-        span: Coordinate range per row, shape ``(k,)``.
-        bits: Bits of the result.
-
-    Returns:
-        ``int64`` array of shape ``(k, n)`` with values in ``[0, 2^bits)``.
-    """
-    top = float((1 << bits) - 1)
-    with np.errstate(divide="ignore", over="ignore"):
-        scale = np.where(span > 0.0, top / span, 0.0)
-    scale[~np.isfinite(scale)] = 0.0
-    v = np.floor((x - origin[:, None]) * scale[:, None])
-    return np.clip(v, 0.0, top).astype(np.int64)
+#: Guard of the rank fields of :func:`_pairs` (ranks must stay below it).
+_G = 1 << 29
 
 
-def _pack_cross(lo, hi, origin, span):
-    """Quantised cross-axis bounds of boxes, packed for :class:`_Entries`.
-
-    Returns:
-        ``(pw, qw)`` without the corner fields, each ``uint64`` of shape ``(2, n)``.
-    """
-    ql = _quantise(lo, origin, span, _QBITS).astype(np.uint64)
-    qh = _quantise(hi, origin, span, _QBITS).astype(np.uint64)
-    g, m = np.uint64(1 << _QBITS), np.uint64((1 << _QBITS) - 1)
-    pw = ((qh + g) << np.uint64(32)) | ((m - ql + g) << np.uint64(2))
-    qw = (ql << np.uint64(32)) | ((m - qh) << np.uint64(2))
+def _words(lo, hi):
+    """Cross-axis ranks ``(2, n)`` packed as ``(pw, qw)`` of :class:`_Entries`, no corners."""
+    lo, hi = lo.astype(np.uint64), hi.astype(np.uint64)
+    g, m = np.uint64(_G), np.uint64(_G - 1)
+    pw = ((hi + g) << np.uint64(32)) | ((m - lo + g) << np.uint64(2))
+    qw = (lo << np.uint64(32)) | ((m - hi) << np.uint64(2))
     return pw, qw
 
 
-def _entries(ids, c_lo, c_hi, dims, bits, z, cross, verts):
+def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, verts):
     """Entries of boxes ``ids`` in every column they cover, as :class:`_Entries`.
 
-    One ``np.sort`` of packed ``int64`` words ``((column << B | z(lo)) << 2 |
+    One ``np.sort`` of packed ``int64`` words ``((column << B | r(lo)) << 2 |
     corner) << L | i`` (``i`` the box's position in ``ids``) orders them.
 
     Args:
@@ -292,16 +308,17 @@ def _entries(ids, c_lo, c_hi, dims, bits, z, cross, verts):
         c_lo: Lowest column of every box along each cross axis, shape ``(2, N)``.
         c_hi: Highest column of every box along each cross axis, shape ``(2, N)``.
         dims: Number of columns along each cross axis, shape ``(2,)``.
-        bits: ``(B, L)``: bits of the quantised sweep coordinate and of ``i``.
-        z: Quantised sweep coordinates ``z(lo), z(hi)`` of every box, ``(2, N)``.
-        cross: Packed cross-axis bounds ``(pw, qw)`` of every box, each ``(2, N)``.
+        bits: ``(B, L)``: bits of the sweep ranks and of ``i``.
+        z_lo: Sweep-axis ranks of the lower ends of boxes ``ids``, shape ``(n,)``.
+        z_hi: The same of the upper ends.
+        words: :func:`_words` of boxes ``ids``, each ``(2, n)``.
         verts: Vertex indices ``(k, N)`` or ``None``.
     """
     b, l = bits
-    first = c_lo[:, ids]
-    extra = c_hi[:, ids] - first  # columns covered beyond the first, per axis
+    first = _cols(c_lo, ids)
+    extra = _cols(c_hi, ids) - first  # columns covered beyond the first, per axis
     column = first[0] + int(dims[0]) * first[1]
-    base = ((((column << b) | z[0, ids]) << 2) << l) | np.arange(ids.size)
+    base = ((((column << b) | z_lo) << 2) << l) | np.arange(ids.size)
     parts = []
     sel0 = np.arange(ids.size)
     for off0 in range(int(extra[0].max(initial=-1)) + 1):
@@ -313,96 +330,108 @@ def _entries(ids, c_lo, c_hi, dims, bits, z, cross, verts):
         sel0 = sel0[extra[0, sel0] > off0]
     packed = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
     packed.sort()
-    box = ids[packed & ((1 << l) - 1)]
+    pos = packed & ((1 << l) - 1)
+    box = ids[pos]
     key = packed >> (l + 2)
-    pw, qw = cross[0][:, box], cross[1][:, box]
+    pw, qw = _cols(words[0], pos), _cols(words[1], pos)
     for a in (0, 1):
         corner = ((packed >> (l + a)) & 1).astype(np.uint64)
         pw[a] |= corner + np.uint64(2)
         qw[a] |= np.uint64(1) - corner
     return _Entries(
         key=key,
-        lim=((key >> b) << b) | z[1, box],
+        lim=((key >> b) << b) | z_hi[pos],
         pw=pw,
         qw=qw,
-        verts=None if verts is None else verts[:, box],
+        verts=verts,
         box=box,
     )
 
 
-def _pairs(first, last, p, q, zmask, exact, shared):
-    """Box pairs of entries ``i`` of ``p`` and ``j`` in ``[first[i], last[i])`` of ``q``.
+#: The guard bits of the three fields of a :func:`_pairs` difference.
+_GG = np.uint64((_G << 32) | (_G << 2) | 2)
+
+
+def _pairs(first, count, p, q, shared):
+    """Box pairs of entries ``i`` of ``p`` and ``first[i] <= j < first[i] + count[i]`` of ``q``.
 
     Kept are pairs in the one column that holds the lower corner of the two boxes'
-    intersection, whose boxes overlap (quantised tests, ties settled by ``exact``)
-    and, with ``shared``, whose primitives share no vertex.
+    intersection, whose boxes overlap along both cross axes and, with ``shared``,
+    whose primitives share no vertex.
 
     The test of one cross axis is one subtraction: with ``G = 2^29`` and ``M = G -
-    1``, ``pw_i - qw_j`` has the fields ``G + q(hi_i) - q(lo_j)`` (bits 32-61), ``G +
-    q(hi_j) - q(lo_i)`` (bits 2-31) and ``1 + corner_i + corner_j`` (bits 0-1), each
+    1``, ``pw_i - qw_j`` has the fields ``G + r(hi_i) - r(lo_j)`` (bits 32-61), ``G +
+    r(hi_j) - r(lo_i)`` (bits 2-31) and ``1 + corner_i + corner_j`` (bits 0-1), each
     positive and below twice its guard ``G`` (or 2), so no borrow crosses them: the
-    quantised intervals meet and one of the corner bits is set iff all three fields
-    have their guard bit set.
+    intervals meet and one of the corner bits is set iff all three fields have their
+    guard bit set. Ranks are exact, so the test is.
+
+    The ranges are walked by offset ``k``: entries sorted by decreasing ``count``,
+    step ``k`` tests the prefix of entries with ``count > k`` against ``first + k``
+    at once (no index arrays of all pairs).
 
     Returns:
-        ``(bi, bj)``: lists of box indices of ``p`` and of ``q``, pair by pair.
+        ``(bi, bj)``: box indices of ``p`` and of ``q``, pair by pair, shape ``(k,)``.
     """
-    count = np.maximum(last - first, 0)
+    count = np.maximum(count, 0)
+    c_max = int(count.max(initial=0))
+    if c_max == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    if c_max < 1 << 16:
+        order = np.argsort((c_max - count).astype(np.uint16), kind="stable")
+    else:
+        order = np.argsort(-count, kind="stable")
+    at_least = np.cumsum(np.bincount(count, minlength=c_max + 1)[::-1])[::-1]  # #count >= k
+    order = order[: at_least[1]]
+    f = first[order]
+    p0, p1 = p.pw[0][order], p.pw[1][order]
+    q0, q1 = q.qw
     out_i, out_j = [], []
-    if not count.size:
-        return out_i, out_j
-    csum = np.cumsum(count)
-    n_chunks = int(csum[-1]) // _PAIR_CHUNK + 1
-    cuts = np.searchsorted(csum, np.arange(1, n_chunks) * _PAIR_CHUNK)
-    cuts = np.unique(np.concatenate(([0], cuts, [count.size])))
-    g = np.uint64(1 << _QBITS)
-    gg = np.uint64((1 << (32 + _QBITS)) | (1 << (2 + _QBITS)) | 2)  # the guard bits
-    field, low, high = np.uint64((1 << 30) - 1), np.uint64(2), np.uint64(32)
-    p0, p1, q0, q1 = p.pw[0], p.pw[1], q.qw[0], q.qw[1]
-    for s, t in itertools.pairwise(cuts):
-        c = count[s:t]
-        i = np.repeat(np.arange(s, t), c)
-        j = np.arange(i.size) + np.repeat(first[s:t] - (np.cumsum(c) - c), c)
-        # Overlapping boxes share the column max(c_lo_p, c_lo_q) (floor is monotone); a
-        # shared column is that one iff along each axis it is the lowest of p or of q:
-        # so every pair is reported exactly once.
-        d = p0[i] - q0[j]
-        d &= p1[i] - q1[j]
-        d &= gg
-        sel = np.flatnonzero(d == gg)
-        i, j = i[sel], j[sel]
-        if shared:
-            keep = np.ones(i.size, dtype=bool)
-            for va in p.verts:
-                vi = va[i]
-                for vb in q.verts:
-                    keep &= vi != vb[j]
-            i, j = i[keep], j[keep]
-        # ties of a quantised test (touching within the resolution): settled exactly
-        tie = (q.key[j] & zmask) == (p.lim[i] & zmask)
-        tie |= (p.key[i] & zmask) == (q.lim[j] & zmask)
-        for d in (p0[i] - q0[j], p1[i] - q1[j]):
-            tie |= ((d >> low) & field) == g
-            tie |= ((d >> high) & field) == g
-        bi, bj = p.box[i], q.box[j]
-        if tie.any():
-            t = np.flatnonzero(tie)
-            keep = np.ones(i.size, dtype=bool)
-            keep[t] = exact(bi[t], bj[t])
-            bi, bj = bi[keep], bj[keep]
-        out_i.append(bi)
-        out_j.append(bj)
-    return out_i, out_j
+    for k in range(c_max):
+        m = int(at_least[k + 1])
+        j = f[:m]
+        d = p0[:m] - q0[j]
+        d &= p1[:m] - q1[j]
+        d &= _GG
+        s = np.flatnonzero(d == _GG)
+        out_i.append(s)
+        out_j.append(j[s])
+        j += 1  # in place: the next offset
+    bi = np.take(p.box, np.take(order, np.concatenate(out_i)))
+    bj = np.take(q.box, np.concatenate(out_j))
+    if shared:
+        keep = np.ones(bi.size, dtype=bool)
+        vj = [np.take(v, bj) for v in q.verts]
+        for v in p.verts:
+            vi = np.take(v, bi)
+            for w in vj:
+                keep &= vi != w
+        bi, bj = bi[keep], bj[keep]
+    return bi, bj
 
 
-def _big_pairs(la, ha, lb, hb):
-    """Overlaps of a few large boxes A with boxes B, all ``(3, n)``; pairs ``(i, j)``."""
-    if la.shape[1] <= _DIRECT_MAX:
-        return brute_force_overlaps(la.T, ha.T, lb.T, hb.T)
+def _direct(a, b):
+    """Overlapping pairs ``(i, j)`` of :class:`_Boxes` ``a`` and ``b`` by testing all."""
+    out = []
+    chunk = max(1, (1 << 22) // max(b.lo.shape[1], 1))
+    for s in range(0, a.lo.shape[1], chunk):
+        la, ha = a.lo[:, s : s + chunk, None], a.hi[:, s : s + chunk, None]
+        ov = ((la <= b.hi[:, None]) & (b.lo[:, None] <= ha)).all(axis=0)
+        i, j = np.nonzero(ov)
+        out.append(np.stack((i + s, j), axis=1))
+    return np.concatenate(out) if out else np.zeros((0, 2), dtype=np.int64)
+
+
+def _big_pairs(a, b, tables):
+    """Overlaps of a few large boxes ``a`` with boxes ``b`` (:class:`_Boxes`); ``(i, j)``."""
+    if a.lo.shape[1] <= _DIRECT_MAX:
+        return _direct(a, b)
     # a grid sized for the large boxes; smaller boxes of B cover a column or two there
     # (boxes large even at this scale recurse on a strictly smaller set)
-    h = _CELL_FACTOR * float((ha - la).max(axis=0).mean())
-    return _overlaps(la, ha, lb, hb, cell_size=h)
+    ext = [tables[k][a.hi[k]] - tables[k][a.lo[k]] for k in range(3)]
+    h = _CELL_FACTOR * float(np.max(ext, axis=0).mean())
+    return _overlaps(_Boxes(a.lo, a.hi, None), _Boxes(b.lo, b.hi, None), tables, cell_size=h)
 
 
 def _shared(i, j, verts_a, verts_b):
@@ -415,125 +444,143 @@ def _shared(i, j, verts_a, verts_b):
     return shared
 
 
-def _overlaps(la, ha, lb, hb, cell_size=None, verts_a=None, verts_b=None):
+def _overlaps(a, b, tables, cell_size=None):
     """Overlapping box pairs by columns plus a sweep; see :func:`aabb_overlaps`.
 
-    Inputs are already checked and column-major, ``(3, n)``; ``lb`` is ``None`` to
-    pair A with itself. With ``verts_a`` ``(ka, n)`` and ``verts_b`` ``(kb, m)``
-    (vertex indices of the primitives) pairs sharing a vertex are dropped too.
+    Args:
+        a: Boxes A (:class:`_Boxes`); with ``verts``, pairs sharing a vertex are
+            dropped.
+        b: Boxes B, or ``None`` to pair A with itself.
+        tables: Per axis the coordinate of every rank, as from :func:`_ordinals`.
+        cell_size: Column width, or ``None`` for the default.
 
     Returns:
         Pairs ``(i, j)``, shape ``(k, 2)`` (``i < j`` in self mode), in no particular
         but deterministic order.
     """
-    self_mode = lb is None
+    self_mode = b is None
     if self_mode:
-        lb, hb, verts_b = la, ha, verts_a
+        b = a
     empty = np.zeros((0, 2), dtype=np.int64)
-    n_a, n_b = la.shape[1], lb.shape[1]
+    n_a, n_b = a.lo.shape[1], b.lo.shape[1]
     if n_a == 0 or n_b == 0:
         return empty
-    origin = np.minimum(la.min(axis=1), lb.min(axis=1))
-    span = np.maximum(ha.max(axis=1), hb.max(axis=1)) - origin
+    r_lo = np.minimum(a.lo.min(axis=1), b.lo.min(axis=1))
+    r_hi = np.maximum(a.hi.max(axis=1), b.hi.max(axis=1))
+    origin = np.array([tables[k][r_lo[k]] for k in range(3)])
+    span = np.array([tables[k][r_hi[k]] for k in range(3)]) - origin
     # sweep along the axis where the scene is thinnest; columns across the other two
     sw = int(np.argmin(span))
     ax = [k for k in range(3) if k != sw]
     extent = float(span[ax].max())
     n_all = n_a + (0 if self_mode else n_b)
-    if cell_size is None:
-        ext = np.maximum(ha[ax[0]] - la[ax[0]], ha[ax[1]] - la[ax[1]]).sum()
-        if not self_mode:
-            ext += np.maximum(hb[ax[0]] - lb[ax[0]], hb[ax[1]] - lb[ax[1]]).sum()
-        h = _CELL_FACTOR * float(ext) / n_all
+    if cell_size is None:  # from the mean largest cross extent of (a sample of) the boxes
+        ext, num = 0.0, 0
+        for s in (a,) if self_mode else (a, b):
+            step = max(1, s.lo.shape[1] // _SAMPLE)
+            e = [tables[k][s.hi[k, ::step]] - tables[k][s.lo[k, ::step]] for k in ax]
+            ext += float(np.maximum(*e).mean()) * s.lo.shape[1]
+            num += s.lo.shape[1]
+        h = _CELL_FACTOR * ext / num
         h = max(h, extent / n_all**0.5 / 4.0)  # (near) point boxes
     else:
         h = float(cell_size)
     h = max(h, extent / 2.0**18, np.finfo(np.float64).tiny)
-    og = origin[ax][:, None]
+    z_bits = max(int(r_hi[sw]).bit_length(), 1)
+    l_bits = max(n_a, n_b).bit_length()
     while True:  # columns coarse enough for the packed sort keys (at most a few rounds)
         dims = np.floor(span[ax] / h).astype(np.int64) + 1
-        ca_lo = np.floor((la[ax] - og) / h).astype(np.int64)
-        ca_hi = np.floor((ha[ax] - og) / h).astype(np.int64)
-        if self_mode:
-            cb_lo, cb_hi = ca_lo, ca_hi
-        else:
-            cb_lo = np.floor((lb[ax] - og) / h).astype(np.int64)
-            cb_hi = np.floor((hb[ax] - og) / h).astype(np.int64)
-        big_a = (ca_hi[0] - ca_lo[0] + 1) * (ca_hi[1] - ca_lo[1] + 1) > _MAX_CELLS
-        big_b = big_a if self_mode else (cb_hi[0] - cb_lo[0] + 1) * (cb_hi[1] - cb_lo[1] + 1)
-        big_b = big_a if self_mode else big_b > _MAX_CELLS
-        l_bits = max(n_a, n_b).bit_length()
-        z_bits = 61 - int(dims[0] * dims[1] - 1).bit_length() - l_bits
-        if z_bits >= _MIN_Z_BITS or dims[0] * dims[1] == 1:
+        if int(dims[0] * dims[1] - 1).bit_length() + z_bits + 2 + l_bits <= _KEY_BITS:
             break
+        if dims[0] * dims[1] == 1:
+            raise ValueError(f"aabb_overlaps: too many boxes ({n_all}) for the packed sort keys")
         h *= 2.0
-    if z_bits < 1:
-        raise ValueError(f"aabb_overlaps: too many boxes ({n_all}) for the packed sort keys")
-    z_bits = min(z_bits, 31)
-    small_a = np.flatnonzero(~big_a)
-    lo_z, sp_z = origin[sw : sw + 1], span[sw : sw + 1]
+    # the column of every rank (monotone, like the ranks), then of every box
+    col = [np.floor((tables[k] - origin[k]) / h).astype(np.int32) for k in ax]
 
-    bits = (z_bits, l_bits)
-    cross = (origin[ax], span[ax])
+    def columns(s):
+        lo = np.stack([np.take(c, s.lo[k]) for c, k in zip(col, ax)]).astype(np.int64)
+        hi = np.stack([np.take(c, s.hi[k]) for c, k in zip(col, ax)]).astype(np.int64)
+        return lo, hi
 
-    def entries(ids, c_lo, c_hi, lo, hi, verts):
-        z = _quantise(np.stack((lo[sw], hi[sw])), lo_z.repeat(2), sp_z.repeat(2), z_bits)
-        return _entries(ids, c_lo, c_hi, dims, bits, z, _pack_cross(lo[ax], hi[ax], *cross), verts)
-
-    ent_a = entries(small_a, ca_lo, ca_hi, la, ha, verts_a)
-    rows = []
-
-    def exact(i, j):  # the closed test of brute_force_overlaps, on rows lo, hi
-        if not rows:
-            rows.append(np.concatenate((la.T, ha.T), axis=1))
-            rows.append(rows[0] if self_mode else np.concatenate((lb.T, hb.T), axis=1))
-        a, b = rows[0][i], rows[1][j]
-        return ((a[:, :3] <= b[:, 3:]) & (b[:, :3] <= a[:, 3:])).all(axis=1)
-
-    zmask = (1 << z_bits) - 1
-    shared = verts_a is not None
+    ca_lo, ca_hi = columns(a)
+    cb_lo, cb_hi = (ca_lo, ca_hi) if self_mode else columns(b)
+    big_a = (ca_hi[0] - ca_lo[0] + 1) * (ca_hi[1] - ca_lo[1] + 1) > _MAX_CELLS
     if self_mode:
-        # entry i pairs with the later entries of its column that can overlap it
+        big_b = big_a
+    else:
+        big_b = (cb_hi[0] - cb_lo[0] + 1) * (cb_hi[1] - cb_lo[1] + 1) > _MAX_CELLS
+    bits = (z_bits, l_bits)
+
+    def entries(ids, c_lo, c_hi, s):
+        words = _words(_cols(s.lo[ax], ids), _cols(s.hi[ax], ids))
+        z_lo, z_hi = s.lo[sw, ids], s.hi[sw, ids]
+        return _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, s.verts)
+
+    small_a = np.flatnonzero(~big_a)
+    ent_a = entries(small_a, ca_lo, ca_hi, a)
+    shared = a.verts is not None
+    if self_mode:
+        # entry i pairs with the later entries of its column that overlap it
         last = np.searchsorted(ent_a.key, ent_a.lim, side="right")
         first = np.arange(1, last.size + 1)
-        bi, bj = _pairs(first, last, ent_a, ent_a, zmask, exact, shared)
+        bi, bj = _pairs(first, last - first, ent_a, ent_a, shared)
+        bi, bj = [bi], [bj]
     else:
-        ent_b = entries(np.flatnonzero(~big_b), cb_lo, cb_hi, lb, hb, verts_b)
+        ent_b = entries(np.flatnonzero(~big_b), cb_lo, cb_hi, b)
         # every pair once, from the entry earlier in the column (A first at equal keys)
         first = np.searchsorted(ent_b.key, ent_a.key, side="left")
         last = np.searchsorted(ent_b.key, ent_a.lim, side="right")
-        bi, bj = _pairs(first, last, ent_a, ent_b, zmask, exact, shared)
+        bi1, bj1 = _pairs(first, last - first, ent_a, ent_b, shared)
         first = np.searchsorted(ent_a.key, ent_b.key, side="right")
         last = np.searchsorted(ent_a.key, ent_b.lim, side="right")
-        bj2, bi2 = _pairs(first, last, ent_b, ent_a, zmask, lambda j, i: exact(i, j), shared)
-        bi += bi2
-        bj += bj2
+        bj2, bi2 = _pairs(first, last - first, ent_b, ent_a, shared)
+        bi, bj = [bi1, bi2], [bj1, bj2]
 
     # boxes covering many columns: paired with every box by a coarser grid at their
     # own scale (or directly when few), so bimodal box sizes never go quadratic
     direct = []
     ids = np.flatnonzero(big_a)
     if ids.size:
-        p = _big_pairs(la[:, ids], ha[:, ids], lb, hb)
+        p = _big_pairs(a.take(ids), b, tables)
         p[:, 0] = ids[p[:, 0]]
         if self_mode:  # each unordered pair once: big-small, or big-big with i < j
             p = p[(p[:, 0] != p[:, 1]) & (~big_a[p[:, 1]] | (p[:, 0] < p[:, 1]))]
         direct.append(p)
     ids = np.flatnonzero(big_b)
     if not self_mode and ids.size:
-        p = _big_pairs(lb[:, ids], hb[:, ids], la[:, small_a], ha[:, small_a])
+        p = _big_pairs(b.take(ids), a.take(small_a), tables)
         direct.append(np.stack((small_a[p[:, 1]], ids[p[:, 0]]), axis=1))
     for p in direct:
         if shared:
-            p = p[~_shared(p[:, 0], p[:, 1], verts_a, verts_b)]
+            p = p[~_shared(p[:, 0], p[:, 1], a.verts, b.verts)]
         bi.append(p[:, 0])
         bj.append(p[:, 1])
-    if not bi:
-        return empty
     i, j = np.concatenate(bi), np.concatenate(bj)
     if self_mode:
         i, j = np.minimum(i, j), np.maximum(i, j)
     return np.stack((i, j), axis=1)
+
+
+def _ranked(boxes):
+    """Rank the coordinates of boxes ``[(lo, hi), ...]`` (each ``(n, 3)``) jointly.
+
+    Returns:
+        ``(sets, tables)``: one :class:`_Boxes` per input (no vertices) and the
+        per-axis tables of :func:`_ordinals`.
+    """
+    sizes = [lo.shape[0] for lo, _ in boxes]
+    cuts = np.cumsum([0] + [2 * s for s in sizes])
+    ranks, tables = [], []
+    for k in range(3):
+        r, t = _ordinals(np.concatenate([c[:, k] for lo, hi in boxes for c in (lo, hi)]))
+        ranks.append(r)
+        tables.append(t)
+    ranks = np.stack(ranks)
+    sets = []
+    for s, c in zip(sizes, cuts[:-1]):
+        sets.append(_Boxes(ranks[:, c : c + s], ranks[:, c + s : c + 2 * s], None))
+    return sets, tables
 
 
 def aabb_overlaps(
@@ -585,11 +632,12 @@ def aabb_overlaps(
             )
     if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0.0):
         raise ValueError(f"aabb_overlaps: cell_size must be finite and > 0, got {cell_size}")
-    col = np.ascontiguousarray
     if self_mode:
-        pairs = _overlaps(col(la.T), col(ha.T), None, None, cell_size)
+        (a,), tables = _ranked([(la, ha)])
+        pairs = _overlaps(a, None, tables, cell_size)
     else:
-        pairs = _overlaps(col(la.T), col(ha.T), col(lb.T), col(hb.T), cell_size)
+        (a, b), tables = _ranked([(la, ha), (lb, hb)])
+        pairs = _overlaps(a, b, tables, cell_size)
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     return pairs[order]
 
@@ -654,28 +702,32 @@ def candidates(
         raise ValueError(f"candidates: inflation must be finite and >= 0, got {inflation}")
     if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0.0):
         raise ValueError(f"candidates: cell_size must be finite and > 0, got {cell_size}")
-    # column-major boxes (3, n) of vertices, faces and edges
-    lo = np.ascontiguousarray(np.minimum(a, b).T)
-    hi = np.ascontiguousarray(np.maximum(a, b).T)
-    if inflation:  # widened outwards, rounding included
+    # boxes of the vertices, widened outwards (rounding included); then every
+    # coordinate becomes its exact rank among all of them, per axis, and the boxes of
+    # faces and edges are minima and maxima of their vertices' ranks
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    if inflation:
         lo = np.nextafter(lo - inflation, -np.inf)
         hi = np.nextafter(hi + inflation, np.inf)
+    (v_all,), tables = _ranked([(lo, hi)])
 
-    def boxes(el):
-        l, h = lo[:, el[:, 0]], hi[:, el[:, 0]]
-        for k in range(1, el.shape[1]):
-            np.minimum(l, lo[:, el[:, k]], out=l)
-            np.maximum(h, hi[:, el[:, k]], out=h)
-        return l, h
+    def boxes(el, verts):
+        l, h = _cols(v_all.lo, el[0]), _cols(v_all.hi, el[0])
+        for k in range(1, el.shape[0]):
+            np.minimum(l, _cols(v_all.lo, el[k]), out=l)
+            np.maximum(h, _cols(v_all.hi, el[k]), out=h)
+        return _Boxes(l, h, verts)
 
     used = np.zeros(a.shape[0], dtype=bool)
     used[f.ravel()] = True
     verts = np.flatnonzero(used)  # vertices on the surface only
-    lo_f, hi_f = boxes(f)
-    vf = _overlaps(lo[:, verts], hi[:, verts], lo_f, hi_f, cell_size, verts[None, :], f.T.copy())
+    f_t, e_t = f.T.copy(), e.T.copy()
+    small = np.int32 if a.shape[0] < 1 << 31 else np.int64  # vertex ids, compact
+    v_t = verts[None]
+    vf = _overlaps(boxes(v_t, v_t.astype(small)), boxes(f_t, f_t.astype(small)), tables, cell_size)
     vf[:, 0] = verts[vf[:, 0]]
-    lo_e, hi_e = boxes(e)
-    ee = _overlaps(lo_e, hi_e, None, None, cell_size, e.T.copy())
+    ee = _overlaps(boxes(e_t, e_t.astype(small)), None, tables, cell_size)
     return Candidates(vf=vf, ee=ee, edges=e)
 
 
