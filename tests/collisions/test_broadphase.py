@@ -266,3 +266,43 @@ def test_bimodal_box_sizes(monkeypatch):
         bp.brute_force_overlaps(lo[:700], hi[:700], lo[700:], hi[700:]),
     )
     assert max(calls) > 8  # the coarse grid was used
+
+
+@pytest.mark.parametrize("one_word", [True, False])
+def test_pair_words_equal_brute_force(monkeypatch, one_word):
+    """The one-word test (column-local ranks, with flat or per-axis column tables) and
+    the two-word test (global ranks) give the brute-force set on lattices of touching
+    boxes, random boxes and tori; the path taken is the one asked for."""
+    monkeypatch.setattr(bp, "_ONE_WORD", one_word)
+    used = []
+    inner = bp._words
+    monkeypatch.setattr(bp, "_words", lambda *a: used.append(a[3]) or inner(*a))
+    rng = np.random.default_rng(4)
+    g = np.stack(np.meshgrid(*[np.arange(5.0)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    lo, hi = random_boxes(rng, 600, 10.0, 2e-3)
+    lo[::3] = hi[::3]  # points among tiny boxes
+    for la, ha, h in ((g, g + 1.0, None), (g, g + 0.5, 0.3), (lo, hi, None), (lo, hi, 1e-3)):
+        got = bp.aabb_overlaps(la, ha, cell_size=h)
+        assert np.array_equal(got, bp.brute_force_overlaps(la, ha))
+        got = bp.aabb_overlaps(la[::2], ha[::2], la[1::2], ha[1::2], cell_size=h)
+        assert np.array_equal(got, bp.brute_force_overlaps(la[::2], ha[::2], la[1::2], ha[1::2]))
+    f, x0, x1 = perturbed_torus(rng, 20, 9, 0.05)
+    c, r = bp.candidates(f, x0, x1), bp.brute_force_candidates(f, x0, x1)
+    assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+    if one_word:
+        assert all(s is not None for s in used)
+        assert {s[2] for s in used} == {True, False}  # flat tables, and per axis (1e-3)
+    else:
+        assert all(s is None for s in used)
+
+
+def test_one_word_limit_falls_back(monkeypatch):
+    """Columns spanning more ranks than the local fields hold use the two-word test."""
+    monkeypatch.setattr(bp, "_G1", 4)
+    used = []
+    inner = bp._words
+    monkeypatch.setattr(bp, "_words", lambda *a: used.append(a[3]) or inner(*a))
+    rng = np.random.default_rng(6)
+    lo, hi = random_boxes(rng, 400, 1.0, 0.1)
+    assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
+    assert used and all(s is None for s in used)

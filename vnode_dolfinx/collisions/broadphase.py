@@ -56,6 +56,8 @@ __all__ = [
 _CELL_FACTOR = 3.0
 #: Boxes covering more cells than this are paired by direct tests instead.
 _MAX_CELLS = 16
+#: Use the one-word pair test where the columns allow it (see :func:`_words`).
+_ONE_WORD = True
 #: Bits of the packed sort keys of :func:`_entries` (columns are coarsened to fit).
 _KEY_BITS = 62
 #: Boxes sampled (per set) for the mean box extent.
@@ -266,11 +268,10 @@ class _Entries(NamedTuple):
             non-decreasing, shape ``(n,)``.
         lim: ``column << B | r(hi)``: a later entry ``j`` of the same column overlaps
             this one along the sweep axis iff ``key[j] <= lim``, shape ``(n,)``.
-        pw: Per cross axis ``a``, the entry's ranks and corner bit packed for it as
-            the first of a pair: ``(G + r(hi)) << 32 | (M - r(lo) + G) << 2 |
-            (2 + corner)``, ``uint64``, shape ``(2, n)`` (see :func:`_pairs`).
-        qw: The same as the second of a pair: ``r(lo) << 32 | (M - r(hi)) << 2 |
-            (1 - corner)``.
+        pw: The entry's cross-axis ranks and corner bits packed for it as the first
+            of a pair, ``uint64`` of shape ``(w, n)`` (one or two words, see
+            :func:`_words`).
+        qw: The same as the second of a pair.
         verts: Vertex indices of the primitive of every box (not entry), shape ``(k,
             N)``, or ``None``.
         box: Box of every entry, shape ``(n,)``.
@@ -284,20 +285,73 @@ class _Entries(NamedTuple):
     box: npt.NDArray[np.int64]
 
 
-#: Guard of the rank fields of :func:`_pairs` (ranks must stay below it).
-_G = 1 << 29
+#: Guard of the rank fields of the two-word test (global ranks stay below it).
+_G2 = 1 << 29
+#: Guard of the rank fields of the one-word test (column-local ranks stay below it).
+_G1 = 1 << 14
 
 
-def _words(lo, hi):
-    """Cross-axis ranks ``(2, n)`` packed as ``(pw, qw)`` of :class:`_Entries`, no corners."""
-    lo, hi = lo.astype(np.uint64), hi.astype(np.uint64)
-    g, m = np.uint64(_G), np.uint64(_G - 1)
-    pw = ((hi + g) << np.uint64(32)) | ((m - lo + g) << np.uint64(2))
-    qw = (lo << np.uint64(32)) | ((m - hi) << np.uint64(2))
-    return pw, qw
+def _words(lo, hi, corner, starts, col):
+    """The pair-test words of entries, as ``(pw, qw)`` of :class:`_Entries`.
+
+    One word (``starts`` given): along each cross axis the ranks are taken relative
+    to the first rank of the entry's column and clamped to ``[0, G - 1]`` (``G =
+    2^14``). That map is monotone, and for boxes covering the column it is exact
+    wherever the test needs it (a lower end is never above the column's last rank,
+    which is below ``G`` from its first, and an upper end never below its first), so
+    the test stays exact. The word ``pw`` (first of a pair) holds ``G + r(hi_0)``,
+    ``M - r(lo_0) + G``, ``G + r(hi_1)``, ``M - r(lo_1) + G`` in 15-bit fields from
+    bit 49 down to bit 4 and ``2 + corner_1``, ``2 + corner_0`` in bits 2-3 and 0-1;
+    ``qw`` (second) holds ``r(lo_0)``, ``M - r(hi_0)``, ``r(lo_1)``, ``M - r(hi_1)``,
+    ``1 - corner_1``, ``1 - corner_0`` (``M = G - 1``). Two words (no ``starts``): one
+    per axis of global ranks, ``(G + r(hi)) << 32 | (M - r(lo) + G) << 2 | (2 +
+    corner)`` and ``r(lo) << 32 | (M - r(hi)) << 2 | (1 - corner)``, ``G = 2^29``.
+
+    Args:
+        lo: Cross-axis ranks of the entries' lower ends, shape ``(2, n)``.
+        hi: The same of the upper ends.
+        corner: Per axis whether the column is the box's first, ``(2, n)`` of 0/1.
+        starts: Per axis the first rank of every column (indexed by ``col``), or
+            ``None``.
+        col: Per axis the entries' column indices into ``starts``, ``(2, n)``.
+
+    Returns:
+        ``(pw, qw)``, ``uint64`` of shape ``(w, n)``, ``w`` the number of words.
+    """
+    u = np.uint64
+    if starts is None:
+        lo, hi, c = lo.astype(u), hi.astype(u), corner.astype(u)
+        g, m = u(_G2), u(_G2 - 1)
+        pw = ((hi + g) << u(32)) | ((m - lo + g) << u(2)) | (c + u(2))
+        qw = (lo << u(32)) | ((m - hi) << u(2)) | (u(1) - c)
+        return pw, qw
+    g, m = _G1, _G1 - 1
+    # corner bits: 2 + corner_0 | (2 + corner_1) << 2 and 1 - corner_0 | (1 - corner_1) << 2
+    spread = corner[0] | (corner[1] << 2)
+    pw = spread + 0b1010
+    qw = 0b0101 - spread
+    for a in (0, 1):  # int64 arithmetic in place; the words are reinterpreted at the end
+        r0 = np.take(starts[a], col[a])
+        l = lo[a] - r0
+        np.maximum(l, 0, out=l)
+        h = hi[a] - r0
+        np.minimum(h, m, out=h)
+        shift = 34 - 30 * a  # fields of axis 0 at bits 34-63, of axis 1 at bits 4-33
+        r0 = np.subtract(m, h, out=r0)
+        h += g
+        h <<= 15
+        h -= l
+        h += m + g
+        h <<= shift
+        pw |= h
+        l <<= 15
+        l |= r0
+        l <<= shift
+        qw |= l
+    return pw.view(u)[None], qw.view(u)[None]
 
 
-def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, verts):
+def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, cross, starts, verts):
     """Entries of boxes ``ids`` in every column they cover, as :class:`_Entries`.
 
     One ``np.sort`` of packed ``int64`` words ``((column << B | r(lo)) << 2 |
@@ -311,13 +365,18 @@ def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, verts):
         bits: ``(B, L)``: bits of the sweep ranks and of ``i``.
         z_lo: Sweep-axis ranks of the lower ends of boxes ``ids``, shape ``(n,)``.
         z_hi: The same of the upper ends.
-        words: :func:`_words` of boxes ``ids``, each ``(2, n)``.
+        cross: Cross-axis ranks ``(lo, hi)`` of boxes ``ids``, each ``(2, n)``.
+        starts: ``(s_0, s_1, flat)``: per cross axis the first rank of every column,
+            by column (``s_a`` of shape ``(dims_a + 1,)``) or, with ``flat``, by flat
+            index ``column_0 + dims_0 * column_1``; ``None`` for the two-word test
+            (see :func:`_words`).
         verts: Vertex indices ``(k, N)`` or ``None``.
     """
     b, l = bits
+    d0 = int(dims[0])
     first = _cols(c_lo, ids)
     extra = _cols(c_hi, ids) - first  # columns covered beyond the first, per axis
-    column = first[0] + int(dims[0]) * first[1]
+    column = first[0] + d0 * first[1]
     base = ((((column << b) | z_lo) << 2) << l) | np.arange(ids.size)
     parts = []
     sel0 = np.arange(ids.size)
@@ -325,31 +384,27 @@ def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, verts):
         sel = sel0
         for off1 in range(int(extra[1, sel0].max(initial=-1)) + 1):
             corner = int(off0 == 0) | int(off1 == 0) << 1
-            parts.append(base[sel] + ((((off0 + int(dims[0]) * off1) << b << 2) | corner) << l))
+            parts.append(base[sel] + ((((off0 + d0 * off1) << b << 2) | corner) << l))
             sel = sel[extra[1, sel] > off1]
         sel0 = sel0[extra[0, sel0] > off0]
     packed = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
     packed.sort()
     pos = packed & ((1 << l) - 1)
-    box = ids[pos]
     key = packed >> (l + 2)
-    pw, qw = _cols(words[0], pos), _cols(words[1], pos)
-    for a in (0, 1):
-        corner = ((packed >> (l + a)) & 1).astype(np.uint64)
-        pw[a] |= corner + np.uint64(2)
-        qw[a] |= np.uint64(1) - corner
+    corner = np.stack(((packed >> l) & 1, (packed >> (l + 1)) & 1))
+    col = None
+    if starts is not None:
+        c = key >> b
+        col = (c, c) if starts[2] else (c % d0, c // d0)
+    pw, qw = _words(_cols(cross[0], pos), _cols(cross[1], pos), corner, starts, col)
     return _Entries(
         key=key,
-        lim=((key >> b) << b) | z_hi[pos],
+        lim=((key >> b) << b) | np.take(z_hi, pos),
         pw=pw,
         qw=qw,
         verts=verts,
-        box=box,
+        box=np.take(ids, pos),
     )
-
-
-#: The guard bits of the three fields of a :func:`_pairs` difference.
-_GG = np.uint64((_G << 32) | (_G << 2) | 2)
 
 
 def _pairs(first, count, p, q, shared):
@@ -359,12 +414,12 @@ def _pairs(first, count, p, q, shared):
     intersection, whose boxes overlap along both cross axes and, with ``shared``,
     whose primitives share no vertex.
 
-    The test of one cross axis is one subtraction: with ``G = 2^29`` and ``M = G -
-    1``, ``pw_i - qw_j`` has the fields ``G + r(hi_i) - r(lo_j)`` (bits 32-61), ``G +
-    r(hi_j) - r(lo_i)`` (bits 2-31) and ``1 + corner_i + corner_j`` (bits 0-1), each
-    positive and below twice its guard ``G`` (or 2), so no borrow crosses them: the
-    intervals meet and one of the corner bits is set iff all three fields have their
-    guard bit set. Ranks are exact, so the test is.
+    Both cross axes and the corner rule cost one subtraction per word (see
+    :func:`_words`): ``pw_i - qw_j`` has the fields ``G + r(hi_i) - r(lo_j)``, ``G +
+    r(hi_j) - r(lo_i)`` per axis and ``1 + corner_i + corner_j``, each positive and
+    below twice its guard ``G`` (or 2), so no borrow crosses them: the intervals meet
+    and one of the corner bits is set along each axis iff every field has its guard
+    bit set. Ranks are exact, so the test is.
 
     The ranges are walked by offset ``k``: entries sorted by decreasing ``count``,
     step ``k`` tests the prefix of entries with ``count > k`` against ``first + k``
@@ -385,16 +440,22 @@ def _pairs(first, count, p, q, shared):
     at_least = np.cumsum(np.bincount(count, minlength=c_max + 1)[::-1])[::-1]  # #count >= k
     order = order[: at_least[1]]
     f = first[order]
-    p0, p1 = p.pw[0][order], p.pw[1][order]
-    q0, q1 = q.qw
+    if p.pw.shape[0] == 1:
+        guard = np.uint64((1 << 63) | (1 << 48) | (1 << 33) | (1 << 18) | (1 << 3) | (1 << 1))
+        p0, p1, q0, q1 = np.take(p.pw[0], order), None, q.qw[0], None
+    else:
+        guard = np.uint64((_G2 << 32) | (_G2 << 2) | 2)
+        p0, p1 = np.take(p.pw[0], order), np.take(p.pw[1], order)
+        q0, q1 = q.qw
     out_i, out_j = [], []
     for k in range(c_max):
         m = int(at_least[k + 1])
         j = f[:m]
         d = p0[:m] - q0[j]
-        d &= p1[:m] - q1[j]
-        d &= _GG
-        s = np.flatnonzero(d == _GG)
+        if p1 is not None:
+            d &= p1[:m] - q1[j]
+        d &= guard
+        s = np.flatnonzero(d == guard)
         out_i.append(s)
         out_j.append(j[s])
         j += 1  # in place: the next offset
@@ -512,10 +573,19 @@ def _overlaps(a, b, tables, cell_size=None):
         big_b = (cb_hi[0] - cb_lo[0] + 1) * (cb_hi[1] - cb_lo[1] + 1) > _MAX_CELLS
     bits = (z_bits, l_bits)
 
+    # one-word tests when no column spans more ranks than the local fields hold
+    starts = [np.searchsorted(c, np.arange(d + 1)) for c, d in zip(col, dims)]
+    if max(int(np.diff(st).max()) for st in starts) >= _G1 or not _ONE_WORD:
+        starts = None
+    elif dims[0] * dims[1] <= max(1 << 20, 4 * n_all):  # by flat column index, no divisions
+        starts = (np.tile(starts[0][:-1], dims[1]), np.repeat(starts[1][:-1], dims[0]), True)
+    else:
+        starts = (starts[0], starts[1], False)
+
     def entries(ids, c_lo, c_hi, s):
-        words = _words(_cols(s.lo[ax], ids), _cols(s.hi[ax], ids))
-        z_lo, z_hi = s.lo[sw, ids], s.hi[sw, ids]
-        return _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, words, s.verts)
+        cross = (_cols(s.lo[ax], ids), _cols(s.hi[ax], ids))
+        z_lo, z_hi = np.take(s.lo[sw], ids), np.take(s.hi[sw], ids)
+        return _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, cross, starts, s.verts)
 
     small_a = np.flatnonzero(~big_a)
     ent_a = entries(small_a, ca_lo, ca_hi, a)
