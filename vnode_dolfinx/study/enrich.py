@@ -240,8 +240,8 @@ class TipEnrichment:
         self.X = xd[self.dofs]  # (m, 3, 2)
         self.N_s = im.size_global * 2
         # nodes per tip
-        hc = np.linalg.norm(self.X - self.X.mean(axis=1, keepdims=True), axis=2).max(axis=1)
-        tol = 1e-9 * float(comm.allreduce(hc.max(initial=0.0), op=MPI.MAX))
+        self._lo, self._hi = self.X.min(axis=1), self.X.max(axis=1)  # (m, 2) cell boxes
+        tol = 1e-9 * float(comm.allreduce((self._hi - self._lo).max(initial=0.0), op=MPI.MAX))
         self.nodes = []
         for p, _ in self.tips:
             held = self._holds(p, tol)
@@ -260,7 +260,7 @@ class TipEnrichment:
         err = None
         if any(len(n) == 0 for n in self.nodes):
             err = ValueError("enrichment: a tip lies in no simulation cell")
-        enr_cells = [np.isin(self.gblock[self.dofs], n).any(axis=1) for n in self.nodes]
+        enr_cells = [np.isin(self.gblock, n)[self.dofs].any(axis=1) for n in self.nodes]
         both = np.zeros(self.n_own, dtype=int)
         for c in enr_cells:
             both += c
@@ -282,18 +282,23 @@ class TipEnrichment:
     # ----------------------------------------------------------- geometry
     def _holds(self, p: Array, tol: float) -> npt.NDArray[np.bool_]:
         """``(m,)`` owned cells whose closed triangle holds the point ``p``."""
-        d = self.X[:, 1:, :] - self.X[:, :1, :]
-        lam12 = np.linalg.solve(np.swapaxes(d, 1, 2), (p - self.X[:, 0, :])[:, :, None])[:, :, 0]
+        box = ((self._lo <= p + tol) & (self._hi >= p - tol)).all(axis=1)
+        cand = np.flatnonzero(box)
+        X = self.X[cand]
+        d = X[:, 1:, :] - X[:, :1, :]
+        lam12 = np.linalg.solve(np.swapaxes(d, 1, 2), (p - X[:, 0, :])[:, :, None])[:, :, 0]
         lam = np.column_stack([1 - lam12.sum(axis=1), lam12])
         h = np.abs(d).max(axis=(1, 2))
-        return (lam >= -(tol / np.maximum(h, 1e-300))[:, None]).all(axis=1)
+        out = np.zeros(self.n_own, dtype=bool)
+        out[cand] = (lam >= -(tol / np.maximum(h, 1e-300))[:, None]).all(axis=1)
+        return out
 
     def _with_material(self, t: int, min_fraction: float) -> tuple[npt.NDArray[np.int64], int]:
         """Tip ``t``'s nodes whose support's material is at least ``min_fraction`` of
         the support's area (collective), and the number dropped."""
         nodes = self.nodes[t]
-        pos = self._local_index(t, np.arange(self.n_own))
-        cells = np.flatnonzero((pos >= 0).any(axis=1))
+        cells = np.flatnonzero(np.isin(self.gblock, nodes)[self.dofs].any(axis=1))
+        pos = self._local_index(t, cells)
         simp, own = material_simplices(self.body, cells)
         vol = np.bincount(
             own,
@@ -302,7 +307,7 @@ class TipEnrichment:
         )
         X = self.X[cells]
         area = np.abs(np.linalg.det(X[:, 1:, :] - X[:, :1, :]))
-        p = pos[cells]
+        p = pos
         on = p >= 0
         mat = np.zeros(len(nodes))
         full = np.zeros(len(nodes))
