@@ -329,6 +329,8 @@ class SelfCollider:
         if self.check:
             st.intersections = len(surface_self_intersections(faces, x_new))
         x_out = x + dp
+        if st.rebuilt and np.any(shift):  # the crack offset moves positions, not velocities
+            dp = dp - smap.to_parents(smap.scatter(shift), "average")
         v_out = v + dp / dt
         st.seconds = time.perf_counter() - t0
         st.history.append(

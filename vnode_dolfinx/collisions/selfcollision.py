@@ -312,8 +312,9 @@ def apply_impulses(
 ) -> int:
     """Raise the normal relative velocity of each pair to at least ``target`` (in place).
 
-    With ``u = sum_j w_j v_j`` the relative velocity, a pair with ``u . n < target``
-    gets the scalar impulse ``J = (target - u . n) / sum_j (w_j^2 / m_j)`` along ``n``
+    With ``u = sum_j w_j v_j`` the relative velocity, a pair with ``u . n < target - s``
+    (slack ``s = 1e-9 max(|target|, |u . n|)`` over the pairs, so that round-off decides
+    nothing) gets the scalar impulse ``J = (target - u . n) / sum_j (w_j^2 / m_j)`` along ``n``
     (vertex ``j`` changes by ``w_j J n / m_j``), and friction ``min(mu |dv_n|, |u_t|)``
     against the tangential relative velocity. All pairs act at once, each divided by
     the largest number of active pairs at any of its vertices. Linear momentum is
@@ -334,7 +335,12 @@ def apply_impulses(
         return 0
     rel = np.einsum("kj,kjd->kd", w, v[idx])
     vn = _dot(rel, n)
-    active = vn < target
+    # a pair short of its target by less than the slack complies: the Jacobi passes
+    # bring deficits to zero geometrically, and a decision at exactly zero would hang
+    # on round-off (which changes the Jacobi scaling of its neighbours: results that
+    # depend on the number of ranks)
+    slack = 1e-9 * max(float(np.abs(target).max()), float(np.abs(vn).max()))
+    active = vn < target - slack
     if not active.any():
         return 0
     idx, w, n, rel, vn = idx[active], w[active], n[active], rel[active], vn[active]
@@ -349,8 +355,10 @@ def apply_impulses(
         with np.errstate(divide="ignore", invalid="ignore"):
             tdir = np.where(vt_n[:, None] > 0, vt / vt_n[:, None], 0.0)
         imp -= (red / k_eff)[:, None] * tdir
-    # Jacobi: scale by the largest number of pairs sharing a vertex of the pair
-    count = np.bincount(idx[w != 0.0], minlength=len(v))
+    # Jacobi: scale by the largest number of pairs sharing a vertex of the pair; a vertex
+    # takes part with a weight above 1e-6 (a closest point on an edge has a third weight
+    # of exactly 0 or of round-off size, which must not change the count)
+    count = np.bincount(idx[np.abs(w) > 1e-6], minlength=len(v))
     scale = 1.0 / np.maximum(count[idx].max(axis=1), 1)
     imp *= scale[:, None]
     dv = (w * inv_m)[:, :, None] * imp[:, None, :]  # (k, 4, 3)
@@ -534,7 +542,7 @@ def resolve(
     max_impulse_passes: int = 20,
     max_zone_passes: int = 200,
     max_checks: int = 2000,
-    max_repulsion_passes: int = 20,
+    max_repulsion_passes: int = 100,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], SelfCollisionInfo]:
     """Collision-free end positions of a surface moving from ``x0`` towards ``x1``.
 
