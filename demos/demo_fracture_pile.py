@@ -14,11 +14,16 @@
 # - a block of tetrahedra is broken by a tilted plane before the run and by a second
 #   one while it tumbles (a `ScheduledCut`: the surface is rebuilt mid-run, and the
 #   collider saves a new state from it);
-# - every fresh crack leaves coincident faces: they are ignored by the collision loop
-#   and untangled apart, after which the pieces collide normally with each other
-#   (`SelfCollider`) and with the ground (`RigidCollider`);
-# - every saved frame counts the surface triangle pairs that intersect (exact test):
-#   it must be 0; PNG frames and a JSON summary go to `--out`.
+# - every fresh crack leaves coincident faces: at the fracture event the collider moves
+#   them apart by a tiny offset (`1e-5` of the surface's size, into each side's own
+#   material) and checks the result with the exact test; from the first step on they
+#   are ordinary faces that CCD keeps apart (the few the check still finds are ignored
+#   and untangled), and the pieces collide with each other (`SelfCollider`) and with
+#   the ground (`RigidCollider`);
+# - after *every* step the saved collision surface is checked for intersecting
+#   triangle pairs (exact test, `SelfCollider(check=True)`): the summary's
+#   `max_intersections_any_step` must be 0, also in the steps right after the mid-run
+#   cut; PNG frames and a JSON summary go to `--out`.
 #
 # ```
 # python demos/demo_fracture_pile.py                  # writes out_fracture_pile/
