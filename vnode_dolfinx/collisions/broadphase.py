@@ -310,7 +310,8 @@ def _words(lo, hi, corner, starts, col):
     Args:
         lo: Cross-axis ranks of the entries' lower ends, shape ``(2, n)``.
         hi: The same of the upper ends.
-        corner: Per axis whether the column is the box's first, ``(2, n)`` of 0/1.
+        corner: ``corner_0 | corner_1 << 1`` (whether the column is the box's first
+            along each axis), shape ``(n,)``.
         starts: Per axis the first rank of every column (indexed by ``col``), or
             ``None``.
         col: Per axis the entries' column indices into ``starts``, ``(2, n)``.
@@ -320,14 +321,15 @@ def _words(lo, hi, corner, starts, col):
     """
     u = np.uint64
     if starts is None:
-        lo, hi, c = lo.astype(u), hi.astype(u), corner.astype(u)
+        lo, hi = lo.astype(u), hi.astype(u)
+        c = np.stack((corner & 1, corner >> 1)).astype(u)
         g, m = u(_G2), u(_G2 - 1)
         pw = ((hi + g) << u(32)) | ((m - lo + g) << u(2)) | (c + u(2))
         qw = (lo << u(32)) | ((m - hi) << u(2)) | (u(1) - c)
         return pw, qw
     g, m = _G1, _G1 - 1
     # corner bits: 2 + corner_0 | (2 + corner_1) << 2 and 1 - corner_0 | (1 - corner_1) << 2
-    spread = corner[0] | (corner[1] << 2)
+    spread = corner + (corner & 2)  # corner_0 | corner_1 << 2
     pw = spread + 0b1010
     qw = 0b0101 - spread
     for a in (0, 1):  # int64 arithmetic in place; the words are reinterpreted at the end
@@ -391,7 +393,7 @@ def _entries(ids, c_lo, c_hi, dims, bits, z_lo, z_hi, cross, starts, verts):
     packed.sort()
     pos = packed & ((1 << l) - 1)
     key = packed >> (l + 2)
-    corner = np.stack(((packed >> l) & 1, (packed >> (l + 1)) & 1))
+    corner = (packed >> l) & 3
     col = None
     if starts is not None:
         c = key >> b
