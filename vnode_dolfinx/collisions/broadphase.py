@@ -9,24 +9,27 @@ boxes are conservative candidates for the narrow phase (:mod:`.ccd`).
 Overlapping boxes are found by a uniform grid of columns plus a sweep, vectorised
 over all boxes (``O(N log N)`` in the number of entries ``N``, plus the pairs):
 
-1. the sweep axis is the one along which the scene is thinnest; the other two axes
-   carry a grid of square columns whose width is a small multiple of the mean box
-   extent, so a box covers a few columns;
-2. coordinates are quantised to integers by a monotone map (``floor((x - origin) *
-   scale)``: ``q(a) < q(b)`` implies ``a < b``), 29 bits across and up to 31 along the
-   sweep;
+1. every coordinate becomes its exact rank among all coordinates of its axis (one
+   ``argsort`` per axis; for :func:`candidates` of the vertices' boxes only, the
+   boxes of edges and faces are then minima and maxima of ranks), so every later
+   test is an exact integer test: no quantisation, no ties, no float tests;
+2. the sweep axis is the one along which the scene is thinnest; the other two axes
+   carry a grid of square columns 3x the mean box extent wide, so a box covers a few
+   columns;
 3. every box is entered in each column it covers; one ``np.sort`` of packed ``int64``
-   words ``column | z(lo) | corner bits | box`` orders the entries by column, then
-   by the lower sweep end, and carries the box along (no ``argsort``);
+   words ``column | rank(lo) | corner bits | box`` orders the entries by column, then
+   by the lower sweep end, and carries the box along;
 4. within a column, one ``searchsorted`` gives each entry the range of later entries
-   whose lower sweep end is at most its upper one; the ranges are expanded into pairs
-   in chunks that stay in cache;
+   whose lower sweep end is at most its upper one; the ranges are walked by offset,
+   over the entries sorted by range length (each step one vectorised test of all
+   entries whose range is still that long, no index arrays of all pairs);
 5. each pair's two cross axes and its corner rule (a pair is kept only in the one
    column that holds the lower corner of the two boxes' intersection, so no pair is
-   reported twice and no ``unique`` is needed) are tested at once, by one integer
-   subtraction per axis of words with guard bits (see :func:`_pairs`); pairs sharing
-   a vertex are dropped; quantised ties (boxes touching within the resolution) are
-   settled by the exact floating-point test.
+   reported twice and no ``unique`` is needed) are tested by one integer subtraction
+   of one ``uint64`` word per entry: ranks relative to the entry's column, clamped
+   to it, in 15-bit fields with guard bits (see :func:`_words`; two words of global
+   ranks when a column spans more than ``2^14`` ranks); then pairs sharing a vertex
+   are dropped.
 
 Boxes covering more than 16 columns (rare) are paired on a coarser grid of their own
 size (recursively), or tested against all boxes directly when there are few.
@@ -662,7 +665,7 @@ def aabb_overlaps(
     hi_b: npt.ArrayLike | None = None,
     cell_size: float | None = None,
 ) -> npt.NDArray[np.int64]:
-    """All pairs of overlapping (closed) axis-aligned boxes, by spatial hashing.
+    """All pairs of overlapping (closed) axis-aligned boxes, by columns plus a sweep.
 
     Boxes that would cover more than 16 columns (rare with the default cell size) are
     paired on a coarser grid of their own size, or directly when there are few.
@@ -672,7 +675,7 @@ def aabb_overlaps(
         hi_a: Upper corners of boxes A, shape ``(n, 3)``.
         lo_b: Lower corners of boxes B, shape ``(m, 3)``; ``None`` to pair A with itself.
         hi_b: Upper corners of boxes B, shape ``(m, 3)``.
-        cell_size: Grid cell size; by default the mean largest box extent.
+        cell_size: Column width; by default 3x the mean largest box extent across.
 
     Returns:
         Pairs ``(i, j)`` of overlapping boxes (``i`` in A, ``j`` in B; ``i < j`` within
