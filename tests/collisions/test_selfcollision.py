@@ -185,20 +185,33 @@ def test_provably_apart_never_drops_a_sample_collision():
 
 
 def test_fresh_crack_faces_offset_apart_stay_apart():
-    # two cubes cracked in place, each side moved 1e-5 into its own material (as the
-    # SelfCollider does at a new surface), then both moving together: the CCD of the
-    # resolve loop decides the parallel close pairs without a search and finds nothing;
-    # closing the gap through the crack is still caught
+    # two cubes cracked in place along a whole face (tilted: no coordinate separates
+    # them), each side moved 1e-5 into its own material as the SelfCollider does at a
+    # new surface, then moving together: the crack's parallel boundary edges exhaust the
+    # inclusion search (conservative hits), the corner test of the resolve loop decides
+    # them without it; closing the gap through the crack is still caught
+    from scipy.spatial.transform import Rotation
+
+    from vnode_dolfinx.collisions import ccd
+    from vnode_dolfinx.collisions.broadphase import candidates
+    from vnode_dolfinx.collisions.continuous import build_queries
     from vnode_dolfinx.collisions.selfcollision import _surface_ccd
 
-    x, f, n_first = two_cubes((1.0, 0.2, 0.1))
+    x, f, n_first = two_cubes((1.0, 0.0, 0.0))
+    x = x @ Rotation.from_rotvec([0.3, 0.5, 0.7]).as_matrix().T
+    assert len(surface_self_intersections(f, x)) > 0
     xs, free = perturb(f, x, 1e-5, interfering_faces(f, x, 1e-5))
     assert free
-    res = _surface_ccd(f, xs, xs + [0.01, 0.02, -0.03], 1e-6, 2000)
+    tol = 1e-6 * np.linalg.norm(np.ptp(xs, axis=0))
+    x1 = xs + [0.01, 0.02, -0.03]
+    _, _, ee0, ee1 = build_queries(candidates(f, xs, x1), f, xs, x1)
+    plain = ccd.edge_edge(ee0, ee1, tol, max_checks=2000)
+    assert plain.hit.any()  # budget exhausted: conservative hits
+    res = _surface_ccd(f, xs, x1, tol, 2000)
     assert len(res.vf) + len(res.ee) == 0
     x1 = xs.copy()
-    x1[:n_first, 0] += 0.01  # the left cube moves into the right one
-    res = _surface_ccd(f, xs, x1, 1e-6, 2000)
+    x1[:n_first] += 0.01 * Rotation.from_rotvec([0.3, 0.5, 0.7]).as_matrix()[:, 0]
+    res = _surface_ccd(f, xs, x1, tol, 2000)  # the first cube moves into the second
     assert len(res.vf) + len(res.ee) > 0
     x_new, _, info = resolve(f, xs, x1, np.ones(len(xs)), thickness=1e-3)
     assert info.collision_free and len(surface_self_intersections(f, x_new)) == 0
