@@ -215,3 +215,13 @@ def test_fresh_crack_faces_offset_apart_stay_apart():
     assert len(res.vf) + len(res.ee) > 0
     x_new, _, info = resolve(f, xs, x1, np.ones(len(xs)), thickness=1e-3)
     assert info.collision_free and len(surface_self_intersections(f, x_new)) == 0
+
+
+def test_self_collider_options_checked():
+    from vnode_dolfinx.collisions.self_scene import SelfCollider
+
+    for bad in (-1e-6, np.nan, np.inf):
+        with pytest.raises(ValueError, match="crack_offset"):
+            SelfCollider(crack_offset=bad)
+    c = SelfCollider(thickness=1e-3, crack_offset=0.0, check=True)
+    assert c.crack_offset == 0.0 and c.check and c.stats.intersections == -1
