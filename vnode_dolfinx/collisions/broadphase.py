@@ -748,7 +748,7 @@ def candidates(
         x1: Vertex positions at ``t = 1``, same shape; ``None`` for a static surface.
         inflation: Distance added to every box (for a minimum separation).
         edges: Surface edges ``(num_edges, 2)``; by default :func:`surface_edges`.
-        cell_size: Hash cell size; see :func:`aabb_overlaps`.
+        cell_size: Column width; see :func:`aabb_overlaps`.
 
     Returns:
         The candidates (all indices local to the given arrays).
