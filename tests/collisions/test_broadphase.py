@@ -306,3 +306,22 @@ def test_one_word_limit_falls_back(monkeypatch):
     lo, hi = random_boxes(rng, 400, 1.0, 0.1)
     assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
     assert used and all(s is None for s in used)
+
+
+def test_extreme_coordinates(recwarn):
+    """Ranges that overflow a float subtraction, denormal boxes and one box spanning
+    nearly all of float64: the same set as brute force, without warnings."""
+    rng = np.random.default_rng(8)
+    lo = rng.random((60, 3)) * 1e308 * rng.choice([-1.0, 1.0], (60, 3))
+    hi = np.maximum(lo, lo * (1.0 + 1e-3 * rng.random((60, 3))))
+    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+    lo[0], hi[0] = -1.7e308, 1.7e308
+    assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
+    lo = rng.random((200, 3)) * 1e-310
+    hi = lo + rng.random((200, 3)) * 1e-311
+    assert np.array_equal(bp.aabb_overlaps(lo, hi), bp.brute_force_overlaps(lo, hi))
+    x = rng.random((30, 3)) * 1e300
+    f = np.arange(30).reshape(10, 3)
+    c, r = bp.candidates(f, x, -x), bp.brute_force_candidates(f, x, -x)
+    assert np.array_equal(lexsorted(c.vf), r.vf) and np.array_equal(lexsorted(c.ee), r.ee)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]

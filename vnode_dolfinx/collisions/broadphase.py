@@ -533,8 +533,13 @@ def _overlaps(a, b, tables, cell_size=None):
         return empty
     r_lo = np.minimum(a.lo.min(axis=1), b.lo.min(axis=1))
     r_hi = np.maximum(a.hi.max(axis=1), b.hi.max(axis=1))
+    # the grid works on coordinates times gs (halved if a range overflows; any monotone
+    # map gives exact columns, only the ranks decide the tests)
     origin = np.array([tables[k][r_lo[k]] for k in range(3)])
-    span = np.array([tables[k][r_hi[k]] for k in range(3)]) - origin
+    top = np.array([tables[k][r_hi[k]] for k in range(3)])
+    gs = 1.0 if (np.abs(np.concatenate((origin, top))) < 2.0**1022).all() else 0.5
+    origin *= gs
+    span = top * gs - origin
     # sweep along the axis where the scene is thinnest; columns across the other two
     sw = int(np.argmin(span))
     ax = [k for k in range(3) if k != sw]
@@ -544,7 +549,7 @@ def _overlaps(a, b, tables, cell_size=None):
         ext, num = 0.0, 0
         for s in (a,) if self_mode else (a, b):
             step = max(1, s.lo.shape[1] // _SAMPLE)
-            e = [tables[k][s.hi[k, ::step]] - tables[k][s.lo[k, ::step]] for k in ax]
+            e = [gs * tables[k][s.hi[k, ::step]] - gs * tables[k][s.lo[k, ::step]] for k in ax]
             ext += float(np.maximum(*e).mean()) * s.lo.shape[1]
             num += s.lo.shape[1]
         h = _CELL_FACTOR * ext / num
@@ -562,7 +567,7 @@ def _overlaps(a, b, tables, cell_size=None):
             raise ValueError(f"aabb_overlaps: too many boxes ({n_all}) for the packed sort keys")
         h *= 2.0
     # the column of every rank (monotone, like the ranks), then of every box
-    col = [np.floor((tables[k] - origin[k]) / h).astype(np.int32) for k in ax]
+    col = [np.floor((gs * tables[k] - origin[k]) / h).astype(np.int32) for k in ax]
 
     def columns(s):
         lo = np.stack([np.take(c, s.lo[k]) for c, k in zip(col, ax)]).astype(np.int64)
