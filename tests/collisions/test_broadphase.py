@@ -268,12 +268,15 @@ def test_bimodal_box_sizes(monkeypatch):
     assert max(calls) > 8  # the coarse grid was used
 
 
+@pytest.mark.parametrize("dense", [0.0, 0.6, 2.0])
 @pytest.mark.parametrize("one_word", [True, False])
-def test_pair_words_equal_brute_force(monkeypatch, one_word):
+def test_pair_words_equal_brute_force(monkeypatch, one_word, dense):
     """The one-word test (column-local ranks, with flat or per-axis column tables) and
-    the two-word test (global ranks) give the brute-force set on lattices of touching
+    the two-word test (global ranks), with self pairs by slices all the way, for the
+    long ranges only, or never, give the brute-force set on lattices of touching
     boxes, random boxes and tori; the path taken is the one asked for."""
     monkeypatch.setattr(bp, "_ONE_WORD", one_word)
+    monkeypatch.setattr(bp, "_DENSE", dense)
     used = []
     inner = bp._words
     monkeypatch.setattr(bp, "_words", lambda *a: used.append(a[3]) or inner(*a))

@@ -22,7 +22,8 @@ over all boxes (``O(N log N)`` in the number of entries ``N``, plus the pairs):
 4. within a column, one ``searchsorted`` gives each entry the range of later entries
    whose lower sweep end is at most its upper one; the ranges are walked by offset,
    over the entries sorted by range length (each step one vectorised test of all
-   entries whose range is still that long, no index arrays of all pairs);
+   entries whose range is still that long, no index arrays of all pairs; the first
+   steps of self pairs by slices);
 5. each pair's two cross axes and its corner rule (a pair is kept only in the one
    column that holds the lower corner of the two boxes' intersection, so no pair is
    reported twice and no ``unique`` is needed) are tested by one integer subtraction
@@ -59,6 +60,8 @@ __all__ = [
 _CELL_FACTOR = 3.0
 #: Boxes covering more cells than this are paired by direct tests instead.
 _MAX_CELLS = 16
+#: Self pairs are tested by slices while this share of the ranges is still as long.
+_DENSE = 0.6
 #: Use the one-word pair test where the columns allow it (see :func:`_words`).
 _ONE_WORD = True
 #: Bits of the packed sort keys of :func:`_entries` (columns are coarsened to fit).
@@ -428,7 +431,9 @@ def _pairs(first, count, p, q, shared):
 
     The ranges are walked by offset ``k``: entries sorted by decreasing ``count``,
     step ``k`` tests the prefix of entries with ``count > k`` against ``first + k``
-    at once (no index arrays of all pairs).
+    at once (no index arrays of all pairs). For self pairs (``first = i + 1``) the
+    first steps, while at least ``_DENSE`` of the ranges are that long, test slices
+    ``i`` against ``i + 1 + k`` of all entries instead (no gathers).
 
     Returns:
         ``(bi, bj)``: box indices of ``p`` and of ``q``, pair by pair, shape ``(k,)``.
@@ -438,22 +443,40 @@ def _pairs(first, count, p, q, shared):
     if c_max == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty
+    at_least = np.cumsum(np.bincount(count, minlength=c_max + 1)[::-1])[::-1]  # #count >= k
+    if p.pw.shape[0] == 1:
+        guard = np.uint64((1 << 63) | (1 << 48) | (1 << 33) | (1 << 18) | (1 << 3) | (1 << 1))
+    else:
+        guard = np.uint64((_G2 << 32) | (_G2 << 2) | 2)
+    dense_i, dense_j = [], []
+    k0 = 0
+    if p is q and first.size and first[0] == 1:  # self mode, first = i + 1: partners are
+        # slices while most ranges are still long (no gathers); the rest by the prefix
+        n = count.size
+        while k0 < c_max and at_least[k0 + 1] >= _DENSE * n:
+            m = n - 1 - k0
+            d = p.pw[0][:m] - q.qw[0][k0 + 1 :]
+            for w in range(1, p.pw.shape[0]):
+                d &= p.pw[w][:m] - q.qw[w][k0 + 1 :]
+            d &= guard
+            hit = d == guard
+            hit &= count[:m] > k0
+            i = np.flatnonzero(hit)
+            dense_i.append(i)
+            dense_j.append(i + (k0 + 1))
+            k0 += 1
     if c_max < 1 << 16:
         order = np.argsort((c_max - count).astype(np.uint16), kind="stable")
     else:
         order = np.argsort(-count, kind="stable")
-    at_least = np.cumsum(np.bincount(count, minlength=c_max + 1)[::-1])[::-1]  # #count >= k
-    order = order[: at_least[1]]
-    f = first[order]
-    if p.pw.shape[0] == 1:
-        guard = np.uint64((1 << 63) | (1 << 48) | (1 << 33) | (1 << 18) | (1 << 3) | (1 << 1))
-        p0, p1, q0, q1 = np.take(p.pw[0], order), None, q.qw[0], None
-    else:
-        guard = np.uint64((_G2 << 32) | (_G2 << 2) | 2)
-        p0, p1 = np.take(p.pw[0], order), np.take(p.pw[1], order)
-        q0, q1 = q.qw
+    order = order[: at_least[k0 + 1]] if k0 < c_max else order[:0]
+    f = first[order] + k0
+    p0, p1 = np.take(p.pw[0], order), None
+    q0, q1 = q.qw[0], None
+    if p.pw.shape[0] == 2:
+        p1, q1 = np.take(p.pw[1], order), q.qw[1]
     out_i, out_j = [], []
-    for k in range(c_max):
+    for k in range(k0, c_max):
         m = int(at_least[k + 1])
         j = f[:m]
         d = p0[:m] - q0[j]
@@ -464,8 +487,11 @@ def _pairs(first, count, p, q, shared):
         out_i.append(s)
         out_j.append(j[s])
         j += 1  # in place: the next offset
-    bi = np.take(p.box, np.take(order, np.concatenate(out_i)))
-    bj = np.take(q.box, np.concatenate(out_j))
+    if out_i:
+        dense_i.append(np.take(order, np.concatenate(out_i)))
+        dense_j += out_j
+    bi = np.take(p.box, np.concatenate(dense_i))
+    bj = np.take(q.box, np.concatenate(dense_j))
     if shared:
         keep = np.ones(bi.size, dtype=bool)
         vj = [np.take(v, bj) for v in q.verts]
