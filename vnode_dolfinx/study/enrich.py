@@ -401,7 +401,9 @@ class TipEnrichment:
             P = len(w)
             g_all = np.concatenate([gS, gE.reshape(P, 12, 2)], axis=1)  # (P, 15, 2)
             gEf = gE.reshape(P, 12, 2)
-            T = np.einsum("pic,pjd,p->picjd", g_all, gEf, w).reshape(P, -1)
+            T = ((g_all * w[:, None, None])[:, :, :, None, None] * gEf[:, None, None]).reshape(
+                P, -1
+            )
             S = sp.csr_matrix((np.ones(P), (own, np.arange(P))), shape=(len(cells), P))
             T = np.asarray(S @ T).reshape(len(cells), 15, 2, 12, 2)
             dot = np.einsum("micjc->mij", T)
