@@ -486,6 +486,7 @@ class TipEnrichment:
                 C.indices.astype(PETSc.IntType),
                 C.data.astype(PETSc.ScalarType),
             ),
+            bsize=2,
             comm=comm,
         )
         M.assemble()
