@@ -213,6 +213,26 @@ def test_centre_crack_enriched_on_gmsh():
     assert res.info["enrichment"]["enrichment_dofs"] == 80
 
 
+def test_conforming_mesh_takes_the_enrichment_too():
+    """The same enrichment on a conforming crack mesh (the tip at a vertex: the 8
+    nodes of the cells around it)."""
+    plain = run_sif(_sent(0.3, 40, method="conforming"))
+    enr = run_sif(_sent(0.3, 40, method="conforming", enrich="tip"))
+    assert abs(_err(enr)) < 0.35 * abs(_err(plain)), (_err(enr), _err(plain))
+    assert enr.info["enrichment"]["enriched_nodes"] == [8]
+
+
+@pytest.mark.mpi(2)
+def test_tip_regions_sharing_a_cell_raise_on_all_ranks(comm, assert_all):
+    case = SifCase(interior_crack(1.0, 2.0, (0.3, 1.0), (0.7, 1.0)), h=0.2, enrich="tip")
+    try:
+        run_sif(case, comm)
+        got = None
+    except ValueError as e:
+        got = str(e)
+    assert_all(got is not None and "share a cell" in got, f"got {got!r}")
+
+
 # ------------------------------------------------------------------ ranks
 @pytest.mark.mpi(2, 3)
 @pytest.mark.parametrize(
