@@ -27,7 +27,13 @@ def test_help_lists_subcommands(capsys):
 
 
 def test_register_custom_subcommand(capsys):
-    cli.register(cli.Subcommand("hello-test", "say hello", lambda p: p.add_argument("--x"),
-                                lambda args: print(f"hello {args.x}") or 3))
+    cli.register(
+        cli.Subcommand(
+            "hello-test",
+            "say hello",
+            lambda p: p.add_argument("--x"),
+            lambda args: print(f"hello {args.x}") or 3,
+        )
+    )
     assert cli.main(["hello-test", "--x", "y"]) == 3
     assert "hello y" in capsys.readouterr().out

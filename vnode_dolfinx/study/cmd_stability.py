@@ -9,16 +9,25 @@ from pathlib import Path
 
 __all__ = ["HELP", "add_arguments", "run"]
 
-HELP = ("stability of the dynamics on cut meshes: slivers, stiff, inverted, energy, "
-        "explicit step, fragmented (table, CSV, markdown)")
+HELP = (
+    "stability of the dynamics on cut meshes: slivers, stiff, inverted, energy, "
+    "explicit step, fragmented (table, CSV, markdown)"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("out_stability"),
-                        help="directory for stability.csv and stability.md")
-    parser.add_argument("--cases", default="all",
-                        help="comma-separated subset of: slivers, stiff, inverted, energy, "
-                             "explicit-step, fragmented (default all)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out_stability"),
+        help="directory for stability.csv and stability.md",
+    )
+    parser.add_argument(
+        "--cases",
+        default="all",
+        help="comma-separated subset of: slivers, stiff, inverted, energy, "
+        "explicit-step, fragmented (default all)",
+    )
     parser.add_argument("--quick", action="store_true", help="smaller variants (tests)")
 
 
@@ -40,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     ok = all(r.passed for r in rows)
     if comm.rank == 0:
         print(stability.format_table(rows, markdown=False))
-        print(f"\n{sum(r.passed for r in rows)} of {len(rows)} pass "
-              f"({comm.size} rank(s), {time.perf_counter() - t0:.1f} s); "
-              f"written to {args.out}/stability.csv and stability.md")
+        print(
+            f"\n{sum(r.passed for r in rows)} of {len(rows)} pass "
+            f"({comm.size} rank(s), {time.perf_counter() - t0:.1f} s); "
+            f"written to {args.out}/stability.csv and stability.md"
+        )
     return 0 if ok else 1

@@ -72,8 +72,9 @@ def _body(comm, n=(8, 4), upper=(2.0, 1.0)):
     from vnode_dolfinx.bridge.meshes import box_simplices
 
     x, cells = box_simplices(n, upper=upper)
-    return CutBody.from_arrays(comm, x if comm.rank == 0 else None,
-                               cells if comm.rank == 0 else None)
+    return CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
 
 
 def _perturb(sys, amplitude: float) -> None:
@@ -151,8 +152,11 @@ def case_slivers(comm, quick: bool) -> list[Row]:
             s0 = Mechanics(body, lin, mass_rule=rule)
             dt0 = lanczos_critical_step(s0)
             dt_big = 10.0 * dt0
-            ref[rule] = (dt0, element_critical_step(s0),
-                         _implicit_sliver(body, rule, dt_big, 3, neo))
+            ref[rule] = (
+                dt0,
+                element_critical_step(s0),
+                _implicit_sliver(body, rule, dt_big, 3, neo),
+            )
         for rule in ("paper", "fraction"):
             dt0, el0, (n0, k0) = ref[rule]
             for lam in (1e-3, 1e-6, 1e-9):
@@ -165,13 +169,24 @@ def case_slivers(comm, quick: bool) -> list[Row]:
                 worst, _ = _explicit_run(s, 0.9 * dt0, 100 if quick else 300)
                 n1, k1 = _implicit_sliver(body, rule, 10.0 * dt0, 3, neo)
                 ok = dt >= 0.9 * dt0 and worst < 1.5 and n1 <= n0 + 3 and k1 <= k0 + 3
-                rows.append(Row(
-                    "slivers", f"{dim}D {rule} lambda={lam:g}",
-                    {"dt/dt_uncut": dt / dt0, "element_dt/uncut": el / el0,
-                     "maxE/E0@0.9dt_uncut": worst, "newton": n1, "newton_uncut": n0,
-                     "krylov": k1, "krylov_uncut": k0},
-                    "dt >= 0.9 uncut; explicit bounded; iterations <= uncut + 3",
-                    bool(ok), time.perf_counter() - t0))
+                rows.append(
+                    Row(
+                        "slivers",
+                        f"{dim}D {rule} lambda={lam:g}",
+                        {
+                            "dt/dt_uncut": dt / dt0,
+                            "element_dt/uncut": el / el0,
+                            "maxE/E0@0.9dt_uncut": worst,
+                            "newton": n1,
+                            "newton_uncut": n0,
+                            "krylov": k1,
+                            "krylov_uncut": k0,
+                        },
+                        "dt >= 0.9 uncut; explicit bounded; iterations <= uncut + 3",
+                        bool(ok),
+                        time.perf_counter() - t0,
+                    )
+                )
     return rows
 
 
@@ -194,13 +209,14 @@ def case_stiff(comm, quick: bool) -> list[Row]:
     steps = 5 if quick else 10
     for E in moduli:
         for nu in (0.3, 0.499):
-            for name, Mat, Integ in (("backward-euler, neo-Hookean", NeoHookean, BackwardEuler),
-                                     ("newmark, linear", LinearElastic, ImplicitNewmark)):
+            for name, Mat, Integ in (
+                ("backward-euler, neo-Hookean", NeoHookean, BackwardEuler),
+                ("newmark, linear", LinearElastic, ImplicitNewmark),
+            ):
                 t0 = time.perf_counter()
                 body = _body(comm, (8, 4), (2.0, 1.0))
                 mat = Mat(E=E, nu=nu, density=1000.0)
-                sys = Mechanics(body, mat, grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)],
-                                pc="lu")
+                sys = Mechanics(body, mat, grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)], pc="lu")
                 dt = 100.0 * element_critical_step(sys)
                 cs = float(np.sqrt(mat.mu / mat.density))
                 _bending_velocity(sys, 0.02 * cs)
@@ -216,10 +232,16 @@ def case_stiff(comm, quick: bool) -> list[Row]:
                 except (RuntimeError, ValueError):
                     ok = False
                 ok = ok and np.isfinite(worst) and worst <= 1.0 + 1e-6
-                rows.append(Row("stiff", f"E={E:g} nu={nu:g} {name}",
-                                {"maxE/E0": worst, "dt/dt_crit": 100.0, "max_newton": newton},
-                                "no blow-up; E <= E0 (1 + 1e-6)", bool(ok),
-                                time.perf_counter() - t0))
+                rows.append(
+                    Row(
+                        "stiff",
+                        f"E={E:g} nu={nu:g} {name}",
+                        {"maxE/E0": worst, "dt/dt_crit": 100.0, "max_newton": newton},
+                        "no blow-up; E <= E0 (1 + 1e-6)",
+                        bool(ok),
+                        time.perf_counter() - t0,
+                    )
+                )
     return rows
 
 
@@ -230,8 +252,11 @@ def case_inverted(comm, quick: bool) -> list[Row]:
     from vnode_dolfinx.physics.materials import signed_singular_values
 
     rows = []
-    models = (("neo-Hookean", NeoHookean), ("fixed corotated", FixedCorotated),
-              ("corotated", Corotated))
+    models = (
+        ("neo-Hookean", NeoHookean),
+        ("fixed corotated", FixedCorotated),
+        ("corotated", Corotated),
+    )
     for name, Mat in models:
         t0 = time.perf_counter()
         body = _body(comm, (6, 6), (1.0, 1.0))
@@ -265,12 +290,22 @@ def case_inverted(comm, quick: bool) -> list[Row]:
         F = sys.deformation_gradient()
         inv1 = comm.allreduce(int((np.linalg.det(F[:n_own]) <= 0).sum()), op=MPI.SUM)
         ok = err < 1e-3 and inv1 == 0 and 3 * inv0 >= ncell
-        rows.append(Row("inverted", name, {"inverted_before": inv0, "cells": ncell,
-                                           "inverted_after": inv1, "max|s-1|": err,
-                                           "steps": steps},
-                        ">= 1/3 inverted before; max |s - 1| < 1e-3 and none inverted after",
-                        bool(ok),
-                        time.perf_counter() - t0))
+        rows.append(
+            Row(
+                "inverted",
+                name,
+                {
+                    "inverted_before": inv0,
+                    "cells": ncell,
+                    "inverted_after": inv1,
+                    "max|s-1|": err,
+                    "steps": steps,
+                },
+                ">= 1/3 inverted before; max |s - 1| < 1e-3 and none inverted after",
+                bool(ok),
+                time.perf_counter() - t0,
+            )
+        )
     return rows
 
 
@@ -279,8 +314,12 @@ def _energy_system(comm):
     from vnode_dolfinx.physics import LinearElastic
 
     body = _body(comm, (6, 3), (2.0, 1.0))
-    sys = Mechanics(body, LinearElastic(E=1e6, nu=0.3, density=1000.0),
-                    grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)], pc="lu")
+    sys = Mechanics(
+        body,
+        LinearElastic(E=1e6, nu=0.3, density=1000.0),
+        grips=[fixed_grip(lambda X: X[:, 0] < 1e-9)],
+        pc="lu",
+    )
     _bending_velocity(sys, 0.5)
     return sys
 
@@ -300,10 +339,16 @@ def case_energy(comm, quick: bool) -> list[Row]:
     for _ in range(steps):
         integ.step(sys, dt)
         drift = max(drift, abs(sys.energy().total - e0) / e0)
-    rows.append(Row("energy", f"trapezoidal newmark, {steps} steps",
-                    {"max|E-E0|/E0": drift, "dt/dt_crit": 5.0},
-                    "relative drift <= 1e-8", bool(drift <= 1e-8),
-                    time.perf_counter() - t0))
+    rows.append(
+        Row(
+            "energy",
+            f"trapezoidal newmark, {steps} steps",
+            {"max|E-E0|/E0": drift, "dt/dt_crit": 5.0},
+            "relative drift <= 1e-8",
+            bool(drift <= 1e-8),
+            time.perf_counter() - t0,
+        )
+    )
     t0 = time.perf_counter()
     sys = _energy_system(comm)
     integ = BackwardEuler(rtol=1e-11, atol=0.0)
@@ -313,10 +358,16 @@ def case_energy(comm, quick: bool) -> list[Row]:
         energies.append(sys.energy().total)
     e = np.array(energies)
     rise = float(np.max(np.diff(e)) / e[0])
-    rows.append(Row("energy", f"backward euler, {steps // 5} steps",
-                    {"max rise/E0": rise, "E_end/E0": e[-1] / e[0]},
-                    "E non-increasing (rise <= 1e-12 E0)", bool(rise <= 1e-12 and e[-1] < e[0]),
-                    time.perf_counter() - t0))
+    rows.append(
+        Row(
+            "energy",
+            f"backward euler, {steps // 5} steps",
+            {"max rise/E0": rise, "E_end/E0": e[-1] / e[0]},
+            "E non-increasing (rise <= 1e-12 E0)",
+            bool(rise <= 1e-12 and e[-1] < e[0]),
+            time.perf_counter() - t0,
+        )
+    )
     return rows
 
 
@@ -327,8 +378,11 @@ def case_explicit_step(comm, quick: bool) -> list[Row]:
 
     rows = []
     mat = LinearElastic(E=1e6, nu=0.3, density=1000.0)
-    variants = [("uncut", "paper", 0.0), ("sliver 1e-6", "paper", 1e-6),
-                ("sliver 1e-6", "fraction", 1e-6)]
+    variants = [
+        ("uncut", "paper", 0.0),
+        ("sliver 1e-6", "paper", 1e-6),
+        ("sliver 1e-6", "fraction", 1e-6),
+    ]
     if quick:
         variants = variants[:2]
     for label, rule, lam in variants:
@@ -344,12 +398,21 @@ def case_explicit_step(comm, quick: bool) -> list[Row]:
             result[f] = _explicit_run(s, f * dt, 400)
         stable = result[0.9][0] < 1.5
         unstable = result[1.1][0] >= 1e6
-        rows.append(Row("explicit-step", f"{label}, {rule}",
-                        {"dt_est": dt, "element_bound/dt_est": el / dt,
-                         "maxE/E0@0.9": result[0.9][0],
-                         "blow-up step@1.1": result[1.1][1] if unstable else -1},
-                        "bounded at 0.9 dt_est, blows up at 1.1 dt_est",
-                        bool(stable and unstable), time.perf_counter() - t0))
+        rows.append(
+            Row(
+                "explicit-step",
+                f"{label}, {rule}",
+                {
+                    "dt_est": dt,
+                    "element_bound/dt_est": el / dt,
+                    "maxE/E0@0.9": result[0.9][0],
+                    "blow-up step@1.1": result[1.1][1] if unstable else -1,
+                },
+                "bounded at 0.9 dt_est, blows up at 1.1 dt_est",
+                bool(stable and unstable),
+                time.perf_counter() - t0,
+            )
+        )
     return rows
 
 
@@ -362,8 +425,9 @@ def _fragment_all(body) -> None:
     bits = 0b011 if k == 3 else 0b0111  # two corners (triangle), three corners (tet)
     n = parent.num_cells
     lam = np.full((n, len(parent.tables.local_edges)), 0.5)
-    body.state = sources.cut_elements(body.state, np.arange(n),
-                                      np.full(n, bits, dtype=np.int64), lam)
+    body.state = sources.cut_elements(
+        body.state, np.arange(n), np.full(n, bits, dtype=np.int64), lam
+    )
     body.rebuild()
 
 
@@ -373,16 +437,23 @@ def case_fragmented(comm, quick: bool) -> list[Row]:
 
     rows = []
     g = 9.81
-    for name, rule, Integ in (("paper newmark", "paper", PaperNewmark),
-                              ("paper newmark", "fraction", PaperNewmark),
-                              ("backward euler", "paper", BackwardEuler)):
+    for name, rule, Integ in (
+        ("paper newmark", "paper", PaperNewmark),
+        ("paper newmark", "fraction", PaperNewmark),
+        ("backward euler", "paper", BackwardEuler),
+    ):
         t0 = time.perf_counter()
         body = _body(comm, (6, 3), (2.0, 1.0))
         _fragment_all(body)
         summary = body.summary()
         nvert = 7 * 4
-        sys = Mechanics(body, NeoHookean(E=1e6, nu=0.3, density=1000.0), mass_rule=rule,
-                        loads=[Gravity((0.0, -g))], pc="jacobi")
+        sys = Mechanics(
+            body,
+            NeoHookean(E=1e6, nu=0.3, density=1000.0),
+            mass_rule=rule,
+            loads=[Gravity((0.0, -g))],
+            pc="jacobi",
+        )
         integ = Integ() if Integ is BackwardEuler else Integ(cfl=0.5)
         dt = PaperNewmark().suggested_dt(sys)
         steps = 20 if quick else 50
@@ -392,18 +463,30 @@ def case_fragmented(comm, quick: bool) -> list[Row]:
                 integ.step(sys, dt)
         except (RuntimeError, ValueError):
             ok = False
-        uy = sys.arr(sys.u)[:sys.n_owned, 1]
+        uy = sys.arr(sys.u)[: sys.n_owned, 1]
         n = steps
-        expect = -0.5 * g * (n * dt) ** 2 if Integ is PaperNewmark else \
-            -0.5 * g * dt * dt * n * (n + 1)
-        err = comm.allreduce(float(np.abs(uy - expect).max()) if len(uy) else 0.0,
-                             op=MPI.MAX) / abs(expect)
+        expect = (
+            -0.5 * g * (n * dt) ** 2 if Integ is PaperNewmark else -0.5 * g * dt * dt * n * (n + 1)
+        )
+        err = comm.allreduce(
+            float(np.abs(uy - expect).max()) if len(uy) else 0.0, op=MPI.MAX
+        ) / abs(expect)
         ok = ok and summary["fragments"] == nvert and err < 1e-8
-        rows.append(Row("fragmented", f"{name}, {rule}",
-                        {"fragments": summary["fragments"], "replicas": summary["replicas"],
-                         "steps": steps, "free-fall error": err},
-                        "runs to the end; every vertex star free; u = free fall",
-                        bool(ok), time.perf_counter() - t0))
+        rows.append(
+            Row(
+                "fragmented",
+                f"{name}, {rule}",
+                {
+                    "fragments": summary["fragments"],
+                    "replicas": summary["replicas"],
+                    "steps": steps,
+                    "free-fall error": err,
+                },
+                "runs to the end; every vertex star free; u = free fall",
+                bool(ok),
+                time.perf_counter() - t0,
+            )
+        )
     return rows
 
 
@@ -417,9 +500,12 @@ CASES: dict[str, Callable] = {
 }
 
 
-def run_study(comm: MPI.Comm | None = None, cases: Sequence[str] | None = None,
-              quick: bool = False, progress: Callable[[str], None] | None = None
-              ) -> list[Row]:
+def run_study(
+    comm: MPI.Comm | None = None,
+    cases: Sequence[str] | None = None,
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> list[Row]:
     """Run the study (collective).
 
     Args:
@@ -447,8 +533,10 @@ def run_study(comm: MPI.Comm | None = None, cases: Sequence[str] | None = None,
 def format_table(rows: Sequence[Row], markdown: bool = True) -> str:
     """The rows as a markdown table (or plain aligned text)."""
     head = ["case", "variant", "figures", "criterion", "result"]
-    body = [[r.case, r.variant, r.figures_text(), r.criterion, "PASS" if r.passed else "FAIL"]
-            for r in rows]
+    body = [
+        [r.case, r.variant, r.figures_text(), r.criterion, "PASS" if r.passed else "FAIL"]
+        for r in rows
+    ]
     if markdown:
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(b) + " |" for b in body]
@@ -471,6 +559,12 @@ def write_outputs(rows: Sequence[Row], out: Path, comm: MPI.Comm | None = None) 
         for r in rows:
             w.writerow([r.case, r.variant, r.figures_text(), r.criterion, int(r.passed)])
     npass = sum(r.passed for r in rows)
-    text = ["# Stability study", "", f"{npass} of {len(rows)} cases pass on "
-            f"{comm.size} rank(s).", "", format_table(rows, markdown=True), ""]
+    text = [
+        "# Stability study",
+        "",
+        f"{npass} of {len(rows)} cases pass on {comm.size} rank(s).",
+        "",
+        format_table(rows, markdown=True),
+        "",
+    ]
     (out / "stability.md").write_text("\n".join(text))
