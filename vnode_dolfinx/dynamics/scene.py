@@ -183,18 +183,16 @@ class Scene:
         self.body = body
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()
+        common = dict(
+            mass_rule=mass_rule,
+            floor=floor,
+            damping=damping,
+            plasticity=plasticity,
+            loads=loads,
+            grips=grips,
+        )
         if shell is None:
-            self.system = Mechanics(
-                body,
-                material,
-                mass_rule=mass_rule,
-                floor=floor,
-                damping=damping,
-                plasticity=plasticity,
-                loads=loads,
-                grips=grips,
-                pc=pc,
-            )
+            self.system = Mechanics(body, material, pc=pc, **common)
         else:  # a thin shell (triangles in 3D): imported only when a scene names one
             from vnode_dolfinx.shells.mechanics import ShellMechanics
 
@@ -202,18 +200,7 @@ class Scene:
             # mass-dominated damping solves of the explicit scheme
             explicit = isinstance(self.integrator, PaperNewmark)
             shell_pc = pc if pc != "gamg" else ("jacobi" if explicit else "lu")
-            self.system = ShellMechanics(
-                body,
-                material,
-                shell,
-                mass_rule=mass_rule,
-                floor=floor,
-                damping=damping,
-                plasticity=plasticity,
-                loads=loads,
-                grips=grips,
-                pc=shell_pc,
-            )
+            self.system = ShellMechanics(body, material, shell, pc=shell_pc, **common)
         self.cuts = list(cuts)
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
