@@ -361,6 +361,20 @@ def tensor_triangles(xs: npt.ArrayLike, ys: npt.ArrayLike) -> tuple[Array, npt.N
     return x, cells.astype(np.int64)
 
 
+# A crack within this (relative) of 45 degrees runs along x: the main axis must not be
+# decided by round-off (the two choices are different meshes, K differs by ~0.4 %).
+_TIE = 1e-7
+# Mesh vertices within this times the plate size of the crack line lie on it (and on
+# its negative side, as the core puts an exact vertex), whatever the round-off.
+_ON_LINE = 1e-8
+
+
+def _main_axis(d: Array) -> int:
+    """The axis (0: x, 1: y) a crack of direction ``d (2,)`` mostly runs along; x at
+    45 degrees (to within ``_TIE``)."""
+    return 0 if abs(d[0]) >= abs(d[1]) * (1.0 - _TIE) else 1
+
+
 def _axis(
     L: float, fixed, h: float, focus=(), h_tip: float | None = None, growth: float = 1.2
 ) -> Array:
@@ -396,7 +410,7 @@ def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     p, h = case.plate, case.h
     ht = case.tip_h
     d = p.direction
-    ax = 0 if abs(d[0]) >= abs(d[1]) else 1  # axis the crack mostly runs along
+    ax = _main_axis(d)  # axis the crack mostly runs along
     L = (p.width, p.height)
     tips = [np.asarray(t[0]) for t in p.tips()]
     extra = [np.asarray(p.p0) + s * d for s in case.extra_tips]
@@ -573,7 +587,13 @@ def plate_mesh(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
 
 # ---------------------------------------------------------------- the crack
 def crack_chords(
-    x: Array, cells: npt.NDArray[np.int64], p0: Array, d: Array, n: Array
+    x: Array,
+    cells: npt.NDArray[np.int64],
+    p0: Array,
+    d: Array,
+    n: Array,
+    *,
+    snap: float = 0.0,
 ) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
     """Where the crack line crosses each triangle.
 
@@ -583,13 +603,14 @@ def crack_chords(
     Args:
         x: ``(num_nodes, 2)``; cells: ``(num_cells, 3)``.
         p0: ``(2,)`` a point of the line; d, n: ``(2,)`` its unit direction and normal.
+        snap: corners within this distance of the line count as on it (negative).
 
     Returns:
         ``s_min, s_max (num_cells,)``: the chord of the line in the cell, as distances
         from ``p0`` along ``d`` (NaN where the line misses the cell), and
         ``crossed (num_cells,)``.
     """
-    phi = (x - p0) @ n
+    phi = _snapped((x - p0) @ n, snap)
     s = (x - p0) @ d
     le = np.array([(0, 1), (0, 2), (1, 2)])
     pa, pb = phi[cells[:, le[:, 0]]], phi[cells[:, le[:, 1]]]
@@ -605,11 +626,21 @@ def crack_chords(
     return s_min, s_max, crossed
 
 
+def _snapped(phi: Array, snap: float) -> Array:
+    """``phi`` with the values within ``snap`` of 0 set to 0."""
+    return np.where(np.abs(phi) <= snap, 0.0, phi) if snap > 0 else phi
+
+
+def _on_line_tol(plate: CrackedPlate) -> float:
+    """Vertices this close to the crack line are on it (see :func:`crack_cuts`)."""
+    return _ON_LINE * max(plate.width, plate.height)
+
+
 def _select_cells(x, cells, plate: CrackedPlate, placement: str, h_cell: Array):
     p0 = np.asarray(plate.p0, dtype=np.float64)
     d, n = plate.direction, plate.normal
     L = plate.length
-    s_min, s_max, crossed = crack_chords(x, cells, p0, d, n)
+    s_min, s_max, crossed = crack_chords(x, cells, p0, d, n, snap=_on_line_tol(plate))
     chord = np.where(crossed, s_max - s_min, 0.0)
     tol = 1e-9 * h_cell
     lo = -np.inf if plate.edge else 0.0
@@ -627,6 +658,44 @@ def _select_cells(x, cells, plate: CrackedPlate, placement: str, h_cell: Array):
     return np.flatnonzero(sel), s_min, s_max
 
 
+def _vertex_planes(
+    x: Array, cells: npt.NDArray[np.int64], phi: Array, p0: Array, n: Array
+) -> tuple[Array, Array]:
+    """``points, normals (m, 2)``: the planes that cut ``cells (m, 3)``.
+
+    The crack line, except in a cell with one corner V on it (``phi`` snapped to 0,
+    the others off it): there the plane passes through ``x[V]`` itself, so the core
+    (which tests ``(x - point) . normal > 0``) puts V on the negative side whatever
+    the round-off, and, if the line crosses the opposite edge, through the crack line's
+    crossing point of that edge, which the neighbour across it uses too.
+    """
+    m = len(cells)
+    pts = np.tile(p0, (m, 1))
+    nrm = np.tile(n, (m, 1))
+    ph = phi[cells]
+    on = ph == 0.0
+    one = np.flatnonzero(on.sum(axis=1) == 1)
+    if len(one) == 0:
+        return pts, nrm
+    k = np.argmax(on[one], axis=1)
+    v = cells[one, k]
+    pts[one] = x[v]
+    # the opposite edge (corners k+1, k+2): crossed when its corners' sides differ
+    a = cells[one, (k + 1) % 3]
+    b = cells[one, (k + 2) % 3]
+    pa, pb = phi[a], phi[b]
+    crossed = np.flatnonzero((pa > 0) != (pb > 0))
+    if len(crossed):
+        i = one[crossed]
+        t = pa[crossed] / (pa[crossed] - pb[crossed])
+        c = x[a[crossed]] + t[:, None] * (x[b[crossed]] - x[a[crossed]])
+        dv = c - x[v[crossed]]
+        nv = np.column_stack([-dv[:, 1], dv[:, 0]])
+        nv *= np.sign(nv @ n)[:, None]
+        nrm[i] = nv / np.linalg.norm(nv, axis=1)[:, None]
+    return pts, nrm
+
+
 def crack_cuts(
     x: Array, cells: npt.NDArray[np.int64], plate: CrackedPlate, placement: str = "mesh"
 ) -> tuple[npt.NDArray[np.int64], Array, Array, list[Array]]:
@@ -634,6 +703,10 @@ def crack_cuts(
 
     Every cell whose chord of the crack line lies within the crack (or, with
     ``placement="snap"``, whose chord midpoint does) is cut by the crack line.
+    A vertex within ``1e-8 max(W, H)`` of the line is on it, on the negative side (the
+    core's rule for an exact vertex), so that a crack through vertices and one moved
+    off them by round-off give the same discrete crack; the cells that touch the line
+    only at such a vertex before a tip are cut too (else the faces stay joined there).
 
     Args:
         x: ``(num_nodes, 2)``; cells: ``(num_cells, 3)`` (the whole background mesh,
@@ -649,16 +722,16 @@ def crack_cuts(
         (empty when no cell is cut).
     """
     p0 = np.asarray(plate.p0, dtype=np.float64)
+    phi = _snapped((x - p0) @ plate.normal, _on_line_tol(plate))
     # only cells with corners on both sides of the crack line can be cut
-    pos = ((x - p0) @ plate.normal > 0)[cells]
+    pos = (phi > 0)[cells]
     cand = np.flatnonzero(pos.any(axis=1) & ~pos.all(axis=1))
     cx = x[cells[cand]]
     hc = np.linalg.norm(cx - cx.mean(axis=1, keepdims=True), axis=2).max(axis=1)
     sub, s_min, s_max = _select_cells(x, cells[cand], plate, placement, hc)
     sel = cand[sub]
     s_min, s_max = s_min[sub], s_max[sub]
-    pts = np.tile(p0, (len(sel), 1))
-    nrm = np.tile(plate.normal, (len(sel), 1))
+    pts, nrm = _vertex_planes(x, cells[sel], phi, p0, plate.normal)
     if len(sel) == 0:
         return sel, pts, nrm, []
     d = plate.direction
