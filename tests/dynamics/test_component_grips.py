@@ -97,6 +97,7 @@ def test_bad_components_are_rejected_on_every_rank(comm, components, match):
         Mechanics(body, LIN, grips=grips)
 
 
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own process")
 def test_docs_roller_example_runs():
     """The example of docs/dynamics.md "Rollers and symmetry planes" runs as written
     and prints the uniaxial lateral strain."""
