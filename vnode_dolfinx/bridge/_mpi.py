@@ -7,7 +7,7 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["exchange_rows", "exscan", "raise_on_all"]
+__all__ = ["exchange_rows", "exscan", "raise_gathered", "raise_on_all"]
 
 
 def exchange_rows(
@@ -54,13 +54,20 @@ def exscan(comm: MPI.Comm, value: int) -> tuple[int, int]:
 def raise_on_all(comm: MPI.Comm, error: Exception | None) -> None:
     """Collective: if any rank has an error, raise the lowest such rank's error, with
     the same type and message, on every rank; otherwise return."""
-    msgs = comm.allgather(None if error is None else (type(error), str(error)))
-    for r, m in enumerate(msgs):
+    raise_gathered(
+        comm, error, comm.allgather(None if error is None else (type(error), str(error)))
+    )
+
+
+def raise_gathered(comm: MPI.Comm, error: Exception | None, gathered: list) -> None:
+    """:func:`raise_on_all` with the per-rank ``(type, message)`` pairs (None where a rank
+    has no error) already gathered, e.g. riding along another allgather."""
+    for r, m in enumerate(gathered):
         if m is None:
             continue
-        cls, text = m
         if error is not None and r == comm.rank:
             raise error
+        cls, text = m
         if not (isinstance(cls, type) and issubclass(cls, Exception)):
             cls = ValueError
         raise cls(text if comm.size == 1 else f"{text} (on rank {r})")

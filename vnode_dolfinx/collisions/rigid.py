@@ -34,8 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.bridge._mpi import raise_gathered
+
 from .obstacles import Obstacle, _respond
-from .surface_map import SurfaceMap, _raise_gathered
+from .surface_map import SurfaceMap
 
 __all__ = ["RigidCollider", "RigidStats"]
 
@@ -224,7 +226,7 @@ class RigidCollider:
         except ValueError as e:
             err = e
         parts = smap.comm.allgather((None if err is None else (type(err), str(err)), box))
-        _raise_gathered(smap.comm, err, [p[0] for p in parts])
+        raise_gathered(smap.comm, err, [p[0] for p in parts])
         boxes = [p[1] for p in parts if p[1] is not None]
         if boxes:  # dead bands from the size of the whole surface and its largest speed
             size = float(

@@ -46,9 +46,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.bridge._mpi import raise_on_all
+
 from .intersect import surface_self_intersections
 from .selfcollision import SelfCollisionInfo, resolve
-from .surface_map import SurfaceMap, _raise_on_all
+from .surface_map import SurfaceMap
 from .untangle import facing_pairs, interfering_faces, perturb, untangle_displacements
 
 __all__ = ["SelfCollider", "SelfStats"]
@@ -255,7 +257,7 @@ class SelfCollider:
             )
         elif dt is None:
             err = ValueError("SelfCollider: no step length (sys.t_next unset; pass dt=...)")
-        _raise_on_all(smap.comm, err)
+        raise_on_all(smap.comm, err)
         t1 = time.perf_counter()
         g = smap.gather()
         ng = g.num_vertices

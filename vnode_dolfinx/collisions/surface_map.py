@@ -28,6 +28,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from vnode_dolfinx.bridge._mpi import raise_gathered, raise_on_all
+
 __all__ = ["GlobalSurface", "SurfaceMap"]
 
 _MODES = ("least_norm", "average", "joint")
@@ -47,33 +49,6 @@ class _SerialComm:
 
     def barrier(self):
         return None
-
-
-def _raise_on_all(comm, error: Exception | None) -> None:
-    """Raise the lowest failing rank's error (same type and message) on every rank."""
-    msgs = comm.allgather(None if error is None else (type(error), str(error)))
-    for r, m in enumerate(msgs):
-        if m is None:
-            continue
-        if error is not None and r == comm.rank:
-            raise error
-        cls, text = m
-        if not (isinstance(cls, type) and issubclass(cls, Exception)):
-            cls = ValueError
-        raise cls(text if comm.size == 1 else f"{text} (on rank {r})")
-
-
-def _raise_gathered(comm, error: Exception | None, gathered: list) -> None:
-    """:func:`_raise_on_all` with the ``(type, message)`` pairs already gathered."""
-    for r, m in enumerate(gathered):
-        if m is None:
-            continue
-        if error is not None and r == comm.rank:
-            raise error
-        cls, text = m
-        if not (isinstance(cls, type) and issubclass(cls, Exception)):
-            cls = ValueError
-        raise cls(text if comm.size == 1 else f"{text} (on rank {r})")
 
 
 def _global_max(comm, value: int) -> int:
@@ -167,7 +142,7 @@ class SurfaceMap:
             built = self._check(W, faces, block_key)
         except ValueError as e:
             err = e
-        _raise_on_all(comm, err)
+        raise_on_all(comm, err)
         W, faces, block_key = built
         self.comm = comm
         self.W = W
@@ -278,7 +253,7 @@ class SurfaceMap:
                 f"the surface map W has shape {W.shape} but the system has {nb} "
                 "dof blocks (rebuild sys.embedded after a topology change)"
             )
-        _raise_on_all(comm, err)
+        raise_on_all(comm, err)
         faces = np.asarray(emb.faces, dtype=np.int64)
         used, inv = np.unique(faces, return_inverse=True)
         smap = cls(sp.csr_matrix(W)[used], inv.reshape(faces.shape), sys.block_keys(), comm)
@@ -314,7 +289,7 @@ class SurfaceMap:
             out = [self.check(a, n) for a, n in arrays_and_names]
         except ValueError as e:
             err = e
-        _raise_on_all(self.comm, err)
+        raise_on_all(self.comm, err)
         return out
 
     def positions(self, x_blocks: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -557,7 +532,7 @@ class SurfaceMap:
         parts = self.comm.allgather(
             (None if err is None else (type(err), str(err)), payload, extra)
         )
-        _raise_gathered(self.comm, err, [p[0] for p in parts])
+        raise_gathered(self.comm, err, [p[0] for p in parts])
         widths = {p[1][0] for p in parts}
         if len(widths) > 1:
             raise ValueError(f"dx_surf has {sorted(widths)} columns on different ranks")
