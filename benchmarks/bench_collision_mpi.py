@@ -4,7 +4,8 @@ and a topology event on the same cut body, in the same run.
 A box of ``6 n^3`` tetrahedra (n = 26: 105K; ``--quick``: n = 8) is cut by a plane
 (the topology event: virtual node algorithm plus ``create_mesh``, timed), then one
 explicit step of the paper's Newmark scheme is timed. The material surface
-(:class:`vnode_dolfinx.collisions.SurfaceMap`) is gathered to every rank twice: the
+(:class:`vnode_dolfinx.collisions.SurfaceMap`, from
+:func:`~vnode_dolfinx.collisions.system_surface_map`) is gathered to every rank twice: the
 first gather sends the surface structure (parent keys, weights, faces) and the
 positions, later ones only positions (the per-step cost of a gathered-surface
 collision pass). Bytes are what one rank receives.
@@ -30,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import emit, is_child, parse_args, report_to_parent, run_on_ranks, timer
 
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.collisions import SurfaceMap
+from vnode_dolfinx.collisions import system_surface_map
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 from vnode_dolfinx.dynamics import Mechanics, PaperNewmark
 from vnode_dolfinx.physics import NeoHookean
@@ -54,7 +55,7 @@ def measure(n: int) -> dict:
     with timer(comm) as t_step:
         integ.step(sys_, dt)
     with timer(comm) as t_map:
-        smap = SurfaceMap.from_system(sys_)
+        smap = system_surface_map(sys_)
     with timer(comm) as t_first:
         g = smap.gather(sys_.positions)
     first_bytes = comm.allreduce(g.nbytes, op=MPI.MAX)

@@ -5,7 +5,7 @@ the 1K spherical shells "took only minutes per simulation").
 
 ``shell_cut_frame`` (figure 18): a curved panel of 39762 triangles (``--quick``: 1152)
 held along two edges, under gravity, run with the paper's Newmark scheme
-(``Scene(..., shell=ShellModel(...))``), while a scalpel cuts it along a straight
+(``shells.shell_scene(..., ShellModel(...))``), while a scalpel cuts it along a straight
 path, one move per frame. Measured: the seconds of a time step on the cut and on the
 uncut panel, and of a cut event (blade cut, virtual node rebuild, new dolfinx mesh,
 exact state transfer, new operators). A frame is 1/30 s of simulated time at the
@@ -36,9 +36,9 @@ from _harness import emit, parse_args, timer
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.core import Scalpel
 from vnode_dolfinx.core.meshgen import curved_sheet_triangles, sphere_triangles
-from vnode_dolfinx.dynamics import Gravity, PaperNewmark, Scene, ScheduledCut, fixed_grip
+from vnode_dolfinx.dynamics import Gravity, PaperNewmark, ScheduledCut, fixed_grip
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellModel
+from vnode_dolfinx.shells import ShellModel, shell_scene
 
 PANEL = NeoHookean(E=1.0e6, nu=0.3, density=1000.0)
 FRAME = 1.0 / 30.0  # s of simulated time per frame
@@ -57,11 +57,11 @@ def _panel_scene(comm, n):
         comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
     )
     held = fixed_grip(lambda X: (X[:, 1] < 1e-9) | (X[:, 1] > 1 - 1e-9))
-    scene = Scene(
+    scene = shell_scene(
         body,
         PANEL,
+        ShellModel(thickness=1e-3),
         PaperNewmark(),
-        shell=ShellModel(thickness=1e-3),
         loads=[Gravity((0.0, 0.0, -9.81))],
         grips=[held],
     )
@@ -144,13 +144,13 @@ def _sphere_scene(comm, n, with_fracture):
         moving_grip(lambda X: X[:, 2] > cap, (0.0, 0.0, demo.PULL_SPEED)),
         moving_grip(lambda X: X[:, 2] < -cap, (0.0, 0.0, -demo.PULL_SPEED)),
     ]
-    scene = Scene(
+    scene = shell_scene(
         body,
         demo.MATERIAL,
+        ShellModel(thickness=demo.THICKNESS, bending_yield=demo.BENDING_YIELD),
         PaperNewmark(),
         grips=grips,
         fracture=fracture,
-        shell=ShellModel(thickness=demo.THICKNESS, bending_yield=demo.BENDING_YIELD),
     )
     return body, scene, len(cells)
 

@@ -80,7 +80,7 @@ def distribute(comm, x, cells) -> CutBody:
 
 def notch_cut(state, x0: float, axis: int, along: int, depth: float) -> bool:
     """Cut the notch: the cells straddling the plane ``X[axis] = x0`` whose centroid has
-    ``X[along] < depth``, by that plane (a core cut source for ``CutBody._apply``)."""
+    ``X[along] < depth``, by that plane (a core cut source for ``CutBody.apply_cut``)."""
     xv = state.parent.x[state.parent.cells]
     layer = (xv[:, :, axis].min(axis=1) < x0) & (xv[:, :, axis].max(axis=1) > x0)
     cells = np.flatnonzero(layer & (xv[:, :, along].mean(axis=1) < depth))

@@ -120,7 +120,7 @@ def main(argv=None):
     x0 = length / 2 + 0.5 * h
     x, cells = box_tetrahedra((nx, ny, ny), (length, width, width))
     body = distribute(comm, x, cells)
-    body._after(body._apply(notch_cut, x0, 0, 1, notch_depth))  # plane x = x0, y < a
+    body.apply_cut(notch_cut, x0, 0, 1, notch_depth)  # plane x = x0, y < a
 
     lp = body.local.parent
     a = np.deg2rad(tilt_deg)

@@ -67,7 +67,7 @@ def make_body(comm, n):
     x, cells = box_tetrahedra((n, ny, 1), (WIDTH, HEIGHT, THICKNESS))
     body = distribute(comm, x, cells)
     y0 = 0.5 * HEIGHT + 0.5 * HEIGHT / ny  # mid-layer: no vertex on the notch plane
-    body._after(body._apply(notch_cut, y0, 1, 0, NOTCH_LENGTH))  # plane y = y0, x < notch
+    body.apply_cut(notch_cut, y0, 1, 0, NOTCH_LENGTH)  # plane y = y0, x < notch
     return body, y0, HEIGHT / ny
 
 

@@ -54,9 +54,9 @@ from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.collisions.self_scene import SelfCollider
 from vnode_dolfinx.core.meshgen import sphere_triangles
-from vnode_dolfinx.dynamics import PaperNewmark, Scene
+from vnode_dolfinx.dynamics import PaperNewmark
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellModel, perturb_cracks
+from vnode_dolfinx.shells import ShellModel, perturb_cracks, shell_scene
 
 # -
 
@@ -114,16 +114,18 @@ def main(argv=None, comm=MPI.COMM_WORLD):
     )
     body.cut_plane(CUT_POINT, CUT_NORMAL)  # the fracture: two pieces, coincident rims
     collider = SelfCollider(thickness=COLLISION_THICKNESS)
-    scene = Scene(
+    scene = shell_scene(
         body,
         MATERIAL,
+        ShellModel(thickness=THICKNESS),
         PaperNewmark(),
-        shell=ShellModel(thickness=THICKNESS),
         self_collision=collider,
     )
     sys_ = scene.system
     top = upper_blocks(sys_)
-    perturbed = perturb_cracks(sys_, check=True)  # separate the rims (section 6.2)
+    perturbed = perturb_cracks(
+        sys_, check=surface_self_intersections
+    )  # separate the rims (section 6.2)
     sys_.arr(sys_.v)[top] = THROW
     bounds = np.array([[-1.2, -1.1, -1.1], [1.4, 1.1, 1.2]]) * RADIUS
     rows = []

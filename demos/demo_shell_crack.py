@@ -14,7 +14,7 @@
 # - **dynamic (default): a balloon bursts.** A geodesic sphere of 980 triangles
 #   (`core.meshgen.sphere_triangles(7)`, radius 0.1 m, thickness 1 mm, a soft
 #   neo-Hookean membrane with hinge bending) is inflated by an internal pressure
-#   (`Scene` with `shell=ShellModel(...)`, the paper's Newmark scheme). Fracture is
+#   (`shells.shell_scene` with a `ShellModel(...)`, the paper's Newmark scheme). Fracture is
 #   tested after every step (`fracture.SceneFracture`): Rankine on the smoothed
 #   membrane stress, the fracture normal projected onto each triangle, propagation
 #   bias, and an initiation budget of one, at a seed on the 20th parallel. Once the
@@ -81,10 +81,10 @@ from _shells import (
 )
 
 from vnode_dolfinx.bridge.frames import gather_surface
-from vnode_dolfinx.dynamics import BodyForce, PaperNewmark, Scene
+from vnode_dolfinx.dynamics import BodyForce, PaperNewmark
 from vnode_dolfinx.fracture import Fracture, SceneFracture, fracture_body_step
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellModel
+from vnode_dolfinx.shells import ShellModel, shell_scene
 
 # -
 
@@ -215,13 +215,13 @@ def burst(args, comm):
     def pressure(t, X):  # (p / thickness) along the rest normal, per unit volume
         return (BURST_PRESSURE / THICKNESS) * X / np.linalg.norm(X, axis=1)[:, None]
 
-    scene = Scene(
+    scene = shell_scene(
         body,
         MATERIAL,
+        ShellModel(thickness=THICKNESS),
         PaperNewmark(),
         loads=[BodyForce(pressure)],
         fracture=fracture,
-        shell=ShellModel(thickness=THICKNESS),
     )
     bounds = np.array([[-RADIUS] * 3, [RADIUS] * 3]) * 1.6
     rows, steps = [], 0

@@ -56,10 +56,10 @@ from _shells import (
     write_summary,
 )
 
-from vnode_dolfinx.dynamics import PaperNewmark, Scene, moving_grip
+from vnode_dolfinx.dynamics import PaperNewmark, moving_grip
 from vnode_dolfinx.fracture import Fracture, SceneFracture
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellModel
+from vnode_dolfinx.shells import ShellModel, shell_scene
 
 # -
 
@@ -94,7 +94,7 @@ def parse_args(argv=None):
 
 # ## The scene
 #
-# `Scene(body, material, PaperNewmark(), shell=ShellModel(...), grips=..., fracture=...)`:
+# `shell_scene(body, material, ShellModel(...), PaperNewmark(), grips=..., fracture=...)`:
 # the explicit step is CFL-adaptive (re-estimated after every topology change), the
 # grips hold the real nodes of the caps (a virtual copy of a gripped vertex, material
 # of another piece, stays free).
@@ -116,13 +116,13 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         moving_grip(lambda X: X[:, 2] > cap, (0.0, 0.0, PULL_SPEED)),
         moving_grip(lambda X: X[:, 2] < -cap, (0.0, 0.0, -PULL_SPEED)),
     ]
-    scene = Scene(
+    scene = shell_scene(
         body,
         MATERIAL,
+        ShellModel(thickness=THICKNESS, bending_yield=BENDING_YIELD),
         PaperNewmark(),
         grips=grips,
         fracture=fracture,
-        shell=ShellModel(thickness=THICKNESS, bending_yield=BENDING_YIELD),
     )
     bounds = None
     t0 = time.perf_counter()

@@ -72,7 +72,7 @@ def make_body(comm, n):
     body = distribute(comm, x, cells)
     h = LENGTH / n
     x0 = 0.5 * LENGTH + 0.5 * h
-    body._after(body._apply(notch_cut, x0, 0, 1, NOTCH_DEPTH))  # plane x = x0, y < a
+    body.apply_cut(notch_cut, x0, 0, 1, NOTCH_DEPTH)  # plane x = x0, y < a
     return body, x0, h
 
 

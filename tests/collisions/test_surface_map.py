@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from vnode_dolfinx.collisions import SurfaceMap
+from vnode_dolfinx.collisions import SurfaceMap, system_surface_map
 
 LAM = 0.3
 
@@ -231,7 +231,7 @@ def _field(g):
 def test_cut_body_does_not_depend_on_ranks(assert_all):
     world = MPI.COMM_WORLD
     sys_w, sys_s = _system(world), _system(MPI.COMM_SELF)
-    maps = [SurfaceMap.from_system(s) for s in (sys_w, sys_s)]
+    maps = [system_surface_map(s) for s in (sys_w, sys_s)]
     globs = [m.gather(s.positions) for m, s in zip(maps, (sys_w, sys_s))]
     gw, gs = globs
     ok = np.array_equal(gw.vertex_key, gs.vertex_key) and np.array_equal(gw.faces, gs.faces)
@@ -255,9 +255,9 @@ def test_cut_body_does_not_depend_on_ranks(assert_all):
     assert_all(ok, f"{gw.num_vertices} {gs.num_vertices} {gw.nbytes}")
 
 
-def test_from_system_rejects_a_stale_map():
+def test_system_surface_map_rejects_a_stale_map():
     sys = _system(MPI.COMM_SELF)
-    m = SurfaceMap.from_system(sys)
+    m = system_surface_map(sys)
     assert m.num_blocks == len(sys.kin.X) and m.faces.shape[1] == 3
 
     class Stale:
@@ -266,7 +266,7 @@ def test_from_system_rejects_a_stale_map():
 
     sys.embedded = Stale()
     with pytest.raises(ValueError, match="rebuild sys.embedded"):
-        SurfaceMap.from_system(sys)
+        system_surface_map(sys)
 
 
 def test_large_rank_deficient_systems_use_lsmr_with_the_same_answer():

@@ -9,7 +9,7 @@ import pytest
 import ufl
 
 from vnode_dolfinx.dynamics import Mechanics, UFLMaterial
-from vnode_dolfinx.dynamics.integrators import _start_vector
+from vnode_dolfinx.dynamics.integrators import start_vector
 from vnode_dolfinx.physics import Corotated, NeoHookean
 
 E, NU, RHO = 1e6, 0.3, 1000.0
@@ -25,7 +25,7 @@ def _ufl_neo_hookean(F):
 
 def _perturbed(sys, amp=0.02):
     u = sys.arr(sys.u)
-    u[:] = amp * _start_vector(sys)
+    u[:] = amp * start_vector(sys)
     return u
 
 
@@ -55,7 +55,7 @@ def test_internal_force_is_the_energy_gradient(body2d, assert_all):
     sys = Mechanics(body2d, Corotated(E=E, nu=NU, density=RHO))
     u = _perturbed(sys, 0.05)
     f = sys.internal_force(u)
-    du = 1e-3 * _start_vector(sys)[:, ::-1]  # consistent on ghosts (keyed by global id)
+    du = 1e-3 * start_vector(sys)[:, ::-1]  # consistent on ghosts (keyed by global id)
     h = 1e-6
 
     def energy(w):

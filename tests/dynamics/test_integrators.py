@@ -20,7 +20,7 @@ from vnode_dolfinx.dynamics import (
     lanczos_critical_step,
     moving_grip,
 )
-from vnode_dolfinx.dynamics.integrators import _start_vector
+from vnode_dolfinx.dynamics.integrators import start_vector
 from vnode_dolfinx.physics import (
     Corotated,
     HenckyPlasticity,
@@ -62,7 +62,7 @@ def test_critical_step_is_rank_independent_and_bounded(body2d, assert_all):
 
 
 def _perturbed(sys, amp=1e-6):
-    sys.arr(sys.u)[:] = amp * _start_vector(sys)
+    sys.arr(sys.u)[:] = amp * start_vector(sys)
     sys.arr(sys.u)[sys.held] = 0.0
 
 

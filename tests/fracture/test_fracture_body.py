@@ -72,7 +72,7 @@ def test_same_cuts_on_any_number_of_ranks(comm, assert_all, kind):
     assert fr.initiations_used == 1
 
     body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
-    body._after(body._apply(_notch, x0))
+    body.apply_cut(_notch, x0)
     lp = body.local.parent
     fb = Fracture(lp, **_options(lp, h))
     sl = _sigma(lp.num_cells, lp.gdim)

@@ -33,7 +33,7 @@ def _notch(state):
 def test_quasistatic_notched_bar_cracks_straight_through(comm, assert_all):
     x, c = box_tetrahedra((NX, 4, 4), (L, 1.0, 1.0))
     body = CutBody.from_arrays(comm, x if comm.rank == 0 else None, c if comm.rank == 0 else None)
-    body._after(body._apply(_notch))
+    body.apply_cut(_notch)
     grips = [
         Grip(lambda p: p[:, 0] < 1e-9, [0.0, 0.0, 0.0]),
         Grip(lambda p: p[:, 0] > L - 1e-9, [PULL, 0.0, 0.0]),

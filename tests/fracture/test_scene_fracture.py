@@ -34,7 +34,7 @@ def _body(comm):
         n = np.tile([0.0, 1.0], (len(cells), 1))
         return cut_cells_with_planes(st, cells, Y0 * n, n)
 
-    body._after(body._apply(notch))
+    body.apply_cut(notch)
     return body
 
 

@@ -12,9 +12,15 @@ from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.core import meshgen
-from vnode_dolfinx.dynamics import Mechanics, PaperNewmark, Scene, ScheduledCut
+from vnode_dolfinx.dynamics import Mechanics, PaperNewmark, ScheduledCut
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import CrackPerturbation, ShellMechanics, ShellModel, perturb_cracks
+from vnode_dolfinx.shells import (
+    CrackPerturbation,
+    ShellMechanics,
+    ShellModel,
+    perturb_cracks,
+    shell_scene,
+)
 
 MAT = NeoHookean(E=1e6, nu=0.3, density=500.0)
 SHELL = ShellModel(0.01)
@@ -70,7 +76,7 @@ def test_rims_coincide_before_and_separate_after(make, comm, assert_all):
     assert_all(before > 0 and comm.bcast(gap0) == 0.0, f"rims not coincident: {before}")
     X = sys.kin.X.copy()
     v0 = sys.arr(sys.v).copy()
-    info = perturb_cracks(sys, check=True)
+    info = perturb_cracks(sys, check=surface_self_intersections)
     size = np.linalg.norm(np.ptp(np.concatenate(comm.allgather(X)), axis=0))
     assert_all(np.isclose(info.amount, 1e-9 * size), f"default amount {info.amount}")
     assert_all(info.intersections == 0, f"intersections after: {info.intersections}")
@@ -138,13 +144,13 @@ def test_volume_body_raises(comm):
 def test_scene_hook_moves_only_new_cuts(comm, assert_all):
     x, c = meshgen.sheet_triangles((8, 2), lengths=(1.0, 0.25))
     body = CutBody.from_arrays(comm, x, c)
-    hook = CrackPerturbation(amount=1e-7, check=True)
+    hook = CrackPerturbation(amount=1e-7, check=surface_self_intersections)
     cuts = [
         ScheduledCut(0.0, lambda b: b.cut_plane((0.32, 0.0, 0.0), (1.0, 0.0, 0.0))),
         ScheduledCut(2e-4, lambda b: b.cut_plane((0.71, 0.0, 0.0), (1.0, 0.0, 0.0))),
     ]
-    scene = Scene(
-        body, MAT, PaperNewmark(), dt=1e-4, shell=SHELL, cuts=cuts, after_topology_change=[hook]
+    scene = shell_scene(
+        body, MAT, SHELL, PaperNewmark(), dt=1e-4, cuts=cuts, after_topology_change=[hook]
     )
     scene.run(steps=4)
     assert_all(len(hook.history) == 2, f"{len(hook.history)} calls")

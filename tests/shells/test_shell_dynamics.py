@@ -16,13 +16,12 @@ from vnode_dolfinx.dynamics import (
     ImplicitNewmark,
     PaperNewmark,
     QuasiStatic,
-    Scene,
     ScheduledCut,
     fixed_grip,
     lanczos_critical_step,
 )
 from vnode_dolfinx.physics import NeoHookean
-from vnode_dolfinx.shells import ShellMechanics, ShellModel
+from vnode_dolfinx.shells import ShellMechanics, ShellModel, shell_scene
 
 MAT = NeoHookean(E=1e6, nu=0.3, density=500.0)
 L, B = 1.0, 0.25
@@ -48,12 +47,12 @@ def test_scene_runs_a_cut_cantilever_with_every_integrator(integrator, assert_al
     log = EnergyLog()
     cut = ScheduledCut(0.01, lambda b: b.cut_plane((0.5 + 0.3 / 8, 0.0, 0.0), (1.0, 0.0, 0.0)))
     dt = None if integrator is PaperNewmark else 0.005
-    scene = Scene(
+    scene = shell_scene(
         strip(),
         MAT,
+        ShellModel(0.01),
         integrator(),
         dt=dt,
-        shell=ShellModel(0.01),
         loads=[Gravity((0.0, 0.0, -9.81))],
         grips=[clamp()],
         cuts=[cut],

@@ -54,6 +54,8 @@ from vnode_dolfinx.core import (
 from vnode_dolfinx.core import sources as _sources
 
 from ._mpi import exchange_rows, exscan, raise_on_all
+from .meshes import mesh_from_arrays, mesh_from_file, mesh_from_gmsh
+from .numbering import Numbering
 
 __all__ = ["CutBody", "LocalParent", "Transfer", "distribute_parent"]
 
@@ -366,7 +368,7 @@ class CutBody:
         self.topology: SimTopology = build_topology(self.state)
         self.epoch = 0
         self.mesh = None
-        self._maps: dict = {}
+        self.numbering: Numbering | None = None
         self.parent_mesh = None
         self._make_mesh()
 
@@ -402,8 +404,6 @@ class CutBody:
     ) -> CutBody:
         """A body from arrays held on ``root`` (``x (n, gdim)``, ``cells (m, 3|4)``);
         global ids are row numbers. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
-        from .meshes import mesh_from_arrays
-
         return cls.from_mesh(mesh_from_arrays(comm, x, cells, root=root), eps, cuts=cuts)
 
     @classmethod
@@ -411,8 +411,6 @@ class CutBody:
         cls, comm: MPI.Comm, path: str | Path, eps: float = DEFAULT_EPS, gdim: int | None = None
     ) -> CutBody:
         """A body from a mesh file read with meshio (highest-dimensional simplices)."""
-        from .meshes import mesh_from_file
-
         return cls.from_mesh(mesh_from_file(comm, path, gdim=gdim), eps)
 
     @classmethod
@@ -420,8 +418,6 @@ class CutBody:
         cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0, eps: float = DEFAULT_EPS
     ) -> CutBody:
         """A body from a gmsh model (the current one by default) on ``root``."""
-        from .meshes import mesh_from_gmsh
-
         return cls.from_mesh(mesh_from_gmsh(comm, model, gdim=gdim, root=root), eps)
 
     # ------------------------------------------------------------------ cuts
@@ -541,6 +537,33 @@ class CutBody:
     def _after(self, changed: bool) -> Transfer | None:
         return self.rebuild() if changed else None
 
+    def apply_cut(self, fn, *args, **kwargs) -> Transfer | None:
+        """Apply a core cut function and rebuild (collective).
+
+        Args:
+            fn: a cut function of :mod:`vnode_dolfinx.core` or your own with the same
+                contract, ``fn(state, *args, **kwargs) -> CutState``: it receives this
+                rank's local cut state (``body.state``, local numbering, see
+                ``body.local``) and returns a new one (cuts only accumulate).
+            *args, **kwargs: its arguments, the same on every rank (checked).
+
+        Returns:
+            The :class:`Transfer` to the new mesh, or None when nothing changed (as
+            :meth:`cut_plane`).
+
+        Raises:
+            CutError: on every rank, when the arguments differ between ranks or ``fn``
+                raises CutError or ValueError on any rank; the state is unchanged.
+        """
+        return self._after(self._apply(fn, *args, **kwargs))
+
+    def real_dofs(self, V, dofs, unrolled: bool = False):
+        """Keep the dofs of real nodes from a dof list of a P1 space ``V`` on
+        :attr:`mesh` (see :meth:`Numbering.real_dofs`): a Dirichlet condition on the
+        dofs ``dolfinx.fem.locate_dofs_geometrical`` finds would hold virtual nodes too,
+        gluing a cut next to the held face back together."""
+        return self.numbering.real_dofs(V, dofs, unrolled=unrolled)
+
     # --------------------------------------------------------------- rebuild
     def rebuild(self) -> Transfer:
         """Rebuild the topology and the dolfinx mesh from the current cut state.
@@ -549,19 +572,19 @@ class CutBody:
             The :class:`Transfer` from the previous mesh to the new one.
         """
         old_mesh = self.mesh
-        old_maps = self._maps
+        old_num = self.numbering
         with timed("vnode: virtual node algorithm", _log):
             self.topology = build_topology(self.state, previous=self.topology)
         self._make_mesh()
         self.epoch += 1
         topo = self.topology
         # new local dolfinx cell -> local owned replica -> old replica -> old dolfinx cell
-        rep_new = self._maps["cell_replica"]
+        rep_new = self.numbering.cell_replica
         rep_old = topo.cell_old[rep_new]
-        cell_old = old_maps["replica_cell"][rep_old]
+        cell_old = old_num.replica_cell[rep_old]
         # corner correspondence by parent vertex
-        pv_new = self._maps["cell_parent_vertex"]
-        pv_old = old_maps["cell_parent_vertex"][cell_old]
+        pv_new = self.numbering.cell_parent_vertex
+        pv_old = old_num.cell_parent_vertex[cell_old]
         match = pv_new[:, :, None] == pv_old[:, None, :]
         vertex_pos = np.argmax(match, axis=2)
         return Transfer(
@@ -626,23 +649,30 @@ class CutBody:
         geo_local_node = gid_to_local[np.searchsorted(sorted_gid, igi)]
         cell_parent_vertex = lp.vertex_gid[npar[geo_local_node[gdm]]]
         self.mesh = msh
-        self._maps = {
-            "cell_replica": cell_replica,
-            "replica_cell": replica_cell,
-            "cell_parent_vertex": cell_parent_vertex,
-            "node_gid": node_gid,
-            "geometry_node": geo_local_node,
-            "num_global_nodes": total,
-            "num_global_replicas": rep_total,
-            "owned_replicas": owned_rep,
-        }
+        self.numbering = Numbering(
+            mesh=msh,
+            node_gid=node_gid,
+            node_parent_gid=lp.vertex_gid[npar],
+            node_index=rho,
+            node_is_real=topo.node_is_real,
+            node_owned=mine[npar],
+            geometry_node=geo_local_node,
+            cell_replica=cell_replica,
+            replica_cell=replica_cell,
+            replica_parent_gid=lp.cell_gid[topo.cell_parent],
+            replica_owned=lp.owned[topo.cell_parent],
+            owned_replicas=owned_rep,
+            cell_parent_vertex=cell_parent_vertex,
+            num_global_nodes=int(total),
+            num_global_replicas=int(rep_total),
+        )
         self._fragments = None
 
     # --------------------------------------------------------------- queries
     @property
     def cell_replica(self) -> npt.NDArray[np.int64]:
         """``(num_local_cells,)`` local topology replica of each dolfinx cell."""
-        return self._maps["cell_replica"]
+        return self.numbering.cell_replica
 
     @property
     def cell_parent_gid(self) -> npt.NDArray[np.int64]:
@@ -652,12 +682,12 @@ class CutBody:
     @property
     def node_sim_gid(self) -> npt.NDArray[np.int64]:
         """``(num_geometry_nodes,)`` global sim node id of each dolfinx geometry node."""
-        return self._maps["node_gid"][self._maps["geometry_node"]]
+        return self.numbering.geometry_sim_gid
 
     @property
     def node_parent_gid(self) -> npt.NDArray[np.int64]:
         """``(num_geometry_nodes,)`` global parent vertex of each dolfinx geometry node."""
-        return self.local.vertex_gid[self.topology.node_parent[self._maps["geometry_node"]]]
+        return self.numbering.geometry_parent_gid
 
     def fragment_labels(self) -> tuple[npt.NDArray[np.int64], int]:
         """Global fragment label of each local dolfinx cell and the number of fragments
@@ -667,7 +697,7 @@ class CutBody:
             return self._fragments
         comm, topo = self.comm, self.topology
         rep = self.cell_replica
-        gnodes = self._maps["node_gid"][topo.cells[rep]]  # (n, k)
+        gnodes = self.numbering.node_gid[topo.cells[rep]]  # (n, k)
         n = len(rep)
         un, inv = np.unique(gnodes, return_inverse=True)
         inv = inv.reshape(gnodes.shape)
@@ -737,14 +767,14 @@ class CutBody:
     def summary(self) -> dict[str, int]:
         """Global counts (collective), independent of the number of ranks."""
         comm, topo, lp = self.comm, self.topology, self.local
-        owned_rep = self._maps["owned_replicas"]
+        owned_rep = self.numbering.owned_replicas
         mine = lp.vertex_owner[topo.node_parent] == comm.rank
         nvirt = comm.allreduce(int((mine & ~topo.node_is_real).sum()), op=MPI.SUM)
         ncut = comm.allreduce(
             int(((self.state.mask != 0) | (self.state.void != 0))[lp.owned].sum()), op=MPI.SUM
         )
         return {
-            "nodes": int(self._maps["num_global_nodes"]),
+            "nodes": int(self.numbering.num_global_nodes),
             "virtual_nodes": nvirt,
             "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
             "fragments": self.fragment_labels()[1],
@@ -754,7 +784,7 @@ class CutBody:
     def material_volume(self) -> float:
         """Total material volume (area) of the body (collective)."""
         topo = self.topology
-        rep = self._maps["owned_replicas"]
+        rep = self.numbering.owned_replicas
         return float(self.comm.allreduce(topo.material_volume[rep].sum(), op=MPI.SUM))
 
     def surface(self):

@@ -24,11 +24,12 @@ import dolfinx.fem
 import dolfinx.io
 
 from .cutbody import CutBody
-from .output import _colormap, geometry_to_dof
+from .output import colormap
 
 __all__ = [
     "SurfaceFrame",
     "gather_surface",
+    "sim_displacement",
     "write_surface_vtu",
     "render_surface_png",
     "FrameWriter",
@@ -52,15 +53,20 @@ class SurfaceFrame:
     fragment: npt.NDArray[np.int64]
 
 
-def _sim_displacement(body: CutBody, u: dolfinx.fem.Function | None) -> npt.NDArray[np.float64]:
+def sim_displacement(body: CutBody, u: dolfinx.fem.Function | None) -> npt.NDArray[np.float64]:
+    """``(num_sim_nodes, gdim)`` a P1 vector Function's value at every local sim node of
+    ``body.topology`` (zero where no local cell has the node, and everywhere for
+    ``u=None``): ``surf.W @ (body.topology.x + sim_displacement(body, u))`` is the
+    deformed material surface of ``body.surface()``."""
     topo = body.topology
     gdim = topo.parent.gdim
     disp = np.zeros((topo.num_nodes, gdim))
     if u is not None:
         V = u.function_space
         bs = V.dofmap.index_map_bs
-        g2d = geometry_to_dof(V)
-        disp[body._maps["geometry_node"]] = u.x.array.reshape(-1, bs)[g2d][:, :gdim]
+        s2d = body.numbering.sim_to_dof(V)
+        has = s2d >= 0
+        disp[has] = u.x.array.reshape(-1, bs)[s2d[has]][:, :gdim]
     return disp
 
 
@@ -84,11 +90,11 @@ def gather_surface(
     used, inv = np.unique(faces, return_inverse=True)
     inv = inv.reshape(faces.shape)
     W = surf.W[used]
-    disp = _sim_displacement(body, u)
+    disp = sim_displacement(body, u)
     x = np.asarray(W @ (body.topology.x + scale * disp))
     us = np.asarray(W @ disp)
     # global identity of each vertex: (kind, a, b)
-    gid = body._maps["node_gid"]
+    gid = body.numbering.node_gid
     kind = surf.vertex_kind[used]
     key = np.zeros((len(used), 3), dtype=np.int64)
     key[:, 0] = kind
@@ -106,7 +112,7 @@ def gather_surface(
     ctr = np.flatnonzero(kind == 2)
     key[ctr, 1], key[ctr, 2] = comm.rank, ctr
     labels, _ = body.fragment_labels()
-    rep_cell = body._maps["replica_cell"]
+    rep_cell = body.numbering.replica_cell
     frag = labels[rep_cell[surf.face_replica[keep]]] if len(faces) else np.zeros(0, np.int64)
     parts = comm.gather((key, x, us, inv, frag), root=root)
     if comm.rank != root:
@@ -164,7 +170,7 @@ def render_surface_png(
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8, 5), dpi=dpi)
     FigureCanvasAgg(fig)
-    cmap = _colormap("tab10")
+    cmap = colormap("tab10")
     x, f = frame.x, frame.faces
     lo, hi = (x.min(axis=0), x.max(axis=0)) if bounds is None else np.asarray(bounds)
     if f.shape[1] == 3:

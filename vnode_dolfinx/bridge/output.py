@@ -29,6 +29,7 @@ from vnode_dolfinx import _compat
 __all__ = [
     "SurfaceArrays",
     "boundary_triangles",
+    "colormap",
     "geometry_to_dof",
     "plot_deformed",
     "write_xdmf",
@@ -174,7 +175,7 @@ def plot_deformed(
     FigureCanvasAgg(fig)
     vmax = float(surf.values.max()) if surf.values.size else 1.0
     norm = colors.Normalize(vmin=0.0, vmax=vmax if vmax > 0 else 1.0)
-    cmap = _colormap("viridis")
+    cmap = colormap("viridis")
     gdim = surf.x.shape[1]
     if gdim == 3:
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -215,7 +216,9 @@ def plot_deformed(
     return path
 
 
-def _colormap(name: str) -> typing.Any:
+def colormap(name: str) -> typing.Any:
+    """The matplotlib colormap ``name`` in every supported matplotlib version
+    (imports matplotlib, an optional dependency)."""
     import matplotlib
 
     if hasattr(matplotlib, "colormaps"):

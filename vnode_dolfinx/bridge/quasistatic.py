@@ -43,9 +43,16 @@ from vnode_dolfinx._log import get_logger, timed
 from ._mpi import raise_on_all
 from .cutbody import CutBody
 from .elasticity import rigid_body_modes
-from .output import geometry_to_dof
 
-__all__ = ["Grip", "Traction", "QuasiStaticResult", "solve_quasistatic", "lame"]
+__all__ = [
+    "Grip",
+    "Traction",
+    "QuasiStaticResult",
+    "fragment_modes",
+    "lame",
+    "real_node_dofs",
+    "solve_quasistatic",
+]
 
 _log = get_logger(__name__)
 _count = itertools.count()
@@ -129,11 +136,7 @@ def _weight(body: CutBody, weighting: str, floor: float) -> dolfinx.fem.Function
 def real_node_dofs(body: CutBody, V) -> npt.NDArray[np.bool_]:
     """``(num_local_dof_blocks,)`` True where the dof belongs to a real (material)
     node; grips act on these only."""
-    g2d = geometry_to_dof(V)
-    is_real = body.topology.node_is_real[body._maps["geometry_node"]]
-    out = np.zeros(V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts, dtype=bool)
-    out[g2d] = is_real
-    return out
+    return body.numbering.real_dof_mask(V)
 
 
 def solve_quasistatic(
@@ -266,7 +269,7 @@ def solve_quasistatic(
 
     near = rigid_body_modes(V)
     A.setNearNullSpace(PETSc.NullSpace().create(vectors=near, comm=comm))
-    null_vecs = _fragment_modes(V, dof_frag, free, comm)
+    null_vecs = fragment_modes(V, dof_frag, free, comm)
     finish = None
     if augment is not None:
         A, b, null_vecs, finish = augment(V, A, b, null_vecs)
@@ -344,8 +347,19 @@ def solve_quasistatic(
     )
 
 
-def _fragment_modes(V, dof_frag, free, comm) -> list:
-    """Orthonormal rigid modes of the free fragments (owned dofs)."""
+def fragment_modes(V, dof_frag, free, comm) -> list:
+    """Orthonormal rigid modes of the free fragments (collective).
+
+    Args:
+        V: P1 vector space (block size 2 or 3).
+        dof_frag: ``(num_local_blocks,)`` global fragment label of each dof block.
+        free: global labels of the fragments no grip holds.
+        comm: the communicator.
+
+    Returns:
+        PETSc vectors (owned dofs), orthonormal within each fragment (fragments are
+        disjoint, so all of them together are orthonormal); the caller destroys them.
+    """
     if len(free) == 0:
         return []
     im = V.dofmap.index_map

@@ -7,8 +7,11 @@
 - :mod:`.continuous`: both together, :func:`surface_ccd`.
 - :mod:`.ipc_backend`: optional ipctk backend, :class:`IPCBackend` (barrier contact
   and collision-free steps with the surface map as ipctk's displacement map).
-- :mod:`.surface_map`: the material surface of a dynamics system and the map of
-  corrections back to the sim nodes (:class:`SurfaceMap`, paper sections 6.1, 6.2).
+- :mod:`.surface_map`: the material surface as arrays (``W``, faces, block keys) and
+  the map of corrections back to the sim nodes (:class:`SurfaceMap`, paper sections
+  6.1, 6.2).
+- :mod:`.scene_map`: :func:`system_surface_map`, the :class:`SurfaceMap` of a dynamics
+  system (the one module besides the scene adapters that reads a system).
 - :mod:`.obstacles`: rigid obstacles as signed distances (plane, sphere, box, cylinder,
   capsule, sampled grid, moving ones) and the contact response (projection,
   restitution, Coulomb friction).
@@ -32,6 +35,7 @@ from . import (
     ipc_backend,
     obstacles,
     rigid,
+    scene_map,
     selfcollision,
     surface_map,
     untangle,
@@ -64,6 +68,7 @@ from .obstacles import (
     spin_motion,
 )
 from .rigid import RigidCollider, RigidStats
+from .scene_map import system_surface_map
 from .self_scene import SelfCollider, SelfStats
 from .selfcollision import SelfCollisionInfo, resolve, rigid_zone_velocities
 from .surface_map import GlobalSurface, SurfaceMap
@@ -80,6 +85,7 @@ __all__ = [
     "rigid_zone_velocities",
     "selfcollision",
     "surface_self_intersections",
+    "system_surface_map",
     "triangle_pairs_intersect",
     "untangle",
     "untangle_displacements",
@@ -118,6 +124,7 @@ __all__ = [
     "spin_motion",
     "surface_ccd",
     "surface_edges",
+    "scene_map",
     "surface_map",
     "swept_aabbs",
     "vertex_face",

@@ -37,6 +37,7 @@ import numpy.typing as npt
 from vnode_dolfinx.bridge._mpi import raise_gathered
 
 from .obstacles import Obstacle, _respond
+from .scene_map import system_surface_map
 from .surface_map import SurfaceMap
 
 __all__ = ["RigidCollider", "RigidStats"]
@@ -140,7 +141,7 @@ class RigidCollider:
             getattr(sys.body, "epoch", None),
         )
         if self._map is None or self._map_key != key:
-            self._map = SurfaceMap.from_system(sys)
+            self._map = system_surface_map(sys)
             self._map_key = (
                 id(getattr(sys, "V", None)),
                 id(getattr(sys.embedded, "W", None)),

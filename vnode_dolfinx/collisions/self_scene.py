@@ -49,6 +49,7 @@ import numpy.typing as npt
 from vnode_dolfinx.bridge._mpi import raise_on_all
 
 from .intersect import surface_self_intersections
+from .scene_map import system_surface_map
 from .selfcollision import SelfCollisionInfo, resolve
 from .surface_map import SurfaceMap
 from .untangle import facing_pairs, interfering_faces, perturb, untangle_displacements
@@ -180,7 +181,7 @@ class SelfCollider:
             getattr(sys.body, "epoch", None),
         )
         if self._map is None or self._key != key:
-            self._map = SurfaceMap.from_system(sys)
+            self._map = system_surface_map(sys)
             self._key = (
                 id(getattr(sys, "V", None)),
                 id(getattr(sys.embedded, "W", None)),

@@ -11,7 +11,8 @@ Numbering:
 - *local*: this rank's surface vertices, those of the faces of its owned replicas
   (``faces`` and the rows of ``W``), and this rank's dof blocks (owned, then ghosts);
 - *global* (:meth:`SurfaceMap.gather`): vertices sorted by their key, the parents'
-  rank-independent block keys (``Mechanics.block_keys``) in ascending order, so the
+  rank-independent block keys (``Mechanics.block_keys``, given as ``block_key``) in
+  ascending order, so the
   global surface does not depend on the number of ranks.
 
 Collective methods exchange only surface rows (never the mesh) through the duck-typed
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
+from scipy.sparse.linalg import lsmr
 
 from vnode_dolfinx.bridge._mpi import raise_gathered, raise_on_all
 
@@ -71,8 +73,6 @@ def _min_norm_lstsq(A: sp.csr_matrix, b: npt.NDArray[np.float64]) -> npt.NDArray
     """
     if A.shape[0] <= _DENSE_ROWS:
         return np.linalg.lstsq(A.toarray(), b, rcond=1e-8)[0]
-    from scipy.sparse.linalg import lsmr
-
     cols = [
         lsmr(A, b[:, j], atol=1e-14, btol=1e-14, maxiter=20 * max(A.shape))[0]
         for j in range(b.shape[1])
@@ -113,7 +113,8 @@ class GlobalSurface:
 class SurfaceMap:
     """This rank's material surface and its map to and from the dof blocks.
 
-    Build it with :meth:`from_system` (a dynamics ``Mechanics``) or :meth:`from_arrays`.
+    Build it with :meth:`from_arrays` (or, for a dynamics system,
+    :func:`~vnode_dolfinx.collisions.scene_map.system_surface_map`).
 
     Attributes:
         faces: ``(num_faces, 3|2)`` faces of this rank's owned replicas, local surface
@@ -226,39 +227,6 @@ class SurfaceMap:
     ) -> SurfaceMap:
         """A map from its arrays (``block_key`` default ``arange``: serial use)."""
         return cls(W, faces, block_key, comm)
-
-    @classmethod
-    def from_system(cls, sys) -> SurfaceMap:
-        """This rank's surface of a dynamics ``Mechanics`` (collective).
-
-        Uses ``sys.embedded`` (the scene's :class:`EmbeddedNodes`, created if missing),
-        keeps the vertices of the faces of owned replicas, and keys blocks with
-        ``sys.block_keys()``.
-
-        Raises:
-            ValueError: on every rank, if ``W`` does not have one column per dof block
-                (a stale surface after a topology change) or is not an interpolation.
-        """
-        emb = sys.embedded
-        if emb is None:
-            from vnode_dolfinx.dynamics.scene import EmbeddedNodes
-
-            emb = sys.embedded = EmbeddedNodes(sys)
-        comm = sys.body.comm
-        err = None
-        nb = len(sys.kin.X)
-        W = emb.W
-        if W.shape[1] != nb:
-            err = ValueError(
-                f"the surface map W has shape {W.shape} but the system has {nb} "
-                "dof blocks (rebuild sys.embedded after a topology change)"
-            )
-        raise_on_all(comm, err)
-        faces = np.asarray(emb.faces, dtype=np.int64)
-        used, inv = np.unique(faces, return_inverse=True)
-        smap = cls(sp.csr_matrix(W)[used], inv.reshape(faces.shape), sys.block_keys(), comm)
-        smap.num_owned_blocks = int(sys.n_owned)
-        return smap
 
     # ------------------------------------------------------------ sizes
     @property

@@ -15,10 +15,11 @@ from .integrators import (
     StepInfo,
     element_critical_step,
     lanczos_critical_step,
+    start_vector,
 )
 from .loads import BodyForce, Gravity, Grip, fixed_grip, moving_grip
 from .mass import MASS_RULES, lumped_mass, nominal_mass, stiffness_weight
-from .scene import EmbeddedNodes, EnergyLog, RunReport, Scene, ScheduledCut
+from .scene import EnergyLog, RunReport, Scene, ScheduledCut
 from .system import Energy, Mechanics, check_dt
 
 __all__ = [
@@ -26,7 +27,6 @@ __all__ = [
     "BackwardEuler",
     "BodyForce",
     "CellForms",
-    "EmbeddedNodes",
     "EnergyLog",
     "Energy",
     "Gravity",
@@ -51,5 +51,6 @@ __all__ = [
     "make_forms",
     "moving_grip",
     "nominal_mass",
+    "start_vector",
     "stiffness_weight",
 ]

@@ -41,7 +41,10 @@ from petsc4py import PETSc
 import numpy as np
 import numpy.typing as npt
 
+import dolfinx.fem
+
 from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.quasistatic import fragment_modes
 
 from .system import Mechanics, check_dt
 
@@ -54,6 +57,7 @@ __all__ = [
     "StepInfo",
     "element_critical_step",
     "lanczos_critical_step",
+    "start_vector",
 ]
 
 CollisionHook = Callable[
@@ -539,8 +543,6 @@ class QuasiStatic(_Newton):
         sys.arr(sys.v)[:] = 0.0
 
     def _step(self, sys: Mechanics, dt: float) -> StepInfo:
-        from vnode_dolfinx.bridge.quasistatic import _fragment_modes
-
         labels, nfrag = sys.body.fragment_labels()
         dofs = sys.kin.dofs
         dof_frag = np.full(len(sys.kin.X), -1, dtype=np.int64)
@@ -549,7 +551,7 @@ class QuasiStatic(_Newton):
         held_frag[dof_frag[sys.held_dofs.any(axis=1)]] = 1
         held_frag = sys.comm.allreduce(held_frag, op=MPI.SUM) > 0
         free = np.flatnonzero(~held_frag)
-        modes = _fragment_modes(sys.V, dof_frag, free, sys.comm)
+        modes = fragment_modes(sys.V, dof_frag, free, sys.comm)
         self._ns = PETSc.NullSpace().create(vectors=modes, comm=sys.comm) if modes else None
         try:
             return super()._step(sys, dt)
@@ -579,8 +581,6 @@ def _remove(sys: Mechanics, ns: PETSc.NullSpace, a: np.ndarray) -> np.ndarray:
     out = a.copy()
     out[: sys.n_owned] = vec.array.reshape(-1, sys.gdim)
     vec.destroy()
-    import dolfinx.fem
-
     f = dolfinx.fem.Function(sys.V)
     f.x.array[:] = out.ravel()
     f.x.scatter_forward()
@@ -630,16 +630,14 @@ def element_critical_step(sys: Mechanics, F: npt.NDArray[np.float64] | None = No
     return 2.0 / np.sqrt(lam_max) if lam_max > 0 else np.inf
 
 
-def _start_vector(sys: Mechanics) -> np.ndarray:
-    """A deterministic start vector keyed by global parent vertex id (rank independent)."""
-    from vnode_dolfinx.bridge.output import geometry_to_dof
-
-    g2d = geometry_to_dof(sys.V)
-    gid = np.zeros(len(sys.kin.X))
-    gid[g2d] = sys.body.node_parent_gid
-    real = np.zeros(len(sys.kin.X))
-    topo = sys.body.topology
-    real[g2d] = topo.node_is_real[sys.body._maps["geometry_node"]]
+def start_vector(sys: Mechanics) -> np.ndarray:
+    """A deterministic pseudo-random field, ``(num_local_blocks, gdim)`` in [-0.5, 0.5),
+    keyed by each block's global parent vertex id and whether its node is real (so
+    the same on every rank count, and equal on ghosts and owners)."""
+    num = sys.body.numbering
+    node = num.dof_to_sim(sys.V)
+    gid = num.node_parent_gid[node].astype(np.float64)
+    real = num.node_is_real[node].astype(np.float64)
     comp = np.arange(sys.gdim)[None, :]
     z = np.sin(12.9898 * gid[:, None] + 78.233 * comp + 3.1 * real[:, None]) * 43758.5453
     return z - np.floor(z) - 0.5
@@ -674,7 +672,7 @@ def lanczos_critical_step(sys: Mechanics, iterations: int = 80, tol: float = 1e-
     def dot(a, b):
         return comm.allreduce(float(a @ b), op=MPI.SUM)
 
-    q = _start_vector(sys)[:n_own].ravel() * (dinv > 0)
+    q = start_vector(sys)[:n_own].ravel() * (dinv > 0)
     nq = np.sqrt(dot(q, q))
     if nq == 0:
         return np.inf

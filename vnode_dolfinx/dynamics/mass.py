@@ -33,7 +33,6 @@ import dolfinx.fem
 import ufl
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.bridge.output import geometry_to_dof
 from vnode_dolfinx.core.mesh import simplex_measures
 
 __all__ = ["MASS_RULES", "check_rule", "lumped_mass", "nominal_mass", "stiffness_weight"]
@@ -136,9 +135,5 @@ def lumped_mass(
         w = stiffness_weight(body, rule, floor) if weight is None else weight
         return nominal_mass(V, w, density)
     m_v = parent_vertex_mass(body, density)
-    g2d = geometry_to_dof(V)
-    geo_node = body._maps["geometry_node"]
-    pv = body.topology.node_parent[geo_node]
-    out = np.zeros(V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts)
-    out[g2d] = m_v[pv]
-    return out
+    node = body.numbering.dof_to_sim(V)
+    return m_v[body.topology.node_parent[node]]

@@ -38,10 +38,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vnode_dolfinx.bridge._mpi import raise_on_all
+
 from .integrators import Integrator, PaperNewmark, StepInfo
 from .system import Mechanics, check_dt
 
-__all__ = ["EmbeddedNodes", "EnergyLog", "RunReport", "Scene", "ScheduledCut"]
+__all__ = ["EnergyLog", "RunReport", "Scene", "ScheduledCut"]
 
 
 @dataclass
@@ -54,44 +56,6 @@ class ScheduledCut:
     time: float
     apply: Callable
     done: bool = False
-
-
-class EmbeddedNodes:
-    """Embedded material surface vertices ``x_surf = W (X + u)``, ``v_surf = W v``,
-    re-interpolated after every position and velocity update (this rank's faces).
-
-    Attributes:
-        faces: ``(num_faces, 2|3)`` surface faces of owned replicas (surface numbering).
-        x, v: ``(num_surface_vertices, gdim)`` current positions and velocities.
-    """
-
-    def __init__(self, sys: Mechanics):
-        self.sys = sys
-        self.rebuild()
-
-    def rebuild(self) -> None:
-        import scipy.sparse as sp
-
-        from vnode_dolfinx.bridge.output import geometry_to_dof
-
-        sys = self.sys
-        body = sys.body
-        surf, keep = body.surface()
-        g2d = geometry_to_dof(sys.V)
-        sim2dof = np.full(body.topology.num_nodes, -1, dtype=np.int64)
-        sim2dof[body._maps["geometry_node"]] = g2d
-        W = surf.W.tocoo()
-        col = sim2dof[W.col]
-        ok = col >= 0
-        self.W = sp.csr_matrix(
-            (W.data[ok], (W.row[ok], col[ok])), shape=(W.shape[0], len(sys.kin.X))
-        )
-        self.faces = surf.faces[keep]
-        self.update(sys.arr(sys.u), sys.arr(sys.v))
-
-    def update(self, u, v) -> None:
-        self.x = self.W @ (self.sys.kin.X + u)
-        self.v = self.W @ v
 
 
 class EnergyLog:
@@ -127,21 +91,28 @@ class RunReport:
 class Scene:
     """A scene: only the named components are used (see the module docstring).
 
+    The mechanical system is either built by the scene (give ``material`` and the
+    options of :class:`Mechanics`: a volume body) or built by you and passed as
+    ``system`` (any :class:`Mechanics`, e.g. a
+    :class:`~vnode_dolfinx.shells.ShellMechanics`; then leave ``material`` and the
+    system options unset; :func:`vnode_dolfinx.shells.shell_scene` does this for
+    shells).
+
     Args:
         body: the cut body.
-        material: elastic material (physics or :class:`UFLMaterial`).
+        material: elastic material (physics or :class:`UFLMaterial`) of the
+            :class:`Mechanics` the scene builds.
         integrator: an :class:`Integrator` (default :class:`PaperNewmark`).
+        system: a mechanical system already built on ``body`` (instead of
+            ``material`` and the options below).
         dt: the time step [s]; None: the integrator's :meth:`suggested_dt` each step
             (CFL-adaptive for the explicit scheme).
         mass_rule, floor, damping, plasticity, loads, grips, pc: passed to
-            :class:`Mechanics`.
+            :class:`Mechanics` (defaults ``"paper"``, ``1e-3``, none, ``"gamg"``).
         cuts: :class:`ScheduledCut` instances.
         fracture, obstacles, self_collision, outputs: components (duck typed).
-        track_surface: keep the embedded surface (:class:`EmbeddedNodes`) up to date.
-        shell: a :class:`~vnode_dolfinx.shells.ShellModel`: run the body (triangles in
-            3D) as a thin shell (:class:`~vnode_dolfinx.shells.ShellMechanics`; the
-            default ``pc`` becomes MUMPS LU for implicit integrators and CG + Jacobi
-            for the paper's scheme: bending makes CG + GAMG slow).
+        track_surface: keep the embedded surface
+            (:class:`~vnode_dolfinx.bridge.embedding.EmbeddedNodes`) up to date.
         progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
         after_topology_change: callables ``hook(scene)`` run after every rebuild, once
             the state is on the new mesh and before the integrator is re-prepared.
@@ -150,17 +121,18 @@ class Scene:
     def __init__(
         self,
         body,
-        material,
+        material=None,
         integrator: Integrator | None = None,
         *,
+        system: Mechanics | None = None,
         dt: float | None = None,
-        mass_rule: str = "paper",
-        floor: float = 1e-3,
+        mass_rule: str | None = None,
+        floor: float | None = None,
         damping=None,
         plasticity=None,
         loads: Sequence = (),
         grips: Sequence = (),
-        pc: str = "gamg",
+        pc: str | None = None,
         cuts: Sequence[ScheduledCut] = (),
         fracture=None,
         obstacles: Sequence = (),
@@ -168,39 +140,51 @@ class Scene:
         outputs: Sequence = (),
         track_surface: bool = False,
         progress_min_steps: int = 200,
-        shell=None,
         after_topology_change: Sequence[Callable] = (),
     ):
-        from vnode_dolfinx.bridge._mpi import raise_on_all
-
         err = None
+        options = dict(
+            mass_rule=mass_rule,
+            floor=floor,
+            damping=damping,
+            plasticity=plasticity,
+            loads=tuple(loads),
+            grips=tuple(grips),
+            pc=pc,
+        )
         try:
             if dt is not None:
                 dt = check_dt(dt)
+            if system is not None:
+                given = [k for k, v in options.items() if v not in (None, ())]
+                if material is not None:
+                    given.insert(0, "material")
+                if given:
+                    raise ValueError(
+                        f"Scene: system= is already built, so {', '.join(given)} cannot "
+                        "be given to the scene; give them to the system"
+                    )
+                if not isinstance(system, Mechanics):
+                    raise ValueError(
+                        f"Scene: system must be a Mechanics (or a subclass such as "
+                        f"ShellMechanics), got {type(system).__name__}"
+                    )
+                if system.body is not body:
+                    raise ValueError("Scene: the system is built on another body")
+            elif material is None:
+                raise ValueError("Scene: give a material (or a built system=...)")
         except ValueError as e:
             err = e
         raise_on_all(body.comm, err)
         self.body = body
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()
-        common = dict(
-            mass_rule=mass_rule,
-            floor=floor,
-            damping=damping,
-            plasticity=plasticity,
-            loads=loads,
-            grips=grips,
-        )
-        if shell is None:
-            self.system = Mechanics(body, material, pc=pc, **common)
-        else:  # a thin shell (triangles in 3D): imported only when a scene names one
-            from vnode_dolfinx.shells.mechanics import ShellMechanics
-
-            # bending makes CG + GAMG slow: MUMPS for Newton, CG + Jacobi for the
-            # mass-dominated damping solves of the explicit scheme
-            explicit = isinstance(self.integrator, PaperNewmark)
-            shell_pc = pc if pc != "gamg" else ("jacobi" if explicit else "lu")
-            self.system = ShellMechanics(body, material, shell, pc=shell_pc, **common)
+        if system is None:
+            defaults = dict(mass_rule="paper", floor=1e-3, pc="gamg")
+            for k, v in defaults.items():
+                options[k] = v if options[k] is None else options[k]
+            system = Mechanics(body, material, **options)
+        self.system = system
         self.cuts = list(cuts)
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
@@ -210,7 +194,7 @@ class Scene:
         if self.colliders and isinstance(self.integrator, PaperNewmark):
             self.integrator.collision_hook = self._collide
         if track_surface or self.colliders:
-            self.system.embedded = EmbeddedNodes(self.system)
+            self.system.embedded_nodes()
         self.integrator.prepare(self.system)
         self.timings: dict[str, float] = {}
 

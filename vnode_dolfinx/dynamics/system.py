@@ -37,6 +37,8 @@ import ufl
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.elasticity import rigid_body_modes
+from vnode_dolfinx.bridge.embedding import EmbeddedNodes
 from vnode_dolfinx.bridge.quasistatic import real_node_dofs
 from vnode_dolfinx.physics import materials as _materials
 from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
@@ -178,53 +180,85 @@ class Mechanics:
         self.u: dolfinx.fem.Function | None = None
         self.v: dolfinx.fem.Function | None = None
         self.plastic: PlasticState | None = None
-        self.embedded = None  # set by EmbeddedNodes when a scene asks for the surface
+        self.embedded: EmbeddedNodes | None = None  # see embedded_nodes()
         self._ksp = None
         self._setup(None)
 
     # ------------------------------------------------------------------ setup
     def _setup(self, transfer) -> None:
+        """Build everything that lives on ``body.mesh``: state, forms, mass, grips,
+        loads (collective). Subclasses override the small hooks it calls
+        (:meth:`_make_forms`, :meth:`_measure_factor`, :meth:`_make_plastic`,
+        :meth:`_index_dofs`, :meth:`_grip_bcs`, :meth:`_reset_operators`,
+        :meth:`_finish_setup`), not this method."""
         body, d = self.body, self.gdim
-        msh = body.mesh
-        V = self._state_space(msh, transfer)
+        V = self._state_space(body.mesh, transfer)
         self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
-        self.forms = _forms.make_forms(V, self.material, self.weight, self.definite)
-        self.kin = self.forms.kin
-        n_cells = len(self.kin.dofs)
-        if self.plasticity is not None:
-            if transfer is None or self.plastic is None:
-                self.plastic = PlasticState.identity(n_cells, d)
-            else:
-                self.plastic = self.plastic.take(np.asarray(transfer.cell_old, dtype=np.int64))
-        self.mass = _mass.lumped_mass(
-            body, V, self.density, self.mass_rule, self.floor, self.weight
-        )
-        self.nominal = (
-            self.mass
-            if self.mass_rule == "fraction"
-            else _mass.nominal_mass(V, self.weight, self.density)
-        )
-        self.n_owned = V.dofmap.index_map.size_local
-        self.num_dofs = V.dofmap.index_map.size_global * d
+        self._make_forms(V)
+        self._make_plastic(transfer)
+        h = self._measure_factor()
+        mass = _mass.lumped_mass(body, V, self.density, self.mass_rule, self.floor, self.weight)
+        self.mass = mass if h == 1.0 else h * mass
+        if self.mass_rule == "fraction":
+            self.nominal = self.mass
+        else:
+            nominal = _mass.nominal_mass(V, self.weight, self.density)
+            self.nominal = nominal if h == 1.0 else h * nominal
+        self._index_dofs(V)
         self._select_grips(body, V)
         self._zero = dolfinx.fem.Function(V)
         self.bcs = self._grip_bcs(V)
         # body forces per unit volume: assembled with the stiffness weight
         self._bf_forms = []
         vt = ufl.TestFunction(V)
+        wh = self.weight if h == 1.0 else h * self.weight
         for ld in self.loads:
             if isinstance(ld, BodyForce):
                 bf = dolfinx.fem.Function(V)
-                self._bf_forms.append(
-                    (ld, bf, _compat.form(self.weight * ufl.inner(bf, vt) * ufl.dx))
-                )
+                self._bf_forms.append((ld, bf, _compat.form(wh * ufl.inner(bf, vt) * ufl.dx)))
         self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
         self._f = dolfinx.fem.Function(V)
         self._F = None
         self._destroy_solver()
+        self._reset_operators()
+        self._finish_setup()
+
+    # -------------------------------------------------------- setup hooks
+    def _make_forms(self, V) -> None:
+        """Set :attr:`kin` (per-cell kinematics) and :attr:`forms` (energy, residual,
+        tangent) on ``V``; the volume version: UFL or NumPy cell forms."""
+        self.forms = _forms.make_forms(V, self.material, self.weight, self.definite)
+        self.kin = self.forms.kin
+
+    def _make_plastic(self, transfer) -> None:
+        """Set :attr:`plastic`: identity on a new body, copied cell by cell by
+        ``transfer`` after a cut."""
+        if self.plasticity is None:
+            return
+        n_cells = len(self.kin.dofs)
+        if transfer is None or self.plastic is None:
+            self.plastic = PlasticState.identity(n_cells, self.gdim)
+        else:
+            self.plastic = self.plastic.take(np.asarray(transfer.cell_old, dtype=np.int64))
+
+    def _measure_factor(self) -> float:
+        """The factor that turns the mesh measure into volume for mass and body forces
+        (1 for volumes; a shell's thickness)."""
+        return 1.0
+
+    def _index_dofs(self, V) -> None:
+        """Set :attr:`n_owned` (owned dof blocks) and :attr:`num_dofs` (global dofs)."""
+        self.n_owned = V.dofmap.index_map.size_local
+        self.num_dofs = V.dofmap.index_map.size_global * self.gdim
+
+    def _reset_operators(self) -> None:
+        """Drop the operators of the previous mesh (the tangent :attr:`K`)."""
         if getattr(self, "_K", None) is not None:
             self._K.destroy()
         self._K = None
+
+    def _finish_setup(self) -> None:
+        """Anything a subclass builds last on a new mesh (shells: hinges)."""
 
     def _state_space(self, msh, transfer):
         """Make ``V`` (P1 vectors on ``msh``) and the state ``u``, ``v`` on it: zero, or
@@ -277,7 +311,17 @@ class Mechanics:
             return
         self._setup(transfer)
         if self.embedded is not None:
-            self.embedded.rebuild()
+            self.embedded.rebuild(self.V)
+            self.embedded.update(self.arr(self.u), self.arr(self.v))
+
+    def embedded_nodes(self) -> EmbeddedNodes:
+        """The embedded material surface of the state (:attr:`embedded`), created on
+        first use and kept up to date by the integrators and topology changes from
+        then on (collective on first use)."""
+        if self.embedded is None:
+            self.embedded = EmbeddedNodes(self.body, self.V)
+            self.embedded.update(self.arr(self.u), self.arr(self.v))
+        return self.embedded
 
     # ------------------------------------------------------------------ views
     def arr(self, f: dolfinx.fem.Function) -> npt.NDArray[np.float64]:
@@ -304,7 +348,8 @@ class Mechanics:
             bad = ~np.isfinite(self.arr(f)).all(axis=1)
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                gid = int(self.body.node_sim_gid[self._g2geo()[i]]) if self._g2geo()[i] >= 0 else -1
+                node = int(self.body.numbering.dof_to_sim(self.V)[i])
+                gid = int(self.body.numbering.node_gid[node]) if node >= 0 else -1
                 err = ValueError(f"the state has a NaN or inf {name} at sim node {gid}")
                 break
         raise_on_all(self.comm, err)
@@ -315,25 +360,12 @@ class Mechanics:
         ``rho`` the node's index among the nodes of its parent vertex (real node
         first) and ``stride`` the global maximum of ``rho`` plus one (collective).
         Sim node ids themselves are numbered rank by rank, so they do not qualify."""
-        body = self.body
-        topo = body.topology
-        gid = np.asarray(body._maps["node_gid"], dtype=np.int64)
-        npar = topo.node_parent
-        has = gid >= 0
-        base = np.full(topo.parent.num_vertices, np.iinfo(np.int64).max)
-        np.minimum.at(base, npar[has], gid[has])
-        rho = np.where(has, gid - base[npar], 0)
-        stride = int(self.comm.allreduce(int(rho.max()) + 1 if len(rho) else 1, op=MPI.MAX))
-        node = body._maps["geometry_node"][self._g2geo()]
-        return body.local.vertex_gid[npar[node]].astype(np.int64) * stride + rho[node]
-
-    def _g2geo(self):
-        from vnode_dolfinx.bridge.output import geometry_to_dof
-
-        g2d = geometry_to_dof(self.V)
-        out = np.full(len(self.kin.X), -1, dtype=np.int64)
-        out[g2d] = np.arange(len(g2d))
-        return out
+        num = self.body.numbering
+        rho = num.node_index
+        used = rho[num.node_gid >= 0]
+        stride = int(self.comm.allreduce(int(used.max()) + 1 if len(used) else 1, op=MPI.MAX))
+        node = num.dof_to_sim(self.V)
+        return num.node_parent_gid[node] * stride + rho[node]
 
     # ------------------------------------------------------------ forces
     def internal_force(
@@ -511,8 +543,6 @@ class Mechanics:
         """
         ksp = self.solver()
         if self.pc == "gamg" and self._near is None:
-            from vnode_dolfinx.bridge.elasticity import rigid_body_modes
-
             self._near = rigid_body_modes(self.V)
         if self.pc == "gamg":
             A.setNearNullSpace(PETSc.NullSpace().create(vectors=self._near, comm=self.comm))

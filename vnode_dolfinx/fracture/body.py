@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from ..bridge._mpi import raise_on_all
 from ..core.cutstate import CutState
 from .criterion import smooth_stress
 from .fracture import Decisions, Fracture
@@ -105,8 +106,6 @@ def fracture_body_step(
         The :class:`~vnode_dolfinx.bridge.cutbody.Transfer` of the rebuild, or None
         when nothing broke (no rebuild).
     """
-    from ..bridge._mpi import raise_on_all
-
     loc = body.local
     error = None
     nc, d = loc.parent.num_cells, loc.parent.gdim
@@ -173,5 +172,4 @@ def fracture_body_step(
     def fracture_cuts(state, cgid, b, e_vgid, e_lam, e_key):
         return _apply_global(state, loc.cell_gid, vg, cgid, b, e_vgid, e_lam, e_key)
 
-    changed = body._apply(fracture_cuts, cg[oc], bits[oc], evg[oe], lam[oe], ek[oe])
-    return body._after(changed)
+    return body.apply_cut(fracture_cuts, cg[oc], bits[oc], evg[oe], lam[oe], ek[oe])

@@ -42,14 +42,8 @@ from petsc4py import PETSc
 import numpy as np
 import numpy.typing as npt
 
-import dolfinx
-import dolfinx.fem
-import ufl
-
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
-from vnode_dolfinx.bridge.output import geometry_to_dof
-from vnode_dolfinx.dynamics import mass as _mass
 from vnode_dolfinx.dynamics.loads import BodyForce, Gravity, Grip
 from vnode_dolfinx.dynamics.system import Mechanics
 from vnode_dolfinx.physics import materials as _materials
@@ -174,12 +168,9 @@ class _ShellKinematics:
 
     def __init__(self, V, body):
         msh = V.mesh
-        g2d = geometry_to_dof(V)
-        sim2dof = np.full(body.topology.num_nodes, -1, dtype=np.int64)
-        sim2dof[body._maps["geometry_node"]] = g2d
-        self.sim2dof = sim2dof
-        rep = body.cell_replica
-        self.dofs = sim2dof[body.topology.cells[rep]]
+        num = body.numbering
+        self.sim_to_dof = num.sim_to_dof(V)
+        self.dofs = self.sim_to_dof[body.topology.cells[num.cell_replica]]
         if (self.dofs < 0).any():  # pragma: no cover - a bridge bug
             raise RuntimeError("a shell cell corner has no dof")
         self.X = V.tabulate_dof_coordinates()[:, :3].copy()
@@ -293,50 +284,37 @@ class ShellMechanics(Mechanics):
             definite=definite,
         )
 
-    # ------------------------------------------------------------------ setup
-    def _setup(self, transfer) -> None:
-        body, d = self.body, 3
-        msh = body.mesh
-        h = float(self.shell.thickness)
-        V = self._state_space(msh, transfer)
-        self.weight = _mass.stiffness_weight(body, self.mass_rule, self.floor)
-        self.kin = _ShellKinematics(V, body)
+    # ------------------------------------------------------------ setup hooks
+    def _make_forms(self, V) -> None:
+        """Membrane kinematics and energy per replica triangle."""
+        self.kin = _ShellKinematics(V, self.body)
         self.forms = _ShellForms(self)
         wd = _compat.dofmap_array(self.weight.function_space)[:, 0]
         self._cell_weight = self.weight.x.array[wd]
-        self._cell_scale = h * self._cell_weight * self.kin.volume
+        self._cell_scale = float(self.shell.thickness) * self._cell_weight * self.kin.volume
+
+    def _make_plastic(self, transfer) -> None:
+        """No membrane plasticity (bending plasticity lives in the hinges)."""
         self.plastic = None
-        self.mass = h * _mass.lumped_mass(
-            body, V, self.density, self.mass_rule, self.floor, self.weight
-        )
-        self.nominal = (
-            self.mass
-            if self.mass_rule == "fraction"
-            else h * _mass.nominal_mass(V, self.weight, self.density)
-        )
+
+    def _measure_factor(self) -> float:
+        """The thickness: mass and body forces per area are ``h`` times per volume."""
+        return float(self.shell.thickness)
+
+    def _index_dofs(self, V) -> None:
+        super()._index_dofs(V)
         im = V.dofmap.index_map
-        self.n_owned = im.size_local
-        self.num_dofs = im.size_global * d
         n_local = im.size_local + im.num_ghosts
         self._l2g = np.asarray(
             im.local_to_global(np.arange(n_local, dtype=np.int32)), dtype=np.int64
         )
         self._block_ranges = ownership_ranges(self.comm, im.size_local)
-        self._select_grips(body, V)
-        self._zero = dolfinx.fem.Function(V)
-        self.bcs = []
-        self._bf_forms = []
-        vt = ufl.TestFunction(V)
-        for ld in self.loads:
-            if isinstance(ld, BodyForce):
-                bf = dolfinx.fem.Function(V)
-                self._bf_forms.append(
-                    (ld, bf, _compat.form(h * self.weight * ufl.inner(bf, vt) * ufl.dx))
-                )
-        self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
-        self._f = dolfinx.fem.Function(V)
-        self._F = None
-        self._destroy_solver()
+
+    def _grip_bcs(self, V) -> list:
+        """None: grips are eliminated in the hand-assembled shell tangent."""
+        return []
+
+    def _reset_operators(self) -> None:
         for name in ("_mat_sum", "_damp_sum"):
             old = getattr(self, name, None)
             if old is not None and old.mat is not None:
@@ -344,6 +322,9 @@ class ShellMechanics(Mechanics):
         self._damp_sum = None
         self._K = None
         self._C = None
+
+    def _finish_setup(self) -> None:
+        """Hinges and the assembly patterns of the new mesh."""
         self._build_hinges()
         self._build_patterns()
 
@@ -358,7 +339,7 @@ class ShellMechanics(Mechanics):
         rep = body.cell_replica
         pc = topo.cell_parent[rep]
         n = len(rep)
-        gid = np.asarray(body._maps["node_gid"], dtype=np.int64)[topo.cells[rep]]  # (n, 3)
+        gid = body.numbering.node_gid[topo.cells[rep]]  # (n, 3) global sim node ids
         pvg = lp.vertex_gid[parent.cells[pc]]  # (n, 3) parent vertex gids
         gblk = self._l2g[kin.dofs]  # (n, 3)
         Xc = kin.X[kin.dofs]  # (n, 3, 3)

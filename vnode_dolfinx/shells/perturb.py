@@ -20,10 +20,14 @@ and the parent cell's global id), so the result does not depend on the number of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+
+from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.frames import gather_surface
 
 __all__ = ["CrackPerturbation", "PerturbInfo", "perturb_cracks"]
 
@@ -82,16 +86,6 @@ def _body_size(sys) -> float:
     return float(np.linalg.norm(hi - lo))
 
 
-def _sim_to_block(sys) -> npt.NDArray[np.int64]:
-    """``(num_sim_nodes,)`` local dof block of each local sim node, -1 if none."""
-    from vnode_dolfinx.bridge.output import geometry_to_dof
-
-    body = sys.body
-    out = np.full(body.topology.num_nodes, -1, dtype=np.int64)
-    out[body._maps["geometry_node"]] = geometry_to_dof(sys.V)
-    return out
-
-
 def cut_cells(body) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Global ids and cut masks of this rank's owned cut cells, ``(n,)`` each."""
     lp = body.local
@@ -114,7 +108,7 @@ def _replica_directions(sys, cells_gid, block_keys):
         sel &= np.isin(lp.cell_gid[cp_all], cells_gid)
     rep = np.flatnonzero(sel)
     cp = cp_all[rep]
-    blocks = _sim_to_block(sys)[topo.cells[rep]]  # (n, 3), owned replicas: all >= 0
+    blocks = body.numbering.sim_to_dof(sys.V)[topo.cells[rep]]  # (n, 3), owned replicas: all >= 0
     keys = block_keys[blocks]
     x = (sys.kin.X + sys.arr(sys.u))[blocks]  # (n, 3, 3) current corners
     mat = ((topo.cell_material[rep, None] >> np.arange(3)) & 1) == 1  # (n, 3)
@@ -159,8 +153,11 @@ def _replica_directions(sys, cells_gid, block_keys):
     return keys[ok], lp.cell_gid[cp[ok]].astype(np.int64), m
 
 
+IntersectionCheck = Callable[[npt.NDArray[np.int64], npt.NDArray[np.float64]], npt.ArrayLike]
+
+
 def perturb_cracks(
-    sys, amount: float | None = None, cells=None, check: bool = False
+    sys, amount: float | None = None, cells=None, check: IntersectionCheck | None = None
 ) -> PerturbInfo:
     """Move the nodes of cut shell replicas in plane, away from the crack (collective).
 
@@ -171,9 +168,11 @@ def perturb_cracks(
             bounding-box diagonal ("just larger than round-off"). 0 moves nothing.
         cells: global ids of the parent cells whose replicas move (the same on every
             rank); default every cut cell.
-        check: count the intersecting face pairs of the gathered material surface after
-            the move (exact :func:`~vnode_dolfinx.collisions.intersect.
-            surface_self_intersections`; costs a gather of the whole surface).
+        check: a function ``check(faces (m, 3), x (n, 3)) -> pairs (p, 2)`` of the
+            intersecting face pairs of a surface, run (on rank 0) on the gathered
+            material surface after the move, e.g. the exact
+            :func:`vnode_dolfinx.collisions.surface_self_intersections` (costs a gather
+            of the whole surface); None: not checked.
 
     Returns:
         A :class:`PerturbInfo`.
@@ -182,12 +181,15 @@ def perturb_cracks(
         ValueError: on every rank, before anything moves, for a negative, NaN or
             infinite ``amount`` or a body that is not a shell.
     """
-    from vnode_dolfinx.bridge._mpi import raise_on_all
-
     comm = sys.comm
     err, a, sel = None, 0.0, None
     try:
         a = _check(sys, amount)
+        if check is not None and not callable(check):
+            raise ValueError(
+                f"check must be a function (faces, x) -> intersecting pairs, such as "
+                f"collisions.surface_self_intersections, or None; got {check!r}"
+            )
         if cells is not None:
             try:
                 sel = np.asarray(cells, dtype=np.int64).ravel()
@@ -227,8 +229,8 @@ def perturb_cracks(
         if sys.embedded is not None:
             sys.embedded.update(u, sys.arr(sys.v))
     inter = None
-    if check:
-        inter = _count_intersections(sys)
+    if check is not None:
+        inter = _count_intersections(sys, check)
     return PerturbInfo(
         amount=a,
         cut_replicas=int(n_rep),
@@ -238,13 +240,10 @@ def perturb_cracks(
     )
 
 
-def _count_intersections(sys) -> int:
+def _count_intersections(sys, check: IntersectionCheck) -> int:
     """Intersecting face pairs of the gathered material surface (collective)."""
-    from vnode_dolfinx.bridge.frames import gather_surface
-    from vnode_dolfinx.collisions.intersect import surface_self_intersections
-
     frame = gather_surface(sys.body, sys.u)
-    n = len(surface_self_intersections(frame.faces, frame.x)) if sys.comm.rank == 0 else 0
+    n = len(check(frame.faces, frame.x)) if sys.comm.rank == 0 else 0
     return int(sys.comm.bcast(n, root=0))
 
 
@@ -256,11 +255,11 @@ class CrackPerturbation:
     scene (or a system, ``hook.apply(sys)``) after cutting by hand.
 
     Attributes:
-        amount: passed to :func:`perturb_cracks`.
+        amount, check: passed to :func:`perturb_cracks`.
         history: the :class:`PerturbInfo` of every call.
     """
 
-    def __init__(self, amount: float | None = None, check: bool = False):
+    def __init__(self, amount: float | None = None, check: IntersectionCheck | None = None):
         self.amount = amount
         self.check = check
         self.history: list[PerturbInfo] = []

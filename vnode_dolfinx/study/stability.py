@@ -79,10 +79,10 @@ def _body(comm, n=(8, 4), upper=(2.0, 1.0)):
 
 def _perturb(sys, amplitude: float) -> None:
     """Rank-independent pseudo-random displacement of every free node."""
-    from vnode_dolfinx.dynamics.integrators import _start_vector
+    from vnode_dolfinx.dynamics.integrators import start_vector
 
     u = sys.arr(sys.u)
-    u[:] = amplitude * _start_vector(sys)
+    u[:] = amplitude * start_vector(sys)
     u[sys.held] = 0.0
 
 
