@@ -48,13 +48,13 @@ def parent_box(n: int) -> ParentMesh:
 def bench_vs_create_mesh(n: int) -> None:
     from mpi4py import MPI
 
-    from vnode_dolfinx import _compat
+    from vnode_dolfinx.bridge.spaces import create_mesh
 
     parent = parent_box(n)
     state = cut_plane(CutState.empty(parent), [0.5013, 0.5, 0.5], [1.0, 0.1, 0.05])
     t_vna = best_of(lambda: build_topology(state))
     topo = build_topology(state)
-    t_cm = best_of(lambda: _compat.create_mesh(MPI.COMM_SELF, topo.cells, topo.x), repeat=2)
+    t_cm = best_of(lambda: create_mesh(MPI.COMM_SELF, topo.cells, topo.x), repeat=2)
     emit(
         "vna_vs_create_mesh",
         t_vna,

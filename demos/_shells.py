@@ -16,6 +16,7 @@ where it says so, and its results do not depend on the number of ranks.
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -24,6 +25,10 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 from _fracture import distribute, output_dir
+
+from vnode_dolfinx.bridge.frames import gather_surface, sim_displacement
+from vnode_dolfinx.bridge.output import colormap
+from vnode_dolfinx.core.meshgen import sphere_triangles
 
 __all__ = [
     "crack_segments",
@@ -45,7 +50,6 @@ __all__ = [
 def sphere_body(comm, n: int, radius: float):
     """``(body, cells)``: a :class:`CutBody` on ``comm`` of the sphere of frequency ``n``
     (``cells (20 n^2, 3)``, the same on every rank) and ``radius`` [m] (collective)."""
-    from vnode_dolfinx.core.meshgen import sphere_triangles
 
     x, cells = sphere_triangles(n, radius)
     return distribute(comm, x, cells), cells
@@ -91,12 +95,11 @@ def gather_crack(body, u=None, root: int = 0) -> npt.NDArray[np.float64] | None:
     Returns:
         ``(m, 2, 3)`` segment end positions on ``root``, None elsewhere.
     """
-    from vnode_dolfinx.bridge.frames import _sim_displacement
 
     rest, ends = crack_segments(body)
     if u is not None:
         surf, _ = body.surface()
-        x = np.asarray(surf.W @ (body.topology.x + _sim_displacement(body, u)))
+        x = np.asarray(surf.W @ (body.topology.x + sim_displacement(body, u)))
         rest = x[ends]
     parts = body.comm.gather(rest.reshape(-1, 2, 3), root=root)
     return None if parts is None else np.concatenate(parts)
@@ -183,7 +186,6 @@ def quantized_cauchy(quantum: float):
 def explode(frame, centre: npt.ArrayLike, distance: float):
     """A copy of a gathered frame with each fragment moved ``distance`` away from
     ``centre`` along the direction to its centroid (the largest one stays)."""
-    import copy
 
     out = copy.copy(frame)
     x = frame.x.copy()
@@ -227,8 +229,6 @@ def render_shell(
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    from vnode_dolfinx.bridge.output import _colormap
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8, 6), dpi=dpi)
@@ -240,7 +240,7 @@ def render_shell(
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
     light = np.array([0.4, -0.5, 0.75]) / np.linalg.norm([0.4, -0.5, 0.75])
     shade = 0.35 + 0.65 * np.abs(nrm @ light)  # both sides of a shell are lit
-    base = _colormap("tab10")(frame.fragment % 10)[:, :3]
+    base = colormap("tab10")(frame.fragment % 10)[:, :3]
     colors = np.column_stack([base * shade[:, None], np.ones(len(f))])
     polys = Poly3DCollection(
         tri,
@@ -280,7 +280,6 @@ def render_shell(
 def render_state(path: str | Path, body, u=None, **render_kwargs):
     """Gather ``body``'s surface and crack (displaced by ``u``; collective) and draw them
     with :func:`render_shell` on rank 0; returns ``(frame, crack)`` (None off rank 0)."""
-    from vnode_dolfinx.bridge.frames import gather_surface
 
     frame, crack = gather_surface(body, u), gather_crack(body, u)
     if body.comm.rank == 0:

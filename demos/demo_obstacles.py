@@ -61,7 +61,7 @@ from mpi4py import MPI
 
 import numpy as np
 
-from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge import spaces
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import FrameWriter
 from vnode_dolfinx.bridge.meshes import box_simplices
@@ -245,7 +245,7 @@ def main(argv=None) -> dict:
     )
     sysm = scene.system
     labels, _ = body.fragment_labels()  # (num_local_cells,) global fragment of each cell
-    dofs = _compat.dofmap_array(sysm.V)[: len(labels)]
+    dofs = spaces.cell_dofs(sysm.V)[: len(labels)]
     frag = np.zeros(len(sysm.kin.X), dtype=np.int64)
     frag[dofs.ravel()] = np.repeat(labels, dofs.shape[1])
     sysm.arr(sysm.v)[:, 0] = np.where(frag == 0, -THROW, THROW)

@@ -48,7 +48,7 @@ from mpi4py import MPI
 import numpy as np
 from _shells import fragment_areas, render_shell, write_summary
 
-from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge import spaces
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
@@ -89,7 +89,7 @@ def upper_blocks(sys):
     """Local dof blocks of the upper piece (the fragment with the larger mean height)."""
     body = sys.body
     labels, nfrag = body.fragment_labels()
-    dofs = _compat.dofmap_array(sys.V)[: len(labels)]
+    dofs = spaces.cell_dofs(sys.V)[: len(labels)]
     z = sys.kin.X[dofs].mean(axis=1)[:, 2]
     zsum = body.comm.allreduce(np.bincount(labels, weights=z, minlength=nfrag), op=MPI.SUM)
     count = body.comm.allreduce(np.bincount(labels, minlength=nfrag), op=MPI.SUM)

@@ -45,33 +45,7 @@ from vnode_dolfinx import _compat
 
 from .output import geometry_to_dof
 
-__all__ = ["Numbering", "function_space", "space_kind"]
-
-
-def function_space(
-    msh: dolfinx.mesh.Mesh,
-    family: str = "Lagrange",
-    degree: int = 1,
-    shape: tuple[int, ...] | None = None,
-) -> dolfinx.fem.FunctionSpace:
-    """A function space on ``msh`` in every supported dolfinx version.
-
-    Args:
-        msh: the mesh (e.g. ``body.mesh``).
-        family: element family (``"Lagrange"``, ``"DG"``).
-        degree: polynomial degree.
-        shape: value shape: None (scalar), ``(n,)`` (vector, blocked), ``(n, m)``
-            (tensor).
-
-    Returns:
-        The space (``dolfinx.fem.functionspace(msh, (family, degree, shape))`` where it
-        exists).
-    """
-    if shape is None or len(shape) == 0:
-        return _compat.function_space(msh, family, degree)
-    if len(shape) == 1:
-        return _compat.vector_function_space(msh, family, degree, dim=int(shape[0]))
-    return _compat.tensor_function_space(msh, family, degree, shape=tuple(shape))
+__all__ = ["Numbering", "space_kind"]
 
 
 def space_kind(V: dolfinx.fem.FunctionSpace) -> str:
