@@ -60,6 +60,8 @@ from pathlib import Path
 from mpi4py import MPI
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from vnode_dolfinx.bridge import spaces
 from vnode_dolfinx.bridge.cutbody import CutBody
@@ -111,8 +113,6 @@ TOOL = Moving(
 
 def _components(faces: np.ndarray, n: int) -> np.ndarray:
     """Connected component of each face (one colour per piece)."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
 
     rows = np.repeat(np.arange(len(faces)), 3)
     g = sp.coo_matrix((np.ones(rows.size), (rows, faces.ravel())), shape=(len(faces), n))

@@ -35,6 +35,7 @@ __all__ = [
     "Sphere",
     "ContactResult",
     "contact_response",
+    "respond_checked",
     "linear_motion",
     "spin_motion",
 ]
@@ -522,7 +523,7 @@ def contact_response(
     v = np.asarray(v, dtype=np.float64)
     if v.shape != x.shape:
         raise ValueError(f"velocities must have the shape of the points {x.shape}, got {v.shape}")
-    return _respond(
+    return respond_checked(
         obstacle,
         x,
         v,
@@ -536,8 +537,9 @@ def contact_response(
     )
 
 
-def _respond(obstacle, x, v, t, thickness, friction, restitution, iterations, tol_x, tol_v):
-    """:func:`contact_response` on checked arguments (the hot path)."""
+def respond_checked(obstacle, x, v, t, thickness, friction, restitution, iterations, tol_x, tol_v):
+    """:func:`contact_response` on checked arguments (the hot path: no validation;
+    ``x``, ``v`` float ``(n, 3)``, the scalars already converted)."""
     phi, n = obstacle._eval(x, t)
     hit = phi < thickness - tol_x
     dx = np.zeros_like(x)
