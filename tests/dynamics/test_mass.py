@@ -29,11 +29,9 @@ def test_paper_rule_virtual_nodes_get_the_real_parent_mass(body2d, assert_all):
     # x = 1 + 0.25 lambda cuts the 8 cells of one column at lambda = 1e-6
     body2d.cut_plane((1.0 + 0.25e-6, 0.0), (1.0, 0.0))
     sys = Mechanics(body2d, MAT)
-    pv = body2d.node_parent_gid
-    from vnode_dolfinx.bridge.output import geometry_to_dof
-
-    g2d = geometry_to_dof(sys.V)
-    m = sys.mass[g2d]
+    num = body2d.numbering
+    pv = num.node_parent_gid[num.dof_to_sim(sys.V)]  # parent vertex of each dof block
+    m = sys.mass
     # every node of a parent vertex has the same mass, the uncut vertex mass
     ok = True
     for v in np.unique(pv):

@@ -26,6 +26,7 @@ ranks.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -246,8 +247,6 @@ def _digest(obj) -> str:
 
 def _global_message(msg: str, cell_gid, vertex_gid) -> str:
     """Rewrite local cell/node ids in a mesh error into global (input) ids."""
-    import re
-
     msg = re.sub(r"cell (\d+)", lambda m: f"cell {int(cell_gid[int(m.group(1))])}", msg)
     msg = re.sub(r"node (\d+)", lambda m: f"node {int(vertex_gid[int(m.group(1))])}", msg)
     return msg
