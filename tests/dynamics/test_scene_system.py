@@ -168,6 +168,7 @@ def test_lower_tiers_import_no_higher_one(module, forbidden):
 def test_a_volume_scene_imports_no_shell_module():
     code = (
         "import sys\n"
+        "from mpi4py import MPI\n"  # before dolfinx (the PyPI stack loads libmpi so)
         "from vnode_dolfinx.dynamics import Scene\n"
         "import vnode_dolfinx.collisions, vnode_dolfinx.fracture\n"
         "print(sorted(m for m in sys.modules if m.startswith('vnode_dolfinx.shells')))\n"
