@@ -210,5 +210,7 @@ def test_real_dofs_drop_the_virtual_nodes_of_a_clamp_next_to_a_cut(comm, assert_
     pair = dolfinx.fem.locate_dofs_geometrical((V.sub(0), V0), clamp)
     kept_pair = body.real_dofs(V, pair)
     ok &= np.array_equal(np.sort(kept_pair[0] // bs), np.sort(held))
-    ok &= len(kept_pair[1]) == len(kept_pair[0]) < len(pair[0])
+    ok &= len(kept_pair[1]) == len(kept_pair[0]) <= len(pair[0])
+    dropped = comm.allreduce(len(pair[0]) - len(kept_pair[0]), op=MPI.SUM)
+    ok &= dropped == virtual  # one x component per virtual node
     assert_all(ok, f"glued {glued}, virtual {virtual}, still {still}")
