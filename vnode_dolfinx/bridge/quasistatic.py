@@ -41,6 +41,7 @@ from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
 
 from ._mpi import raise_on_all
+from .boundary import traction_load
 from .cutbody import CutBody
 from .elasticity import rigid_body_modes
 
@@ -87,11 +88,17 @@ class Grip:
 
 @dataclass(frozen=True)
 class Traction:
-    """A surface load on exterior facets of the parent boundary.
+    """A surface load on the material part of the parent boundary.
+
+    Only the material of each replica is loaded (:func:`~.boundary.traction_load`):
+    a piece that a cut has separated from the loaded face carries none of it, and a
+    partly material facet carries exactly its material area's share.
 
     Attributes:
-        where: dolfinx locator ``x (gdim|3, n) -> (n,) bool`` on facet points.
-        value: ``(gdim,)`` traction [Pa].
+        where: dolfinx locator ``x (3, n) -> (n,) bool``: the parent facets whose
+            vertices are all marked are loaded.
+        value: ``(gdim,)`` traction [Pa], or a callable ``X (n, gdim) -> (n, gdim)`` of
+            rest positions (integrated exactly when linear in ``X``).
     """
 
     where: Callable
@@ -194,7 +201,6 @@ def solve_quasistatic(
     timings: dict[str, float] = {}
     msh = body.mesh
     gdim = msh.geometry.dim
-    tdim = msh.topology.dim
     V = _compat.vector_function_space(msh)
     w = _weight(body, weighting, floor)
 
@@ -211,24 +217,6 @@ def solve_quasistatic(
     if body_force is not None:
         f = dolfinx.fem.Constant(msh, np.asarray(body_force, dtype=_compat.ScalarType))
         L = L + w * ufl.inner(f, v) * ufl.dx
-    if tractions:
-        fdim = tdim - 1
-        msh.topology.create_connectivity(fdim, tdim)
-        facets, tags = [], []
-        for i, t in enumerate(tractions):
-            fa = dolfinx.mesh.locate_entities_boundary(msh, fdim, t.where)
-            facets.append(fa)
-            tags.append(np.full(len(fa), i + 1, dtype=np.int32))
-        fa = np.concatenate(facets)
-        order = np.argsort(fa)
-        mt = dolfinx.mesh.meshtags(
-            msh, fdim, fa[order].astype(np.int32), np.concatenate(tags)[order]
-        )
-        ds = ufl.Measure("ds", domain=msh, subdomain_data=mt)
-        for i, t in enumerate(tractions):
-            tv = dolfinx.fem.Constant(msh, np.asarray(t.value, dtype=_compat.ScalarType))
-            L = L + ufl.inner(tv, v) * ds(i + 1)
-
     # Grips on real nodes.
     xg = V.tabulate_dof_coordinates()[:, :gdim]
     real = real_node_dofs(body, V)
@@ -264,6 +252,9 @@ def solve_quasistatic(
         b = fp.assemble_vector(Lf)
         _compat.apply_lifting(b, [af], bcs=[bcs])
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        n_own = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
+        for tr in tractions:
+            b.array[:] += traction_load(body, V, tr.value, tr.where).x.array[:n_own]
         _compat.set_bc(b, bcs)
     timings["assemble"] = t.seconds
 
