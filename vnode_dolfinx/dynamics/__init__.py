@@ -17,7 +17,7 @@ from .integrators import (
     lanczos_critical_step,
     start_vector,
 )
-from .loads import BodyForce, Gravity, Grip, fixed_grip, moving_grip
+from .loads import BodyForce, Gravity, Grip, Traction, fixed_grip, moving_grip
 from .mass import MASS_RULES, lumped_mass, nominal_mass, stiffness_weight
 from .scene import EnergyLog, RunReport, Scene, ScheduledCut
 from .system import Energy, Mechanics, check_dt
@@ -41,6 +41,7 @@ __all__ = [
     "Scene",
     "ScheduledCut",
     "StepInfo",
+    "Traction",
     "UFLForms",
     "UFLMaterial",
     "check_dt",

@@ -4,6 +4,10 @@
   body falls at exactly ``g`` whatever the rule).
 - :class:`BodyForce`: a force per unit reference volume ``b`` [N/m^3], integrated
   with the stiffness weight of the mass rule, ``int w b . v dx``.
+- :class:`Traction`: a surface load [Pa] on the material part of the parent
+  boundary only (:func:`vnode_dolfinx.bridge.boundary.traction_load`): exact on partly
+  material facets, and a piece that a cut separates from the loaded face carries none
+  of it.
 - :class:`Grip`: a kinematic (Dirichlet) condition on the *real* nodes whose rest
   position lies in a region, fixed or moving. Grips are defined in rest space, so
   after every topology change they are found again on the new mesh: a grip survives
@@ -19,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["BodyForce", "Gravity", "Grip", "fixed_grip", "moving_grip"]
+__all__ = ["BodyForce", "Gravity", "Grip", "Traction", "fixed_grip", "moving_grip"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,22 @@ class BodyForce:
     ``(t, X (n, gdim)) -> (n, gdim)`` evaluated at the dof rest positions each step."""
 
     f: npt.ArrayLike | Callable
+
+
+@dataclass(frozen=True)
+class Traction:
+    """A traction on the material part of the parent boundary [Pa].
+
+    Attributes:
+        where: dolfinx locator ``x (3, n) -> (n,) bool``: the parent boundary facets
+            whose vertices are all marked are loaded (found again after every cut).
+        value: ``(gdim,)`` constant traction, or a callable ``(t, X (n, gdim)) -> (n,
+            gdim)`` of time and rest position (integrated exactly when linear in
+            ``X``).
+    """
+
+    where: Callable
+    value: npt.ArrayLike | Callable
 
 
 @dataclass(frozen=True)

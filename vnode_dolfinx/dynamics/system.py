@@ -37,6 +37,7 @@ import ufl
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.boundary import traction_load
 from vnode_dolfinx.bridge.elasticity import rigid_body_modes
 from vnode_dolfinx.bridge.embedding import EmbeddedNodes
 from vnode_dolfinx.bridge.quasistatic import real_node_dofs
@@ -45,7 +46,7 @@ from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
 
 from . import forms as _forms
 from . import mass as _mass
-from .loads import BodyForce, Gravity, Grip, grip_components
+from .loads import BodyForce, Gravity, Grip, Traction, grip_components
 
 __all__ = ["Energy", "Mechanics", "check_dt"]
 
@@ -110,7 +111,8 @@ class Mechanics:
         floor: weight floor of the fraction rule.
         damping: :class:`~vnode_dolfinx.physics.RayleighDamping` or None.
         plasticity: :class:`~vnode_dolfinx.physics.HenckyPlasticity` or None.
-        loads: :class:`Gravity` and :class:`BodyForce` instances.
+        loads: :class:`Gravity`, :class:`BodyForce` and :class:`Traction` instances
+            (tractions act on the material boundary only; not on shells).
         grips: :class:`Grip` instances (on real nodes).
         pc: preconditioner of the implicit solves: ``"gamg"`` (CG + GAMG with rigid
             near-nullspace), ``"jacobi"`` (CG + Jacobi), ``"lu"`` (MUMPS).
@@ -129,7 +131,7 @@ class Mechanics:
         floor: float = 1e-3,
         damping: _materials.RayleighDamping | None = None,
         plasticity: HenckyPlasticity | None = None,
-        loads: Sequence[Gravity | BodyForce] = (),
+        loads: Sequence[Gravity | BodyForce | Traction] = (),
         grips: Sequence[Grip] = (),
         pc: str = "gamg",
         ksp_rtol: float = 1e-10,
@@ -152,7 +154,13 @@ class Mechanics:
             for ld in loads:
                 if isinstance(ld, Gravity):
                     ld.vector(d)
-                elif not isinstance(ld, BodyForce):
+                elif isinstance(ld, Traction) and not callable(ld.value):
+                    v = np.asarray(ld.value, dtype=float).ravel()
+                    if v.shape != (d,) or not np.isfinite(v).all():
+                        raise ValueError(
+                            f"traction must be a finite ({d},) vector, got {ld.value!r}"
+                        )
+                elif not isinstance(ld, (BodyForce, Traction)):
                     raise ValueError(f"unknown load {ld!r}")
             for i, g in enumerate(grips):
                 if not isinstance(g, Grip):
@@ -217,6 +225,14 @@ class Mechanics:
                 bf = dolfinx.fem.Function(V)
                 self._bf_forms.append((ld, bf, _compat.form(wh * ufl.inner(bf, vt) * ufl.dx)))
         self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
+        # surface loads on the material boundary: constant ones assembled once per mesh
+        self._tr_const = np.zeros_like(self.arr(self._zero))
+        self._tr_moving = []
+        for ld in self.loads:
+            if isinstance(ld, Traction) and not callable(ld.value):
+                self._tr_const += self.arr(traction_load(body, V, ld.value, ld.where))
+            elif isinstance(ld, Traction):
+                self._tr_moving.append(ld)
         self._f = dolfinx.fem.Function(V)
         self._F = None
         self._destroy_solver()
@@ -400,8 +416,12 @@ class Mechanics:
         return self._K
 
     def external_force(self, t: float) -> npt.NDArray[np.float64]:
-        """Gravity ``m g`` plus body forces at time ``t``, ``(num_local_blocks, gdim)``."""
-        f = self.mass[:, None] * self._g[None, :]
+        """Gravity ``m g`` plus body forces and tractions at time ``t``,
+        ``(num_local_blocks, gdim)``."""
+        f = self.mass[:, None] * self._g[None, :] + self._tr_const
+        for ld in self._tr_moving:
+            load = traction_load(self.body, self.V, lambda X, ld=ld: ld.value(t, X), ld.where)
+            f = f + self.arr(load)
         for ld, bf, form in self._bf_forms:
             X = self.kin.X
             val = (
