@@ -125,22 +125,30 @@ class MaterialBoundary:
             return 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
 
-    def select(self, where: Callable | None) -> npt.NDArray[np.bool_]:
-        """``(num_faces,)`` the faces whose parent facet lies in a region.
+    def select(
+        self, where: Callable | None, facets: npt.ArrayLike | None = None
+    ) -> npt.NDArray[np.bool_]:
+        """``(num_faces,)`` the faces whose parent facet lies in a region and/or on
+        given facets of ``body.mesh``.
 
         Args:
             where: a dolfinx locator ``x (3, n) -> (n,) bool`` (as for
                 ``dolfinx.mesh.locate_entities_boundary``): a face is selected when
                 every vertex of its parent facet is marked. None selects all.
+            facets: local facets of ``body.mesh`` (e.g.
+                ``body.facet_tags.find(tag)``); None selects all.
         """
+        keep = np.ones(self.num_faces, dtype=bool)
+        if facets is not None:
+            keep = np.isin(self.face_facet, np.asarray(facets, dtype=np.int64))
         if where is None:
-            return np.ones(self.num_faces, dtype=bool)
+            return keep
         p = self.face_parent_vertices.shape[1]
         pts = self.parent_x[self.face_parent_vertices.ravel()]
         x3 = np.zeros((3, len(pts)))
         x3[: pts.shape[1]] = pts.T
         marked = np.asarray(where(x3), dtype=bool).reshape(-1, p)
-        return marked.all(axis=1)
+        return keep & marked.all(axis=1)
 
     def quadrature(
         self, sel: npt.NDArray[np.bool_] | None = None
@@ -252,6 +260,7 @@ def traction_load(
     V: dolfinx.fem.FunctionSpace,
     value: npt.ArrayLike | Callable,
     where: Callable | None = None,
+    facets: npt.ArrayLike | None = None,
 ) -> dolfinx.fem.Function:
     """Nodal forces of a surface load on the material part of the boundary (collective).
 
@@ -267,6 +276,8 @@ def traction_load(
             rest positions.
         where: dolfinx locator of the loaded parent facets (see
             :meth:`MaterialBoundary.select`); None loads the whole boundary.
+        facets: or (and) local facets of ``body.mesh``, e.g. the facets of a tag,
+            ``body.facet_tags.find(3)``; None: no restriction.
 
     Returns:
         A Function on ``V`` holding the nodal forces (owned entries final, ghosts
@@ -284,7 +295,7 @@ def traction_load(
     G = None
     try:
         s2d = body.numbering.sim_to_dof(V)
-        sel = mb.select(where)
+        sel = mb.select(where, facets)
         pts, wq, bary = mb.quadrature(sel)
         m, q, gdim = pts.shape
         t = _values(value, pts.reshape(m * q, gdim), bs).reshape(m, q, bs)
@@ -307,27 +318,32 @@ def traction_load(
     return f
 
 
-def boundary_integral(body, value: Callable | float = 1.0, where: Callable | None = None):
+def boundary_integral(
+    body, value: Callable | float = 1.0, where: Callable | None = None, facets=None
+) -> float:
     """``int_{Gamma_mat ∩ where} g(X) dA`` over the material boundary (collective, the
     same on every rank): exact for ``g`` of degree 2 or less in the rest position.
 
     Args:
         value: a constant, or a callable ``X (n, gdim) -> (n,)``.
         where: dolfinx locator of the parent facets (None: the whole boundary).
+        facets: local facets of ``body.mesh`` to restrict to (None: all).
     """
     mb = material_boundary(body)
-    sel = mb.select(where)
+    sel = mb.select(where, facets)
     pts, wq, _ = mb.quadrature(sel)
     m, q, gdim = pts.shape
     g = _values(value, pts.reshape(m * q, gdim), 1).reshape(m, q)
     return float(body.comm.allreduce(float((wq * g).sum()), op=MPI.SUM))
 
 
-def material_area(body, where: Callable | None = None) -> float:
+def material_area(body, where: Callable | None = None, facets=None) -> float:
     """Area (length in 2D) of the material boundary on the parent facets ``where``
-    selects (collective, the same on every rank)."""
+    selects and the local ``facets`` of ``body.mesh`` (None: no restriction; collective,
+    the same on every rank)."""
     mb = material_boundary(body)
-    return float(body.comm.allreduce(float(mb.face_areas()[mb.select(where)].sum()), op=MPI.SUM))
+    a = float(mb.face_areas()[mb.select(where, facets)].sum())
+    return float(body.comm.allreduce(a, op=MPI.SUM))
 
 
 def material_facet_tags(body) -> dolfinx.mesh.MeshTags:

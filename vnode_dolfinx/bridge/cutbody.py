@@ -56,6 +56,7 @@ from vnode_dolfinx.core import sources as _sources
 from ._mpi import exchange_rows, exscan, raise_on_all
 from .meshes import mesh_from_arrays, mesh_from_file, mesh_from_gmsh
 from .numbering import Numbering
+from .tags import ParentTags, parent_tags, sim_cell_tags, sim_facet_tags
 
 __all__ = ["CutBody", "LocalParent", "Transfer", "distribute_parent"]
 
@@ -346,6 +347,10 @@ class CutBody:
         topology: the local simulation topology (owned and ghost replicas).
         mesh: the current dolfinx simulation mesh (owned replicas of every rank).
         epoch: number of topology changes so far.
+        parent_tags: the parent mesh's cell and facet tags in global numbering
+            (:class:`~vnode_dolfinx.bridge.tags.ParentTags`; empty when none were
+            given); :attr:`cell_tags` and :attr:`facet_tags` carry them to
+            :attr:`mesh`.
     """
 
     def __init__(
@@ -360,6 +365,8 @@ class CutBody:
         ``create_mesh`` instead of two)."""
         self.comm = comm
         self.local = local
+        self.parent_tags: ParentTags | None = None
+        self._tags_cache: tuple | None = None
         # one-time parent connectivity (cached on the parent), not paid per event
         _ = (local.parent.vertex_cells, local.parent.facet_local)
         self.state = CutState.empty(local.parent, eps=eps)
@@ -375,10 +382,28 @@ class CutBody:
     # ------------------------------------------------------------ construction
     @classmethod
     def from_mesh(
-        cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS, cuts: tuple | None = None
+        cls,
+        msh: dolfinx.mesh.Mesh,
+        eps: float = DEFAULT_EPS,
+        cuts: tuple | None = None,
+        *,
+        cell_tags=None,
+        facet_tags=None,
     ) -> CutBody:
         """A body whose parent is a (distributed) dolfinx simplex mesh; global ids are
-        its input (original) numbering. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
+        its input (original) numbering (collective).
+
+        Args:
+            msh: the parent mesh.
+            eps: snapping tolerance of the cuts.
+            cuts: initial cuts (see :meth:`cut_cells`).
+            cell_tags: dolfinx meshtags of cells of ``msh`` (e.g. materials), or None:
+                :attr:`cell_tags` gives them on :attr:`mesh` after every rebuild
+                (replicas inherit their parent cell's tag).
+            facet_tags: dolfinx meshtags of facets of ``msh``, or None:
+                :attr:`facet_tags` gives them on :attr:`mesh` (on the facets that
+                hold their replica's material).
+        """
         comm = msh.comm
         tdim = msh.topology.dim
         n_own = msh.topology.index_map(tdim).size_local
@@ -387,9 +412,11 @@ class CutBody:
         gdim = msh.geometry.dim
         x = msh.geometry.x[:, :gdim]
         cgid = _compat.original_cell_index(msh)[:n_own]
+        tags = parent_tags(msh, cell_tags, facet_tags)
         local = distribute_parent(comm, cgid, gid_nodes[gdm], x[gdm])
         body = cls(comm, local, eps, cuts=cuts)
         body.parent_mesh = msh  # keeps msh.comm alive (dolfinx 0.5.2 owns it)
+        body.parent_tags = tags
         return body
 
     @classmethod
@@ -417,8 +444,11 @@ class CutBody:
     def from_gmsh(
         cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0, eps: float = DEFAULT_EPS
     ) -> CutBody:
-        """A body from a gmsh model (the current one by default) on ``root``."""
-        return cls.from_mesh(mesh_from_gmsh(comm, model, gdim=gdim, root=root), eps)
+        """A body from a gmsh model (``gmsh.model`` on ``root``, with physical groups
+        for its cells), keeping its physical groups as :attr:`cell_tags` and
+        :attr:`facet_tags` (collective)."""
+        data = mesh_from_gmsh(comm, model, gdim=gdim, rank=root)
+        return cls.from_mesh(data.mesh, eps, cell_tags=data.cell_tags, facet_tags=data.facet_tags)
 
     # ------------------------------------------------------------------ cuts
     def _same_on_all_ranks(self, name: str, args) -> None:
@@ -563,6 +593,36 @@ class CutBody:
         dofs ``dolfinx.fem.locate_dofs_geometrical`` finds would hold virtual nodes too,
         gluing a cut next to the held face back together."""
         return self.numbering.real_dofs(V, dofs, unrolled=unrolled)
+
+    @property
+    def cell_tags(self) -> dolfinx.mesh.MeshTags:
+        """The parent's cell tags on the current :attr:`mesh` (each replica has its
+        parent cell's tag; empty tags when none were given). Built once per mesh,
+        rank-local."""
+        return self._tags()[0]
+
+    @property
+    def facet_tags(self) -> dolfinx.mesh.MeshTags:
+        """The parent's facet tags on the current :attr:`mesh`: a facet has its parent
+        facet's tag when its replica holds material on it (void sides of cut cells are
+        untagged; empty tags when none were given). Built once per mesh, rank-local."""
+        return self._tags()[1]
+
+    def _tags(self) -> tuple:
+        if self._tags_cache is None or self._tags_cache[0] is not self.numbering:
+            t = self.parent_tags
+            if t is None:
+                empty = np.zeros(0, dtype=np.int64)
+                t = ParentTags(
+                    empty,
+                    empty.astype(np.int32),
+                    empty.reshape(0, self.mesh.topology.dim),
+                    empty.astype(np.int32),
+                    False,
+                    False,
+                )
+            self._tags_cache = (self.numbering, sim_cell_tags(self, t), sim_facet_tags(self, t))
+        return self._tags_cache[1:]
 
     # --------------------------------------------------------------- rebuild
     def rebuild(self) -> Transfer:
