@@ -181,3 +181,23 @@ def test_from_mesh_rejects_tags_of_the_wrong_dimension(comm):
 def test_untagged_body_has_empty_tags(comm):
     body = CutBody.from_mesh(dolfinx.mesh.create_unit_square(comm, 2, 2))
     assert len(body.cell_tags.indices) == 0 and len(body.facet_tags.indices) == 0
+
+
+@pytest.mark.mpi(2, 3)
+def test_noop_cut_is_an_identity_transfer_and_getters_are_local(comm, assert_all):
+    """A cut that changes nothing returns an identity Transfer (same mesh, copies
+    exactly); summary() and material_volume() are computed with every mesh, so one
+    rank alone may call them (this would hang if they were collective)."""
+    body = CutBody.from_mesh(dolfinx.mesh.create_unit_square(comm, 4, 4))
+    body.cut_plane([0.55, 0.0], [1.0, 0.2])
+    msh, epoch = body.mesh, body.epoch
+    tr = body.cut_plane([0.55, 0.0], [1.0, 0.2])  # the same cut again: nothing new
+    assert_all(not tr.changed and tr.new_mesh is msh and body.epoch == epoch, "identity")
+    f = body.volume_fraction()
+    g = tr(f)
+    assert_all(np.array_equal(g.x.array, f.x.array), "identity copy")
+    summary = body.summary() if comm.rank == 0 else None
+    volume = body.material_volume() if comm.rank == comm.size - 1 else None
+    summary, volume = comm.bcast(summary, root=0), comm.bcast(volume, root=comm.size - 1)
+    assert_all(summary == body.summary() and summary["fragments"] == 2, f"{summary}")
+    assert_all(abs(volume - 1.0) < 1e-12, f"volume {volume}")

@@ -115,10 +115,11 @@ def test_cut_cells_of_the_whole_line_on_comm_self():
     case = make_case("sent", 0.3, h=0.1)
     x, cells = plate_mesh(case)
     body = CutBody.from_arrays(MPI.COMM_SELF, x, cells)
-    assert body.cut_cells(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2))) is None
+    tr = body.cut_cells(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)))
+    assert not tr.changed and tr.new_mesh is body.mesh
     sel, pts, nrm, _ = crack_cuts(x, cells, case.plate)
     tr = body.cut_cells(sel, pts, nrm)
-    assert tr is not None and body.summary()["cut_cells"] == len(sel)
+    assert tr.changed and body.summary()["cut_cells"] == len(sel)
 
 
 def test_cli_sif_refine(capsys, comm):

@@ -264,12 +264,23 @@ class Transfer:
             cell inherits from.
         vertex_pos: ``(num_new_local_cells, k)`` for each corner of a new cell, the
             corner of its old cell with the same parent vertex.
+        changed: False for the identity Transfer a cut that changed nothing returns
+            (``old_mesh is new_mesh``; calling it still copies).
     """
 
     old_mesh: dolfinx.mesh.Mesh
     new_mesh: dolfinx.mesh.Mesh
     cell_old: npt.NDArray[np.int64]
     vertex_pos: npt.NDArray[np.int64]
+    changed: bool = True
+
+    @classmethod
+    def identity(cls, msh: dolfinx.mesh.Mesh) -> Transfer:
+        """The Transfer of a mesh to itself (``changed`` False)."""
+        tdim = msh.topology.dim
+        n = msh.topology.index_map(tdim).size_local
+        pos = np.tile(np.arange(tdim + 1, dtype=np.int64), (n, 1))
+        return cls(msh, msh, np.arange(n, dtype=np.int64), pos, changed=False)
 
     def __call__(
         self,
@@ -377,7 +388,9 @@ class CutBody:
         self.mesh = None
         self.numbering: Numbering | None = None
         self.parent_mesh = None
+        self._counts: tuple | None = None
         self._make_mesh()
+        self._count()
 
     # ------------------------------------------------------------ construction
     @classmethod
@@ -564,8 +577,10 @@ class CutBody:
             ind = np.flatnonzero(np.isin(self.local.vertex_gid, g))
         return self._after(self._apply(_sources.sculpt, self._global_phi(phi), indelible=ind))
 
-    def _after(self, changed: bool) -> Transfer | None:
-        return self.rebuild() if changed else None
+    def _after(self, changed: bool) -> Transfer:
+        """The Transfer to the rebuilt mesh, or the identity (``changed`` False, same
+        mesh, nothing rebuilt) when the cut changed nothing on any rank."""
+        return self.rebuild() if changed else Transfer.identity(self.mesh)
 
     def apply_cut(self, fn, *args, **kwargs) -> Transfer | None:
         """Apply a core cut function and rebuild (collective).
@@ -578,7 +593,8 @@ class CutBody:
             *args, **kwargs: its arguments, the same on every rank (checked).
 
         Returns:
-            The :class:`Transfer` to the new mesh, or None when nothing changed (as
+            The :class:`Transfer` to the new mesh, or the identity Transfer
+            (``changed`` False) when nothing changed (as
             :meth:`cut_plane`).
 
         Raises:
@@ -647,6 +663,7 @@ class CutBody:
         pv_old = old_num.cell_parent_vertex[cell_old]
         match = pv_new[:, :, None] == pv_old[:, None, :]
         vertex_pos = np.argmax(match, axis=2)
+        self._count()
         return Transfer(
             old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old, vertex_pos=vertex_pos
         )
@@ -824,8 +841,10 @@ class CutBody:
         f.x.scatter_forward()
         return f
 
-    def summary(self) -> dict[str, int]:
-        """Global counts (collective), independent of the number of ranks."""
+    def _count(self) -> None:
+        """Compute :meth:`summary` and :meth:`material_volume` for the current mesh
+        (collective; called by every constructor and rebuild, so the getters are
+        rank-local)."""
         comm, topo, lp = self.comm, self.topology, self.local
         owned_rep = self.numbering.owned_replicas
         mine = lp.vertex_owner[topo.node_parent] == comm.rank
@@ -833,19 +852,35 @@ class CutBody:
         ncut = comm.allreduce(
             int(((self.state.mask != 0) | (self.state.void != 0))[lp.owned].sum()), op=MPI.SUM
         )
-        return {
+        summary = {
             "nodes": int(self.numbering.num_global_nodes),
             "virtual_nodes": nvirt,
             "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
             "fragments": self.fragment_labels()[1],
             "cut_cells": ncut,
         }
+        volume = float(comm.allreduce(topo.material_volume[owned_rep].sum(), op=MPI.SUM))
+        self._counts = (self.numbering, summary, volume)
+
+    def _counted(self) -> tuple:
+        if self._counts is None or self._counts[0] is not self.numbering:
+            self._count()  # pragma: no cover - every mesh change counts already
+        return self._counts
+
+    def summary(self) -> dict[str, int]:
+        """Global counts, independent of the number of ranks: nodes, virtual nodes,
+        replicas, fragments, cut cells.
+
+        Computed (collectively) once with every simulation mesh and cached: calling
+        it afterwards is rank-local, e.g. inside ``if comm.rank == 0:``. Returns a new
+        dict each call.
+        """
+        return dict(self._counted()[1])
 
     def material_volume(self) -> float:
-        """Total material volume (area) of the body (collective)."""
-        topo = self.topology
-        rep = self.numbering.owned_replicas
-        return float(self.comm.allreduce(topo.material_volume[rep].sum(), op=MPI.SUM))
+        """Total material volume (area) of the body; computed with every simulation
+        mesh and cached like :meth:`summary` (rank-local)."""
+        return self._counted()[2]
 
     def surface(self):
         """This rank's part of the material surface: ``(surface, faces_mask)`` where

@@ -51,7 +51,7 @@ class ScheduledCut:
     """A cut applied once, at the first step at or after ``time`` [s].
 
     ``apply(body)`` calls a cut method of the body (``body.cut_plane(...)`` etc.) and
-    returns its ``Transfer`` (or None when nothing changed)."""
+    returns its ``Transfer`` (None or an identity Transfer when nothing changed)."""
 
     time: float
     apply: Callable
@@ -212,7 +212,7 @@ class Scene:
         return x, v
 
     def _topology(self, transfer) -> bool:
-        if transfer is None:
+        if transfer is None or not transfer.changed:
             return False
         t0 = time.perf_counter()
         self.system.on_topology_change(transfer)

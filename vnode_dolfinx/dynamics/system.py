@@ -322,8 +322,8 @@ class Mechanics:
 
     def on_topology_change(self, transfer) -> None:
         """Move the state to ``body.mesh`` after a cut (exact copy) and rebuild mass,
-        forms and grips there (collective)."""
-        if transfer is None:
+        forms and grips there (collective); nothing for None or an identity Transfer."""
+        if transfer is None or not transfer.changed:
             return
         self._setup(transfer)
         if self.embedded is not None:

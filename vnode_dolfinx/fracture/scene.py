@@ -94,7 +94,7 @@ class SceneFracture:
             return None
         sigma, F = self.parent_fields(scene)
         tr = fracture_body_step(scene.body, self.fracture, sigma, deformation_gradient=F)
-        if tr is not None:
+        if tr is not None and tr.changed:
             s = scene.body.summary()
             amax = 0.0
             if sys.plastic is not None:

@@ -610,7 +610,7 @@ class ShellMechanics(Mechanics):
     def on_topology_change(self, transfer) -> None:
         """Move the state to ``body.mesh`` after a cut (exact copy); hinges are
         rebuilt (none across the cut) and keep their plastic rest angles."""
-        if transfer is None:
+        if transfer is None or not transfer.changed:
             return
         self._hinges_old = self.hinges
         super().on_topology_change(transfer)
