@@ -20,7 +20,7 @@ from vnode_dolfinx.bridge import boundary as bd
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Grip, Traction, lame, solve_quasistatic
 from vnode_dolfinx.bridge.spaces import function_space
-from vnode_dolfinx.dynamics import BackwardEuler, Mechanics
+from vnode_dolfinx.dynamics import BackwardEuler, Mechanics, QuasiStatic
 from vnode_dolfinx.dynamics import Grip as DynGrip
 from vnode_dolfinx.dynamics import Traction as DynTraction
 from vnode_dolfinx.physics import LinearElastic
@@ -219,6 +219,12 @@ def test_dirichlet_through_real_dofs(comm, assert_all):
     pull = Grip(lambda X: np.isclose(X[:, 0], 2.0), displacement=(0.01, 0.0, 0.0))
     r = solve_quasistatic(body, E, NU, [Grip(_left), pull], pc="lu")
     assert_all(abs(r.energy) < 1e-12, f"package grips: {r.energy:.3e} J")
+    mat = LinearElastic(E=E, nu=NU, density=1.0)
+    dyn = [DynGrip(_left), DynGrip(lambda X: np.isclose(X[:, 0], 2.0), (0.01, 0.0, 0.0))]
+    sys = Mechanics(body, mat, grips=dyn, pc="lu")
+    QuasiStatic().step(sys, 1.0)
+    strain = sys.energy().strain
+    assert_all(abs(strain) < 1e-12, f"dynamics grips: {strain:.3e} J")
 
     V = function_space(body.mesh, shape=(body.mesh.geometry.dim,))
     mu, lam = lame(E, NU)
