@@ -20,12 +20,15 @@ from vnode_dolfinx.bridge import boundary as bd
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Grip, Traction, lame, solve_quasistatic
 from vnode_dolfinx.bridge.spaces import function_space
+from vnode_dolfinx.core import meshgen
 from vnode_dolfinx.dynamics import BackwardEuler, Mechanics, QuasiStatic
 from vnode_dolfinx.dynamics import Grip as DynGrip
 from vnode_dolfinx.dynamics import Traction as DynTraction
-from vnode_dolfinx.physics import LinearElastic
+from vnode_dolfinx.physics import LinearElastic, NeoHookean
+from vnode_dolfinx.shells import ShellMechanics, ShellModel
 
 E, NU = 1e3, 0.3
+SHELL_MAT = NeoHookean(E=1e6, nu=0.3, density=500.0)
 # cut positions sweeping the last element layer (x in [1.75, 2] for 8 cells on [0, 2])
 LAST_LAYER = [1.76, 1.8, 1.875, 1.95, 1.99]
 
@@ -261,9 +264,32 @@ def test_dirichlet_through_real_dofs(comm, assert_all):
     assert_all(e_bad > 1e-3, f"without the filter the cut is glued: {e_bad:.3e} J")
 
 
-def test_shell_bodies_are_refused():
-    """The material boundary of a shell is made of edges: refused by name."""
-    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    body = CutBody.from_arrays(MPI.COMM_SELF, x, np.array([[0, 1, 2]]))
-    with pytest.raises(ValueError, match="shell"):
-        bd.material_boundary(body)
+@pytest.mark.mpi(2, 3)
+@pytest.mark.parametrize("cut", [False, True])
+def test_shell_edge_load_is_traction_times_material_length(comm, assert_all, cut):
+    """A shell strip (1 x 0.25 in z = 0) cut across at x = 0.5375: a traction on the
+    edge y = 0 reaches each piece as traction x its material length, exactly; the
+    dynamics Traction of a ShellMechanics multiplies it by the thickness."""
+    x, cells = meshgen.sheet_triangles((8, 2), lengths=(1.0, 0.25))
+    root = comm.rank == 0
+    body = CutBody.from_arrays(comm, x if root else None, cells if root else None)
+    c = 0.5 + 0.3 / 8
+    if cut:
+        body.cut_plane((c, 0.0, 0.0), (1.0, 0.0, 0.0))
+
+    def edge(p):
+        return np.isclose(p[1], 0.0)
+
+    V = function_space(body.mesh, shape=(3,))
+    t = np.array([1.0, 2.0, 3.0])
+    R = _fragment_resultant(body, bd.traction_load(body, V, t, edge), 3)
+    expect = [c, 1.0 - c] if cut else [1.0]
+    got = np.sort(R[:, 0])
+    ok = len(got) == len(expect) and np.allclose(got, np.sort(expect), rtol=1e-12, atol=0)
+    assert_all(ok, f"resultants {R.tolist()} against lengths {expect}")
+    assert_all(abs(bd.material_area(body, edge) - 1.0) < 1e-12, "material length")
+    h = 0.01
+    sys = ShellMechanics(body, SHELL_MAT, ShellModel(h), loads=[DynTraction(edge, t)])
+    n = sys.n_owned
+    f = comm.allreduce(sys.external_force(0.0)[:n].sum(axis=0), op=MPI.SUM)
+    assert_all(np.allclose(f, h * t, rtol=1e-12, atol=0), f"shell edge force {f}")

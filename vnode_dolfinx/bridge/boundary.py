@@ -171,8 +171,9 @@ def material_boundary(body) -> MaterialBoundary:
     """The :class:`MaterialBoundary` of the body's current simulation mesh (built once
     per mesh, then cached; rank-local, no communication).
 
-    Raises:
-        ValueError: for a shell body (its boundary is made of edges; not supported).
+    For a shell (triangles in 3D) the material surface is made of the material
+    sub-triangles themselves; the boundary faces are then their edges that lie on
+    boundary edges of the parent (segments in 3D).
     """
     num = body.numbering
     hit = _cache.get(num)
@@ -180,11 +181,12 @@ def material_boundary(body) -> MaterialBoundary:
         return hit
     topo = body.topology
     parent = topo.parent
-    if parent.is_shell:
-        raise ValueError("material_boundary: shell bodies are not supported")
     surf, keep = body.surface()
     faces = surf.faces[keep]
     reps = surf.face_replica[keep]
+    if parent.is_shell:  # the edges of the material sub-triangles
+        faces = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        reps = np.repeat(reps, 3)
     nf, p = faces.shape
     nsv = surf.num_vertices
     nv = parent.num_vertices
@@ -229,6 +231,18 @@ def material_boundary(body) -> MaterialBoundary:
     corner = np.argmax(num.cell_parent_vertex[cell] == miss_gid[:, None], axis=1)
     dfacet = c2f_arr[cell, corner].astype(np.int64)
     gdim = parent.gdim
+    if parent.is_shell:  # an edge shared by two sub-triangles of one replica: once
+        _, first = np.unique(
+            np.column_stack([reps, np.sort(faces, axis=1)]), axis=0, return_index=True
+        )
+        first = np.sort(first)
+        faces, reps, cell, dfacet, fpv = (
+            faces[first],
+            reps[first],
+            cell[first],
+            dfacet[first],
+            fpv[first],
+        )
     mb = MaterialBoundary(
         faces=faces,
         face_replica=reps,

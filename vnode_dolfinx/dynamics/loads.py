@@ -49,7 +49,8 @@ class BodyForce:
 
 @dataclass(frozen=True)
 class Traction:
-    """A traction on the material part of the parent boundary [Pa].
+    """A traction on the material part of the parent boundary [Pa] (on a shell: on
+    its boundary edges, over the edge length times the thickness).
 
     Attributes:
         where: dolfinx locator ``x (3, n) -> (n,) bool``: the parent boundary facets

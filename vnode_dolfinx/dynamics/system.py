@@ -112,7 +112,7 @@ class Mechanics:
         damping: :class:`~vnode_dolfinx.physics.RayleighDamping` or None.
         plasticity: :class:`~vnode_dolfinx.physics.HenckyPlasticity` or None.
         loads: :class:`Gravity`, :class:`BodyForce` and :class:`Traction` instances
-            (tractions act on the material boundary only; not on shells).
+            (tractions act on the material boundary only; a shell's: its edges).
         grips: :class:`Grip` instances (on real nodes).
         pc: preconditioner of the implicit solves: ``"gamg"`` (CG + GAMG with rigid
             near-nullspace), ``"jacobi"`` (CG + Jacobi), ``"lu"`` (MUMPS).
@@ -226,11 +226,12 @@ class Mechanics:
                 self._bf_forms.append((ld, bf, _compat.form(wh * ufl.inner(bf, vt) * ufl.dx)))
         self._g = sum((ld.vector(d) for ld in self.loads if isinstance(ld, Gravity)), np.zeros(d))
         # surface loads on the material boundary: constant ones assembled once per mesh
+        # (a shell's edge: the mid-surface edge times the thickness h)
         self._tr_const = np.zeros_like(self.arr(self._zero))
         self._tr_moving = []
         for ld in self.loads:
             if isinstance(ld, Traction) and not callable(ld.value):
-                self._tr_const += self.arr(traction_load(body, V, ld.value, ld.where))
+                self._tr_const += h * self.arr(traction_load(body, V, ld.value, ld.where))
             elif isinstance(ld, Traction):
                 self._tr_moving.append(ld)
         self._f = dolfinx.fem.Function(V)
@@ -421,7 +422,7 @@ class Mechanics:
         f = self.mass[:, None] * self._g[None, :] + self._tr_const
         for ld in self._tr_moving:
             load = traction_load(self.body, self.V, lambda X, ld=ld: ld.value(t, X), ld.where)
-            f = f + self.arr(load)
+            f = f + self._measure_factor() * self.arr(load)
         for ld, bf, form in self._bf_forms:
             X = self.kin.X
             val = (
