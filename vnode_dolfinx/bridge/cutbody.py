@@ -57,6 +57,7 @@ from vnode_dolfinx.core import sources as _sources
 from ._mpi import exchange_rows, exscan, raise_on_all
 from .meshes import mesh_from_arrays, mesh_from_file, mesh_from_gmsh
 from .numbering import Numbering
+from .tags import ParentTags, parent_tags, sim_cell_tags, sim_facet_tags
 
 __all__ = ["CutBody", "LocalParent", "Transfer", "distribute_parent"]
 
@@ -262,12 +263,23 @@ class Transfer:
             cell inherits from.
         vertex_pos: ``(num_new_local_cells, k)`` for each corner of a new cell, the
             corner of its old cell with the same parent vertex.
+        changed: False for the identity Transfer a cut that changed nothing returns
+            (``old_mesh is new_mesh``; calling it still copies).
     """
 
     old_mesh: dolfinx.mesh.Mesh
     new_mesh: dolfinx.mesh.Mesh
     cell_old: npt.NDArray[np.int64]
     vertex_pos: npt.NDArray[np.int64]
+    changed: bool = True
+
+    @classmethod
+    def identity(cls, msh: dolfinx.mesh.Mesh) -> Transfer:
+        """The Transfer of a mesh to itself (``changed`` False)."""
+        tdim = msh.topology.dim
+        n = msh.topology.index_map(tdim).size_local
+        pos = np.tile(np.arange(tdim + 1, dtype=np.int64), (n, 1))
+        return cls(msh, msh, np.arange(n, dtype=np.int64), pos, changed=False)
 
     def __call__(
         self,
@@ -345,6 +357,10 @@ class CutBody:
         topology: the local simulation topology (owned and ghost replicas).
         mesh: the current dolfinx simulation mesh (owned replicas of every rank).
         epoch: number of topology changes so far.
+        parent_tags: the parent mesh's cell and facet tags in global numbering
+            (:class:`~vnode_dolfinx.bridge.tags.ParentTags`; empty when none were
+            given); :attr:`cell_tags` and :attr:`facet_tags` carry them to
+            :attr:`mesh`.
     """
 
     def __init__(
@@ -359,6 +375,8 @@ class CutBody:
         ``create_mesh`` instead of two)."""
         self.comm = comm
         self.local = local
+        self.parent_tags: ParentTags | None = None
+        self._tags_cache: tuple | None = None
         # one-time parent connectivity (cached on the parent), not paid per event
         _ = (local.parent.vertex_cells, local.parent.facet_local)
         self.state = CutState.empty(local.parent, eps=eps)
@@ -369,15 +387,35 @@ class CutBody:
         self.mesh = None
         self.numbering: Numbering | None = None
         self.parent_mesh = None
+        self._counts: tuple | None = None
         self._make_mesh()
+        self._count()
 
     # ------------------------------------------------------------ construction
     @classmethod
     def from_mesh(
-        cls, msh: dolfinx.mesh.Mesh, eps: float = DEFAULT_EPS, cuts: tuple | None = None
+        cls,
+        msh: dolfinx.mesh.Mesh,
+        eps: float = DEFAULT_EPS,
+        cuts: tuple | None = None,
+        *,
+        cell_tags=None,
+        facet_tags=None,
     ) -> CutBody:
         """A body whose parent is a (distributed) dolfinx simplex mesh; global ids are
-        its input (original) numbering. ``cuts``: initial cuts (see :meth:`cut_cells`)."""
+        its input (original) numbering (collective).
+
+        Args:
+            msh: the parent mesh.
+            eps: snapping tolerance of the cuts.
+            cuts: initial cuts (see :meth:`cut_cells`).
+            cell_tags: dolfinx meshtags of cells of ``msh`` (e.g. materials), or None:
+                :attr:`cell_tags` gives them on :attr:`mesh` after every rebuild
+                (replicas inherit their parent cell's tag).
+            facet_tags: dolfinx meshtags of facets of ``msh``, or None:
+                :attr:`facet_tags` gives them on :attr:`mesh` (on the facets that
+                hold their replica's material).
+        """
         comm = msh.comm
         tdim = msh.topology.dim
         n_own = msh.topology.index_map(tdim).size_local
@@ -386,9 +424,11 @@ class CutBody:
         gdim = msh.geometry.dim
         x = msh.geometry.x[:, :gdim]
         cgid = _compat.original_cell_index(msh)[:n_own]
+        tags = parent_tags(msh, cell_tags, facet_tags)
         local = distribute_parent(comm, cgid, gid_nodes[gdm], x[gdm])
         body = cls(comm, local, eps, cuts=cuts)
         body.parent_mesh = msh  # keeps msh.comm alive (dolfinx 0.5.2 owns it)
+        body.parent_tags = tags
         return body
 
     @classmethod
@@ -416,8 +456,11 @@ class CutBody:
     def from_gmsh(
         cls, comm: MPI.Comm, model=None, gdim: int = 3, root: int = 0, eps: float = DEFAULT_EPS
     ) -> CutBody:
-        """A body from a gmsh model (the current one by default) on ``root``."""
-        return cls.from_mesh(mesh_from_gmsh(comm, model, gdim=gdim, root=root), eps)
+        """A body from a gmsh model (``gmsh.model`` on ``root``, with physical groups
+        for its cells), keeping its physical groups as :attr:`cell_tags` and
+        :attr:`facet_tags` (collective)."""
+        data = mesh_from_gmsh(comm, model, gdim=gdim, rank=root)
+        return cls.from_mesh(data.mesh, eps, cell_tags=data.cell_tags, facet_tags=data.facet_tags)
 
     # ------------------------------------------------------------------ cuts
     def _same_on_all_ranks(self, name: str, args) -> None:
@@ -533,8 +576,10 @@ class CutBody:
             ind = np.flatnonzero(np.isin(self.local.vertex_gid, g))
         return self._after(self._apply(_sources.sculpt, self._global_phi(phi), indelible=ind))
 
-    def _after(self, changed: bool) -> Transfer | None:
-        return self.rebuild() if changed else None
+    def _after(self, changed: bool) -> Transfer:
+        """The Transfer to the rebuilt mesh, or the identity (``changed`` False, same
+        mesh, nothing rebuilt) when the cut changed nothing on any rank."""
+        return self.rebuild() if changed else Transfer.identity(self.mesh)
 
     def apply_cut(self, fn, *args, **kwargs) -> Transfer | None:
         """Apply a core cut function and rebuild (collective).
@@ -547,7 +592,8 @@ class CutBody:
             *args, **kwargs: its arguments, the same on every rank (checked).
 
         Returns:
-            The :class:`Transfer` to the new mesh, or None when nothing changed (as
+            The :class:`Transfer` to the new mesh, or the identity Transfer
+            (``changed`` False) when nothing changed (as
             :meth:`cut_plane`).
 
         Raises:
@@ -562,6 +608,36 @@ class CutBody:
         dofs ``dolfinx.fem.locate_dofs_geometrical`` finds would hold virtual nodes too,
         gluing a cut next to the held face back together."""
         return self.numbering.real_dofs(V, dofs, unrolled=unrolled)
+
+    @property
+    def cell_tags(self) -> dolfinx.mesh.MeshTags:
+        """The parent's cell tags on the current :attr:`mesh` (each replica has its
+        parent cell's tag; empty tags when none were given). Built once per mesh,
+        rank-local."""
+        return self._tags()[0]
+
+    @property
+    def facet_tags(self) -> dolfinx.mesh.MeshTags:
+        """The parent's facet tags on the current :attr:`mesh`: a facet has its parent
+        facet's tag when its replica holds material on it (void sides of cut cells are
+        untagged; empty tags when none were given). Built once per mesh, rank-local."""
+        return self._tags()[1]
+
+    def _tags(self) -> tuple:
+        if self._tags_cache is None or self._tags_cache[0] is not self.numbering:
+            t = self.parent_tags
+            if t is None:
+                empty = np.zeros(0, dtype=np.int64)
+                t = ParentTags(
+                    empty,
+                    empty.astype(np.int32),
+                    empty.reshape(0, self.mesh.topology.dim),
+                    empty.astype(np.int32),
+                    False,
+                    False,
+                )
+            self._tags_cache = (self.numbering, sim_cell_tags(self, t), sim_facet_tags(self, t))
+        return self._tags_cache[1:]
 
     # --------------------------------------------------------------- rebuild
     def rebuild(self) -> Transfer:
@@ -586,6 +662,7 @@ class CutBody:
         pv_old = old_num.cell_parent_vertex[cell_old]
         match = pv_new[:, :, None] == pv_old[:, None, :]
         vertex_pos = np.argmax(match, axis=2)
+        self._count()
         return Transfer(
             old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old, vertex_pos=vertex_pos
         )
@@ -763,8 +840,10 @@ class CutBody:
         f.x.scatter_forward()
         return f
 
-    def summary(self) -> dict[str, int]:
-        """Global counts (collective), independent of the number of ranks."""
+    def _count(self) -> None:
+        """Compute :meth:`summary` and :meth:`material_volume` for the current mesh
+        (collective; called by every constructor and rebuild, so the getters are
+        rank-local)."""
         comm, topo, lp = self.comm, self.topology, self.local
         owned_rep = self.numbering.owned_replicas
         mine = lp.vertex_owner[topo.node_parent] == comm.rank
@@ -772,19 +851,35 @@ class CutBody:
         ncut = comm.allreduce(
             int(((self.state.mask != 0) | (self.state.void != 0))[lp.owned].sum()), op=MPI.SUM
         )
-        return {
+        summary = {
             "nodes": int(self.numbering.num_global_nodes),
             "virtual_nodes": nvirt,
             "replicas": int(comm.allreduce(len(owned_rep), op=MPI.SUM)),
             "fragments": self.fragment_labels()[1],
             "cut_cells": ncut,
         }
+        volume = float(comm.allreduce(topo.material_volume[owned_rep].sum(), op=MPI.SUM))
+        self._counts = (self.numbering, summary, volume)
+
+    def _counted(self) -> tuple:
+        if self._counts is None or self._counts[0] is not self.numbering:
+            self._count()  # pragma: no cover - every mesh change counts already
+        return self._counts
+
+    def summary(self) -> dict[str, int]:
+        """Global counts, independent of the number of ranks: nodes, virtual nodes,
+        replicas, fragments, cut cells.
+
+        Computed (collectively) once with every simulation mesh and cached: calling
+        it afterwards is rank-local, e.g. inside ``if comm.rank == 0:``. Returns a new
+        dict each call.
+        """
+        return dict(self._counted()[1])
 
     def material_volume(self) -> float:
-        """Total material volume (area) of the body (collective)."""
-        topo = self.topology
-        rep = self.numbering.owned_replicas
-        return float(self.comm.allreduce(topo.material_volume[rep].sum(), op=MPI.SUM))
+        """Total material volume (area) of the body; computed with every simulation
+        mesh and cached like :meth:`summary` (rank-local)."""
+        return self._counted()[2]
 
     def surface(self):
         """This rank's part of the material surface: ``(surface, faces_mask)`` where
