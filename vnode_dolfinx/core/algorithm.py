@@ -42,7 +42,15 @@ from .cutstate import CutError, CutState
 from .mesh import ParentMesh
 from .tables import CellTables
 
-__all__ = ["SimTopology", "build_topology", "sub_simplex_points", "sub_simplex_measures"]
+__all__ = [
+    "SimTopology",
+    "build_topology",
+    "sub_simplex_barycentric",
+    "sub_simplex_points",
+    "sub_simplex_fractions",
+    "sub_simplex_measures",
+    "region_fractions",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,14 +144,55 @@ class SimTopology:
 
 
 # ----------------------------------------------------------------- geometry
+def sub_simplex_barycentric(
+    parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """Barycentric coordinates of the local points of cells (corners, edge points,
+    centre), in each cell's local vertex order.
+
+    Edges without an embedded node get a dummy point at their midpoint (region
+    volumes do not depend on it). The tetrahedron centre is the one stored in
+    ``state.centre`` when the cell was first cut (see
+    :class:`~vnode_dolfinx.core.cutstate.CutState`); it never moves afterwards. Uncut
+    cells use the centroid of the six edge points.
+
+    Args:
+        parent: the parent mesh.
+        state: its cut state.
+        cells: ``(m,)`` parent cell ids.
+
+    Returns:
+        ``(m, n_points, k)`` with ``n_points`` 6 (triangles) or 11 (tetrahedra).
+    """
+    tab = parent.tables
+    k = tab.k
+    cells = np.asarray(cells, dtype=np.int64)
+    m = len(cells)
+    cv = parent.cells[cells]  # (m, k)
+    le = tab.local_edges
+    lam = state.lam[parent.cell_edges[cells]]
+    lam = np.where(np.isnan(lam), 0.5, lam)
+    # lam is measured from the lower vertex id of the edge
+    t = np.where(cv[:, le[:, 0]] < cv[:, le[:, 1]], lam, 1.0 - lam)  # (m, ne)
+    ne = len(le)
+    b = np.zeros((m, k + ne + (1 if k == 4 else 0), k))
+    b[:, np.arange(k), np.arange(k)] = 1.0
+    b[:, k + np.arange(ne), le[:, 0]] = 1.0 - t
+    b[:, k + np.arange(ne), le[:, 1]] = t
+    if k == 4:
+        c = state.centre[cells]
+        unset = np.isnan(c).any(axis=1)
+        c[unset] = b[unset, 4:10].mean(axis=1)
+        b[:, 10] = c
+    return b
+
+
 def sub_simplex_points(
     parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
 ) -> npt.NDArray[np.float64]:
     """Rest positions of the local points of cells (corners, edge points, centre).
 
-    Edges without an embedded node get a dummy point at their midpoint (region
-    volumes do not depend on it). The tetrahedron centre is the centroid of the quad
-    points when exactly one quad cut is present, else of the six edge points.
+    The positions of :func:`sub_simplex_barycentric`.
 
     Args:
         parent: the parent mesh.
@@ -153,50 +202,78 @@ def sub_simplex_points(
     Returns:
         ``(m, n_points, gdim)`` with ``n_points`` 6 (triangles) or 11 (tetrahedra).
     """
+    b = sub_simplex_barycentric(parent, state, cells)
+    return np.einsum("mpk,mkd->mpd", b, parent.x[parent.cells[np.asarray(cells, np.int64)]])
+
+
+def sub_simplex_fractions(
+    parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """``(m, n_sub)`` signed measures of the sub-simplices of cells, as fractions of
+    their parent cell's measure.
+
+    Computed from barycentric coordinates, so they do not depend on the size or the
+    position of the cell; corner pieces are the exact products of the fractions along
+    their edges (never negative), centre pieces determinants.
+    """
     tab = parent.tables
-    cv = parent.cells[cells]  # (m, k)
-    x = parent.x
-    le = tab.local_edges
-    e = parent.cell_edges[cells]  # (m, ne)
-    lam = state.lam[e]
-    lam = np.where(np.isnan(lam), 0.5, lam)
-    a, b = cv[:, le[:, 0]], cv[:, le[:, 1]]
-    # lam is measured from the lower vertex id of the edge
-    t = np.where(a < b, lam, 1.0 - lam)[..., None]
-    ep = (1.0 - t) * x[a] + t * x[b]
-    pts = [x[cv], ep]
-    if tab.k == 4:
-        mask = state.mask[cells]
-        quads = (mask >> 4) & 7
-        one_quad = (quads == 1) | (quads == 2) | (quads == 4)
-        c6 = ep.mean(axis=1)
-        q = np.where(quads == 2, 1, np.where(quads == 4, 2, 0))
-        qedges = tab.cut_edges[4 + q]  # (m,) local edge bitmask
-        w = ((qedges[:, None] >> np.arange(6)) & 1).astype(np.float64)
-        c4 = np.einsum("me,med->md", w, ep) / 4.0
-        pts.append(np.where(one_quad[:, None], c4, c6)[:, None, :])
-    return np.concatenate(pts, axis=1)
+    k = tab.k
+    b = sub_simplex_barycentric(parent, state, cells)
+    m = b.shape[0]
+    B = b[:, tab.sub_points, :]  # (m, n_sub, k, k)
+    frac = np.linalg.det(B.reshape(m * tab.n_sub, k, k)).reshape(m, tab.n_sub)
+    # corner piece i: (i, e_ij, e_ik, ...); its fraction is the product of the
+    # barycentric coordinates of the edge points away from corner i
+    for i in range(k):
+        p = tab.sub_points[i]
+        others = [int(q) for q in p if q != i]
+        prod = np.ones(m)
+        for q in others:
+            a, bb = tab.local_edges[q - k]
+            prod = prod * b[:, q, bb if a == i else a]
+        frac[:, i] = prod
+    return frac
 
 
 def sub_simplex_measures(
     parent: ParentMesh, state: CutState, cells: npt.NDArray[np.int64]
 ) -> npt.NDArray[np.float64]:
     """``(m, n_sub)`` measures of the sub-simplices of cells (see
-    :func:`sub_simplex_points`)."""
-    from .mesh import simplex_measures
-
-    tab = parent.tables
-    pts = sub_simplex_points(parent, state, cells)
-    sp_ = pts[:, tab.sub_points, :]  # (m, n_sub, k, gdim)
-    m = len(cells)
-    return simplex_measures(sp_.reshape(m * tab.n_sub, tab.k, parent.gdim)).reshape(m, tab.n_sub)
+    :func:`sub_simplex_fractions`)."""
+    cells = np.asarray(cells, dtype=np.int64)
+    return sub_simplex_fractions(parent, state, cells) * parent.volume[cells][:, None]
 
 
-def _bits_to_measure(
-    meas: npt.NDArray[np.float64], bits: npt.NDArray[np.int64], n_sub: int
+def region_fractions(
+    parent: ParentMesh,
+    state: CutState,
+    cells: npt.NDArray[np.int64],
+    sub_bits: npt.NDArray[np.int64],
 ) -> npt.NDArray[np.float64]:
-    sel = (bits[:, None] >> np.arange(n_sub)) & 1
-    return (meas * sel).sum(axis=1)
+    """Material fraction of regions: the sum of their sub-simplex fractions, clamped.
+
+    The sum is clamped to ``[corner, 1]``, where ``corner`` is the (exact, positive)
+    fraction of the region's corner pieces: every region holds a corner, so the
+    result lies in ``(0, 1]`` even for slivers where round-off makes the signed sum
+    of the centre pieces negative. The clamp changes a fraction only by round-off of
+    the centre pieces (about ``1e-16``).
+
+    Args:
+        parent: the parent mesh.
+        state: its cut state.
+        cells: ``(n,)`` parent cell of each region.
+        sub_bits: ``(n,)`` bitmask of the region's sub-simplices.
+
+    Returns:
+        ``(n,)`` fractions of the parent cell's measure, in ``(0, 1]``.
+    """
+    tab = parent.tables
+    uc, ui = np.unique(cells, return_inverse=True)
+    frac = sub_simplex_fractions(parent, state, uc)[ui.ravel()]
+    sel = (sub_bits[:, None] >> np.arange(tab.n_sub)) & 1 == 1
+    total = np.where(sel, frac, 0.0).sum(axis=1)
+    corner = np.where(sel[:, : tab.k], frac[:, : tab.k], 0.0).sum(axis=1)
+    return np.minimum(np.maximum(total, corner), 1.0)
 
 
 def _lowest_bit(x: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -370,12 +447,8 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
     volume_fraction = np.ones(n_rep)
     partial = np.flatnonzero(cell_material != tab.full_sub)
     if len(partial):
-        pc = cell_parent[partial]
-        uc, ui = np.unique(pc, return_inverse=True)
-        meas = sub_simplex_measures(parent, state, uc)
-        volume_fraction[partial] = (
-            _bits_to_measure(meas[ui.ravel()], cell_material[partial], tab.n_sub)
-            / parent.volume[pc]
+        volume_fraction[partial] = region_fractions(
+            parent, state, cell_parent[partial], cell_material[partial]
         )
 
     # Fragments: material-connected replicas share sim nodes and vice versa.

@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from .mesh import ParentMesh
 
-__all__ = ["CutState", "CutError", "DEFAULT_EPS"]
+__all__ = ["CutState", "CutError", "DEFAULT_EPS", "integer_ids", "real_values"]
 
 #: Default clamp of interpolation fractions to ``[eps, 1 - eps]``. The paper's claim is
 #: that slivers of material are harmless (they live inside well-shaped elements), so
@@ -45,6 +45,18 @@ class CutState:
         void: ``(num_cells,)`` bitmask of corners whose material region was removed
             (sculpting).
         eps: interpolation fractions are clamped to ``[eps, 1 - eps]``.
+        centre: ``(num_cells, 4)`` for tetrahedra (``(num_cells, 0)`` for triangles):
+            barycentric coordinates, in the cell's local vertex order, of the centre
+            point of the octahedron of the universal decomposition
+            (:mod:`~vnode_dolfinx.core.tables`). Set when the cell gets its first
+            quad cut (the centroid of that quad's four points; the centroid of the
+            six edge points if several quads come at once) and never changed
+            afterwards, so later cuts never move the pieces of earlier ones. NaN
+            before: without a quad cut the whole octahedron is one region whatever
+            its centre, and the centre is the centroid of the current edge points
+            (:func:`~vnode_dolfinx.core.algorithm.sub_simplex_barycentric`). Either
+            way the centre lies in the kernel of the octahedron, so no sub-simplex
+            is inverted.
     """
 
     parent: ParentMesh
@@ -52,6 +64,15 @@ class CutState:
     mask: npt.NDArray[np.int64]
     void: npt.NDArray[np.int64]
     eps: float = DEFAULT_EPS
+    centre: npt.NDArray[np.float64] | None = None
+
+    def __post_init__(self):
+        nc = self.parent.num_cells
+        width = 4 if self.parent.k == 4 else 0
+        if self.centre is None:
+            object.__setattr__(self, "centre", _readonly(np.full((nc, width), np.nan)))
+        elif np.shape(self.centre) != (nc, width):
+            raise CutError(f"centre must have shape ({nc}, {width}), got {np.shape(self.centre)}")
 
     @classmethod
     def empty(cls, parent: ParentMesh, eps: float = DEFAULT_EPS) -> CutState:
@@ -90,8 +111,8 @@ class CutState:
             self.parent is other.parent
             and np.array_equal(self.mask, other.mask)
             and np.array_equal(self.void, other.void)
-            and np.array_equal(np.isnan(self.lam), np.isnan(other.lam))
-            and np.allclose(np.nan_to_num(self.lam), np.nan_to_num(other.lam), rtol=0, atol=0)
+            and np.array_equal(self.lam, other.lam, equal_nan=True)
+            and np.array_equal(self.centre, other.centre, equal_nan=True)
         )
 
     # ---------------------------------------------------------------- updates
@@ -127,15 +148,13 @@ class CutState:
         tab = parent.tables
         if on_conflict not in ("raise", "skip"):
             raise CutError(f"on_conflict must be 'raise' or 'skip', got {on_conflict!r}")
-        cells_a = np.asarray(cells)
-        bits_a = np.asarray(bits)
+        cells_a = integer_ids(cells, "cells")
+        bits_a = integer_ids(bits, "bits")
         if cells_a.ndim != 1 or bits_a.shape != cells_a.shape:
             raise CutError(
                 f"cells and bits must be 1D of equal length, got shapes "
                 f"{cells_a.shape} and {bits_a.shape}"
             )
-        cells_a = cells_a.astype(np.int64)
-        bits_a = bits_a.astype(np.int64)
         nc = parent.num_cells
         bad = (cells_a < 0) | (cells_a >= nc)
         if bad.any():
@@ -147,7 +166,7 @@ class CutState:
                 f"cell {int(cells_a[i])}: cut bitmask {int(bits_a[i])} out of "
                 f"range [0, {tab.n_masks})"
             )
-        void_a = np.zeros_like(bits_a) if void is None else np.asarray(void).astype(np.int64)
+        void_a = np.zeros_like(bits_a) if void is None else integer_ids(void, "void")
         if void_a.shape != cells_a.shape:
             raise CutError(f"void must have shape {cells_a.shape}, got {void_a.shape}")
         if ((void_a < 0) | (void_a >= (1 << tab.k))).any():
@@ -158,8 +177,8 @@ class CutState:
 
         offered = np.full(parent.num_edges, np.nan)
         if edge_ids is not None:
-            e_a = np.asarray(edge_ids).astype(np.int64).ravel()
-            l_a = np.asarray(edge_lam, dtype=np.float64).ravel()
+            e_a = integer_ids(edge_ids, "edge_ids").ravel()
+            l_a = real_values(edge_lam, "edge_lam").ravel()
             if e_a.shape != l_a.shape:
                 raise CutError("edge_ids and edge_lam must have equal length")
             bad = (e_a < 0) | (e_a >= parent.num_edges)
@@ -222,19 +241,105 @@ class CutState:
         voidm = self.void.copy()
         mask[ucells] = new_mask
         voidm[ucells] = new_void
+        centres = self.centre
+        first = ((new_mask >> tab.k) != 0) & np.isnan(self.centre[ucells]).any(axis=1)
+        if tab.k == 4 and first.any():
+            fc = ucells[first]
+            c = _first_centre(parent, lam, new_mask[first], fc)
+            centres = self.centre.copy()
+            centres[fc] = c
+            centres = _readonly(centres)
         return CutState(
             parent=parent,
             lam=_readonly(lam),
             mask=_readonly(mask),
             void=_readonly(voidm),
             eps=self.eps,
+            centre=centres,
         )
 
     def merged(self, other: CutState) -> CutState:
         """The union of the cuts of two states on the same parent; where both have an
-        embedded node on an edge, this state's node is kept."""
+        embedded node on an edge, this state's node is kept, and so is its octahedron
+        centre where both have one (else it is computed from the merged nodes)."""
         if other.parent is not self.parent:
             raise CutError("cannot merge cut states of different parent meshes")
         cells = other.cut_cells
         e = np.flatnonzero(other.has_node)
-        return self.with_cuts(cells, other.mask[cells], e, other.lam[e], void=other.void[cells])
+        return self.with_cuts(
+            cells,
+            other.mask[cells],
+            e,
+            other.lam[e],
+            void=other.void[cells],
+        )
+
+
+def integer_ids(values: npt.ArrayLike, name: str) -> npt.NDArray[np.int64]:
+    """Ids (or bitmasks) as an ``int64`` array; booleans and non-integer values raise.
+
+    Args:
+        values: array-like of integers (any integer dtype, or floats that are whole
+            numbers).
+        name: argument name for the error message.
+
+    Raises:
+        CutError: naming ``name`` and the first bad value.
+    """
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError) as e:
+        raise CutError(f"{name} must be an array of integer ids: {e}") from None
+    if a.dtype == bool:
+        raise CutError(f"{name} must hold integer ids, not booleans (got {a.ravel()[:3]})")
+    if a.size == 0:
+        return np.zeros(a.shape, dtype=np.int64)
+    if a.dtype.kind in "iu":
+        return a.astype(np.int64)
+    if a.dtype.kind == "f":
+        bad = ~np.isfinite(a) | (a != np.round(a))
+        if bad.any():
+            raise CutError(f"{name} must hold integer ids, got {a[bad].ravel()[0]!r}")
+        return a.astype(np.int64)
+    first = a.ravel()[0] if a.size else None
+    raise CutError(f"{name} must hold integer ids, got {first!r} ({a.dtype})")
+
+
+def real_values(values: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
+    """Real numbers as a ``float64`` array; complex, boolean or non-numeric raise.
+
+    Raises:
+        CutError: naming ``name``.
+    """
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError) as e:
+        raise CutError(f"{name} must be an array of real numbers: {e}") from None
+    if a.dtype.kind not in "iuf":
+        raise CutError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
+def _first_centre(
+    parent: ParentMesh, lam: npt.NDArray[np.float64], mask: npt.NDArray[np.int64], cells
+) -> npt.NDArray[np.float64]:
+    """``(m, 4)`` barycentric octahedron centres of tetrahedra that get their first
+    quad cut, with cut masks ``mask``: the centroid of the quad's points for a single
+    quad, else of the six edge points (all of which then have embedded nodes)."""
+    tab = parent.tables
+    le = tab.local_edges
+    cv = parent.cells[cells]
+    lv = lam[parent.cell_edges[cells]]
+    lv = np.where(np.isnan(lv), 0.5, lv)
+    t = np.where(cv[:, le[:, 0]] < cv[:, le[:, 1]], lv, 1.0 - lv)  # from local le[:, 0]
+    quads = (mask >> 4) & 7
+    one_quad = (quads == 1) | (quads == 2) | (quads == 4)
+    q = np.where(quads == 2, 1, np.where(quads == 4, 2, 0))
+    w = np.where(
+        one_quad[:, None], ((tab.cut_edges[4 + q][:, None] >> np.arange(6)) & 1) / 4.0, 1.0 / 6
+    )
+    b = np.zeros((len(cells), 4))
+    for i, (la, lb) in enumerate(le):
+        b[:, la] += w[:, i] * (1.0 - t[:, i])
+        b[:, lb] += w[:, i] * t[:, i]
+    return b

@@ -26,7 +26,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .algorithm import SimTopology
+from .algorithm import SimTopology, sub_simplex_barycentric
 from .tables import FACE_PATTERNS
 
 __all__ = ["MaterialSurface", "material_surface"]
@@ -457,23 +457,12 @@ def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
     if len(ic):
         rep = keys[ic] - N - N * N
         cp = topo.cell_parent[rep]
-        tab = parent.tables
-        mask = topo.state.mask[cp]
-        quads = (mask >> 4) & 7
-        one = (quads == 1) | (quads == 2) | (quads == 4)
-        q = np.where(quads == 2, 1, np.where(quads == 4, 2, 0))
-        used = np.where(one, tab.cut_edges[4 + q], 63)
-        nused = np.where(one, 4.0, 6.0)
-        ce = parent.cell_edges[cp]
-        gcell = parent.cells[cp]
-        for le_i, (la, lb) in enumerate(tab.local_edges):
-            w = ((used >> le_i) & 1) / nused
-            lamv = np.nan_to_num(topo.state.lam[ce[:, le_i]], nan=0.5)
-            ga, gb = gcell[:, la], gcell[:, lb]
-            t = np.where(ga < gb, lamv, 1.0 - lamv)  # fraction from local a to b
-            rows += [ic, ic]
-            cols += [topo.cells[rep, la], topo.cells[rep, lb]]
-            vals += [w * (1.0 - t), w * t]
+        # the centre stored with the cut state: barycentric in the cell's corners
+        bc = sub_simplex_barycentric(parent, topo.state, cp)[:, 10, :]
+        for j in range(parent.k):
+            rows.append(ic)
+            cols.append(topo.cells[rep, j])
+            vals.append(bc[:, j])
     W = sp.coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(nsv, topo.num_nodes),
