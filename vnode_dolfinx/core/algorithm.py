@@ -14,9 +14,9 @@ The form used here (DESIGN.md section 3) works on whole arrays:
    sides: link ``(w, T1, region of T1 holding u)`` with ``(w, T2, region of T2
    holding u)``. Only corner pieces of a shared facet connect material; the centre
    sub-triangle of a tetrahedron face never does (paper figure 12).
-3. Connected components never mix vertices. The component of ``w`` holding
-   ``w``'s own corner pieces (its *core*) is the real node; every other component
-   is a virtual node.
+3. Connected components never mix vertices. A component of ``w`` holding ``w``'s
+   own corner pieces (its *core*) is a real node (the first of them is
+   ``real_of_vertex[w]``); every other component is a virtual node.
 4. The replica of ``(T, R)`` uses, at corner ``u``, the node of the component of
    ``(u, T, R)``. Identical node tuples within one ``T`` are one replica.
 
@@ -40,7 +40,6 @@ from scipy.sparse.csgraph import connected_components
 
 from .cutstate import CutError, CutState
 from .mesh import ParentMesh
-from .tables import CellTables
 
 __all__ = [
     "SimTopology",
@@ -285,6 +284,36 @@ def _lowest_bit(x: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
 def build_topology(state: CutState, previous: SimTopology | None = None) -> SimTopology:
     """Run the virtual node algorithm on a cut state.
 
+    The paper (section 3): "For each distinct scoop cut out of a node's one ring, a
+    virtual copy of the central node is created and donated to the nodes within the
+    given scoop". It runs in two passes: first "for each node, we determine how many
+    disjoint scoops have been taken out of its one ring and assign a virtual copy of
+    the central node to each scoop"; then "we build the new mesh topology by
+    constructing all the elements in the one ring of this central node using either
+    the real neighbor or the assigned virtual copy", never "the same element (i.e.
+    same exact nodes) more than once". The steps below follow that order:
+
+    1. :func:`_cut_region`: the vertices whose one ring holds a cut cell, and those
+       one rings (everything else keeps its real node and its single replica).
+    2. :func:`_scoops`: the slot graph. A slot ``(w, T, R)`` is a corner ``w`` of a
+       cell ``T`` and a material region ``R`` of ``T``; slots of the same ``w`` are
+       linked across every facet whose corner pieces hold material on both sides.
+       Its connected components are the pieces of ``w``'s one ring that hold
+       together: the scoops.
+    3. :func:`_nodes`: one simulation node per component. A component that holds
+       ``w``'s own corner material (a "core of material" in the paper's words) is a
+       real node; the first of them (in a numbering-independent order) is
+       ``real_of_vertex[w]``. Several real nodes of one vertex arise where its
+       corner material lies in pieces of its one ring that are no longer connected
+       (a non-manifold input vertex, or after sculpting). Every other component is
+       a virtual node.
+    4. :func:`_replicas`: one replica per cell and region, with at corner ``u`` the
+       node of the component of ``(u, T, R)``; identical node tuples in a cell are
+       one replica (their regions merge).
+
+    Then the volume fraction of every replica, its fragment, and the exact maps
+    new -> old into ``previous``.
+
     Args:
         state: embedded nodes and cuts on the parent mesh.
         previous: the topology of an earlier state of the same parent whose cuts are
@@ -295,40 +324,123 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         The simulation topology (see :class:`SimTopology` for the numbering).
 
     Raises:
-        CutError: if ``previous`` belongs to another parent mesh or has cuts that
-            ``state`` lacks.
+        CutError: if ``previous`` is not a :class:`SimTopology`, belongs to another
+            parent mesh or has cuts that ``state`` lacks.
     """
-    parent = state.parent
-    tab: CellTables = parent.tables
-    k = parent.k
-    nv, nc = parent.num_vertices, parent.num_cells
+    if not isinstance(state, CutState):
+        raise TypeError(f"state must be a CutState, got {type(state).__name__}")
     if previous is not None:
+        if not isinstance(previous, SimTopology):
+            raise CutError(f"previous must be a SimTopology or None, got {type(previous).__name__}")
         _check_previous(state, previous)
+    parent = state.parent
+    region = _cut_region(state)
+    scoops = _scoops(state, region)
+    nodes = _nodes(state, region, scoops)
+    reps = _replicas(state, region, scoops, nodes)
 
-    special = state.cut_cells
-    in_a = np.zeros(nv, dtype=bool)
-    in_a[parent.cells[special].ravel()] = True
+    cell_parent, cell_material = reps["cell_parent"], reps["cell_material"]
+    volume_fraction = np.ones(len(cell_parent))
+    partial = np.flatnonzero(cell_material != parent.tables.full_sub)
+    if len(partial):
+        volume_fraction[partial] = region_fractions(
+            parent, state, cell_parent[partial], cell_material[partial]
+        )
+    fragment, num_fragments = _fragments(reps["cells"], len(nodes["node_parent"]))
+
+    node_old = cell_old = None
+    if previous is not None:
+        node_old, cell_old = _maps_to_previous(
+            previous,
+            state,
+            parent.k,
+            region["in_a"],
+            scoops["key"],
+            scoops["comp_of"],
+            nodes["comp_node"],
+            nodes["node_parent"],
+            cell_parent,
+            cell_material,
+        )
+    stats = {
+        "affected_vertices": int(len(region["vertices"])),
+        "relevant_cells": int(len(region["cells"])),
+        "slots": int(scoops["n_slots"]),
+        "components": int(scoops["ncomp"]),
+    }
+    return SimTopology(
+        state=state,
+        cells=reps["cells"],
+        cell_parent=cell_parent,
+        cell_material=cell_material,
+        cell_start=reps["cell_start"],
+        node_parent=nodes["node_parent"],
+        node_is_real=nodes["node_is_real"],
+        real_of_vertex=nodes["real_of_vertex"],
+        volume_fraction=volume_fraction,
+        fragment=fragment,
+        num_fragments=num_fragments,
+        node_old=node_old,
+        cell_old=cell_old,
+        stats=stats,
+    )
+
+
+def _cut_region(state: CutState) -> dict:
+    """Step 1: the affected vertices (``in_a (nv,)`` flags, ``vertices``) of the cut
+    cells, their one rings (``cells (m,)``, ``relpos (nc,)`` position in it or -1),
+    and the regions of those cells (``nreg (m,)``, ``roc (m, k)`` region of each
+    corner, -1 where void)."""
+    parent = state.parent
+    tab = parent.tables
+    in_a = np.zeros(parent.num_vertices, dtype=bool)
+    in_a[parent.cells[state.cut_cells].ravel()] = True
     a_vertices = np.flatnonzero(in_a)
-
-    # Relevant cells: the one rings of the affected vertices.
     vc = parent.vertex_cells
     rel = np.unique(vc[a_vertices].indices) if len(a_vertices) else np.zeros(0, np.int64)
-    m = len(rel)
-    relpos = np.full(nc, -1, dtype=np.int64)
-    relpos[rel] = np.arange(m)
+    relpos = np.full(parent.num_cells, -1, dtype=np.int64)
+    relpos[rel] = np.arange(len(rel))
     rmask, rvoid = state.mask[rel], state.void[rel]
-    nreg = tab.n_regions[rmask, rvoid]  # (m,)
-    roc = tab.region_of_corner[rmask, rvoid]  # (m, k)
-    rcells = parent.cells[rel]  # (m, k)
-    R = k  # at most one region per corner
+    return {
+        "in_a": in_a,
+        "vertices": a_vertices,
+        "cells": rel,
+        "relpos": relpos,
+        "mask": rmask,
+        "void": rvoid,
+        "nreg": tab.n_regions[rmask, rvoid],
+        "roc": tab.region_of_corner[rmask, rvoid],
+    }
 
-    def slot(t, j, r):
-        return (t * k + j) * R + r
 
-    n_slots = m * k * R
+def _slot(t, j, r, k):
+    """Slot id of corner ``j`` and region ``r`` of relevant cell ``t`` (``k`` corners,
+    at most ``k`` regions per cell)."""
+    return (t * k + j) * k + r
 
-    # Links across facets shared by two relevant cells (step 2).
+
+def _scoops(state: CutState, region: dict) -> dict:
+    """Step 2: the slot graph and its connected components (the scoops).
+
+    Returns a dict with ``n_slots``; ``valid`` slot ids, their ``label`` component,
+    ``vert`` parent vertex, ``core`` flag (the slot's region holds the vertex's own
+    corner), ``key`` a numbering-stable key ``(parent cell * k + j) * k + r``; and
+    ``comp_of`` (component index of each valid slot, ``0 .. ncomp-1``), ``ncomp``.
+    """
+    parent = state.parent
+    k = parent.k
+    in_a, rel, relpos, roc, nreg = (
+        region["in_a"],
+        region["cells"],
+        region["relpos"],
+        region["roc"],
+        region["nreg"],
+    )
+    m = len(rel)
+    n_slots = m * k * k
+    rcells = parent.cells[rel]
     if m:
+        # links across facets shared by two relevant cells: corner pieces only
         cand = np.unique(parent.cell_facets[rel].ravel())
         fc = parent.facet_cells[cand]
         both = fc[:, 1] >= 0
@@ -341,85 +453,110 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         iw, iu = np.meshgrid(np.arange(k - 1), np.arange(k - 1), indexing="ij")
         iw, iu = iw.ravel(), iu.ravel()
         w = fverts[:, iw]  # (nf, p)
-        j1w, j2w = loc[:, 0, iw], loc[:, 1, iw]
         r1 = roc[t1[:, None], loc[:, 0, iu]]
         r2 = roc[t2[:, None], loc[:, 1, iu]]
         ok = in_a[w] & (r1 >= 0) & (r2 >= 0)
-        s1 = slot(t1[:, None], j1w, r1)[ok]
-        s2 = slot(t2[:, None], j2w, r2)[ok]
+        s1 = _slot(t1[:, None], loc[:, 0, iw], r1, k)[ok]
+        s2 = _slot(t2[:, None], loc[:, 1, iw], r2, k)[ok]
         graph = sp.coo_matrix(
             (np.ones(len(s1), dtype=np.int8), (s1, s2)), shape=(n_slots, n_slots)
         ).tocsr()
         _, label = connected_components(graph, directed=False)
     else:
         label = np.zeros(0, dtype=np.int64)
-
-    # Valid slots and their components (step 3).
-    tt, jj, rr = np.meshgrid(np.arange(m), np.arange(k), np.arange(R), indexing="ij")
+    tt, jj, rr = np.meshgrid(np.arange(m), np.arange(k), np.arange(k), indexing="ij")
     tt, jj, rr = tt.ravel(), jj.ravel(), rr.ravel()
     vert = rcells[tt, jj]
-    valid = (rr < nreg[tt]) & in_a[vert]
-    vs = np.flatnonzero(valid)  # slot ids equal positions here
-    vs_label = label[vs]
-    vs_vert = vert[vs]
-    vs_core = rr[vs] == roc[tt[vs], jj[vs]]
-    vs_key = (rel[tt[vs]] * k + jj[vs]) * R + rr[vs]  # global, numbering-stable key
+    valid = np.flatnonzero((rr < nreg[tt]) & in_a[vert])  # slot ids equal positions
+    comps, comp_of = np.unique(label[valid], return_inverse=True)
+    return {
+        "n_slots": n_slots,
+        "valid": valid,
+        "vert": vert[valid],
+        "core": rr[valid] == roc[tt[valid], jj[valid]],
+        "key": (rel[tt[valid]] * k + jj[valid]) * k + rr[valid],
+        "comp_of": comp_of.ravel(),
+        "ncomp": len(comps),
+    }
 
-    comps, comp_of = np.unique(vs_label, return_inverse=True)
-    ncomp = len(comps)
+
+def _nodes(state: CutState, region: dict, scoops: dict) -> dict:
+    """Step 3: real and virtual nodes from the components.
+
+    A component holding its vertex's own corner material is a real node; the first
+    one per vertex (smallest key) is ``real_of_vertex``. Numbering: the first real
+    node of every vertex that has one, in parent vertex order, then the other nodes
+    (further real nodes and virtual nodes) ordered by parent vertex and key.
+    """
+    parent = state.parent
+    nv = parent.num_vertices
+    comp_of, ncomp = scoops["comp_of"], scoops["ncomp"]
     comp_key = np.full(ncomp, np.iinfo(np.int64).max, dtype=np.int64)
-    np.minimum.at(comp_key, comp_of, vs_key)
+    np.minimum.at(comp_key, comp_of, scoops["key"])
     comp_core = np.zeros(ncomp, dtype=bool)
-    comp_core[comp_of[vs_core]] = True
+    comp_core[comp_of[scoops["core"]]] = True
     comp_vert = np.zeros(ncomp, dtype=np.int64)
-    comp_vert[comp_of] = vs_vert
+    comp_vert[comp_of] = scoops["vert"]
 
-    # First core component (smallest key) of each vertex is its real node.
+    # the first core component (smallest key) of each vertex is its real node
     core_ids = np.flatnonzero(comp_core)
-    order = np.lexsort((comp_key[core_ids], comp_vert[core_ids]))
-    core_sorted = core_ids[order]
+    core_sorted = core_ids[np.lexsort((comp_key[core_ids], comp_vert[core_ids]))]
     firsts = np.ones(len(core_sorted), dtype=bool)
     firsts[1:] = comp_vert[core_sorted][1:] != comp_vert[core_sorted][:-1]
-    comp_real = np.zeros(ncomp, dtype=bool)
-    comp_real[core_sorted[firsts]] = True
+    comp_first = np.zeros(ncomp, dtype=bool)
+    comp_first[core_sorted[firsts]] = True
 
     has_cells = np.zeros(nv, dtype=bool)
     has_cells[parent.cells.ravel()] = True
-    has_real = has_cells & ~in_a
-    has_real[comp_vert[comp_real]] = True
+    has_real = has_cells & ~region["in_a"]
+    has_real[comp_vert[comp_first]] = True
     real_of_vertex = np.full(nv, -1, dtype=np.int64)
     real_vertices = np.flatnonzero(has_real)
-    n_real = len(real_vertices)
-    real_of_vertex[real_vertices] = np.arange(n_real)
+    n_first = len(real_vertices)
+    real_of_vertex[real_vertices] = np.arange(n_first)
 
-    virt = np.flatnonzero(~comp_real)
-    virt = virt[np.lexsort((comp_key[virt], comp_vert[virt]))]
+    rest = np.flatnonzero(~comp_first)
+    rest = rest[np.lexsort((comp_key[rest], comp_vert[rest]))]
     comp_node = np.empty(ncomp, dtype=np.int64)
-    comp_node[comp_real] = real_of_vertex[comp_vert[comp_real]]
-    comp_node[virt] = n_real + np.arange(len(virt))
-    node_parent = np.concatenate([real_vertices, comp_vert[virt]])
-    node_is_real = np.zeros(len(node_parent), dtype=bool)
-    node_is_real[:n_real] = True
+    comp_node[comp_first] = real_of_vertex[comp_vert[comp_first]]
+    comp_node[rest] = n_first + np.arange(len(rest))
+    node_parent = np.concatenate([real_vertices, comp_vert[rest]])
+    node_is_real = np.concatenate([np.ones(n_first, dtype=bool), comp_core[rest]])
+    slot_node = np.full(scoops["n_slots"], -1, dtype=np.int64)
+    slot_node[scoops["valid"]] = comp_node[comp_of]
+    return {
+        "node_parent": node_parent,
+        "node_is_real": node_is_real,
+        "real_of_vertex": real_of_vertex,
+        "comp_node": comp_node,
+        "slot_node": slot_node,
+    }
 
-    slot_node = np.full(n_slots, -1, dtype=np.int64)
-    slot_node[vs] = comp_node[comp_of]
 
-    # Replicas of relevant cells (step 4), duplicates merged.
+def _replicas(state: CutState, region: dict, scoops: dict, nodes: dict) -> dict:
+    """Step 4: replica cells (``cells (n_rep, k)`` sim nodes), ``cell_parent``,
+    ``cell_material`` (sub-simplex bitmask) and ``cell_start`` offsets; duplicates
+    within a cell merged, replicas of a cell ordered by their lowest sub-simplex."""
+    parent = state.parent
+    tab = parent.tables
+    k, nc = parent.k, parent.num_cells
+    rel, relpos, nreg = region["cells"], region["relpos"], region["nreg"]
+    in_a, real_of_vertex, slot_node = region["in_a"], nodes["real_of_vertex"], nodes["slot_node"]
+    m = len(rel)
+    rcells = parent.cells[rel]
     rt = np.repeat(np.arange(m), nreg)
     rreg = np.arange(len(rt)) - np.repeat(np.cumsum(nreg) - nreg, nreg)
-    rsub = tab.region_sub[rmask[rt], rvoid[rt], rreg]
+    rsub = tab.region_sub[region["mask"][rt], region["void"][rt], rreg]
     rnodes = np.empty((len(rt), k), dtype=np.int64)
     for j in range(k):
         v = rcells[rt, j]
-        rnodes[:, j] = np.where(in_a[v], slot_node[slot(rt, j, rreg)], real_of_vertex[v])
+        rnodes[:, j] = np.where(in_a[v], slot_node[_slot(rt, j, rreg, k)], real_of_vertex[v])
     if len(rt):
-        keyrows = np.column_stack([rt, rnodes])
-        uniq, inv = np.unique(keyrows, axis=0, return_inverse=True)
+        uniq, inv = np.unique(np.column_stack([rt, rnodes]), axis=0, return_inverse=True)
         inv = inv.ravel()
         usub = np.zeros(len(uniq), dtype=np.int64)
         np.bitwise_or.at(usub, inv, rsub)
         rt, rnodes, rsub = uniq[:, 0], uniq[:, 1:], usub
-        # order the replicas of each cell by their lowest material sub-simplex
         o = np.lexsort((_lowest_bit(rsub), rt))
         rt, rnodes, rsub = rt[o], rnodes[o], rsub[o]
 
@@ -429,74 +566,34 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
     np.cumsum(counts, out=cell_start[1:])
     n_rep = int(cell_start[-1])
     cells = np.empty((n_rep, k), dtype=np.int64)
-    cell_parent = np.repeat(np.arange(nc), counts)
     cell_material = np.full(n_rep, tab.full_sub, dtype=np.int64)
     plain = relpos < 0
     cells[cell_start[:-1][plain]] = real_of_vertex[parent.cells[plain]]
     if len(rt):
-        first = cell_start[rel]
-        pos = first[rt] + (
+        pos = cell_start[rel][rt] + (
             np.arange(len(rt)) - np.repeat(np.cumsum(counts[rel]) - counts[rel], counts[rel])
         )
         cells[pos] = rnodes
         cell_material[pos] = rsub
-    else:
-        pos = np.zeros(0, dtype=np.int64)
+    return {
+        "cells": cells,
+        "cell_parent": np.repeat(np.arange(nc), counts),
+        "cell_material": cell_material,
+        "cell_start": cell_start,
+    }
 
-    # Material fraction of partial replicas.
-    volume_fraction = np.ones(n_rep)
-    partial = np.flatnonzero(cell_material != tab.full_sub)
-    if len(partial):
-        volume_fraction[partial] = region_fractions(
-            parent, state, cell_parent[partial], cell_material[partial]
-        )
 
-    # Fragments: material-connected replicas share sim nodes and vice versa.
-    nn = len(node_parent)
+def _fragments(cells: npt.NDArray[np.int64], num_nodes: int) -> tuple[npt.NDArray[np.int64], int]:
+    """Fragment label of every replica: replicas sharing sim nodes are connected."""
+    k = cells.shape[1]
     rows = np.repeat(cells[:, 0], k - 1)
     cols = cells[:, 1:].ravel()
-    g = sp.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(nn, nn))
+    g = sp.coo_matrix(
+        (np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(num_nodes, num_nodes)
+    )
     _, nlabel = connected_components(g.tocsr(), directed=False)
     used, fragment = np.unique(nlabel[cells[:, 0]], return_inverse=True)
-    fragment = fragment.ravel().astype(np.int64)
-
-    node_old = cell_old = None
-    if previous is not None:
-        node_old, cell_old = _maps_to_previous(
-            previous,
-            state,
-            k,
-            in_a,
-            vs_key,
-            comp_of,
-            comp_node,
-            node_parent,
-            cell_parent,
-            cell_material,
-        )
-
-    stats = {
-        "affected_vertices": int(len(a_vertices)),
-        "relevant_cells": int(m),
-        "slots": int(n_slots),
-        "components": int(ncomp),
-    }
-    return SimTopology(
-        state=state,
-        cells=cells,
-        cell_parent=cell_parent,
-        cell_material=cell_material,
-        cell_start=cell_start,
-        node_parent=node_parent,
-        node_is_real=node_is_real,
-        real_of_vertex=real_of_vertex,
-        volume_fraction=volume_fraction,
-        fragment=fragment,
-        num_fragments=int(len(used)),
-        node_old=node_old,
-        cell_old=cell_old,
-        stats=stats,
-    )
+    return fragment.ravel().astype(np.int64), int(len(used))
 
 
 def _check_previous(state: CutState, previous: SimTopology) -> None:
