@@ -51,6 +51,7 @@ from vnode_dolfinx.core import (
     build_topology,
     material_surface,
 )
+from vnode_dolfinx.core import cutstate as _cutstate
 from vnode_dolfinx.core import sources as _sources
 
 from ._mpi import exchange_rows, exscan, raise_on_all
@@ -213,15 +214,36 @@ def distribute_parent(
 
 
 def _digest(obj) -> str:
-    """A digest of cut arguments (arrays by content, callables by name)."""
+    """A digest of cut arguments as the user gave them, normalised: numbers and
+    numeric arrays (lists or tuples of numbers included) by their value as ``float64``
+    or ``int64`` contiguous arrays, so ``[1, 2]``, ``(1, 2)`` and ``np.array([1, 2])``
+    agree; callables by name; dataclasses by their fields."""
     import hashlib
 
     h = hashlib.sha1()
 
+    def numeric(o):
+        if isinstance(o, (bool, np.bool_)):
+            return np.asarray(o, dtype=bool)
+        if isinstance(o, (int, float, np.integer, np.floating)):
+            return np.asarray(o)
+        if isinstance(o, (np.ndarray, list, tuple)):
+            try:
+                a = np.asarray(o)
+            except (TypeError, ValueError):
+                return None
+            return a if a.dtype.kind in "biufc" else None
+        return None
+
     def feed(o):
-        if isinstance(o, np.ndarray):
-            h.update(str(o.dtype).encode() + str(o.shape).encode())
-            h.update(np.ascontiguousarray(o).tobytes())
+        a = numeric(o)
+        if a is not None:
+            kind = a.dtype.kind
+            a = a.astype(
+                {"b": bool, "i": np.int64, "u": np.int64, "f": np.float64, "c": np.complex128}[kind]
+            )
+            h.update(b"a" + str(a.dtype).encode() + str(a.shape).encode())
+            h.update(np.ascontiguousarray(a).tobytes())
         elif isinstance(o, (list, tuple)):
             h.update(b"(")
             for i in o:
@@ -437,32 +459,89 @@ class CutBody:
                 ),
             )
 
-    def _apply(self, fn, *args, **kwargs) -> bool:
+    def _apply(self, fn, *args, compared=None, check=None, **kwargs) -> bool:
         """Apply a core cut source to the local state; collective error handling.
 
-        The arguments must be the same on every rank (checked by a digest)."""
+        Args:
+            fn: the core function ``fn(state, *args, **kwargs)``.
+            compared: the arguments as the user gave them (normalised, before they
+                were localised to this rank's vertices), which must be the same on
+                every rank (compared by a digest); default ``(args, kwargs)``.
+            check: optional ``check(new_state) -> CutError | None`` run collectively
+                before the new state is kept.
+
+        Returns:
+            True on every rank if the state changed on any rank.
+        """
         error, new = None, None
-        self._same_on_all_ranks(fn.__name__, (args, kwargs))
+        compared = (args, kwargs) if compared is None else compared
+        self._same_on_all_ranks(fn.__name__, compared)
         try:
             new = fn(self.state, *args, **kwargs)
-        except (CutError, ValueError) as e:
-            error = e
+        except (CutError, ValueError, TypeError) as e:
+            error = e if isinstance(e, CutError) else CutError(f"{fn.__name__}: {e}")
         raise_on_all(self.comm, error)
+        if check is not None:
+            raise_on_all(self.comm, check(new))
         changed = not new.is_same(self.state)
         self.state = new
         return bool(self.comm.allreduce(changed, op=MPI.LOR))
 
-    def _global_phi(self, phi):
+    def _global_phi(self, phi, name: str = "phi"):
+        """A level set argument: a callable (kept) or one real value per global
+        parent vertex, as a ``float64`` array in global numbering (raises on every
+        rank for a wrong size, complex or non-finite values)."""
         if callable(phi):
             return phi
-        a = np.asarray(phi, dtype=np.float64).ravel()
-        if a.shape != (self.local.num_global_vertices,):
-            err = CutError(
-                f"phi must have one value per global parent vertex "
-                f"({self.local.num_global_vertices}), got {a.shape[0]}"
-            )
-            raise_on_all(self.comm, err)
-        return a[self.local.vertex_gid]
+        err, a = None, None
+        try:
+            a = _cutstate.real_values(phi, name)
+            n = self.local.num_global_vertices
+            if a.shape not in ((n,), (n, 1)):
+                raise CutError(
+                    f"{name} must have one value per global parent vertex ({n},), got "
+                    f"shape {a.shape}"
+                )
+            a = np.ascontiguousarray(a.reshape(n))
+            bad = ~np.isfinite(a)
+            if bad.any():
+                raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
+        except CutError as e:
+            err = e
+        raise_on_all(self.comm, err)
+        return a
+
+    def _local_phi(self, phi):
+        """The global level set of :meth:`_global_phi` at this rank's vertices."""
+        return phi if callable(phi) else phi[self.local.vertex_gid]
+
+    def _global_indelible(self, indelible):
+        """Indelible global vertex ids (``(m,)`` integers or a ``(num_global_vertices,)``
+        bool mask) as sorted unique ``int64`` ids; raises on every rank for
+        non-integer or out-of-range ids."""
+        if indelible is None:
+            return None
+        err, g = None, None
+        n = self.local.num_global_vertices
+        try:
+            a = np.asarray(indelible)
+            if a.dtype == bool:
+                if a.shape != (n,):
+                    raise CutError(
+                        f"sculpt: an indelible mask needs one flag per global parent vertex "
+                        f"({n},), got shape {a.shape}"
+                    )
+                g = np.flatnonzero(a).astype(np.int64)
+            else:
+                g = _cutstate.integer_ids(a, "indelible").ravel()
+                out = (g < 0) | (g >= n)
+                if out.any():
+                    raise CutError(f"sculpt: indelible node {int(g[out][0])} out of range [0, {n})")
+                g = np.unique(g)
+        except CutError as e:
+            err = e
+        raise_on_all(self.comm, err)
+        return g
 
     def cut_cells(self, cells, points, normals) -> Transfer | None:
         """Cut given parent cells, each by its own plane, and rebuild (see
@@ -486,10 +565,10 @@ class CutBody:
         gdim = lp.parent.gdim
         err, gid, pts, nrm = None, None, None, None
         try:
-            gid = np.asarray(cells).astype(np.int64).ravel()
+            gid = _cutstate.integer_ids(cells, "cut_cells: cells").ravel()
             m = len(gid)
-            pts = np.asarray(points, dtype=np.float64)
-            nrm = np.asarray(normals, dtype=np.float64)
+            pts = _cutstate.real_values(points, "cut_cells: points")
+            nrm = _cutstate.real_values(normals, "cut_cells: normals")
             if pts.shape != (m, gdim) or nrm.shape != (m, gdim):
                 raise CutError(
                     f"cut_cells: points and normals must have shape ({m}, {gdim}), "
@@ -522,21 +601,61 @@ class CutBody:
 
     def cut_level_set(self, phi) -> Transfer | None:
         """Cut along ``phi = 0``: a callable of rest positions ``(n, gdim) -> (n,)`` or
-        values per global parent vertex."""
-        return self._after(self._apply(_sources.cut_level_set, self._global_phi(phi)))
+        values per global parent vertex ``(num_global_vertices,)``, the same on every
+        rank (compared as given, before they are localised)."""
+        g = self._global_phi(phi)
+        return self._after(self._apply(_sources.cut_level_set, self._local_phi(g), compared=(g,)))
 
     def cut_blade(self, blade) -> Transfer | None:
         """Cut the cells a finite blade crosses completely (partial cuts allowed)."""
+        if not isinstance(blade, _sources.Blade):
+            raise_on_all(
+                self.comm,
+                TypeError(f"cut_blade: blade must be a Blade, got {type(blade).__name__}"),
+            )
         return self._after(self._apply(_sources.cut_blade, blade))
 
     def sculpt(self, phi, indelible=None) -> Transfer | None:
-        """Keep the material where ``phi <= 0``; ``indelible`` global vertex ids keep
-        theirs."""
-        ind = None
-        if indelible is not None:
-            g = np.asarray(indelible, dtype=np.int64).ravel()
-            ind = np.flatnonzero(np.isin(self.local.vertex_gid, g))
-        return self._after(self._apply(_sources.sculpt, self._global_phi(phi), indelible=ind))
+        """Keep the material where ``phi <= 0``.
+
+        Args:
+            phi: a callable of rest positions or values per global parent vertex
+                (as in :meth:`cut_level_set`).
+            indelible: ``(m,)`` global parent vertex ids (or a
+                ``(num_global_vertices,)`` bool mask) whose material is kept.
+
+        Raises:
+            CutError: on every rank, for arguments that differ between ranks, bad
+                values, an indelible id out of range, or a level set that would
+                remove all the material (the body is left unchanged).
+        """
+        g = self._global_phi(phi)
+        ind = self._global_indelible(indelible)
+        local_ind = None
+        if ind is not None:
+            pos = np.searchsorted(ind, self.local.vertex_gid)
+            pos = np.minimum(pos, max(len(ind) - 1, 0))
+            local_ind = np.flatnonzero(ind[pos] == self.local.vertex_gid) if len(ind) else pos[:0]
+        return self._after(
+            self._apply(
+                _sources.sculpt,
+                self._local_phi(g),
+                indelible=local_ind,
+                compared=(g, ind),
+                check=self._keeps_material,
+            )
+        )
+
+    def _keeps_material(self, state: CutState) -> CutError | None:
+        """Collective: a CutError if ``state`` has no material left on any rank."""
+        full = (1 << state.parent.k) - 1
+        left = bool(((state.void != full) & self.local.owned).any())
+        if self.comm.allreduce(left, op=MPI.LOR):
+            return None
+        return CutError(
+            "sculpt: the level set removes all the material of the body (phi > 0 at "
+            "every vertex that is not indelible); the body is unchanged"
+        )
 
     def _after(self, changed: bool) -> Transfer | None:
         return self.rebuild() if changed else None

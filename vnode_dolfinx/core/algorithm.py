@@ -324,8 +324,9 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         The simulation topology (see :class:`SimTopology` for the numbering).
 
     Raises:
-        CutError: if ``previous`` is not a :class:`SimTopology`, belongs to another
-            parent mesh or has cuts that ``state`` lacks.
+        CutError: if ``previous`` belongs to another parent mesh or has cuts that
+            ``state`` lacks.
+        TypeError: if ``state`` is not a CutState or ``previous`` not a SimTopology.
     """
     if not isinstance(state, CutState):
         raise TypeError(f"state must be a CutState, got {type(state).__name__}")

@@ -125,6 +125,12 @@ class ParentMesh:
         Raises:
             MeshError: naming the first offending node or cell.
         """
+        if not (
+            isinstance(degenerate_tol, (int, float, np.integer, np.floating))
+            and np.isfinite(degenerate_tol)
+            and degenerate_tol >= 0
+        ):
+            raise MeshError(f"degenerate_tol must be a finite number >= 0, got {degenerate_tol!r}")
         x = np.array(x, dtype=np.float64, copy=True)
         cells_in = np.asarray(cells)
         if x.ndim != 2 or x.shape[1] not in (2, 3):
@@ -133,6 +139,8 @@ class ParentMesh:
             raise MeshError(f"cells must have shape (num_cells, 3|4), got {cells_in.shape}")
         if cells_in.shape[0] == 0:
             raise MeshError("cells is empty")
+        if cells_in.dtype == bool or cells_in.dtype.kind not in "iuf":
+            raise MeshError(f"cells must hold integer vertex ids, got dtype {cells_in.dtype}")
         if not np.issubdtype(cells_in.dtype, np.integer):
             if not np.all(np.equal(np.mod(cells_in, 1), 0)):
                 raise MeshError("cells must hold integer vertex ids")

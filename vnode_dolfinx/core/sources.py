@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from .cutstate import CutError, CutState
+from .cutstate import CutError, CutState, integer_ids, real_values
 
 __all__ = [
     "Blade",
@@ -31,6 +31,8 @@ __all__ = [
     "swept_blade",
     "Scalpel",
     "nodal_values",
+    "check_state",
+    "unit_normals",
 ]
 
 LevelSet = Callable[[npt.NDArray[np.float64]], npt.ArrayLike] | npt.ArrayLike
@@ -43,19 +45,43 @@ def nodal_values(state: CutState, phi: LevelSet, name: str = "phi") -> npt.NDArr
         phi: a callable ``x (n, gdim) -> (n,)`` or nodal values ``(num_vertices,)``.
 
     Raises:
-        CutError: wrong size or non-finite values (naming the first bad node).
+        CutError: wrong shape, complex or non-finite values (naming the first bad
+            node).
     """
+    check_state(state)
     x = state.parent.x
-    vals = phi(x) if callable(phi) else phi
-    vals = np.asarray(vals, dtype=np.float64).ravel()
-    if vals.shape != (x.shape[0],):
+    vals = real_values(phi(x) if callable(phi) else phi, name)
+    n = x.shape[0]
+    if vals.shape not in ((n,), (n, 1)):
         raise CutError(
-            f"{name} must have one value per parent vertex ({x.shape[0]}), got {vals.shape[0]}"
+            f"{name} must have one real value per parent vertex, shape ({n},), got "
+            f"shape {vals.shape}"
         )
+    vals = vals.reshape(n)
     bad = ~np.isfinite(vals)
     if bad.any():
         raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
     return vals
+
+
+def check_state(state) -> None:
+    """Raise a TypeError unless ``state`` is a :class:`CutState`."""
+    if not isinstance(state, CutState):
+        raise TypeError(f"state must be a CutState, got {type(state).__name__}")
+
+
+def unit_normals(normals: npt.ArrayLike, gdim: int) -> npt.NDArray[np.float64]:
+    """``(m, gdim)`` unit vectors of ``(m, gdim)`` finite non-zero normals of any scale
+    (scaled by their largest component first, so ``1e-200`` or ``1e200`` neither
+    underflows nor overflows); rows that are zero or not finite are NaN."""
+    n = real_values(normals, "normal").reshape(-1, gdim)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        big = np.abs(n).max(axis=1, keepdims=True)
+        u = n / big
+        u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    bad = ~np.isfinite(n).all(axis=1) | (big[:, 0] == 0)
+    u[bad] = np.nan
+    return u
 
 
 def _edge_crossings(state: CutState, phi: npt.NDArray[np.float64]):
@@ -95,14 +121,18 @@ def cut_level_set(state: CutState, phi: LevelSet, *, on_conflict: str = "skip") 
 
 def cut_plane(state: CutState, point: npt.ArrayLike, normal: npt.ArrayLike, **kwargs) -> CutState:
     """Cut along an infinite plane (a line in 2D) through ``point`` with ``normal``."""
-    p = np.asarray(point, dtype=np.float64)
-    n = np.asarray(normal, dtype=np.float64)
+    check_state(state)
+    p = real_values(point, "point")
+    n = real_values(normal, "normal")
     gdim = state.parent.gdim
     if p.shape != (gdim,) or n.shape != (gdim,):
-        raise CutError(f"point and normal must have shape ({gdim},)")
-    if not np.isfinite(n).all() or np.linalg.norm(n) == 0:
-        raise CutError("the plane normal must be finite and non-zero")
-    return cut_level_set(state, (state.parent.x - p) @ (n / np.linalg.norm(n)), **kwargs)
+        raise CutError(f"point and normal must have shape ({gdim},), got {p.shape} and {n.shape}")
+    if not np.isfinite(p).all():
+        raise CutError(f"the plane point must be finite, got {p.tolist()}")
+    u = unit_normals(n, gdim)[0]
+    if np.isnan(u).any():
+        raise CutError(f"the plane normal must be finite and non-zero, got {n.tolist()}")
+    return cut_level_set(state, (state.parent.x - p) @ u, **kwargs)
 
 
 # -------------------------------------------------------------------- blades
@@ -251,6 +281,9 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
         blade: the blade (triangles in 3D, segments in 2D; see :func:`swept_blade`).
         on_conflict: ``"skip"`` (default) or ``"raise"``, as in :func:`cut_level_set`.
     """
+    check_state(state)
+    if not isinstance(blade, Blade):
+        raise TypeError(f"blade must be a Blade (see swept_blade), got {type(blade).__name__}")
     parent = state.parent
     if blade.vertices.shape[1] != parent.gdim:
         raise CutError(f"blade is {blade.vertices.shape[1]}D but the mesh is {parent.gdim}D")
@@ -331,23 +364,32 @@ def cut_cells_with_planes(
         points: ``(m, gdim)`` a point of each plane.
         normals: ``(m, gdim)`` plane normals (any non-zero length).
     """
+    check_state(state)
     parent = state.parent
     tab = parent.tables
-    cells_a = np.asarray(cells).astype(np.int64).ravel()
+    cells_a = integer_ids(cells, "cells").ravel()
     m = len(cells_a)
-    pts = np.asarray(points, dtype=np.float64).reshape(m, parent.gdim)
-    nrm = np.asarray(normals, dtype=np.float64).reshape(m, parent.gdim)
+    pts = real_values(points, "points")
+    nrm = real_values(normals, "normals")
+    if pts.shape != (m, parent.gdim) or nrm.shape != (m, parent.gdim):
+        raise CutError(
+            f"points and normals must have shape ({m}, {parent.gdim}), got {pts.shape} "
+            f"and {nrm.shape}"
+        )
     if ((cells_a < 0) | (cells_a >= parent.num_cells)).any():
         raise CutError(
             f"cell id {int(cells_a[(cells_a < 0) | (cells_a >= parent.num_cells)][0])}"
             f" out of range [0, {parent.num_cells})"
         )
-    ln = np.linalg.norm(nrm, axis=1)
-    bad = ~np.isfinite(ln) | (ln == 0) | ~np.isfinite(pts).all(axis=1)
+    unit = unit_normals(nrm, parent.gdim)
+    bad = np.isnan(unit).any(axis=1) | ~np.isfinite(pts).all(axis=1)
     if bad.any():
-        raise CutError(f"cell {int(cells_a[bad][0])}: plane normal must be finite and non-zero")
+        raise CutError(
+            f"cell {int(cells_a[bad][0])}: plane point and normal must be finite and the "
+            "normal non-zero"
+        )
     cv = parent.cells[cells_a]
-    phi = np.einsum("mkd,md->mk", parent.x[cv] - pts[:, None, :], nrm / ln[:, None])
+    phi = np.einsum("mkd,md->mk", parent.x[cv] - pts[:, None, :], unit)
     side = ((phi > 0) * (1 << np.arange(tab.k))).sum(axis=1)
     bits = tab.sign_cut[side]
     if (bits == 0).any():
@@ -382,10 +424,11 @@ def cut_elements(
         CutError: for a combination that is not allowed, a missing embedded node or a
             fraction outside (0, 1), naming the cell or edge; the state is unchanged.
     """
+    check_state(state)
     parent = state.parent
     tab = parent.tables
-    cells_a = np.asarray(cells).astype(np.int64).ravel()
-    bits_a = np.asarray(cut_bits).astype(np.int64).ravel()
+    cells_a = integer_ids(cells, "cells").ravel()
+    bits_a = integer_ids(cut_bits, "cut_bits").ravel()
     if cells_a.shape != bits_a.shape:
         raise CutError("cells and cut_bits must have equal length")
     if ((cells_a < 0) | (cells_a >= parent.num_cells)).any():
@@ -394,7 +437,7 @@ def cut_elements(
     if lam is None:
         return state.with_cuts(cells_a, bits_a)
     n_le = len(tab.local_edges)
-    la = np.asarray(lam, dtype=np.float64)
+    la = real_values(lam, "lam")
     if la.shape != (len(cells_a), n_le):
         raise CutError(f"lam must have shape ({len(cells_a)}, {n_le}), got {la.shape}")
     given = ~np.isnan(la)
@@ -433,7 +476,7 @@ def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = 
             if ind.shape != (parent.num_vertices,):
                 raise CutError("an indelible mask needs one flag per parent vertex")
             ind = np.flatnonzero(ind)
-        ind = ind.astype(np.int64).ravel()
+        ind = integer_ids(ind, "indelible").ravel()
         if ((ind < 0) | (ind >= parent.num_vertices)).any():
             bad = ind[(ind < 0) | (ind >= parent.num_vertices)][0]
             raise CutError(f"indelible node {int(bad)} out of range")

@@ -310,6 +310,10 @@ def material_surface(topo: SimTopology) -> MaterialSurface:
         The surface with its map ``W`` (see :class:`MaterialSurface`). Cost: the
         boundary faces of the parent plus the faces of cut cells.
     """
+    if not isinstance(topo, SimTopology):
+        raise TypeError(
+            f"material_surface needs a SimTopology (from build_topology), got {type(topo).__name__}"
+        )
     parent = topo.parent
     state = topo.state
     tab = parent.tables
