@@ -6,8 +6,9 @@ cancellation"). For triangles in 2D the surface is made of boundary segments; fo
 shells (triangles in 3D) it is the material sub-triangles themselves, quads split in
 two.
 
-Surface vertices are real nodes, embedded nodes and, for quad cuts, the centre of
-the cut quad; never virtual nodes. Each is a fixed linear combination of sim node
+Surface vertices are real nodes (every node that holds corner material is real, see
+:func:`~vnode_dolfinx.core.build_topology`), embedded nodes and, for quad cuts, the
+centre of the cut quad; never virtual nodes. Each is a fixed linear combination of sim node
 positions, so one sparse matrix ``W`` of shape ``(num_surface_vertices, num_nodes)``
 gives surface positions and velocities, ``x_surf = W @ x_sim`` (DESIGN.md section 4).
 
@@ -138,10 +139,55 @@ class MaterialSurface:
         )
 
     def nonmanifold_edges(self) -> npt.NDArray[np.int64]:
-        """``(m, 2)`` edges used by more than two triangles (pinches where a partial
-        crack's two faces share all their nodes; see docs/architecture.md)."""
+        """``(m, 2)`` sorted surface-vertex pairs of edges used by more than two
+        triangles (for 2D segment surfaces: ``(m, 1)`` vertices used by more than two
+        segments). Where the cuts pinch the material along an edge (a partial
+        crack's two faces sharing all their nodes, or two cuts snapping to one
+        embedded node, see docs/cutting.md), the surface is not edge-manifold there,
+        and this says where."""
         e, c = self.edge_use()
         return e[c > 2]
+
+    def pinched_vertices(self) -> npt.NDArray[np.int64]:
+        """``(m,)`` surface vertices where the surface is not vertex-manifold: the
+        triangles around the vertex form more than one fan (sequence of triangles
+        sharing edges at the vertex), so the material touches itself at a point.
+        For 2D segment surfaces, the vertices of :meth:`nonmanifold_edges`.
+
+        Cost: linear in the number of faces (one connected-components pass).
+        """
+        f = self.faces
+        if f.shape[1] == 2:
+            return self.nonmanifold_edges()[:, 0]
+        nf = len(f)
+        if nf == 0:
+            return np.zeros(0, dtype=np.int64)
+        # corner c = 3 * face + position; the edge (i, i + 1) of a face joins the
+        # corners at both of its ends with those of every face that uses the edge
+        pos = np.array([[0, 1], [1, 2], [2, 0]])
+        fe = np.repeat(np.arange(nf), 3)
+        pa, pb = np.tile(pos[:, 0], nf), np.tile(pos[:, 1], nf)
+        va, vb = f[fe, pa], f[fe, pb]
+        lo = np.minimum(va, vb)
+        hi = np.maximum(va, vb)
+        _, eid = np.unique(np.column_stack([lo, hi]), axis=0, return_inverse=True)
+        eid = eid.ravel()
+        # corner of the lower and of the higher vertex of each (face, edge)
+        c_lo = 3 * fe + np.where(va == lo, pa, pb)
+        c_hi = 3 * fe + np.where(va == lo, pb, pa)
+        first = np.full(eid.max() + 1, -1, dtype=np.int64)
+        order = np.argsort(eid, kind="stable")
+        starts = np.r_[True, eid[order][1:] != eid[order][:-1]]
+        first[eid[order][starts]] = order[starts]
+        anchor = first[eid]
+        rows = np.concatenate([c_lo, c_hi])
+        cols = np.concatenate([c_lo[anchor], c_hi[anchor]])
+        g = sp.coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(3 * nf, 3 * nf))
+        _, lab = connected_components(g.tocsr(), directed=False)
+        vert = f.ravel()
+        pairs = np.unique(np.column_stack([vert, lab]), axis=0)
+        v, nfan = np.unique(pairs[:, 0], return_counts=True)
+        return v[nfan > 1].astype(np.int64)
 
     def components(self) -> tuple[int, npt.NDArray[np.int64]]:
         """Connected components of the surface: count and ``(num_faces,)`` labels."""
