@@ -13,10 +13,12 @@ from vnode_dolfinx.core import (
     MeshError,
     ParentMesh,
     build_topology,
+    cut_blade,
     cut_cells_with_planes,
     cut_elements,
     cut_level_set,
     cut_plane,
+    material_surface,
     sculpt,
 )
 from vnode_dolfinx.core.meshgen import box_tetrahedra
@@ -146,3 +148,75 @@ def test_bad_blades():
         Blade(np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]))
     with pytest.raises(CutError, match="out of range"):
         Blade(np.zeros((3, 3)), np.array([[0, 1, 3]]))
+
+
+N = np.array([1.0, 0.3, 0.2])
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e-30, 1.0, 1e30, 1e200])
+def test_plane_normals_of_any_finite_scale_cut_alike(state, scale):
+    s0 = CutState.empty(state.parent)
+    c = state.parent.x[state.parent.cells[[5]]].mean(axis=1)
+    for cut in (
+        lambda n: cut_plane(s0, [0.4, 0.5, 0.5], n),
+        lambda n: cut_cells_with_planes(s0, [5], c, [n]),
+    ):
+        ref, scaled = cut(N), cut(N * scale)
+        assert len(ref.cut_cells) > 0
+        assert np.array_equal(scaled.mask, ref.mask)
+        np.testing.assert_allclose(scaled.lam, ref.lam, rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda s: cut_cells_with_planes(s, [3.7], [[0.5] * 3], [N]), "cells .* 3.7"),
+        (lambda s: cut_cells_with_planes(s, [True], [[0.5] * 3], [N]), "cells .* booleans"),
+        (lambda s: cut_elements(s, [3.9], [1]), "cells .* 3.9"),
+        (lambda s: cut_elements(s, [3], [1.5]), "cut_bits .* 1.5"),
+        (lambda s: s.with_cuts([0], [True]), "bits .* booleans"),
+        (lambda s: sculpt(s, lambda x: x[:, 0] - 0.5, indelible=[2.5]), "indelible .* 2.5"),
+        (lambda s: cut_plane(s, [0.5] * 3, [np.inf, 0, 0]), "normal must be finite"),
+        (lambda s: cut_plane(s, [0.5, np.nan, 0.5], N), "point must be finite"),
+        (lambda s: cut_plane(s, [0.5] * 3, N + 1j), "normal must hold real numbers"),
+        (
+            lambda s: cut_level_set(s, np.zeros((s.parent.num_vertices // 2, 2))),
+            r"one value per parent vertex, shape \(64,\), got shape \(32, 2\)",
+        ),
+        (lambda s: cut_level_set(s, s.parent.x[:, 0] - 0.5 + 1j), "phi must hold real numbers"),
+        (lambda s: cut_level_set(s, lambda x: x[:, :2]), "one value per parent vertex"),
+        (lambda s: cut_cells_with_planes(s, [5], [[0.5] * 3], [N, N]), "must have shape"),
+    ],
+)
+def test_non_integer_ids_and_malformed_values_raise(state, call, match):
+    snap = _snapshot(state)
+    with pytest.raises(CutError, match=match):
+        call(state)
+    _unchanged(state, snap)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda s: cut_blade(s, np.zeros((3, 3))), "blade must be a Blade"),
+        (lambda s: cut_blade(s, None), "blade must be a Blade"),
+        (lambda s: build_topology(s, previous="x"), "previous must be a SimTopology"),
+        (lambda s: material_surface(s), "needs a SimTopology"),
+        (lambda s: cut_plane("state", [0.5] * 3, N), "state must be a CutState"),
+        (lambda s: build_topology(None), "state must be a CutState"),
+    ],
+)
+def test_wrong_types_raise_type_errors_naming_the_argument(state, call, match):
+    with pytest.raises(TypeError, match=match):
+        call(state)
+
+
+@pytest.mark.parametrize("tol", [-1.0, np.nan, np.inf, "1e-12"])
+def test_bad_degenerate_tolerance_is_rejected(tol):
+    with pytest.raises(MeshError, match="degenerate_tol must be a finite number >= 0"):
+        ParentMesh.from_arrays(TET, [[0, 1, 2, 3]], degenerate_tol=tol)
+
+
+def test_boolean_cells_are_rejected():
+    with pytest.raises(MeshError, match="integer vertex ids"):
+        ParentMesh.from_arrays(TET, np.ones((1, 4), dtype=bool))

@@ -332,7 +332,9 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
         raise TypeError(f"state must be a CutState, got {type(state).__name__}")
     if previous is not None:
         if not isinstance(previous, SimTopology):
-            raise CutError(f"previous must be a SimTopology or None, got {type(previous).__name__}")
+            raise TypeError(
+                f"previous must be a SimTopology or None, got {type(previous).__name__}"
+            )
         _check_previous(state, previous)
     parent = state.parent
     region = _cut_region(state)
