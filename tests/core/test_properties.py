@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from vnode_dolfinx.core import (
@@ -364,3 +364,160 @@ def test_blade_through_vertices_edges_and_faces_cuts_like_a_plane(name):
             np.sort(by_blade.fragment_volumes()), np.sort(by_plane.fragment_volumes()), atol=1e-9
         )
         check_valid(by_blade)
+
+
+# ------------------------------------------------ random cut sequences (issue 15)
+SEQ_MESHES = {
+    "tet": lambda: ParentMesh.from_arrays(*box_tetrahedra(2)),
+    "tri": lambda: ParentMesh.from_arrays(*rectangle_triangles(4)),
+}
+_seq_cache: dict[str, ParentMesh] = {}
+
+
+def seq_mesh(name: str) -> ParentMesh:
+    if name not in _seq_cache:
+        _seq_cache[name] = SEQ_MESHES[name]()
+    return _seq_cache[name]
+
+
+def _anchor(parent: ParentMesh, kind: int, i: int, offset) -> np.ndarray:
+    """A point of a plane: a vertex, an edge midpoint, a cell centroid or a free point."""
+    if kind == 0:
+        return parent.x[i % parent.num_vertices]
+    if kind == 1:
+        return parent.x[parent.edges[i % parent.num_edges]].mean(axis=0)
+    if kind == 2:
+        return parent.x[parent.cells[i % parent.num_cells]].mean(axis=0)
+    return np.full(parent.gdim, 0.5) + np.asarray(offset[: parent.gdim])
+
+
+small = st.floats(-0.3, 0.3, allow_nan=False)
+cut_ops = st.one_of(
+    st.tuples(
+        st.just("plane"),
+        st.integers(0, 3),
+        st.integers(0, 10**6),
+        st.tuples(small, small, small),
+        normals,
+    ),
+    st.tuples(st.just("sphere"), st.tuples(small, small, small), st.floats(0.1, 0.6)),
+    st.tuples(
+        st.just("sculpt"),
+        st.tuples(small, small, small),
+        st.floats(0.3, 0.9),
+        st.lists(st.integers(0, 10**6), max_size=3),
+    ),
+)
+sequences = st.lists(cut_ops, min_size=1, max_size=4)
+
+
+def _apply_op(state: CutState, op) -> tuple[CutState, bool]:
+    """Apply one random cut; returns the new state and whether material was removed."""
+    parent = state.parent
+    g = parent.gdim
+    if op[0] == "plane":
+        _, kind, i, offset, normal = op
+        n = np.asarray(normal[:g], dtype=float)
+        if np.abs(n).max() < 1e-3:
+            n = np.eye(g)[0]
+        return cut_plane(state, _anchor(parent, kind, i, offset), n), False
+    centre = np.full(g, 0.5) + np.asarray(op[1][:g])
+    radius = op[2]
+
+    def phi(x):
+        return np.linalg.norm(x - centre, axis=1) - radius
+
+    if op[0] == "sphere":
+        return cut_level_set(state, phi), False
+    keep = np.asarray(op[3], dtype=np.int64) % parent.num_vertices
+    return sculpt(state, phi, indelible=keep), True
+
+
+def check_step(new, old, removed: bool) -> None:
+    """The guarantees of docs/cutting.md ("What is guaranteed") for one cut step."""
+    tab = new.parent.tables
+    vf = new.volume_fraction
+    assert np.all(vf > 0) and np.all(vf <= 1)
+    # per replica, by volume: an old replica's material is the sum of its new ones'
+    moved = np.bincount(new.cell_old, weights=new.material_volume, minlength=old.num_replicas)
+    scale = old.parent.volume[old.cell_parent]
+    if removed:
+        assert np.all(moved <= old.material_volume + 1e-12 * scale)
+    else:
+        np.testing.assert_array_less(np.abs(moved - old.material_volume), 1e-12 * scale + 1e-300)
+    # corner material is held by real nodes only; every fragment has one
+    corner = (new.cell_material[:, None] >> np.arange(tab.k)) & 1 == 1
+    assert new.node_is_real[new.cells[corner]].all()
+    s = material_surface(new)
+    vn = s.vertex_node[s.vertex_node >= 0]
+    assert new.node_is_real[vn].all()
+    if new.num_replicas:
+        has_real = np.bincount(
+            new.fragment,
+            weights=new.node_is_real[new.cells].any(axis=1),
+            minlength=new.num_fragments,
+        )
+        assert np.all(has_real > 0)
+    assert s.is_closed()
+    if new.parent.k == 4:
+        # a closed orientable 2-manifold has an even Euler characteristic; where a
+        # fragment's surface does not, the surface reports where it is pinched
+        flagged = np.zeros(s.num_vertices, dtype=bool)
+        flagged[s.pinched_vertices()] = True
+        flagged[s.nonmanifold_edges().ravel()] = True
+        for frag in range(new.num_fragments):
+            f = s.faces[s.face_fragment == frag]
+            if len(f) and s.euler_characteristic(f) % 2:
+                assert flagged[f.ravel()].any()
+
+
+def _run_sequence(name: str, ops) -> None:
+    parent = seq_mesh(name)
+    state = CutState.empty(parent)
+    topo = build_topology(state)
+    for op in ops:
+        state, removed = _apply_op(state, op)
+        new = build_topology(state, previous=topo)
+        check_step(new, topo, removed)
+        topo = new
+
+
+@pytest.mark.parametrize("name, examples", [("tet", 200), ("tri", 100)])
+def test_random_cut_sequences_conserve_every_replica(name, examples):
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(ops=sequences)
+    def run(ops):
+        _run_sequence(name, ops)
+
+    run()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("chunk", range(6))
+@pytest.mark.parametrize("name, examples", [("tet", 600), ("tri", 300)])
+def test_many_random_cut_sequences_conserve_every_replica(name, examples, chunk):
+    """Several thousand sequences in all (6 chunks of different seeds, each well
+    within the per-test timeout)."""
+
+    @seed(1000 + chunk)
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+    @given(ops=sequences)
+    def run(ops):
+        _run_sequence(name, ops)
+
+    run()
+
+
+@pytest.mark.parametrize("name", ["tet", "tri"])
+@SETTINGS
+@given(op=cut_ops.filter(lambda o: o[0] == "plane"))
+def test_one_complete_plane_cut_is_vertex_and_edge_manifold(name, op):
+    parent = seq_mesh(name)
+    state, _ = _apply_op(CutState.empty(parent), op)
+    s = material_surface(build_topology(state))
+    assert len(s.pinched_vertices()) == 0 and len(s.nonmanifold_edges()) == 0
