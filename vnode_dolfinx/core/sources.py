@@ -54,8 +54,7 @@ def nodal_values(state: CutState, phi: LevelSet, name: str = "phi") -> npt.NDArr
     n = x.shape[0]
     if vals.shape not in ((n,), (n, 1)):
         raise CutError(
-            f"{name} must have one value per parent vertex, shape ({n},), got "
-            f"shape {vals.shape}"
+            f"{name} must have one value per parent vertex, shape ({n},), got shape {vals.shape}"
         )
     vals = vals.reshape(n)
     bad = ~np.isfinite(vals)
