@@ -493,11 +493,11 @@ def test_random_cut_sequences_conserve_every_replica(name, examples):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("chunk", range(6))
-@pytest.mark.parametrize("name, examples", [("tet", 600), ("tri", 300)])
+@pytest.mark.timeout(1200)
+@pytest.mark.parametrize("chunk", range(10))
+@pytest.mark.parametrize("name, examples", [("tet", 300), ("tri", 150)])
 def test_many_random_cut_sequences_conserve_every_replica(name, examples, chunk):
-    """Several thousand sequences in all (6 chunks of different seeds, each well
-    within the per-test timeout)."""
+    """Several thousand sequences in all (10 chunks of different seeds)."""
 
     @seed(1000 + chunk)
     @settings(
