@@ -180,7 +180,10 @@ def test_one_complete_plane_gives_a_vertex_and_edge_manifold_surface(point, norm
 
 
 def test_non_manifold_edge_of_two_plane_cuts_on_an_unstructured_mesh_is_reported():
-    pytest.importorskip("gmsh")
+    """With gmsh 4.8 (Debian) this mesh and these planes give an edge used by four
+    triangles; other gmsh versions mesh differently, so only the reports are checked
+    against the brute force there."""
+    gmsh = pytest.importorskip("gmsh")
     from vnode_dolfinx.core.meshgen import gmsh_box
 
     x, c = gmsh_box(0.3, seed=1)
@@ -201,6 +204,7 @@ def test_non_manifold_edge_of_two_plane_cuts_on_an_unstructured_mesh_is_reported
     surf = material_surface(build_topology(s))
     assert surf.is_closed()
     e, count = surf.edge_use()
-    assert len(surf.nonmanifold_edges()) > 0
+    if gmsh.__version__.startswith("4.8."):
+        assert len(surf.nonmanifold_edges()) > 0
     assert np.array_equal(surf.nonmanifold_edges(), e[count > 2])
     check_pinches_reported(surf)

@@ -299,7 +299,7 @@ def integer_ids(values: npt.ArrayLike, name: str) -> npt.NDArray[np.int64]:
     if a.dtype.kind == "f":
         bad = ~np.isfinite(a) | (a != np.round(a))
         if bad.any():
-            raise CutError(f"{name} must hold integer ids, got {a[bad].ravel()[0]!r}")
+            raise CutError(f"{name} must hold integer ids, got {a[bad].ravel()[0].item()!r}")
         return a.astype(np.int64)
     first = a.ravel()[0] if a.size else None
     raise CutError(f"{name} must hold integer ids, got {first!r} ({a.dtype})")
