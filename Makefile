@@ -4,7 +4,7 @@
 #   make test         set up if needed, the whole suite serially and under mpirun
 #   make test-latest  the same on dolfinx 0.11 (PyPI wheel, Python 3.12 venv)
 #   make bench        every benchmarks/bench_*.py, one JSON each in out/bench/
-#   make lint         ruff check and ruff format --check (make format: fix both)
+#   make lint         ruff check, ruff format --check (make format: fix both), import rules
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 
@@ -63,6 +63,7 @@ $(VENV)/bin/ruff: | setup
 lint: $(VENV)/bin/ruff
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(PY) scripts/check_architecture.py
 
 format: $(VENV)/bin/ruff
 	$(VENV)/bin/ruff check --fix .
