@@ -40,6 +40,8 @@ import dolfinx.la
 import dolfinx.mesh
 import ufl
 
+from ._mpi import merge_rank_lists, sharing_ranks, symmetric_ghost_ranks
+
 __all__ = [
     "DOLFINX_VERSION",
     "ScalarType",
@@ -91,9 +93,12 @@ def version_tuple(version: str) -> tuple[int, int, int]:
 #: dolfinx version as ``(major, minor, patch)``, e.g. ``(0, 5, 2)`` or ``(0, 11, 0)``.
 DOLFINX_VERSION: tuple[int, int, int] = version_tuple(dolfinx.__version__)
 
-_V06 = DOLFINX_VERSION >= (0, 6, 0)
-_V08 = DOLFINX_VERSION >= (0, 8, 0)
+#: The two supported stacks: 0.5.x (Debian 12) and 0.10 or later (PyPI, 0.11 tested).
 _V010 = DOLFINX_VERSION >= (0, 10, 0)
+if (0, 6, 0) <= DOLFINX_VERSION < (0, 10, 0):
+    raise ImportError(
+        f"vnode_dolfinx supports dolfinx 0.5 and 0.10 or later, not {dolfinx.__version__}"
+    )
 
 #: PETSc scalar type used for all forms and functions (``float64`` on both stacks here).
 ScalarType: type = (
@@ -156,11 +161,9 @@ def coordinate_element(cell_name: str, gdim: int) -> ufl.Mesh:
     Returns:
         A :class:`ufl.Mesh` to pass to :func:`dolfinx.mesh.create_mesh`.
     """
-    if _V08:
-        import basix.ufl
-
-        element = basix.ufl.element("Lagrange", cell_name, 1, shape=(gdim,))
-        return ufl.Mesh(element)
+    if _V010:
+        basix_ufl = importlib.import_module("basix.ufl")  # no basix.ufl in basix 0.5
+        return ufl.Mesh(basix_ufl.element("Lagrange", cell_name, 1, shape=(gdim,)))
     cell = ufl.Cell(cell_name, geometric_dimension=gdim)
     return ufl.Mesh(ufl.VectorElement("Lagrange", cell, 1))
 
@@ -191,8 +194,6 @@ def cell_partitioner(mode: str | dolfinx.mesh.GhostMode = "none") -> Callable:
     gm = ghost_mode(mode)
     if _V010:
         return dolfinx.mesh.create_cell_partitioner(gm, 2)
-    if _V06:
-        return dolfinx.mesh.create_cell_partitioner(gm)
     # 0.5.2: the ghost mode is a create_mesh argument, not a property of the partitioner.
     return dolfinx.cpp.mesh.create_cell_partitioner()
 
@@ -230,139 +231,6 @@ def _destinations(
     data[is_owner] = rank
     data[~is_owner] = ghost_ranks[ghost_offsets[0] : ghost_offsets[-1]]
     return _adjacency_int32(data, offsets.astype(np.int32))
-
-
-def _sharing_ranks(
-    comm: MPI.Comm, cells: npt.NDArray[np.int64]
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
-    """Other ranks whose cells use a node of each local cell (collective rendezvous).
-
-    Args:
-        comm: Communicator.
-        cells: Shape ``(num_local_cells, nodes_per_cell)``, global node indices.
-
-    Returns:
-        CSR ``(offsets (num_local_cells + 1,), ranks)``, each cell's ranks sorted and
-        without this rank.
-    """
-    rank, size = comm.rank, comm.size
-    used = np.unique(cells)
-    num_nodes = comm.allreduce(int(used[-1]) + 1 if used.size else 0, op=MPI.MAX)
-    # Rendezvous rank of node n: n * size // num_nodes.
-    post = (used * size) // max(num_nodes, 1)
-    received = comm.alltoall([used[post == r] for r in range(size)])
-    src = np.concatenate([np.full(len(a), r, dtype=np.int32) for r, a in enumerate(received)])
-    nodes = np.concatenate(received) if received else np.empty(0, dtype=np.int64)
-    order = np.lexsort((src, nodes))
-    nodes, src = nodes[order], src[order]
-    # For every entry (node, rank r) of a shared node, the other ranks holding it,
-    # sent back to r as (node, other rank) pairs.
-    nodes = np.append(nodes, -1)  # sentinel: the last group ends before it
-    src = np.append(src, -1)
-    starts = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1]])
-    counts = np.diff(starts)
-    starts = starts[:-1]
-    group = np.repeat(np.arange(len(starts)), counts)
-    cnt = counts[group]
-    sel = np.flatnonzero(cnt > 1)
-    i_idx = np.repeat(sel, cnt[sel])
-    block = np.repeat(np.cumsum(cnt[sel]) - cnt[sel], cnt[sel])
-    j_idx = starts[group[i_idx]] + (np.arange(len(i_idx)) - block)
-    keep = i_idx != j_idx
-    i_idx, j_idx = i_idx[keep], j_idx[keep]
-    dest = src[i_idx]
-    payload = np.column_stack([nodes[i_idx], src[j_idx].astype(np.int64)])
-    order = np.argsort(dest, kind="stable")
-    split = np.searchsorted(dest[order], np.arange(size + 1))
-    replies = [payload[order[split[r] : split[r + 1]]] for r in range(size)]
-    back = comm.alltoall(replies)
-    pairs = np.concatenate(back) if back else np.empty((0, 2), dtype=np.int64)
-    pairs = np.unique(pairs, axis=0)  # (node, other rank)
-    # Cells: union over their nodes.
-    num_cells, npc = cells.shape
-    flat = cells.ravel()
-    pos = np.searchsorted(pairs[:, 0], flat, side="left")
-    end = np.searchsorted(pairs[:, 0], flat, side="right")
-    reps = end - pos
-    cell_of = np.repeat(np.repeat(np.arange(num_cells), npc), reps)
-    idx = np.repeat(pos - (np.cumsum(reps) - reps), reps) + np.arange(reps.sum())
-    cr = (
-        np.unique(np.column_stack([cell_of, pairs[idx, 1]]), axis=0)
-        if reps.sum()
-        else (np.empty((0, 2), dtype=np.int64))
-    )
-    cr = cr[cr[:, 1] != rank]
-    offsets = np.zeros(num_cells + 1, dtype=np.int64)
-    np.add.at(offsets, cr[:, 0] + 1, 1)
-    return np.cumsum(offsets), cr[:, 1].astype(np.int32)
-
-
-def _merge_ranks(
-    rank: int,
-    num_cells: int,
-    off_a: npt.NDArray[np.integer] | None,
-    ranks_a: npt.NDArray[np.integer] | None,
-    off_b: npt.NDArray[np.integer],
-    ranks_b: npt.NDArray[np.integer],
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32]]:
-    """Per-cell union of two CSR rank lists (first list's order kept, no duplicates)."""
-    pieces = []
-    for k, (off, rk) in enumerate(((off_a, ranks_a), (off_b, ranks_b))):
-        if off is None or rk is None:
-            continue
-        off = np.asarray(off, dtype=np.int64)
-        rk = np.asarray(rk, dtype=np.int64)[off[0] : off[-1]]
-        cell = np.repeat(np.arange(num_cells), np.diff(off))
-        pieces.append(np.column_stack([cell, np.full(len(rk), k), np.arange(len(rk)), rk]))
-    if not pieces:
-        return np.zeros(num_cells + 1, dtype=np.int64), np.empty(0, dtype=np.int32)
-    allr = np.concatenate(pieces)
-    allr = allr[allr[:, 3] != rank]
-    allr = allr[np.lexsort((allr[:, 2], allr[:, 1], allr[:, 0]))]
-    _, first = np.unique(allr[:, [0, 3]], axis=0, return_index=True)
-    allr = allr[np.sort(first)]
-    offsets = np.zeros(num_cells + 1, dtype=np.int64)
-    np.add.at(offsets, allr[:, 0] + 1, 1)
-    return np.cumsum(offsets), allr[:, 3].astype(np.int32)
-
-
-def _symmetric_ghosts(
-    comm: MPI.Comm,
-    num_cells: int,
-    ghost_offsets: npt.NDArray[np.integer] | None,
-    ghost_ranks: npt.NDArray[np.integer] | None,
-) -> tuple[npt.NDArray[np.int64] | None, npt.NDArray[np.int32] | None]:
-    """Make the rank-to-rank ghost pattern symmetric (dolfinx 0.5.2 only; collective).
-
-    dolfinx 0.5.2 was seen to hang in ``graph::build::compute_ghost_indices`` under
-    ``mpirun -n 3`` when rank a sends ghost cells to rank b but b sends none to a.
-    For every such pair, b also sends its first cell to a as a ghost.
-    """
-    if ghost_offsets is None or ghost_ranks is None:
-        sends: set[int] = set()
-    else:
-        ghost_offsets = np.asarray(ghost_offsets, dtype=np.int64)
-        ghost_ranks = np.asarray(ghost_ranks, dtype=np.int32)
-        sends = set(np.unique(ghost_ranks[ghost_offsets[0] : ghost_offsets[-1]]).tolist())
-    everyone = comm.allgather(sends)
-    missing = sorted(
-        a
-        for a, targets in enumerate(everyone)
-        if comm.rank in targets and a not in sends and a != comm.rank
-    )
-    if not missing:
-        return ghost_offsets, ghost_ranks
-    if num_cells == 0:
-        return ghost_offsets, ghost_ranks  # nothing to send (no cells on this rank)
-    if ghost_offsets is None or ghost_ranks is None:
-        ghost_offsets = np.zeros(num_cells + 1, dtype=np.int64)
-        ghost_ranks = np.empty(0, dtype=np.int32)
-    first = ghost_ranks[ghost_offsets[0] : ghost_offsets[1]]
-    rest = ghost_ranks[ghost_offsets[1] : ghost_offsets[-1]]
-    new_ranks = np.concatenate([first, np.asarray(missing, dtype=np.int32), rest])
-    new_offsets = ghost_offsets - ghost_offsets[0]
-    new_offsets[1:] += len(missing)
-    return new_offsets, new_ranks
 
 
 def keep_in_place_partitioner(
@@ -408,23 +276,16 @@ def keep_in_place_partitioner(
 
         return partition
 
-    if _V06:  # pragma: no cover - not one of the stacks tested here
-
-        def partition(comm, nparts, tdim, cells):
-            return _destinations(comm.rank, cells.num_nodes, ghost_offsets, ghost_ranks)
-
-        return partition
-
     def partition(comm, nparts, tdim, cells, ghost_mode):  # 0.5.2
         num_cells = cells.num_nodes
         offsets, ranks = ghost_offsets, ghost_ranks
         if comm.size > 1:
             flat = np.asarray(cells.array, dtype=np.int64)
             nodes = flat.reshape(num_cells, -1) if num_cells else flat.reshape(0, 0)
-            offsets, ranks = _merge_ranks(
-                comm.rank, num_cells, offsets, ranks, *_sharing_ranks(comm, nodes)
+            offsets, ranks = merge_rank_lists(
+                comm.rank, num_cells, offsets, ranks, *sharing_ranks(comm, nodes)
             )
-        offsets, ranks = _symmetric_ghosts(comm, num_cells, offsets, ranks)
+        offsets, ranks = symmetric_ghost_ranks(comm, num_cells, offsets, ranks)
         return _destinations(comm.rank, num_cells, offsets, ranks)
 
     return partition
@@ -475,8 +336,6 @@ def create_mesh(
         partitioner = cell_partitioner(ghost)
     if _V010:
         return dolfinx.mesh.create_mesh(comm, cells, domain, x, partitioner)
-    if _V06:  # pragma: no cover
-        return dolfinx.mesh.create_mesh(comm, cells, x, domain, partitioner)
     return dolfinx.mesh.create_mesh(
         comm, cells, x, domain, ghost_mode=ghost_mode(ghost), partitioner=partitioner
     )
