@@ -215,7 +215,9 @@ def type_checking_lines(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, ast.If):
             t = node.test
-            name = t.id if isinstance(t, ast.Name) else t.attr if isinstance(t, ast.Attribute) else ""
+            name = (
+                t.id if isinstance(t, ast.Name) else t.attr if isinstance(t, ast.Attribute) else ""
+            )
             if name == "TYPE_CHECKING":
                 for sub in node.body:
                     for n in ast.walk(sub):
@@ -272,7 +274,7 @@ class Scanner(ast.NodeVisitor):
             )
 
     # -- visitors -----------------------------------------------------------------
-    def visit_FunctionDef(self, node):  # noqa: N802
+    def visit_FunctionDef(self, node):
         for d in node.decorator_list:
             self.visit(d)
         self.depth += 1
@@ -280,14 +282,14 @@ class Scanner(ast.NodeVisitor):
             self.visit(stmt)
         self.depth -= 1
 
-    visit_AsyncFunctionDef = visit_FunctionDef  # noqa: N815
+    visit_AsyncFunctionDef = visit_FunctionDef
 
-    def visit_Lambda(self, node):  # noqa: N802
+    def visit_Lambda(self, node):
         self.depth += 1
         self.generic_visit(node)
         self.depth -= 1
 
-    def visit_Import(self, node):  # noqa: N802
+    def visit_Import(self, node):
         self.in_function(node, f"import {', '.join(a.name for a in node.names)}")
         for alias in node.names:
             name = alias.name
@@ -301,7 +303,7 @@ class Scanner(ast.NodeVisitor):
             else:
                 self.third(node, name)
 
-    def visit_ImportFrom(self, node):  # noqa: N802
+    def visit_ImportFrom(self, node):
         if self.mod is not None:
             base = resolve_from(node, self.mod.name, self.mod.is_package)
         else:
@@ -330,7 +332,7 @@ class Scanner(ast.NodeVisitor):
                     self.add(node, "private", f"imports private name {alias.name} from {base}")
                 self.edge(node, base)
 
-    def visit_Attribute(self, node):  # noqa: N802
+    def visit_Attribute(self, node):
         chain = []
         cur = node
         while isinstance(cur, ast.Attribute):
@@ -351,11 +353,9 @@ class Scanner(ast.NodeVisitor):
             return  # the whole chain is handled
         self.generic_visit(node)
 
-    def visit_Call(self, node):  # noqa: N802
+    def visit_Call(self, node):
         f = node.func
-        name = (
-            f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
-        )
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
         if name in ("import_module", "__import__") and self.mod is not None:
             if self.mod.name not in DYNAMIC_IMPORTS:
                 self.add(
@@ -389,9 +389,7 @@ def check_tiers(mods: dict[str, Module], rel) -> list[Violation]:
         tm = tier(m.name)
         if tm is None:
             out.append(
-                Violation(
-                    rel(m.path), 1, "tier", f"{m.name} has no tier (add it to the tables)"
-                )
+                Violation(rel(m.path), 1, "tier", f"{m.name} has no tier (add it to the tables)")
             )
             continue
         for line, target, _tc in m.edges:

@@ -52,6 +52,8 @@ __all__ = [
     "brute_force_candidates",
     "brute_force_overlaps",
     "candidates",
+    "check_faces",
+    "check_positions",
     "surface_edges",
     "swept_aabbs",
 ]
@@ -87,7 +89,23 @@ class Candidates(NamedTuple):
     edges: npt.NDArray[np.int64]
 
 
-def _check_positions(x0: npt.ArrayLike, x1: npt.ArrayLike | None, name: str):
+def check_positions(
+    x0: npt.ArrayLike, x1: npt.ArrayLike | None, name: str
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Check the vertex positions of a (moving) surface.
+
+    Args:
+        x0: ``(num_vertices, 3)`` positions at the start of the step.
+        x1: The same shape at the end of the step, or None (a static surface).
+        name: The calling function, for the messages.
+
+    Returns:
+        ``(x0, x1)`` as float64 arrays (``x1`` is ``x0`` if it was None).
+
+    Raises:
+        ValueError: naming ``name`` and the first vertex with a NaN or infinite
+            coordinate, or the wrong shape.
+    """
     a = np.asarray(x0, dtype=np.float64)
     b = a if x1 is None else np.asarray(x1, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 3:
@@ -104,7 +122,21 @@ def _check_positions(x0: npt.ArrayLike, x1: npt.ArrayLike | None, name: str):
     return a, b
 
 
-def _check_faces(faces: npt.ArrayLike, num_vertices: int, name: str) -> npt.NDArray[np.int64]:
+def check_faces(faces: npt.ArrayLike, num_vertices: int, name: str) -> npt.NDArray[np.int64]:
+    """Check the triangles of a surface.
+
+    Args:
+        faces: ``(num_faces, 3)`` vertex indices (an empty array for no faces).
+        num_vertices: Number of vertices the indices refer to.
+        name: The calling function, for the messages.
+
+    Returns:
+        ``(num_faces, 3)`` int64 faces.
+
+    Raises:
+        ValueError: naming ``name`` and the first face with an index outside
+            ``[0, num_vertices)`` or a repeated vertex, or the wrong shape or dtype.
+    """
     f = np.asarray(faces)
     if f.size == 0:
         return np.zeros((0, 3), dtype=np.int64)
@@ -787,8 +819,8 @@ def candidates(
     Raises:
         ValueError: On wrong shapes, NaN positions or out-of-range face indices.
     """
-    a, b = _check_positions(x0, x1, "candidates")
-    f = _check_faces(faces, a.shape[0], "candidates")
+    a, b = check_positions(x0, x1, "candidates")
+    f = check_faces(faces, a.shape[0], "candidates")
     if edges is None:
         e = surface_edges(f)
     else:
@@ -854,8 +886,8 @@ def brute_force_candidates(
     Returns:
         The same candidates as :func:`candidates`.
     """
-    a, b = _check_positions(x0, x1, "brute_force_candidates")
-    f = _check_faces(faces, a.shape[0], "brute_force_candidates")
+    a, b = check_positions(x0, x1, "brute_force_candidates")
+    f = check_faces(faces, a.shape[0], "brute_force_candidates")
     e = surface_edges(f)
     lo_v, hi_v = swept_aabbs(a, b, None, inflation)
     lo_f, hi_f = swept_aabbs(a, b, f, inflation)

@@ -57,7 +57,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["CCDResult", "CCDStats", "ccd_stats", "edge_edge", "vertex_face"]
+__all__ = ["CCDResult", "CCDStats", "ccd_stats", "check_queries", "edge_edge", "vertex_face"]
 
 #: Unit roundoff of float64.
 _U = 2.0**-53
@@ -114,9 +114,25 @@ def ccd_stats() -> CCDStats | None:
     return _last_stats
 
 
-def _validate(
+def check_queries(
     x0: npt.ArrayLike, x1: npt.ArrayLike, tolerance: float, min_distance: float, name: str
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Check a batch of CCD queries (as :func:`vertex_face` and :func:`edge_edge` take).
+
+    Args:
+        x0, x1: ``(n, 4, 3)`` the four points of each query at the start and end of
+            the step.
+        tolerance: Root-finding tolerance (finite, >= 0).
+        min_distance: Separation counted as contact (finite, >= 0).
+        name: The calling function, for the messages.
+
+    Returns:
+        ``(x0, x1)`` as float64 arrays.
+
+    Raises:
+        ValueError: naming ``name`` and the first bad query (NaN, infinite or too
+            large coordinates), or a wrong shape or parameter.
+    """
     a = np.asarray(x0, dtype=np.float64)
     b = np.asarray(x1, dtype=np.float64)
     for arr, label in ((a, "x0"), (b, "x1")):
@@ -429,7 +445,7 @@ def _run(
     name: str,
 ) -> CCDResult:
     global _last_stats
-    a, b = _validate(x0, x1, tolerance, min_distance, name)
+    a, b = check_queries(x0, x1, tolerance, min_distance, name)
     if int(max_checks) < 1:
         raise ValueError(f"{name}: max_checks must be >= 1, got {max_checks}")
     if int(boxes_per_round) < 1:

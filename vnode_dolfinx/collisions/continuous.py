@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import ccd
-from .broadphase import Candidates, _check_faces, _check_positions, candidates
+from .broadphase import Candidates, candidates, check_faces, check_positions
 
 __all__ = ["SurfaceCCDResult", "build_queries", "surface_ccd"]
 
@@ -101,8 +101,8 @@ def surface_ccd(
         ValueError: On wrong shapes, NaN positions, bad face indices or negative
             parameters, before any work is done.
     """
-    a, b = _check_positions(x0, x1, "surface_ccd")
-    f = _check_faces(faces, a.shape[0], "surface_ccd")
+    a, b = check_positions(x0, x1, "surface_ccd")
+    f = check_faces(faces, a.shape[0], "surface_ccd")
     if not (np.isfinite(min_distance) and min_distance >= 0.0):
         raise ValueError(f"surface_ccd: min_distance must be finite and >= 0, got {min_distance}")
     if not (np.isfinite(tolerance) and tolerance >= 0.0):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from .broadphase import _check_faces, _check_positions, aabb_overlaps, swept_aabbs
+from .broadphase import aabb_overlaps, check_faces, check_positions, swept_aabbs
 
 __all__ = [
     "orient2d",
@@ -322,8 +322,8 @@ def surface_self_intersections(
     Raises:
         ValueError: On wrong shapes, NaN positions or out-of-range face indices.
     """
-    a, _ = _check_positions(x, None, "surface_self_intersections")
-    f = _check_faces(faces, a.shape[0], "surface_self_intersections")
+    a, _ = check_positions(x, None, "surface_self_intersections")
+    f = check_faces(faces, a.shape[0], "surface_self_intersections")
     active = np.ones(f.shape[0], dtype=bool)
     if ignore is not None:
         ig = np.asarray(ignore)

@@ -38,7 +38,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from .broadphase import _check_faces, surface_edges
+from .broadphase import check_faces, surface_edges
 
 __all__ = [
     "IPCBackend",
@@ -150,7 +150,7 @@ class IPCBackend:
         W = sp.csr_matrix(W, dtype=np.float64)
         if not np.isfinite(W.data).all():
             raise ValueError("IPCBackend: W has NaN or infinite weights")
-        f = _check_faces(faces, W.shape[0], "IPCBackend")
+        f = check_faces(faces, W.shape[0], "IPCBackend")
         self._check_x(rest, "rest_positions_sim")
         ipctk = _ipctk()
         self.W = W
@@ -276,10 +276,10 @@ class IPCBackend:
 
 
 def _run_ipc_ccd(x0, x1, tolerance, max_iterations, vertex_face):
-    from .ccd import CCDResult, _validate
+    from .ccd import CCDResult, check_queries
 
     name = "ipc_vertex_face" if vertex_face else "ipc_edge_edge"
-    a, b = _validate(x0, x1, tolerance, 0.0, name)
+    a, b = check_queries(x0, x1, tolerance, 0.0, name)
     ipctk = _ipctk()
     c = ipctk.TightInclusionCCD(
         tolerance=float(tolerance), max_iterations=int(max_iterations), conservative_rescaling=1.0

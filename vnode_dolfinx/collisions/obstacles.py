@@ -35,6 +35,7 @@ __all__ = [
     "Sphere",
     "ContactResult",
     "contact_response",
+    "contact_response_unchecked",
     "linear_motion",
     "spin_motion",
 ]
@@ -522,7 +523,7 @@ def contact_response(
     v = np.asarray(v, dtype=np.float64)
     if v.shape != x.shape:
         raise ValueError(f"velocities must have the shape of the points {x.shape}, got {v.shape}")
-    return _respond(
+    return contact_response_unchecked(
         obstacle,
         x,
         v,
@@ -536,8 +537,24 @@ def contact_response(
     )
 
 
-def _respond(obstacle, x, v, t, thickness, friction, restitution, iterations, tol_x, tol_v):
-    """:func:`contact_response` on checked arguments (the hot path)."""
+def contact_response_unchecked(
+    obstacle: Obstacle,
+    x: npt.NDArray[np.float64],
+    v: npt.NDArray[np.float64],
+    t: float,
+    thickness: float,
+    friction: float,
+    restitution: float,
+    iterations: int,
+    tol_x: float,
+    tol_v: float,
+) -> ContactResult:
+    """:func:`contact_response` without its argument checks, all arguments positional:
+    the hot path of callers that checked them once (``RigidCollider``).
+
+    ``x``, ``v`` must be ``(n, 3)`` float64 arrays and the scalars valid as
+    :func:`contact_response` requires.
+    """
     phi, n = obstacle._eval(x, t)
     hit = phi < thickness - tol_x
     dx = np.zeros_like(x)

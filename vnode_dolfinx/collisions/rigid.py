@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from vnode_dolfinx.bridge._mpi import raise_gathered
 
-from .obstacles import Obstacle, _respond
+from .obstacles import Obstacle, contact_response_unchecked
 from .surface_map import SurfaceMap
 
 __all__ = ["RigidCollider", "RigidStats"]
@@ -163,7 +163,7 @@ class RigidCollider:
         x0, v0 = x3.copy(), v3.copy()
         hit = np.zeros(len(rows), dtype=bool)
         for o in self.obstacles:
-            res = _respond(
+            res = contact_response_unchecked(
                 o,
                 x3,
                 v3,

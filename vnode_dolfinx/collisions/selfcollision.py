@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from . import ccd
-from .broadphase import _check_faces, _check_positions, candidates
+from .broadphase import candidates, check_faces, check_positions
 from .continuous import SurfaceCCDResult, build_queries
 
 __all__ = [
@@ -50,9 +50,11 @@ __all__ = [
     "apply_impulses",
     "closest_edge_edge",
     "closest_point_triangle",
+    "edge_edge_contacts",
     "proximity_contacts",
     "resolve",
     "rigid_zone_velocities",
+    "vertex_face_contacts",
 ]
 
 
@@ -203,8 +205,22 @@ def closest_edge_edge(
     return best_s, best_t, best
 
 
-def _vf_contacts(vf, faces, x):
-    """Contacts of vertex-face pairs ``(k, 2)`` at positions ``x``."""
+def vertex_face_contacts(
+    vf: npt.NDArray[np.integer], faces: npt.NDArray[np.integer], x: npt.NDArray[np.float64]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Contacts of vertex-face pairs at positions ``x`` (closest points, no checks).
+
+    Args:
+        vf: ``(k, 2)`` pairs (vertex, face), surface numbering.
+        faces: ``(num_faces, 3)`` triangles.
+        x: ``(num_vertices, 3)`` positions.
+
+    Returns:
+        ``idx (k, 4)`` the vertices (the vertex, then the face's three), ``w (k, 4)``
+        weights with ``sum_j w_j x[idx_j]`` the separation vector, ``n (k, 3)`` unit
+        normals from the face to the vertex (the face normal's side when they touch),
+        ``dist (k,)`` distances.
+    """
     idx = np.concatenate((vf[:, :1], faces[vf[:, 1]]), axis=1)
     p, a, b, c = (x[idx[:, j]] for j in range(4))
     bary, _ = closest_point_triangle(p, a, b, c)
@@ -217,8 +233,21 @@ def _vf_contacts(vf, faces, x):
     return idx, w, n, dist
 
 
-def _ee_contacts(ee, edges, x):
-    """Contacts of edge-edge pairs ``(k, 2)`` at positions ``x``."""
+def edge_edge_contacts(
+    ee: npt.NDArray[np.integer], edges: npt.NDArray[np.integer], x: npt.NDArray[np.float64]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Contacts of edge-edge pairs at positions ``x`` (closest points, no checks).
+
+    Args:
+        ee: ``(k, 2)`` pairs of edges (rows of ``edges``).
+        edges: ``(num_edges, 2)`` vertex pairs.
+        x: ``(num_vertices, 3)`` positions.
+
+    Returns:
+        ``idx (k, 4)`` the vertices of both edges, ``w (k, 4)`` weights with
+        ``sum_j w_j x[idx_j]`` the separation vector (first edge minus second),
+        ``n (k, 3)`` unit normals along it, ``dist (k,)`` distances.
+    """
     idx = np.concatenate((edges[ee[:, 0]], edges[ee[:, 1]]), axis=1)
     p0, p1, q0, q1 = (x[idx[:, j]] for j in range(4))
     s, t, _ = closest_edge_edge(p0, p1, q0, q1)
@@ -245,8 +274,8 @@ def proximity_contacts(faces: npt.ArrayLike, x: npt.ArrayLike, thickness: float)
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     x = np.asarray(x, dtype=np.float64)
     cand = candidates(f, x, None, inflation=thickness)
-    i1, w1, n1, d1 = _vf_contacts(cand.vf, f, x)
-    i2, w2, n2, d2 = _ee_contacts(cand.ee, cand.edges, x)
+    i1, w1, n1, d1 = vertex_face_contacts(cand.vf, f, x)
+    i2, w2, n2, d2 = edge_edge_contacts(cand.ee, cand.edges, x)
     k1, k2 = d1 < thickness, d2 < thickness
     return Contacts(
         np.concatenate((i1[k1], i2[k2])),
@@ -417,8 +446,8 @@ def rigid_zone_velocities(
 
 
 def _check(faces, x0, x1, mass, dt, thickness, friction, repulsion, ignore):
-    a, b = _check_positions(x0, x1, "resolve")
-    f = _check_faces(faces, a.shape[0], "resolve")
+    a, b = check_positions(x0, x1, "resolve")
+    f = check_faces(faces, a.shape[0], "resolve")
     m = np.asarray(mass, dtype=np.float64)
     if m.shape != (a.shape[0],):
         raise ValueError(f"resolve: mass must have shape ({a.shape[0]},), got {m.shape}")

@@ -29,9 +29,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from .broadphase import _check_faces, _check_positions, aabb_overlaps, candidates, swept_aabbs
+from .broadphase import aabb_overlaps, candidates, check_faces, check_positions, swept_aabbs
 from .intersect import surface_self_intersections
-from .selfcollision import _ee_contacts, _vf_contacts, closest_point_triangle
+from .selfcollision import closest_point_triangle, edge_edge_contacts, vertex_face_contacts
 
 __all__ = [
     "UntangleInfo",
@@ -79,15 +79,15 @@ def interfering_faces(
     Returns:
         ``(num_faces,)`` bool.
     """
-    a, _ = _check_positions(x, None, "interfering_faces")
-    f = _check_faces(faces, a.shape[0], "interfering_faces")
+    a, _ = check_positions(x, None, "interfering_faces")
+    f = check_faces(faces, a.shape[0], "interfering_faces")
     out = np.zeros(f.shape[0], dtype=bool)
     pairs = surface_self_intersections(f, a)
     out[pairs.ravel()] = True
     if margin > 0.0 and f.shape[0]:
         cand = candidates(f, a, None, inflation=margin)
-        _, _, _, dv = _vf_contacts(cand.vf, f, a)
-        _, _, _, de = _ee_contacts(cand.ee, cand.edges, a)
+        _, _, _, dv = vertex_face_contacts(cand.vf, f, a)
+        _, _, _, de = edge_edge_contacts(cand.ee, cand.edges, a)
         close_vf = cand.vf[dv < margin]
         out[close_vf[:, 1]] = True
         verts = np.zeros(a.shape[0])
@@ -172,8 +172,8 @@ def perturb(
         ``(x_new, free)``: new positions and whether the surface is free of
         intersections afterwards (exact test).
     """
-    a, _ = _check_positions(x, None, "perturb")
-    f = _check_faces(faces, a.shape[0], "perturb")
+    a, _ = check_positions(x, None, "perturb")
+    f = check_faces(faces, a.shape[0], "perturb")
     if not (np.isfinite(amount) and amount > 0.0):
         raise ValueError(f"perturb: amount must be finite and > 0, got {amount}")
     sel = f if mask is None else f[np.asarray(mask, dtype=bool)]
@@ -262,8 +262,8 @@ def untangle(
     Returns:
         ``(x_new, info)``.
     """
-    a, _ = _check_positions(x, None, "untangle")
-    f = _check_faces(faces, a.shape[0], "untangle")
+    a, _ = check_positions(x, None, "untangle")
+    f = check_faces(faces, a.shape[0], "untangle")
     if not (np.isfinite(thickness) and thickness > 0.0):
         raise ValueError(f"untangle: thickness must be finite and > 0, got {thickness}")
     out = a.copy()

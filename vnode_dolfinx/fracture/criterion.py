@@ -25,10 +25,12 @@ import scipy.sparse as sp
 
 from ..core.cutstate import CutState
 from ..core.mesh import ParentMesh
-from ..core.tables import QUAD_SPLITS
+from ..core.tables import QUAD_SPLITS, CellTables
 
 __all__ = [
+    "bit_edge_order",
     "face_adjacency",
+    "normals_from_points",
     "smooth_stress",
     "cut_normals",
     "propagation_direction",
@@ -183,10 +185,16 @@ def smooth_stress(
     return flat.reshape(s.shape)
 
 
-def _bit_edge_order(tab) -> list[npt.NDArray[np.int64]]:
-    """Local edge indices of each cut type, in an order that makes the normal easy:
-    corner ``i``: edges ``(i, j)`` for the other ``j``; quad ``{a,b}|{c,d}``: the cycle
-    ``ac, ad, bd, bc``."""
+def bit_edge_order(tab: CellTables) -> list[npt.NDArray[np.int64]]:
+    """Local edge indices of each cut type, in an order that makes the normal easy.
+
+    Args:
+        tab: Tables of the cell type (:func:`vnode_dolfinx.core.tables.tables_for`).
+
+    Returns:
+        One array per cut bit: corner ``i``: the local edges ``(i, j)`` for the other
+        ``j``; quad ``{a,b}|{c,d}``: the cycle ``ac, ad, bd, bc``.
+    """
     le = [tuple(e) for e in tab.local_edges.tolist()]
 
     def eid(i, j):
@@ -203,11 +211,11 @@ def _bit_edge_order(tab) -> list[npt.NDArray[np.int64]]:
     return out
 
 
-def _normals_from_points(
+def normals_from_points(
     parent: ParentMesh, cells: npt.NDArray[np.int64], bit: int, P: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]:
     """Unit normals ``(m, gdim)`` of cut type ``bit`` from its edge points ``P``
-    ``(m, n_bit_edges, gdim)`` (order of :func:`_bit_edge_order`)."""
+    ``(m, n_bit_edges, gdim)`` (order of :func:`bit_edge_order`)."""
     if parent.k == 4:
         if bit < 4:
             n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
@@ -256,7 +264,7 @@ def cut_normals(state: CutState) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.
     """
     parent = state.parent
     tab = parent.tables
-    order = _bit_edge_order(tab)
+    order = bit_edge_order(tab)
     cells_out, n_out = [], []
     cut = np.flatnonzero(state.mask != 0)
     if len(cut) == 0:
@@ -267,7 +275,7 @@ def cut_normals(state: CutState) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.
         if has.any():
             c = cut[has]
             cells_out.append(c)
-            n_out.append(_normals_from_points(parent, c, b, P[has][:, order[b]]))
+            n_out.append(normals_from_points(parent, c, b, P[has][:, order[b]]))
     return np.concatenate(cells_out), np.concatenate(n_out)
 
 

@@ -34,11 +34,11 @@ import numpy.typing as npt
 from ..core.cutstate import CutState
 from ..core.mesh import ParentMesh
 from .criterion import (
-    _bit_edge_order,
-    _normals_from_points,
+    bit_edge_order,
     edge_points,
     face_adjacency,
     local_lam,
+    normals_from_points,
     per_cell,
     per_cut_threshold,
     propagation_direction,
@@ -401,7 +401,7 @@ class Fracture:
         le = tab.local_edges
         xv = parent.x[parent.cells[cells]]
         xa, xb = xv[:, le[:, 0]], xv[:, le[:, 1]]
-        order = _bit_edge_order(tab)
+        order = bit_edge_order(tab)
         mask0, void0 = state.mask[cells], state.void[cells]
         best_q = np.full(m, -np.inf)
         best_bit = np.full(m, -1)
@@ -430,7 +430,7 @@ class Fracture:
             crosses = (hb | ((t >= 0) & (t <= 1))).all(axis=1)
             t = np.where(hb, lamL[:, E], np.clip(t, self.lam_clamp, 1 - self.lam_clamp))
             P = (1 - t[:, :, None]) * xa[:, E] + t[:, :, None] * xb[:, E]
-            nb = _normals_from_points(parent, cells, b, P)
+            nb = normals_from_points(parent, cells, b, P)
             q = np.abs(np.einsum("md,md->m", nb, n)) - (self.quad_penalty if b >= tab.k else 0)
             ok = valid & crosses & (q >= self.min_quality)
             # extending candidates beat initiating ones; then the best quality
