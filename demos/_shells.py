@@ -91,12 +91,12 @@ def gather_crack(body, u=None, root: int = 0) -> npt.NDArray[np.float64] | None:
     Returns:
         ``(m, 2, 3)`` segment end positions on ``root``, None elsewhere.
     """
-    from vnode_dolfinx.bridge.frames import _sim_displacement
+    from vnode_dolfinx.bridge.frames import sim_displacement
 
     rest, ends = crack_segments(body)
     if u is not None:
         surf, _ = body.surface()
-        x = np.asarray(surf.W @ (body.topology.x + _sim_displacement(body, u)))
+        x = np.asarray(surf.W @ (body.topology.x + sim_displacement(body, u)))
         rest = x[ends]
     parts = body.comm.gather(rest.reshape(-1, 2, 3), root=root)
     return None if parts is None else np.concatenate(parts)
@@ -227,7 +227,7 @@ def render_shell(
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    from vnode_dolfinx.bridge.output import _colormap
+    from vnode_dolfinx.bridge.output import colormap
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,7 +240,7 @@ def render_shell(
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
     light = np.array([0.4, -0.5, 0.75]) / np.linalg.norm([0.4, -0.5, 0.75])
     shade = 0.35 + 0.65 * np.abs(nrm @ light)  # both sides of a shell are lit
-    base = _colormap("tab10")(frame.fragment % 10)[:, :3]
+    base = colormap("tab10")(frame.fragment % 10)[:, :3]
     colors = np.column_stack([base * shade[:, None], np.ones(len(f))])
     polys = Poly3DCollection(
         tri,

@@ -72,13 +72,13 @@ from pathlib import Path
 # ---------------------------------------------------------------------------------
 
 #: Scene adapters of ``vnode_dolfinx.collisions``: modules that read a ``Mechanics``
-#: (tier 3). Every other module of ``collisions`` is an array module (tier 1).
+#: (tier 3). Every other module of ``collisions`` is an array module (tier 1), also
+#: ``ipc_backend`` (it works on W, positions and faces only).
 ADAPTERS: frozenset[str] = frozenset(
     {
         "vnode_dolfinx.collisions.surface_map",
         "vnode_dolfinx.collisions.self_scene",
         "vnode_dolfinx.collisions.rigid",
-        "vnode_dolfinx.collisions.ipc_backend",
     }
 )
 

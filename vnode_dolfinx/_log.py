@@ -14,19 +14,23 @@ of one rank so that a message is not printed once per rank::
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
 
-:func:`timed` measures a costly stage; when dolfinx is importable it also runs a
+:func:`timed` measures a costly stage; when dolfinx is loaded it also runs a
 :class:`dolfinx.common.Timer` of the same name, so the stage appears in
-``dolfinx.common.list_timings``.
+``dolfinx.common.list_timings`` (it never imports dolfinx itself: the array tier logs
+through this module too).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import sys
 import time
 import typing
 from collections.abc import Iterator
 from dataclasses import dataclass
+
+from vnode_dolfinx._lazy import optional
 
 __all__ = ["RankFilter", "StageTime", "get_logger", "logger", "rank_filter", "timed"]
 
@@ -52,10 +56,9 @@ def get_logger(name: str) -> logging.Logger:
 
 def _world_rank() -> int:
     try:
-        from mpi4py import MPI
+        return optional("mpi4py.MPI").COMM_WORLD.rank
     except ImportError:  # pragma: no cover - mpi4py is a prerequisite of dolfinx
         return 0
-    return MPI.COMM_WORLD.rank
 
 
 class RankFilter(logging.Filter):
@@ -97,13 +100,9 @@ class StageTime:
 
 
 def _dolfinx_timer(name: str) -> typing.Any:
-    try:
-        from mpi4py import MPI  # noqa: F401  (before dolfinx on the PyPI stack)
-
-        import dolfinx.common
-    except ImportError:
-        return None
-    return dolfinx.common.Timer(name)
+    """A running ``dolfinx.common.Timer`` if dolfinx is loaded, else None."""
+    common = sys.modules.get("dolfinx.common")
+    return None if common is None else common.Timer(name)
 
 
 @contextlib.contextmanager

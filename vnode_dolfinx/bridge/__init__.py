@@ -1,14 +1,41 @@
-"""The dolfinx bridge: meshes in, physics solved, results out.
+"""The dolfinx bridge: a cut topology handed to dolfinx, meshes in, results out.
 
-Submodules (import them directly; importing this package imports no dolfinx):
-
+- :mod:`vnode_dolfinx.bridge.cutbody`: :class:`CutBody`, a cut body distributed over
+  MPI as a dolfinx mesh, rebuilt after every cut with an exact state transfer.
 - :mod:`vnode_dolfinx.bridge.meshes`: dolfinx meshes from NumPy arrays, mesh files
   (meshio) and gmsh models, with collective validation.
-- :mod:`vnode_dolfinx.bridge.elasticity`: linear elasticity with CG + GAMG (the first
-  end-to-end slice).
-- :mod:`vnode_dolfinx.bridge.output`: XDMF files and PNG pictures.
+- :mod:`vnode_dolfinx.bridge.frames`: the material surface gathered per frame,
+  written as VTU and PNG (:class:`FrameWriter`).
+- :mod:`vnode_dolfinx.bridge.quasistatic`, :mod:`vnode_dolfinx.bridge.elasticity`:
+  quasi-static elasticity solves; :mod:`vnode_dolfinx.bridge.output`: XDMF and
+  pictures.
+
+Importing this package imports no dolfinx: the names below load on first use.
 """
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from vnode_dolfinx._lazy import lazy_attributes
+
+__all__ = [
+    "CutBody",
+    "Transfer",
+    "FrameWriter",
+    "box_simplices",
+    "mesh_from_arrays",
+    "mesh_from_file",
+    "mesh_from_gmsh",
+]
+
+__getattr__, __dir__ = lazy_attributes(
+    __name__,
+    {
+        "CutBody": f"{__name__}.cutbody",
+        "Transfer": f"{__name__}.cutbody",
+        "FrameWriter": f"{__name__}.frames",
+        "box_simplices": f"{__name__}.meshes",
+        "mesh_from_arrays": f"{__name__}.meshes",
+        "mesh_from_file": f"{__name__}.meshes",
+        "mesh_from_gmsh": f"{__name__}.meshes",
+    },
+)

@@ -23,12 +23,15 @@ import numpy.typing as npt
 import dolfinx.fem
 import dolfinx.io
 
+from vnode_dolfinx._lazy import optional
+
 from .cutbody import CutBody
-from .output import _colormap, geometry_to_dof
+from .output import colormap, geometry_to_dof
 
 __all__ = [
     "SurfaceFrame",
     "gather_surface",
+    "sim_displacement",
     "write_surface_vtu",
     "render_surface_png",
     "FrameWriter",
@@ -52,7 +55,17 @@ class SurfaceFrame:
     fragment: npt.NDArray[np.int64]
 
 
-def _sim_displacement(body: CutBody, u: dolfinx.fem.Function | None) -> npt.NDArray[np.float64]:
+def sim_displacement(body: CutBody, u: dolfinx.fem.Function | None) -> npt.NDArray[np.float64]:
+    """The displacement of every sim node of this rank's topology.
+
+    Args:
+        body: The cut body.
+        u: P1 vector displacement on ``body.mesh`` (None: zero).
+
+    Returns:
+        ``(body.topology.num_nodes, gdim)`` in this rank's sim numbering (rows of sim
+        nodes without a geometry node on this rank are zero).
+    """
     topo = body.topology
     gdim = topo.parent.gdim
     disp = np.zeros((topo.num_nodes, gdim))
@@ -84,7 +97,7 @@ def gather_surface(
     used, inv = np.unique(faces, return_inverse=True)
     inv = inv.reshape(faces.shape)
     W = surf.W[used]
-    disp = _sim_displacement(body, u)
+    disp = sim_displacement(body, u)
     x = np.asarray(W @ (body.topology.x + scale * disp))
     us = np.asarray(W @ disp)
     # global identity of each vertex: (kind, a, b)
@@ -129,7 +142,7 @@ def gather_surface(
 
 def write_surface_vtu(path: str | Path, frame: SurfaceFrame) -> Path:
     """Write a gathered surface with point data ``u`` and cell data ``fragment``."""
-    import meshio
+    meshio = optional("meshio", needed_for="write_surface_vtu", install="pip install meshio")
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -157,19 +170,17 @@ def render_surface_png(
     Args:
         bounds: ``(2, gdim)`` fixed axis limits (so frames of a film line up).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    Figure = optional("matplotlib.figure", needed_for="render_surface_png").Figure
+    FigureCanvasAgg = optional("matplotlib.backends.backend_agg").FigureCanvasAgg
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8, 5), dpi=dpi)
     FigureCanvasAgg(fig)
-    cmap = _colormap("tab10")
+    cmap = colormap("tab10")
     x, f = frame.x, frame.faces
     lo, hi = (x.min(axis=0), x.max(axis=0)) if bounds is None else np.asarray(bounds)
     if f.shape[1] == 3:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
+        Poly3DCollection = optional("mpl_toolkits.mplot3d.art3d").Poly3DCollection
         ax = fig.add_axes((0.0, 0.0, 1.0, 0.9), projection="3d")
         tri = x[f]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -191,8 +202,7 @@ def render_surface_png(
         ax.view_init(elev=view[0], azim=view[1])
         ax.set_axis_off()
     else:
-        from matplotlib.collections import LineCollection
-
+        LineCollection = optional("matplotlib.collections").LineCollection
         ax = fig.add_axes((0.05, 0.05, 0.9, 0.85))
         ax.add_collection(LineCollection(x[f], colors=cmap(frame.fragment % 10), linewidths=1.2))
         pad = 0.05 * float(np.max(hi - lo))

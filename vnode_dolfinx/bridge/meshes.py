@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx import _compat
+from vnode_dolfinx._lazy import optional
 from vnode_dolfinx._log import get_logger, timed
 
 __all__ = [
@@ -219,8 +220,11 @@ def read_mesh_arrays(
         ``x`` with shape ``(num_nodes, gdim)`` and ``cells`` with shape
         ``(num_cells, 3 | 4)``, nodes numbered in order of first use in the file.
     """
-    import meshio
-
+    meshio = optional(
+        "meshio",
+        needed_for="read_mesh_arrays",
+        install="pip install meshio (Debian: python3-meshio)",
+    )
     m = meshio.read(str(path))
     blocks = {name: [] for name in ("tetra", "triangle")}
     for block in m.cells:

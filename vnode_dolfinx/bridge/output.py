@@ -25,14 +25,18 @@ import dolfinx.io
 import dolfinx.mesh
 
 from vnode_dolfinx import _compat
+from vnode_dolfinx._lazy import optional
 
 __all__ = [
     "SurfaceArrays",
     "boundary_triangles",
+    "colormap",
     "geometry_to_dof",
     "plot_deformed",
     "write_xdmf",
 ]
+
+_MPL = "pip install matplotlib (Debian: apt-get install python3-matplotlib)"
 
 
 def write_xdmf(
@@ -164,21 +168,19 @@ def plot_deformed(
     surf = boundary_triangles(uh, scale=scale, root=root)
     if surf is None:
         return None
-    from matplotlib import cm, colors
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    Figure = optional("matplotlib.figure", needed_for="plot_deformed", install=_MPL).Figure
+    FigureCanvasAgg = optional("matplotlib.backends.backend_agg").FigureCanvasAgg
+    cm, colors = optional("matplotlib.cm"), optional("matplotlib.colors")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8, 5), dpi=dpi)
     FigureCanvasAgg(fig)
     vmax = float(surf.values.max()) if surf.values.size else 1.0
     norm = colors.Normalize(vmin=0.0, vmax=vmax if vmax > 0 else 1.0)
-    cmap = _colormap("viridis")
+    cmap = colormap("viridis")
     gdim = surf.x.shape[1]
     if gdim == 3:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
+        Poly3DCollection = optional("mpl_toolkits.mplot3d.art3d").Poly3DCollection
         ax = fig.add_axes((0.0, 0.0, 0.86, 0.9), projection="3d")
         polys = surf.x[surf.triangles]
         face_values = surf.values[surf.triangles].mean(axis=1)
@@ -199,8 +201,7 @@ def plot_deformed(
         for axis_label, setter in zip("xyz", (ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)):
             setter(f"{axis_label} [m]")
     else:
-        from matplotlib.tri import Triangulation
-
+        Triangulation = optional("matplotlib.tri").Triangulation
         ax = fig.add_axes((0.08, 0.1, 0.76, 0.78))
         tri = Triangulation(surf.x[:, 0], surf.x[:, 1], surf.triangles)
         ax.tripcolor(tri, surf.values, shading="gouraud", cmap=cmap, norm=norm)
@@ -215,11 +216,14 @@ def plot_deformed(
     return path
 
 
-def _colormap(name: str) -> typing.Any:
-    import matplotlib
+def colormap(name: str) -> typing.Any:
+    """The matplotlib colormap ``name`` (e.g. ``"viridis"``, ``"tab10"``) on every
+    matplotlib version.
 
+    Returns:
+        A callable ``values (n,) -> RGBA (n, 4)``.
+    """
+    matplotlib = optional("matplotlib", needed_for="pictures", install=_MPL)
     if hasattr(matplotlib, "colormaps"):
         return matplotlib.colormaps[name]
-    from matplotlib import cm  # pragma: no cover - matplotlib < 3.5
-
-    return cm.get_cmap(name)
+    return optional("matplotlib.cm").get_cmap(name)  # pragma: no cover - matplotlib < 3.5

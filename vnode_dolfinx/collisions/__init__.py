@@ -20,9 +20,15 @@
   :class:`SelfCollider` scene adapter (paper section 6.2).
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
+
+The array modules load with the package; the scene adapters (:mod:`.surface_map`,
+:mod:`.rigid`, :mod:`.self_scene`: they read a dynamics ``Mechanics``) load on first
+use of their names.
 """
 
 from __future__ import annotations
+
+from vnode_dolfinx._lazy import lazy_attributes
 
 from . import (
     broadphase,
@@ -31,9 +37,7 @@ from . import (
     intersect,
     ipc_backend,
     obstacles,
-    rigid,
     selfcollision,
-    surface_map,
     untangle,
 )
 from .broadphase import (
@@ -63,10 +67,7 @@ from .obstacles import (
     linear_motion,
     spin_motion,
 )
-from .rigid import RigidCollider, RigidStats
-from .self_scene import SelfCollider, SelfStats
 from .selfcollision import SelfCollisionInfo, resolve, rigid_zone_velocities
-from .surface_map import GlobalSurface, SurfaceMap
 from .untangle import interfering_faces, perturb, untangle_displacements
 
 __all__ = [
@@ -122,3 +123,16 @@ __all__ = [
     "swept_aabbs",
     "vertex_face",
 ]
+
+__getattr__, __dir__ = lazy_attributes(
+    __name__,
+    {
+        "GlobalSurface": f"{__name__}.surface_map",
+        "SurfaceMap": f"{__name__}.surface_map",
+        "RigidCollider": f"{__name__}.rigid",
+        "RigidStats": f"{__name__}.rigid",
+        "SelfCollider": f"{__name__}.self_scene",
+        "SelfStats": f"{__name__}.self_scene",
+    },
+    submodules=("rigid", "self_scene", "surface_map"),
+)

@@ -38,7 +38,10 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from vnode_dolfinx._lazy import optional
+
 from .broadphase import check_faces, surface_edges
+from .ccd import CCDResult, check_queries
 
 __all__ = [
     "IPCBackend",
@@ -54,11 +57,7 @@ _INSTALL = "pip install ipctk (or: pip install 'vnode_dolfinx[ipc]')"
 
 def _ipctk():
     """The ipctk module, or ``ImportError`` telling how to install it."""
-    try:
-        import ipctk
-    except ImportError as e:  # pragma: no cover - exercised only without ipctk
-        raise ImportError(f"the ipctk backend needs the ipctk package: {_INSTALL}") from e
-    return ipctk
+    return optional("ipctk", needed_for="the ipctk backend", install=_INSTALL)
 
 
 def ipctk_available() -> bool:
@@ -276,8 +275,6 @@ class IPCBackend:
 
 
 def _run_ipc_ccd(x0, x1, tolerance, max_iterations, vertex_face):
-    from .ccd import CCDResult, check_queries
-
     name = "ipc_vertex_face" if vertex_face else "ipc_edge_edge"
     a, b = check_queries(x0, x1, tolerance, 0.0, name)
     ipctk = _ipctk()

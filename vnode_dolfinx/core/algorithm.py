@@ -39,7 +39,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .cutstate import CutError, CutState
-from .mesh import ParentMesh
+from .mesh import ParentMesh, simplex_measures
 from .tables import CellTables
 
 __all__ = ["SimTopology", "build_topology", "sub_simplex_points", "sub_simplex_measures"]
@@ -183,8 +183,6 @@ def sub_simplex_measures(
 ) -> npt.NDArray[np.float64]:
     """``(m, n_sub)`` measures of the sub-simplices of cells (see
     :func:`sub_simplex_points`)."""
-    from .mesh import simplex_measures
-
     tab = parent.tables
     pts = sub_simplex_points(parent, state, cells)
     sp_ = pts[:, tab.sub_points, :]  # (m, n_sub, k, gdim)

@@ -7,10 +7,14 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx._lazy import optional
+
 from .algorithm import SimTopology
 from .surface import MaterialSurface
 
 __all__ = ["write_surface", "write_replicas", "surface_mesh", "replica_mesh"]
+
+_INSTALL = "pip install meshio (Debian: apt-get install python3-meshio)"
 
 
 def _pad3(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -30,7 +34,7 @@ def surface_mesh(
 
     Cell data: ``fragment`` and ``replica`` of each face.
     """
-    import meshio
+    meshio = optional("meshio", needed_for="surface_mesh", install=_INSTALL)
 
     x = surface.rest_positions if x_sim is None else surface.positions(x_sim)
     pdata = {}
@@ -52,7 +56,7 @@ def replica_mesh(topo: SimTopology, x_sim: npt.ArrayLike | None = None):
     """The replica (simulation) mesh as a ``meshio.Mesh`` with cell data
     ``parent_cell``, ``volume_fraction`` and ``fragment``, and point data
     ``parent_vertex`` and ``is_real``."""
-    import meshio
+    meshio = optional("meshio", needed_for="replica_mesh", install=_INSTALL)
 
     x = topo.x if x_sim is None else np.asarray(x_sim, dtype=np.float64)
     kind = "tetra" if topo.parent.k == 4 else "triangle"

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx._lazy import optional
+
 __all__ = [
     "box_tetrahedra",
     "curved_sheet_triangles",
@@ -244,7 +246,9 @@ def gmsh_rectangle(h: float, lengths=(1.0, 1.0), seed: int = 0):
 
 
 def _gmsh_mesh(dim: int, h: float, lengths, seed: int):
-    import gmsh
+    gmsh = optional(
+        "gmsh", needed_for="gmsh meshes", install="pip install gmsh (Debian: python3-gmsh)"
+    )
 
     started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
     if not started:

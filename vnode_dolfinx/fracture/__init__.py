@@ -1,12 +1,17 @@
 """Fracture and its control (paper section 7): Rankine criterion on smoothed stress,
 crack extension and initiation rules (global, per-region and per-seed budgets),
 propagation and grain bias (seeded grain regions, heterogeneous anisotropy), level-set
-prescoring and no-crack regions. :class:`Fracture` is pure NumPy;
-:func:`fracture_body_step` applies it collectively to a
-:class:`~vnode_dolfinx.bridge.cutbody.CutBody`; :class:`SceneFracture` plugs it into
-the dynamics ``Scene``."""
+prescoring and no-crack regions.
+
+:class:`Fracture` is pure NumPy; :func:`fracture_body_step` applies it collectively to
+a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`; :class:`SceneFracture` plugs it into
+the dynamics ``Scene``. The last three and the stress helpers need dolfinx: they load
+on first use.
+"""
 
 from __future__ import annotations
+
+from vnode_dolfinx._lazy import lazy_attributes
 
 from .criterion import cut_normals, propagation_direction, rankine, smooth_stress
 from .fracture import Decisions, Fracture
@@ -30,18 +35,13 @@ __all__ = [
     "small_strain_parent_stress",
 ]
 
-_LAZY = {
-    "fracture_body_step": "body",
-    "SceneFracture": "scene",
-    "FractureEvent": "scene",
-    "replicas_to_parent": "stress",
-    "small_strain_parent_stress": "stress",
-}
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    raise AttributeError(name)
+__getattr__, __dir__ = lazy_attributes(
+    __name__,
+    {
+        "fracture_body_step": f"{__name__}.body",
+        "SceneFracture": f"{__name__}.scene",
+        "FractureEvent": f"{__name__}.scene",
+        "replicas_to_parent": f"{__name__}.stress",
+        "small_strain_parent_stress": f"{__name__}.stress",
+    },
+)

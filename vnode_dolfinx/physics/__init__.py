@@ -10,7 +10,7 @@ See docs/materials.md.
 
 from __future__ import annotations
 
-from vnode_dolfinx.physics.materials import (
+from .materials import (
     Corotated,
     DiagonalizedMaterial,
     FixedCorotated,
@@ -25,7 +25,7 @@ from vnode_dolfinx.physics.materials import (
     signed_singular_values,
     signed_svd,
 )
-from vnode_dolfinx.physics.plasticity import (
+from .plasticity import (
     HenckyPlasticity,
     PlasticState,
     PlasticUpdate,

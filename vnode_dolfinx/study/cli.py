@@ -21,11 +21,13 @@ dashes in command names (``cmd_crack_growth`` -> ``crack-growth``).
 from __future__ import annotations
 
 import argparse
-import importlib
 import pkgutil
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+
+from vnode_dolfinx._lazy import module
 
 __all__ = ["Subcommand", "build_parser", "discover", "main", "register"]
 
@@ -69,20 +71,19 @@ def discover() -> dict[str, Subcommand]:
     Returns:
         All registered subcommands by name, sorted.
     """
-    import vnode_dolfinx.study as pkg
-
-    for info in pkgutil.iter_modules(pkg.__path__):
+    package = __name__.rpartition(".")[0]
+    for info in pkgutil.iter_modules([str(Path(__file__).parent)]):
         if not info.name.startswith("cmd_"):
             continue
-        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        mod = module(f"{package}.{info.name}")
         name = info.name[len("cmd_") :].replace("_", "-")
         if name not in _REGISTRY:
             register(
                 Subcommand(
                     name=name,
-                    help=getattr(module, "HELP", (module.__doc__ or "").strip().split("\n")[0]),
-                    add_arguments=getattr(module, "add_arguments", lambda parser: None),
-                    run=module.run,
+                    help=getattr(mod, "HELP", (mod.__doc__ or "").strip().split("\n")[0]),
+                    add_arguments=getattr(mod, "add_arguments", lambda parser: None),
+                    run=mod.run,
                 )
             )
     return dict(sorted(_REGISTRY.items()))

@@ -16,6 +16,8 @@ import argparse
 import json
 import sys
 
+from vnode_dolfinx._lazy import module
+
 __all__ = ["HELP", "add_arguments", "run"]
 
 HELP = "K_I error against wall time over a ladder of meshes, embedded vs conforming (CSV, md, PNG)"
@@ -92,12 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpi4py import MPI
-
-    from .convergence import make_case, run_ladder, write_report
-    from .enrich import parse_enrich
-
-    comm = MPI.COMM_WORLD
+    comm = module("mpi4py.MPI").COMM_WORLD
+    convergence = module("vnode_dolfinx.study.convergence")
+    make_case, run_ladder = convergence.make_case, convergence.run_ladder
+    parse_enrich = module("vnode_dolfinx.study.enrich").parse_enrich
     panels = []
     try:
         enrich = [parse_enrich(e) for e in args.enrich]
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"error: {e}", file=sys.stderr)
         return 2
     if comm.rank == 0:
-        paths = write_report(panels, args.out, args.name)
+        paths = convergence.write_report(panels, args.out, args.name)
         print(paths["md"].read_text())
         print(json.dumps({k: str(v) for k, v in paths.items()}))
     return 0

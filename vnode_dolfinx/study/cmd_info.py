@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import importlib
+import importlib.util
 import json
 import platform
 import sys
 import typing
+from importlib.metadata import version
+
+from vnode_dolfinx._lazy import module, optional
 
 __all__ = ["HELP", "add_arguments", "collect", "run", "stack_name"]
 
@@ -22,16 +25,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _version(name: str) -> str | None:
     try:
-        module = importlib.import_module(name)
+        mod = optional(name)
     except Exception:
         return None
     for attr in ("__version__", "version", "__VERSION__"):
-        v = getattr(module, attr, None)
+        v = getattr(mod, attr, None)
         if isinstance(v, str):
             return v
     try:
-        from importlib.metadata import version
-
         return version(name)
     except Exception:
         return "unknown"
@@ -43,25 +44,21 @@ def collect() -> dict[str, typing.Any]:
     Returns:
         A JSON-serialisable dict; a package that does not import is ``null``.
     """
-    import vnode_dolfinx
-
     info: dict[str, typing.Any] = {
-        "vnode_dolfinx": vnode_dolfinx.__version__,
+        "vnode_dolfinx": _version("vnode_dolfinx"),
         "python": sys.version.split()[0],
         "executable": sys.executable,
         "platform": platform.platform(),
     }
     try:
-        from mpi4py import MPI
-
+        MPI = optional("mpi4py.MPI")
         info["mpi4py"] = _version("mpi4py")
         info["mpi_library"] = MPI.Get_library_version().strip("\x00 \n").splitlines()[0]
         info["mpi_size"] = MPI.COMM_WORLD.size
     except Exception:
         info["mpi4py"] = None
     try:
-        from petsc4py import PETSc
-
+        PETSc = optional("petsc4py.PETSc")
         info["petsc4py"] = _version("petsc4py")
         info["petsc"] = ".".join(str(v) for v in PETSc.Sys.getVersion())
         info["petsc_scalar"] = str(PETSc.ScalarType.__name__)
@@ -71,9 +68,8 @@ def collect() -> dict[str, typing.Any]:
     for name in _MODULES:
         info[name] = _version(name)
     if info["dolfinx"] is not None:
-        from vnode_dolfinx import _compat
-
-        info["dolfinx_version_parsed"] = ".".join(map(str, _compat.DOLFINX_VERSION))
+        compat = module("vnode_dolfinx._compat")
+        info["dolfinx_version_parsed"] = ".".join(map(str, compat.DOLFINX_VERSION))
     info["stack"] = stack_name()
     return info
 
@@ -85,16 +81,12 @@ def stack_name() -> str | None:
         ``"debian"`` (apt, under ``/usr/lib``), ``"pypi"`` (the ``dolfinx-solver-real``
         wheel), ``"other"`` (conda, docker, source build) or ``None`` (no dolfinx).
     """
-    import importlib.util
-
     spec = importlib.util.find_spec("dolfinx")
     if spec is None or spec.origin is None:
         return None
     if spec.origin.startswith("/usr/lib/"):
         return "debian"
     try:
-        from importlib.metadata import version
-
         version("dolfinx-solver-real")
         return "pypi"
     except Exception:
@@ -105,9 +97,7 @@ def run(args: argparse.Namespace) -> int:
     info = collect()
     comm_rank = 0
     try:
-        from mpi4py import MPI
-
-        comm_rank = MPI.COMM_WORLD.rank
+        comm_rank = optional("mpi4py.MPI").COMM_WORLD.rank
     except Exception:
         pass
     if comm_rank == 0:

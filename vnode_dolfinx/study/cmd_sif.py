@@ -20,6 +20,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+from vnode_dolfinx._lazy import module
 
 __all__ = ["HELP", "add_arguments", "case_from_args", "run"]
 
@@ -121,19 +124,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def case_from_args(args: argparse.Namespace):
     """The :class:`~vnode_dolfinx.study.plates.SifCase` (2D) or
     :class:`~vnode_dolfinx.study.penny.PennyCase` (3D) of the arguments."""
-    from .enrich import parse_enrich
-
-    enrich = parse_enrich(args.enrich)
+    enrich = module("vnode_dolfinx.study.enrich").parse_enrich(args.enrich)
     if args.penny is not None:
-        from .penny import PennyCase
-
+        PennyCase = module("vnode_dolfinx.study.penny").PennyCase
         if enrich != "none":
             raise ValueError("--enrich is 2D only (not for the penny crack)")
 
         h = args.h if args.h is not None else args.penny / 6
         return PennyCase(side=args.width, a=args.penny, E=args.E, nu=args.nu, sigma=args.sigma, h=h)
-    from .plates import SifCase, edge_crack, interior_crack
-
+    plates = module("vnode_dolfinx.study.plates")
+    SifCase, edge_crack, interior_crack = plates.SifCase, plates.edge_crack, plates.interior_crack
     if args.crack is not None:
         x0, y0, x1, y1 = args.crack
         plate = interior_crack(args.width, args.height, (x0, y0), (x1, y1))
@@ -160,21 +160,16 @@ def case_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpi4py import MPI
-
-    comm = MPI.COMM_WORLD
+    comm = module("mpi4py.MPI").COMM_WORLD
     try:
         case = case_from_args(args)
         if args.penny is not None:
-            from .penny import run_penny
-
-            out = run_penny(case, comm).as_dict()
+            out = module("vnode_dolfinx.study.penny").run_penny(case, comm).as_dict()
         else:
-            from .plates import compliance_G, run_sif
-
-            out = run_sif(case, comm).as_dict()
+            plates = module("vnode_dolfinx.study.plates")
+            out = plates.run_sif(case, comm).as_dict()
             if args.compliance:
-                cg = compliance_G(case, comm=comm)
+                cg = plates.compliance_G(case, comm=comm)
                 out["compliance"] = {
                     **cg,
                     "G_from_K_last_tip": out["tips"][-1]["G_from_K"],
@@ -188,8 +183,6 @@ def run(args: argparse.Namespace) -> int:
         text = json.dumps(out, indent=args.indent)
         print(text)
         if args.output:
-            from pathlib import Path
-
             Path(args.output).parent.mkdir(parents=True, exist_ok=True)
             Path(args.output).write_text(text + "\n")
     return 0

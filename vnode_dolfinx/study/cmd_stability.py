@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from vnode_dolfinx._lazy import module
+
 __all__ = ["HELP", "add_arguments", "run"]
 
 HELP = (
@@ -32,11 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mpi4py import MPI
-
-    from vnode_dolfinx.study import stability
-
-    comm = MPI.COMM_WORLD
+    comm = module("mpi4py.MPI").COMM_WORLD
+    stability = module("vnode_dolfinx.study.stability")
     cases = None if args.cases == "all" else [c.strip() for c in args.cases.split(",")]
     t0 = time.perf_counter()
 

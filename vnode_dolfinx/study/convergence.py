@@ -26,6 +26,8 @@ from mpi4py import MPI
 
 import numpy as np
 
+from vnode_dolfinx._lazy import optional
+
 from .plates import SifCase, edge_crack, interior_crack, run_sif
 
 __all__ = [
@@ -364,9 +366,8 @@ def _style(r: dict) -> tuple[str, str, str]:
 def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
     """Log-log plot of error against wall time: one row of panels per case, one
     panel per mesh grading, one curve per method, mesh kind and enrichment."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    FigureCanvasAgg = optional("matplotlib.backends.backend_agg", needed_for="plot").FigureCanvasAgg
+    Figure = optional("matplotlib.figure", needed_for="plot").Figure
     grid = []
     for title, rows in panels:
         refs = list(dict.fromkeys(r.get("refine", 1.0) for r in rows))

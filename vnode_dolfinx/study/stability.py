@@ -38,6 +38,28 @@ from mpi4py import MPI
 
 import numpy as np
 
+from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.meshes import box_simplices
+from vnode_dolfinx.core import sources
+from vnode_dolfinx.dynamics import (
+    BackwardEuler,
+    Gravity,
+    ImplicitNewmark,
+    Mechanics,
+    PaperNewmark,
+    fixed_grip,
+    lanczos_critical_step,
+)
+from vnode_dolfinx.dynamics.integrators import _start_vector, element_critical_step
+from vnode_dolfinx.physics import (
+    Corotated,
+    FixedCorotated,
+    LinearElastic,
+    NeoHookean,
+    RayleighDamping,
+    signed_singular_values,
+)
+
 __all__ = ["CASES", "Row", "format_table", "run_study", "write_outputs"]
 
 
@@ -68,8 +90,6 @@ def _fmt(v) -> str:
 
 # ------------------------------------------------------------------ helpers
 def _body(comm, n=(8, 4), upper=(2.0, 1.0)):
-    from vnode_dolfinx.bridge.cutbody import CutBody
-    from vnode_dolfinx.bridge.meshes import box_simplices
 
     x, cells = box_simplices(n, upper=upper)
     return CutBody.from_arrays(
@@ -79,7 +99,6 @@ def _body(comm, n=(8, 4), upper=(2.0, 1.0)):
 
 def _perturb(sys, amplitude: float) -> None:
     """Rank-independent pseudo-random displacement of every free node."""
-    from vnode_dolfinx.dynamics.integrators import _start_vector
 
     u = sys.arr(sys.u)
     u[:] = amplitude * _start_vector(sys)
@@ -88,7 +107,6 @@ def _perturb(sys, amplitude: float) -> None:
 
 def _explicit_run(sys, dt: float, steps: int, blowup: float = 1e6) -> tuple[float, int]:
     """Run the paper's scheme; returns ``(max E / E0, steps done)``; stops on blow-up."""
-    from vnode_dolfinx.dynamics import PaperNewmark
 
     integ = PaperNewmark()
     e0 = sys.energy().total
@@ -117,7 +135,6 @@ def _sliver_body(comm, lam: float, dim: int):
 
 
 def _implicit_sliver(body, rule, dt, steps, material):
-    from vnode_dolfinx.dynamics import BackwardEuler, Gravity, Mechanics, fixed_grip
 
     d = body.mesh.geometry.dim
     g = np.zeros(d)
@@ -137,9 +154,6 @@ def _implicit_sliver(body, rule, dt, steps, material):
 
 # ------------------------------------------------------------------ cases
 def case_slivers(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import Mechanics, lanczos_critical_step
-    from vnode_dolfinx.dynamics.integrators import element_critical_step
-    from vnode_dolfinx.physics import LinearElastic, NeoHookean
 
     rows = []
     lin = LinearElastic(E=1e6, nu=0.3, density=1000.0)
@@ -200,9 +214,6 @@ def _bending_velocity(sys, v0: float) -> None:
 
 
 def case_stiff(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import BackwardEuler, ImplicitNewmark, Mechanics, fixed_grip
-    from vnode_dolfinx.dynamics.integrators import element_critical_step
-    from vnode_dolfinx.physics import LinearElastic, NeoHookean
 
     rows = []
     moduli = (1e3, 1e12) if quick else (1e3, 1e6, 1e9, 1e12)
@@ -246,10 +257,6 @@ def case_stiff(comm, quick: bool) -> list[Row]:
 
 
 def case_inverted(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import BackwardEuler, Mechanics
-    from vnode_dolfinx.dynamics.integrators import element_critical_step
-    from vnode_dolfinx.physics import Corotated, FixedCorotated, NeoHookean, RayleighDamping
-    from vnode_dolfinx.physics.materials import signed_singular_values
 
     rows = []
     models = (
@@ -310,8 +317,6 @@ def case_inverted(comm, quick: bool) -> list[Row]:
 
 
 def _energy_system(comm):
-    from vnode_dolfinx.dynamics import Mechanics, fixed_grip
-    from vnode_dolfinx.physics import LinearElastic
 
     body = _body(comm, (6, 3), (2.0, 1.0))
     sys = Mechanics(
@@ -325,8 +330,6 @@ def _energy_system(comm):
 
 
 def case_energy(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import BackwardEuler, ImplicitNewmark
-    from vnode_dolfinx.dynamics.integrators import element_critical_step
 
     rows = []
     t0 = time.perf_counter()
@@ -372,9 +375,6 @@ def case_energy(comm, quick: bool) -> list[Row]:
 
 
 def case_explicit_step(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import Mechanics, lanczos_critical_step
-    from vnode_dolfinx.dynamics.integrators import element_critical_step
-    from vnode_dolfinx.physics import LinearElastic
 
     rows = []
     mat = LinearElastic(E=1e6, nu=0.3, density=1000.0)
@@ -418,7 +418,6 @@ def case_explicit_step(comm, quick: bool) -> list[Row]:
 
 def _fragment_all(body) -> None:
     """Maximally sever every parent element (lambda 0.5 on every edge)."""
-    from vnode_dolfinx.core import sources
 
     parent = body.local.parent
     k = parent.k
@@ -432,8 +431,6 @@ def _fragment_all(body) -> None:
 
 
 def case_fragmented(comm, quick: bool) -> list[Row]:
-    from vnode_dolfinx.dynamics import BackwardEuler, Gravity, Mechanics, PaperNewmark
-    from vnode_dolfinx.physics import NeoHookean
 
     rows = []
     g = 9.81
