@@ -209,16 +209,14 @@ def resolve_from(node: ast.ImportFrom, current: str, is_package: bool) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def type_checking_lines(tree: ast.AST) -> set[int]:
-    """Ids of the import nodes under ``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``)."""
+def type_checking_lines(tree: ast.Module) -> set[int]:
+    """Ids of the import nodes under a module-level ``if TYPE_CHECKING:`` (or
+    ``typing.TYPE_CHECKING``)."""
     out = set()
-    for node in ast.walk(tree):
+    for node in tree.body:
         if isinstance(node, ast.If):
             t = node.test
-            name = (
-                t.id if isinstance(t, ast.Name) else t.attr if isinstance(t, ast.Attribute) else ""
-            )
-            if name == "TYPE_CHECKING":
+            if (getattr(t, "id", None) or getattr(t, "attr", "")) == "TYPE_CHECKING":
                 for sub in node.body:
                     for n in ast.walk(sub):
                         if isinstance(n, (ast.Import, ast.ImportFrom)):
@@ -226,7 +224,7 @@ def type_checking_lines(tree: ast.AST) -> set[int]:
     return out
 
 
-class Scanner(ast.NodeVisitor):
+class Scanner:
     """Collect the imports of one source (a module of the package or a user file)."""
 
     def __init__(self, rel: str, mods: dict[str, Module], mod: Module | None, line0: int = 0):
@@ -273,21 +271,30 @@ class Scanner(ast.NodeVisitor):
                 "part through vnode_dolfinx._lazy)",
             )
 
-    # -- visitors -----------------------------------------------------------------
-    def visit_FunctionDef(self, node):
-        for d in node.decorator_list:
-            self.visit(d)
-        self.depth += 1
-        for stmt in node.body:
-            self.visit(stmt)
-        self.depth -= 1
-
-    visit_AsyncFunctionDef = visit_FunctionDef
-
-    def visit_Lambda(self, node):
-        self.depth += 1
-        self.generic_visit(node)
-        self.depth -= 1
+    # -- the walk -----------------------------------------------------------------
+    def run(self, tree: ast.AST) -> None:
+        """One iterative walk (imports, calls), then the attribute chains (they need
+        every name an import binds, wherever the import is)."""
+        funcs = (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)
+        attributes = []
+        stack = [(tree, 0)]
+        while stack:
+            node, depth = stack.pop()
+            self.depth = depth
+            if isinstance(node, ast.Import):
+                self.visit_Import(node)
+                continue
+            if isinstance(node, ast.ImportFrom):
+                self.visit_ImportFrom(node)
+                continue
+            if isinstance(node, ast.Attribute):
+                attributes.append(node)
+            elif isinstance(node, ast.Call):
+                self.visit_Call(node)
+            inner = depth + 1 if isinstance(node, funcs) else depth
+            stack.extend((child, inner) for child in ast.iter_child_nodes(node))
+        for node in attributes:
+            self.visit_Attribute(node)
 
     def visit_Import(self, node):
         self.in_function(node, f"import {', '.join(a.name for a in node.names)}")
@@ -350,8 +357,6 @@ class Scanner(ast.NodeVisitor):
                 if is_private(attr):
                     self.add(node, "private", f"uses private name {attr} of module {target}")
                 break
-            return  # the whole chain is handled
-        self.generic_visit(node)
 
     def visit_Call(self, node):
         f = node.func
@@ -363,13 +368,35 @@ class Scanner(ast.NodeVisitor):
                     "function-import",
                     f"{name}() outside vnode_dolfinx._lazy (load lazily through the helper)",
                 )
-        self.generic_visit(node)
 
 
 def scan_source(
     text: str, rel: str, mods: dict[str, Module], mod: Module | None, line0: int = 0
 ) -> list[Violation]:
-    """Scan one source text; fills ``mod.edges``/``mod.third``; returns violations."""
+    """Scan one source text; fills ``mod.edges``/``mod.third``; returns violations.
+
+    Results are kept per text and module set, so repeated checks of trees that differ
+    in a few files (the tests) rescan only those."""
+    key = (text, rel, line0, mod and (mod.name, mod.is_package), frozenset(mods))
+    if key in _SCANNED:
+        edges, third, violations = _SCANNED[key]
+        if mod is not None:
+            mod.edges[:], mod.third[:] = edges, third
+        return list(violations)
+    violations = _scan(text, rel, mods, mod, line0)
+    if mod is not None:
+        _SCANNED[key] = (list(mod.edges), list(mod.third), list(violations))
+    else:
+        _SCANNED[key] = ([], [], list(violations))
+    return violations
+
+
+_SCANNED: dict[tuple, tuple[list, list, list]] = {}
+
+
+def _scan(
+    text: str, rel: str, mods: dict[str, Module], mod: Module | None, line0: int
+) -> list[Violation]:
     try:
         tree = ast.parse(text)
     except SyntaxError as e:
@@ -378,7 +405,7 @@ def scan_source(
         return [Violation(rel, line0 + (e.lineno or 1), "syntax", str(e.msg))]
     sc = Scanner(rel, mods, mod, line0)
     sc.tc = type_checking_lines(tree)
-    sc.visit(tree)
+    sc.run(tree)
     return sc.violations
 
 
@@ -454,14 +481,17 @@ def check_heavy(mods: dict[str, Module], rel) -> list[Violation]:
         memo[name] = found
         return found
 
+    def banned_for(name: str) -> frozenset[str]:
+        if tier(name) != 1:
+            return frozenset()
+        extra = [v for k, v in HEAVY_EXTRA.items() if name == k or name.startswith(k + ".")]
+        return HEAVY.union(*extra)
+
     out = []
     for m in mods.values():
         if tier(m.name) != 1:
             continue
-        banned = HEAVY | next(
-            (v for k, v in HEAVY_EXTRA.items() if m.name == k or m.name.startswith(k + ".")),
-            frozenset(),
-        )
+        banned = banned_for(m.name)
         direct = {t: line for line, t in reversed(m.third)}
         for pkg in sorted(banned & set(direct)):
             out.append(
@@ -469,7 +499,8 @@ def check_heavy(mods: dict[str, Module], rel) -> list[Violation]:
             )
         for line, dep in deps[m.name]:
             for pkg, via in sorted(reach(dep, set()).items()):
-                if pkg in banned and pkg not in direct:
+                # reported once, where the chain leaves the modules banned from pkg
+                if pkg in banned and pkg not in direct and pkg not in banned_for(dep):
                     out.append(
                         Violation(
                             rel(m.path),
