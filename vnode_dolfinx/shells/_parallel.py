@@ -16,7 +16,7 @@ from petsc4py import PETSc
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx.bridge._mpi import exchange_rows
+from vnode_dolfinx._mpi import exchange_rows
 
 __all__ = ["BlockGather", "BlockRowSum", "RowSum", "ownership_ranges"]
 
