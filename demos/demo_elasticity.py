@@ -62,7 +62,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from vnode_dolfinx._log import logger, rank_filter
+from vnode_dolfinx import logger, rank_filter
 from vnode_dolfinx.bridge import elasticity, meshes, output
 
 # -

@@ -84,6 +84,10 @@ _NAMES: dict[str, str] = {
     "Cylinder": "vnode_dolfinx.collisions",
     "Capsule": "vnode_dolfinx.collisions",
     "Moving": "vnode_dolfinx.collisions",
+    # logging: the package logger, a rank filter for handlers, stage timing
+    "logger": "vnode_dolfinx._log",
+    "rank_filter": "vnode_dolfinx._log",
+    "timed": "vnode_dolfinx._log",
 }
 
 __all__ = ["__version__", *_NAMES]

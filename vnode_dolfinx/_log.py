@@ -7,7 +7,7 @@ application decides what is shown. Under MPI, :func:`rank_filter` keeps the reco
 of one rank so that a message is not printed once per rank::
 
     import logging
-    from vnode_dolfinx._log import logger, rank_filter
+    from vnode_dolfinx import logger, rank_filter
 
     handler = logging.StreamHandler()
     handler.addFilter(rank_filter())  # rank 0 of COMM_WORLD only
