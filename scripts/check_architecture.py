@@ -55,6 +55,11 @@ Rules
     ``a.b.c`` counts as an edge to ``a.b.c`` only; importing a name from a package
     counts as an edge to the package's ``__init__``.
 
+Names loaded through ``vnode_dolfinx._lazy`` (the tables of ``lazy_attributes``,
+``module(...)``, ``optional(...)``) are strings, not imports: no rule follows them.
+They are the sanctioned way to defer a heavy part, and the tests of
+``tests/test_api.py`` check what each one loads.
+
 Edit :data:`ADAPTERS` (the scene adapters of ``collisions``) and the tables next to
 it when modules move.
 """
