@@ -23,6 +23,8 @@ import numpy.typing as npt
 import dolfinx.fem
 import dolfinx.io
 
+from vnode_dolfinx._lazy import optional
+
 from .cutbody import CutBody
 from .output import colormap
 
@@ -135,7 +137,7 @@ def gather_surface(
 
 def write_surface_vtu(path: str | Path, frame: SurfaceFrame) -> Path:
     """Write a gathered surface with point data ``u`` and cell data ``fragment``."""
-    import meshio
+    meshio = optional("meshio", needed_for="write_surface_vtu", install="pip install meshio")
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -163,9 +165,8 @@ def render_surface_png(
     Args:
         bounds: ``(2, gdim)`` fixed axis limits (so frames of a film line up).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
+    Figure = optional("matplotlib.figure", needed_for="render_surface_png").Figure
+    FigureCanvasAgg = optional("matplotlib.backends.backend_agg").FigureCanvasAgg
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8, 5), dpi=dpi)
@@ -174,8 +175,7 @@ def render_surface_png(
     x, f = frame.x, frame.faces
     lo, hi = (x.min(axis=0), x.max(axis=0)) if bounds is None else np.asarray(bounds)
     if f.shape[1] == 3:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
+        Poly3DCollection = optional("mpl_toolkits.mplot3d.art3d").Poly3DCollection
         ax = fig.add_axes((0.0, 0.0, 1.0, 0.9), projection="3d")
         tri = x[f]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -197,8 +197,7 @@ def render_surface_png(
         ax.view_init(elev=view[0], azim=view[1])
         ax.set_axis_off()
     else:
-        from matplotlib.collections import LineCollection
-
+        LineCollection = optional("matplotlib.collections").LineCollection
         ax = fig.add_axes((0.05, 0.05, 0.9, 0.85))
         ax.add_collection(LineCollection(x[f], colors=cmap(frame.fragment % 10), linewidths=1.2))
         pad = 0.05 * float(np.max(hi - lo))

@@ -23,9 +23,15 @@
   :class:`SelfCollider` scene adapter (paper section 6.2).
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
+
+The array modules (:class:`SurfaceMap` included) load with the package; the scene
+adapters (:mod:`.scene_map`, :mod:`.rigid`, :mod:`.self_scene`: they read a dynamics
+system, duck typed) load on first use of their names.
 """
 
 from __future__ import annotations
+
+from vnode_dolfinx._lazy import lazy_attributes
 
 from . import (
     broadphase,
@@ -34,8 +40,6 @@ from . import (
     intersect,
     ipc_backend,
     obstacles,
-    rigid,
-    scene_map,
     selfcollision,
     surface_map,
     untangle,
@@ -67,9 +71,6 @@ from .obstacles import (
     linear_motion,
     spin_motion,
 )
-from .rigid import RigidCollider, RigidStats
-from .scene_map import system_surface_map
-from .self_scene import SelfCollider, SelfStats
 from .selfcollision import SelfCollisionInfo, resolve, rigid_zone_velocities
 from .surface_map import GlobalSurface, SurfaceMap
 from .untangle import interfering_faces, perturb, untangle_displacements
@@ -129,3 +130,15 @@ __all__ = [
     "swept_aabbs",
     "vertex_face",
 ]
+
+__getattr__, __dir__ = lazy_attributes(
+    __name__,
+    {
+        "system_surface_map": f"{__name__}.scene_map",
+        "RigidCollider": f"{__name__}.rigid",
+        "RigidStats": f"{__name__}.rigid",
+        "SelfCollider": f"{__name__}.self_scene",
+        "SelfStats": f"{__name__}.self_scene",
+    },
+    submodules=("rigid", "scene_map", "self_scene"),
+)
