@@ -17,6 +17,17 @@ of one rank so that a message is not printed once per rank::
 :func:`timed` measures a costly stage; when dolfinx is importable it also runs a
 :class:`dolfinx.common.Timer` of the same name, so the stage appears in
 ``dolfinx.common.list_timings``.
+
+An application (a demo, ``vnode-study``, a user's script) that wants the package's
+records on the terminal calls :func:`configure_logging` once: it shows records of
+``level`` and above on rank 0 and keeps the form compiler quiet (Debian's ffcx 0.5
+calls ``logging.basicConfig`` at import, and the C compiler run of every JIT
+compilation then logs ``INFO:root:running build_ext`` through the root logger)::
+
+    import logging
+    from vnode_dolfinx._log import configure_logging
+
+    configure_logging(logging.INFO)  # the plugin's INFO records; the compiler's only at DEBUG
 """
 
 from __future__ import annotations
@@ -28,7 +39,17 @@ import typing
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-__all__ = ["RankFilter", "StageTime", "get_logger", "logger", "rank_filter", "timed"]
+__all__ = [
+    "RankFilter",
+    "StageTime",
+    "configure_logging",
+    "get_logger",
+    "logger",
+    "parse_level",
+    "rank_filter",
+    "timed",
+    "world_rank",
+]
 
 #: The package logger. Handlers are the application's business.
 logger = logging.getLogger("vnode_dolfinx")
@@ -50,7 +71,8 @@ def get_logger(name: str) -> logging.Logger:
     return logger.getChild(name)
 
 
-def _world_rank() -> int:
+def world_rank() -> int:
+    """This process's rank in ``MPI.COMM_WORLD`` (0 without mpi4py)."""
     try:
         from mpi4py import MPI
     except ImportError:  # pragma: no cover - mpi4py is a prerequisite of dolfinx
@@ -69,7 +91,7 @@ class RankFilter(logging.Filter):
     def __init__(self, rank: int = 0, comm: typing.Any = None) -> None:
         super().__init__()
         self.rank = rank
-        self._my_rank = comm.rank if comm is not None else _world_rank()
+        self._my_rank = comm.rank if comm is not None else world_rank()
 
     def filter(self, record: logging.LogRecord) -> bool:
         return self._my_rank == self.rank
@@ -86,6 +108,90 @@ def rank_filter(rank: int = 0, comm: typing.Any = None) -> RankFilter:
         A :class:`RankFilter`.
     """
     return RankFilter(rank, comm)
+
+
+class _ThirdPartyBelow(logging.Filter):
+    """Drop records below ``level`` that do not come from the package's loggers."""
+
+    def __init__(self, level: int) -> None:
+        super().__init__()
+        self.level = level
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno >= self.level:
+            return True
+        return record.name == "vnode_dolfinx" or record.name.startswith("vnode_dolfinx.")
+
+
+class _ConsoleHandler(logging.StreamHandler):
+    """The handler :func:`configure_logging` installs (a later call replaces it)."""
+
+
+def parse_level(level: int | str) -> int:
+    """A logging level from a number or a name (``"info"``, ``"WARNING"``, ``"10"``).
+
+    Args:
+        level: Level number or name (case-insensitive).
+
+    Returns:
+        The level number.
+
+    Raises:
+        ValueError: ``level`` names no level (the message lists the names).
+    """
+    if isinstance(level, int):
+        return level
+    text = str(level).strip()
+    if text.isdigit():
+        return int(text)
+    number = logging.getLevelName(text.upper())
+    if not isinstance(number, int):
+        raise ValueError(
+            f"unknown log level {level!r}; choose from DEBUG, INFO, WARNING, ERROR, CRITICAL"
+        )
+    return number
+
+
+def configure_logging(
+    level: int | str = logging.WARNING,
+    rank: int = 0,
+    comm: typing.Any = None,
+    stream: typing.TextIO | None = None,
+) -> logging.Handler:
+    """Show log records on one rank's terminal: for applications, never called by the
+    library itself.
+
+    Installs one stream handler on the root logger that shows records of ``level`` and
+    above from rank ``rank`` only. It replaces the plain stream handlers of the root
+    logger (the one ``logging.basicConfig`` makes, as Debian's ffcx 0.5 does at import,
+    and one installed by an earlier call); other handlers (files, pytest's capture)
+    are kept. Records of other libraries (the form compiler, the C compiler run of a
+    JIT compilation, which sets the root logger to INFO while it runs) are shown from
+    WARNING up unless ``level`` is DEBUG or lower.
+
+    Args:
+        level: Lowest level shown (number or name; default WARNING).
+        rank: The rank whose records are shown.
+        comm: Communicator that defines ``rank`` (default ``MPI.COMM_WORLD``).
+        stream: Where to write (default ``sys.stderr``).
+
+    Returns:
+        The installed handler.
+    """
+    level = parse_level(level)
+    root = logging.getLogger()
+    for h in list(root.handlers):
+        if type(h) in (logging.StreamHandler, _ConsoleHandler):
+            root.removeHandler(h)
+    handler = _ConsoleHandler(stream)
+    handler.setLevel(level)
+    handler.addFilter(rank_filter(rank, comm))
+    if level > logging.DEBUG:
+        handler.addFilter(_ThirdPartyBelow(logging.WARNING))
+    handler.setFormatter(logging.Formatter("%(levelname)s:%(name)s:%(message)s"))
+    root.addHandler(handler)
+    root.setLevel(level)
+    return handler
 
 
 @dataclass

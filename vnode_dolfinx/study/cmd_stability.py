@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from .cli import UsageError
+
 __all__ = ["HELP", "add_arguments", "run"]
 
 HELP = (
@@ -38,6 +40,12 @@ def run(args: argparse.Namespace) -> int:
 
     comm = MPI.COMM_WORLD
     cases = None if args.cases == "all" else [c.strip() for c in args.cases.split(",")]
+    unknown = [c for c in cases or () if c not in stability.CASES]
+    if unknown:
+        raise UsageError(
+            f"--cases: unknown case(s) {', '.join(unknown)}; choose from "
+            f"{', '.join(stability.CASES)} or all"
+        )
     t0 = time.perf_counter()
 
     def progress(name: str) -> None:
