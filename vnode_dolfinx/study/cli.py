@@ -227,4 +227,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # run as the package's module, so that the subcommands' UsageError is this one's
+    from vnode_dolfinx.study import cli as _cli
+
+    sys.exit(_cli.main())
