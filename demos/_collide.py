@@ -16,12 +16,12 @@ steps and writes a JSON summary; the pieces here are that common loop.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from _cli import DemoParser, report_results
 
 from vnode_dolfinx.bridge.frames import SurfaceFrame, gather_surface, render_surface_png
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
@@ -44,16 +44,14 @@ __all__ = [
 
 
 def parse_args(argv, description: str, out: str, quick_every: int):
-    """The demos' options; ``--quick`` runs 24 steps, a frame every ``quick_every``."""
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--steps", type=int, default=160, help="time steps (default 160)")
-    parser.add_argument("--every", type=int, default=8, help="save a frame every N steps")
-    parser.add_argument("--quick", action="store_true", help="short run, for the tests")
-    parser.add_argument("--out", type=Path, default=Path(out), help="output dir")
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.steps, args.every = 24, quick_every
-    return args
+    """The demos' options; ``--quick`` runs 24 steps, a frame every ``quick_every``
+    (options given explicitly win, :mod:`_cli`)."""
+    parser = DemoParser(description, out)
+    parser.add_argument("--steps", type=int, default=160, quick=24, help="time steps")
+    parser.add_argument(
+        "--every", type=int, default=8, quick=quick_every, help="save a frame every N steps"
+    )
+    return parser.parse(argv)
 
 
 def output_dir(comm, out: Path) -> Path:
@@ -166,5 +164,6 @@ def finish(summary: dict, collider, out: Path, comm) -> dict:
     if comm.rank == 0:
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
         print(json.dumps({k: v for k, v in summary.items() if k != "frames"}))
+    report_results(comm, out)
     summary["surface"] = collider.saved_surface
     return summary

@@ -16,13 +16,13 @@ where it says so, and its results do not depend on the number of ranks.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser, report_results
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.core import cut_cells_with_planes
@@ -51,17 +51,13 @@ def parse_args(
     steps: tuple[int, str] | None = None,
 ):
     """The demos' options: ``--n`` cells ``along`` the body (default ``n``, ``quick_n``
-    with ``--quick``), ``--out``; ``--steps`` if ``steps = (default, help)``."""
-    parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--n", type=int, default=n, help=f"cells {along} (default {n})")
+    with ``--quick`` unless given, :mod:`_cli`), ``--out``; ``--steps`` if
+    ``steps = (default, help)``."""
+    parser = DemoParser(description, out, quick_help="coarse mesh, for the tests")
+    parser.add_argument("--n", type=int, default=n, quick=quick_n, help=f"cells {along}")
     if steps is not None:
         parser.add_argument("--steps", type=int, default=steps[0], help=steps[1])
-    parser.add_argument("--quick", action="store_true", help="coarse mesh, for the tests")
-    parser.add_argument("--out", type=Path, default=Path(out), help="output directory")
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = quick_n
-    return args
+    return parser.parse(argv)
 
 
 def output_dir(comm, out: Path) -> Path:
@@ -128,3 +124,4 @@ def write_result(comm, out: Path, result: dict, history: list[dict] | None = Non
         written = result if history is None else dict(result, history=history)
         (out / "summary.json").write_text(json.dumps(written, indent=2))
         print(json.dumps(result))
+    report_results(comm, out)

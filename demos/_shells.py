@@ -23,6 +23,7 @@ from mpi4py import MPI
 
 import numpy as np
 import numpy.typing as npt
+from _cli import report_results
 from _fracture import distribute, output_dir
 
 __all__ = [
@@ -302,8 +303,11 @@ def fracture_fingerprint(body) -> dict:
 
 
 def write_summary(out: Path, name: str, summary: dict, comm) -> None:
-    """Write ``summary.json`` (rank 0) and print it as one JSON line."""
+    """Write ``summary.json`` (rank 0; ``name`` is the demo's, stored as ``"demo"`` if the
+    summary has none), print it as one JSON line, then where the results are."""
+    summary.setdefault("demo", name)
     if comm.rank == 0:
         text = json.dumps(summary)
-        (Path(out) / f"{name}.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         print(text, flush=True)
+    report_results(comm, out)

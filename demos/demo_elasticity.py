@@ -55,14 +55,13 @@
 # +
 from __future__ import annotations
 
-import argparse
 import json
-import logging
 from pathlib import Path
 
 from mpi4py import MPI
 
-from vnode_dolfinx._log import logger, rank_filter
+from _cli import DemoParser, report_results
+
 from vnode_dolfinx.bridge import elasticity, meshes, output
 
 # -
@@ -81,29 +80,19 @@ PICTURE_SCALE = 5.0  # displacement magnification in the PNG
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Cantilever under gravity (elasticity slice).")
+    parser = DemoParser(
+        "Cantilever under gravity (elasticity slice).",
+        out="out_elasticity",
+        quick_help="shortest meaningful run (one load step), as the tests use",
+    )
     parser.add_argument(
         "--mesh",
         type=Path,
         default=meshes.MESH_DIR / "box.msh",
         help="mesh file (any format meshio reads; default meshes/box.msh)",
     )
-    parser.add_argument("--steps", type=int, default=4, help="load increments (default 4)")
-    parser.add_argument(
-        "--quick",
-        action="store_true",
-        help="shortest meaningful run (one load step), as the tests use",
-    )
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out_elasticity"),
-        help="output directory (default out_elasticity/)",
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.steps = 1
-    return args
+    parser.add_argument("--steps", type=int, default=4, quick=1, help="load increments")
+    return parser.parse(argv)
 
 
 # -
@@ -114,11 +103,6 @@ def parse_args(argv=None):
 def main(argv=None) -> dict:
     args = parse_args(argv)
     comm = MPI.COMM_WORLD
-    handler = logging.StreamHandler()
-    handler.addFilter(rank_filter())
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    logger.propagate = False  # ffcx of Debian configures the root logger
 
     # Mesh: read on rank 0, validated, distributed by dolfinx's partitioner.
     msh = meshes.mesh_from_file(comm, args.mesh)
@@ -164,10 +148,9 @@ def main(argv=None) -> dict:
         "png": str(png) if png else None,
     }
     if comm.rank == 0:
-        (args.out / "elasticity.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
-    logger.removeHandler(handler)
-    logger.propagate = True
+    report_results(comm, args.out)
     problem.destroy()
     return summary
 

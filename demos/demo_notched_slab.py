@@ -51,7 +51,6 @@
 # +
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from pathlib import Path
@@ -59,6 +58,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser, report_results
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import gather_surface
@@ -87,21 +87,13 @@ DURATION = 2.0  # s
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Notched slab pulled apart (dynamics).")
-    parser.add_argument("--steps", type=int, default=40, help="time steps (default 40)")
-    parser.add_argument(
-        "--quick", action="store_true", help="shortest meaningful run (4 steps), as the tests use"
+    parser = DemoParser(
+        "Notched slab pulled apart (dynamics).",
+        out="out_notched_slab",
+        quick_help="shortest meaningful run (4 steps), as the tests use",
     )
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out_notched_slab"),
-        help="output directory (default out_notched_slab/)",
-    )
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.steps = 4
-    return args
+    parser.add_argument("--steps", type=int, default=40, quick=4, help="time steps")
+    return parser.parse(argv)
 
 
 # -
@@ -262,8 +254,9 @@ def main(argv=None) -> dict:
             w = csv.DictWriter(fh, fieldnames=list(recorder.rows[0]))
             w.writeheader()
             w.writerows(recorder.rows)
-        (args.out / "notched_slab.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
+    report_results(comm, args.out)
     return summary
 
 

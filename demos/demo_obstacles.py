@@ -52,7 +52,6 @@
 # +
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -60,6 +59,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser, report_results
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge.cutbody import CutBody
@@ -208,23 +208,22 @@ def render(path: Path, surf, t: float, title: str, tool: bool) -> None:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description="A cut block falling onto obstacles.")
-    parser.add_argument("--out", type=Path, default=Path("out_obstacles"))
+    parser = DemoParser(
+        "A cut block falling onto obstacles.", out="out_obstacles", quick_help="coarse and short"
+    )
     parser.add_argument(
         "--cells",
         type=int,
         nargs=3,
         default=(8, 6, 4),
+        quick=(4, 3, 2),
         help="cubes along x, y, z (6 tetrahedra each)",
     )
-    parser.add_argument("--t-end", type=float, default=0.45, help="simulated time [s]")
-    parser.add_argument("--frames", type=int, default=10, help="saved frames")
+    parser.add_argument("--t-end", type=float, default=0.45, quick=0.09, help="simulated time [s]")
+    parser.add_argument("--frames", type=int, default=10, quick=2, help="saved frames")
     parser.add_argument("--no-tool", action="store_true", help="without the moving tool")
-    parser.add_argument("--quick", action="store_true", help="coarse and short (tests)")
-    args = parser.parse_args(argv)
+    args = parser.parse(argv)
     cells, t_end, frames = args.cells, args.t_end, args.frames
-    if args.quick:
-        cells, t_end, frames = (4, 3, 2), 0.09, 2
     comm = MPI.COMM_WORLD
     tool = not args.no_tool
 
@@ -319,6 +318,7 @@ def main(argv=None) -> dict:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
         print(json.dumps(summary))
+    report_results(comm, args.out)
     # at t = 0 the two cut faces coincide (touching pairs); after the throw none intersect
     ok = (
         summary["min_phi_frames"] >= -1e-8

@@ -54,13 +54,13 @@
 # +
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser, report_results
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import FrameWriter
@@ -96,13 +96,11 @@ def edge_at(depth: float) -> np.ndarray:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description="Slice a brick with a scalpel.")
-    parser.add_argument("--out", type=Path, default=Path("out_scalpel"))
+    parser = DemoParser("Slice a brick with a scalpel.", out="out_scalpel", quick_help="two stages")
     parser.add_argument("--mesh", type=Path, default=ROOT / "meshes" / "box.msh")
-    parser.add_argument("--stages", type=int, default=4, help="cutting stages")
-    parser.add_argument("--quick", action="store_true", help="two stages (for tests)")
-    args = parser.parse_args(argv)
-    stages = 2 if args.quick else args.stages
+    parser.add_argument("--stages", type=int, default=4, quick=2, help="cutting stages")
+    args = parser.parse(argv)
+    stages = args.stages
     comm = MPI.COMM_WORLD
 
     body = CutBody.from_file(comm, args.mesh)
@@ -154,6 +152,7 @@ def main(argv=None) -> dict:
         (args.out / "summary.json").write_text(json.dumps(history, indent=2))
         for h in history:
             print(json.dumps(h))
+    report_results(comm, args.out)
     return {"history": history}
 
 

@@ -28,7 +28,7 @@
 #   elements, and an exploded view of the two pieces once the blade is through.
 #
 # Outputs in `--out` (default `out_shell_blade/`): `frame_NNNN.png`, `closeup.png`,
-# `exploded.png`, `shell_blade.json` (the summary, also printed as one JSON line).
+# `exploded.png`, `summary.json` (the summary, also printed as one JSON line).
 #
 # ```
 # python demos/demo_shell_blade.py                 # 39762 triangles, 12 frames
@@ -39,13 +39,13 @@
 # +
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser
 from _fracture import distribute
 from _shells import (
     cut_cell_gids,
@@ -92,17 +92,16 @@ def blade_normal() -> np.ndarray:
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="A scalpel cutting a 40K-triangle shell.")
-    parser.add_argument(
-        "--n", type=int, default=141, help="cells per side (2 n^2 triangles; default 141: 39762)"
+    parser = DemoParser(
+        "A scalpel cutting a 40K-triangle shell.",
+        out="out_shell_blade",
+        quick_help="1152 triangles, 4 frames",
     )
-    parser.add_argument("--frames", type=int, default=12, help="scalpel moves (frames)")
-    parser.add_argument("--quick", action="store_true", help="1152 triangles, 4 frames")
-    parser.add_argument("--out", type=Path, default=Path("out_shell_blade"))
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n, args.frames = 24, 4
-    return args
+    parser.add_argument(
+        "--n", type=int, default=141, quick=24, help="cells per side (2 n^2 triangles; 141: 39762)"
+    )
+    parser.add_argument("--frames", type=int, default=12, quick=4, help="scalpel moves (frames)")
+    return parser.parse(argv)
 
 
 # -

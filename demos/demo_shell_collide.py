@@ -28,7 +28,7 @@
 #   (exact test): it stays 0.
 #
 # Outputs in `--out` (default `out_shell_collide/`): `frame_NNNN.png`,
-# `shell_collide.json` (contacts per frame, intersections, seconds per frame).
+# `summary.json` (contacts per frame, intersections, seconds per frame).
 #
 # ```
 # python demos/demo_shell_collide.py
@@ -39,13 +39,12 @@
 # +
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser
 from _shells import fragment_areas, render_shell, write_summary
 
 from vnode_dolfinx import _compat
@@ -74,15 +73,16 @@ FRAME_STEPS = 10
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Edge-edge collision of a broken shell.")
-    parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
-    parser.add_argument("--frames", type=int, default=14, help="frames of 10 steps")
-    parser.add_argument("--quick", action="store_true", help="320 triangles, 4 frames")
-    parser.add_argument("--out", type=Path, default=Path("out_shell_collide"))
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n, args.frames = 4, 4
-    return args
+    parser = DemoParser(
+        "Edge-edge collision of a broken shell.",
+        out="out_shell_collide",
+        quick_help="320 triangles, 4 frames",
+    )
+    parser.add_argument(
+        "--n", type=int, default=7, quick=4, help="sphere frequency (20 n^2 triangles)"
+    )
+    parser.add_argument("--frames", type=int, default=14, quick=4, help="frames of 10 steps")
+    return parser.parse(argv)
 
 
 def upper_blocks(sys):

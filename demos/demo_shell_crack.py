@@ -27,7 +27,7 @@
 #   directions, its ends meet and a cap breaks off.
 #
 # Outputs in `--out` (default `out_shell_crack/`): `frame_NNNN.png` (crack in red),
-# `exploded.png` (quasi-static) and `shell_crack.json` (steps, cut triangles,
+# `exploded.png` (quasi-static) and `summary.json` (steps, cut triangles,
 # fragments and their areas, seconds per frame).
 #
 # ```
@@ -61,13 +61,12 @@
 # +
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser
 from _shells import (
     explode,
     fracture_fingerprint,
@@ -109,20 +108,31 @@ FRAME_STEPS = 10  # time steps per frame
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="A crack running through a spherical shell.")
-    parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
-    parser.add_argument("--frames", type=int, default=14, help="dynamic: frames of 10 steps")
+    parser = DemoParser(
+        "A crack running through a spherical shell.",
+        out="out_shell_crack",
+        quick_help="320-500 triangles",
+    )
+    parser.add_argument(
+        "--n",
+        type=int,
+        default=7,
+        quick=lambda a: 5 if a.quasistatic else 4,
+        help="sphere frequency (20 n^2 triangles; with --quick 5 quasi-static, 4 dynamic)",
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=14,
+        quick=lambda a: 0 if a.quasistatic else 5,
+        help="dynamic: frames of 10 steps (with --quick 5)",
+    )
     parser.add_argument(
         "--quasistatic",
         action="store_true",
         help="hold the intact sphere's stress instead of simulating",
     )
-    parser.add_argument("--quick", action="store_true", help="320-500 triangles (tests)")
-    parser.add_argument("--out", type=Path, default=Path("out_shell_crack"))
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n, args.frames = (5, 0) if args.quasistatic else (4, 5)
-    return args
+    return parser.parse(argv)
 
 
 # -

@@ -28,7 +28,7 @@
 #   (`_shells.quantized_cauchy`), so 1 and 2 ranks give the same cracks.
 #
 # Outputs in `--out` (default `out_shell_ductile/`): `frame_NNNN.png` (deformed
-# shell, crack in red), `shell_ductile.json` (steps, fracture events, fragments,
+# shell, crack in red), `summary.json` (steps, fracture events, fragments,
 # seconds per frame).
 #
 # ```
@@ -40,13 +40,12 @@
 # +
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser
 from _shells import (
     fracture_fingerprint,
     output_dir,
@@ -79,15 +78,16 @@ FRAME_STEPS = 10  # time steps per frame
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Ductile fracture of a spherical shell.")
-    parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
-    parser.add_argument("--frames", type=int, default=20, help="frames (10 steps each)")
-    parser.add_argument("--quick", action="store_true", help="320 triangles, for the tests")
-    parser.add_argument("--out", type=Path, default=Path("out_shell_ductile"))
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n, args.frames = 4, 5
-    return args
+    parser = DemoParser(
+        "Ductile fracture of a spherical shell.",
+        out="out_shell_ductile",
+        quick_help="320 triangles",
+    )
+    parser.add_argument(
+        "--n", type=int, default=7, quick=4, help="sphere frequency (20 n^2 triangles)"
+    )
+    parser.add_argument("--frames", type=int, default=20, quick=5, help="frames (10 steps each)")
+    return parser.parse(argv)
 
 
 # -

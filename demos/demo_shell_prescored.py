@@ -23,7 +23,7 @@
 #   around the outline, one ring per step, until the mouse breaks out.
 #
 # Outputs in `--out` (default `out_shell_prescored/`): `frame_NNNN.png` (crack in
-# red), `exploded.png`, `shell_prescored.json`.
+# red), `exploded.png`, `summary.json`.
 #
 # ```
 # python demos/demo_shell_prescored.py
@@ -34,13 +34,12 @@
 # +
 from __future__ import annotations
 
-import argparse
 import time
-from pathlib import Path
 
 from mpi4py import MPI
 
 import numpy as np
+from _cli import DemoParser
 from _shells import (
     explode,
     fracture_fingerprint,
@@ -80,14 +79,15 @@ def mouse_phi(x: np.ndarray) -> np.ndarray:
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="A prescored spherical shell breaking out.")
-    parser.add_argument("--n", type=int, default=7, help="sphere frequency (20 n^2 triangles)")
-    parser.add_argument("--quick", action="store_true", help="500 triangles (for the tests)")
-    parser.add_argument("--out", type=Path, default=Path("out_shell_prescored"))
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.n = 5
-    return args
+    parser = DemoParser(
+        "A prescored spherical shell breaking out.",
+        out="out_shell_prescored",
+        quick_help="500 triangles",
+    )
+    parser.add_argument(
+        "--n", type=int, default=7, quick=5, help="sphere frequency (20 n^2 triangles)"
+    )
+    return parser.parse(argv)
 
 
 # -
