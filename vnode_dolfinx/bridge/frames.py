@@ -211,6 +211,18 @@ class FrameWriter:
     Files: ``surface_NNNN.vtu`` and ``surface.pvd`` (open the .pvd in ParaView),
     ``volume_epochE.xdmf`` (the simulation mesh of topology epoch E with the Functions
     passed to :meth:`write`), and ``frame_NNNN.png`` when ``png=True``.
+
+    It is also a :class:`~vnode_dolfinx.dynamics.Scene` output:
+    ``Scene(..., outputs=[FrameWriter(outdir, comm, every=10)])`` writes a frame of the
+    scene's body and displacement every ``every`` steps (:meth:`__call__`) and closes
+    the XDMF file at the end of :meth:`Scene.run`.
+
+    Args:
+        outdir: Output directory (created on rank 0).
+        comm: The body's communicator.
+        png: Also render ``frame_NNNN.png``.
+        bounds: Fixed picture bounds ``(2, gdim)`` (default: each frame's own).
+        every: As a scene output, write every ``every`` steps.
     """
 
     def __init__(
@@ -219,7 +231,9 @@ class FrameWriter:
         comm: MPI.Comm,
         png: bool = True,
         bounds: npt.ArrayLike | None = None,
+        every: int = 1,
     ):
+        self.every = every
         self.outdir = Path(outdir)
         self.comm = comm
         self.png = png
@@ -263,6 +277,12 @@ class FrameWriter:
                 self._xdmf_epoch = body.epoch
             for f in fs:
                 self._xdmf.write_function(f, t)
+
+    def __call__(self, scene: typing.Any) -> None:
+        """Write a frame of ``scene`` (a :class:`~vnode_dolfinx.dynamics.Scene`): its
+        body's material surface and its displacement ``scene.system.u`` at
+        ``scene.system.t`` (collective)."""
+        self.write(scene.body, scene.system.t, scene.system.u)
 
     def close(self) -> None:
         """Close the open XDMF file (also done at the next epoch)."""

@@ -26,7 +26,9 @@ hooks          ``after_topology_change``: ``hook(scene)``       after every rebu
 After a topology change (a cut or fracture), the state moves exactly to the new mesh
 (:meth:`Mechanics.on_topology_change`) and the integrator is re-prepared. The driver
 times every stage (``report.timings``, this rank's wall seconds) and shows a progress
-bar on rank 0 for runs of at least ``progress_min_steps`` steps.
+bar (tqdm, one line that updates, on rank 0's stderr) for runs of at least
+``progress_min_steps`` steps when stderr is a terminal, or always with
+``progress=True``; without tqdm installed there is no bar.
 """
 
 from __future__ import annotations
@@ -37,6 +39,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+try:  # optional (Debian: python3-tqdm): without it a run shows no progress bar
+    from tqdm import tqdm as _tqdm
+except ImportError:  # pragma: no cover - depends on the stack
+    _tqdm = None
 
 from .integrators import Integrator, PaperNewmark, StepInfo
 from .system import Mechanics, check_dt
@@ -142,7 +149,11 @@ class Scene:
             3D) as a thin shell (:class:`~vnode_dolfinx.shells.ShellMechanics`; the
             default ``pc`` becomes MUMPS LU for implicit integrators and CG + Jacobi
             for the paper's scheme: bending makes CG + GAMG slow).
-        progress_min_steps: show a progress bar (rank 0, stderr) from this many steps.
+        progress: show a progress bar of :meth:`run` (tqdm, rank 0, stderr): None (the
+            default) for runs of at least ``progress_min_steps`` steps when stderr is a
+            terminal, True always (also into a file or pipe), False never. Without
+            tqdm installed there is no bar.
+        progress_min_steps: with ``progress=None``, the fewest steps that show a bar.
         after_topology_change: callables ``hook(scene)`` run after every rebuild, once
             the state is on the new mesh and before the integrator is re-prepared.
     """
@@ -167,6 +178,7 @@ class Scene:
         self_collision=None,
         outputs: Sequence = (),
         track_surface: bool = False,
+        progress: bool | None = None,
         progress_min_steps: int = 200,
         shell=None,
         after_topology_change: Sequence[Callable] = (),
@@ -205,7 +217,18 @@ class Scene:
         self.fracture = fracture
         self.colliders = [*obstacles, *([self_collision] if self_collision else [])]
         self.outputs = list(outputs)
+        not_callable = [
+            f"outputs[{i}] ({type(out).__name__})"
+            for i, out in enumerate(self.outputs)
+            if not callable(out)
+        ]
+        if not_callable:  # the same list on every rank: raised on all alike
+            raise TypeError(
+                f"{', '.join(not_callable)}: a scene output is called as out(scene) every "
+                "out.every steps; give an object with __call__(scene)"
+            )
         self.after_topology_change = list(after_topology_change)
+        self.progress = progress
         self.progress_min_steps = progress_min_steps
         if self.colliders and isinstance(self.integrator, PaperNewmark):
             self.integrator.collision_hook = self._collide
@@ -238,20 +261,26 @@ class Scene:
         self._time("transfer", t0)
         return True
 
-    def _progress(self, k: int, n: int) -> None:
-        if n < self.progress_min_steps or self.body.comm.rank != 0:
-            return
-        if k not in (1, n) and k % max(1, n // 50):
-            return
-        width = 30
-        filled = int(width * k / n)
-        bar = "#" * filled + "." * (width - filled)
-        end = "\n" if k == n else ""
-        print(
-            f"\r[{bar}] {k}/{n} steps, t = {self.system.t:.4g} s",
-            end=end,
+    def _wants_bar(self, steps: int) -> bool:
+        """Whether a run of (at least) ``steps`` steps shows a bar on this rank."""
+        if _tqdm is None or self.progress is False or self.body.comm.rank != 0:
+            return False
+        if self.progress:
+            return True
+        isatty = getattr(_sys.stderr, "isatty", None)
+        return steps >= self.progress_min_steps and bool(isatty and isatty())
+
+    def _open_bar(self, steps: int | None, t_end: float | None):
+        """A tqdm bar over the steps, or over the simulated time of a ``t_end`` run."""
+        if steps is not None:
+            return _tqdm(total=steps, unit="step", file=_sys.stderr, dynamic_ncols=True)
+        return _tqdm(
+            total=t_end,
+            initial=self.system.t,
+            unit="s",
             file=_sys.stderr,
-            flush=True,
+            dynamic_ncols=True,
+            bar_format="{l_bar}{bar}| t = {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]",
         )
 
     def step(self, dt: float | None = None) -> StepInfo:
@@ -306,6 +335,8 @@ class Scene:
         infos = []
         changes = 0
         n = steps if steps is not None else 10**7
+        # a t_end run shows its bar (if wanted) from its progress_min_steps-th step on
+        bar = self._open_bar(steps, t_end) if self._wants_bar(steps or 0) else None
         for k in range(1, n + 1):
             if t_end is not None and self.system.t >= t_end * (1 - 1e-12):
                 break
@@ -313,10 +344,16 @@ class Scene:
             if t_end is not None:
                 dt = self.dt if self.dt is not None else self.integrator.suggested_dt(self.system)
                 dt = min(dt, t_end - self.system.t)  # land on t_end
+            t_before = self.system.t
             info = self.step(dt)
             infos.append(info)
             changes += info.extra.get("topology_changes", 0)
-            self._progress(k, n if steps is not None else max(k, 1))
+            if bar is None and steps is None and k >= self.progress_min_steps:
+                bar = self._open_bar(None, t_end) if self._wants_bar(k) else None
+            elif bar is not None:
+                bar.update(1 if steps is not None else self.system.t - t_before)
+        if bar is not None:
+            bar.close()
         t0 = time.perf_counter()
         for out in self.outputs:
             close = getattr(out, "close", None)
