@@ -43,7 +43,7 @@ if [[ ! -f "$STAMP" || "$(cat "$STAMP")" != "$want" ]]; then
     || die "could not upgrade pip in $VENV: check access to PyPI."
   "$VENV/bin/python" -m pip install -q -e ".[latest,test]" \
     || die "'pip install -e .[latest,test]' failed in $VENV: check access to PyPI (the wheel needs glibc >= 2.34, x86_64 or aarch64)."
-  "$VENV/bin/python" -c 'from mpi4py import MPI; import dolfinx, gmsh, meshio, scipy, pytest' \
+  "$VENV/bin/python" -c 'from mpi4py import MPI; import dolfinx, gmsh, meshio, scipy, pytest, tqdm' \
     || die "dolfinx does not import in $VENV after installing it (see the error above)."
   [[ -x "$VENV/bin/mpirun" ]] || die "$VENV/bin/mpirun is missing: the mpich wheel did not install its launcher."
   echo "$want" >"$STAMP"
