@@ -43,7 +43,6 @@ ifeq ($(NP),1)
 else
 	$(MPIRUN) -n $(NP) $(PY) $(DEMO) --out out $(DEMO_ARGS)
 endif
-	@echo "demo: results in out/ ($$(cd out && ls *.png | tr '\n' ' '))"
 
 test: setup
 	@bash scripts/run_tests.sh $(PY) $(MPIRUN)

@@ -25,7 +25,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vnode_dolfinx._log import configure_logging
+from vnode_dolfinx import configure_logging
 from vnode_dolfinx.study.cli import UsageError, add_logging_arguments, check_output_dir, log_level
 
 __all__ = ["DemoParser", "report_results"]

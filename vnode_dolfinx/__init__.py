@@ -9,15 +9,21 @@ The package is split into rooms that only depend "downstream":
 
 Importing the package imports none of dolfinx, PETSc or MPI; the rooms that need
 them import them themselves.
+
+:func:`configure_logging` is for applications (demos, ``vnode-study``, scripts): it
+shows the package's log records of a chosen level on rank 0, and the form compiler's
+only at DEBUG; the library itself never configures logging.
 """
 
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+from ._log import configure_logging
+
 try:
     __version__ = version("vnode_dolfinx")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "configure_logging"]
