@@ -246,6 +246,10 @@ def test_demo_is_quiet_while_compiling(tmp_path):
     lines = (run.stdout + run.stderr).splitlines()
     assert not [ln for ln in lines if "INFO:" in ln], "\n".join(lines[:20])
     assert run.stderr.strip() == "", run.stderr[-2000:]
+    # what `make demo` shows: the demo's summary (JSON lines), then where the results are
+    *summary, last = run.stdout.splitlines()
+    assert summary and all(ln.startswith("{") for ln in summary), run.stdout[:2000]
+    assert last.startswith("results in "), last
 
 
 @serial_only

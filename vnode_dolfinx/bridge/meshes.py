@@ -221,7 +221,8 @@ def read_mesh_arrays(
     """
     import meshio
 
-    m = meshio.read(str(path))
+    # .msh is gmsh's: meshio would try ANSYS first and print its failure (a blank line)
+    m = meshio.read(str(path), file_format="gmsh" if str(path).endswith(".msh") else None)
     blocks = {name: [] for name in ("tetra", "triangle")}
     for block in m.cells:
         if block.type in blocks:
