@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 
 import pytest
 
@@ -93,3 +94,10 @@ def test_log_level_options(argv):
 def test_check_output_dir_creates(tmp_path):
     out = cli.check_output_dir(tmp_path / "a" / "b")
     assert out.is_dir() and not any(out.iterdir())
+
+
+def test_main_restores_logging():
+    root = logging.getLogger()
+    before = list(root.handlers), root.level
+    assert cli.main(["-v", "info", "--indent", "0"]) == 0
+    assert (list(root.handlers), root.level) == before

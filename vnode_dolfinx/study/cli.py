@@ -215,7 +215,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
+    root = logging.getLogger()
+    saved = list(root.handlers), root.level
+    try:  # logging as asked for the command's duration (main may be called in-process)
         configure_logging(log_level(args))
         if getattr(args, "out", None) is not None:
             check_output_dir(args.out, "--out")
@@ -224,6 +226,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(_REGISTRY[args.subcommand].run(args) or 0)
     except UsageError as e:
         return _usage_error(str(e))
+    finally:
+        for h in list(root.handlers):
+            root.removeHandler(h)
+        for h in saved[0]:
+            root.addHandler(h)
+        root.setLevel(saved[1])
 
 
 if __name__ == "__main__":  # pragma: no cover
