@@ -52,17 +52,17 @@ def root_state():
 
 def _emit_all(root):
     """What a JIT compilation does: the C compiler run logs INFO through the root logger
-    after setting it to INFO (cffi, setuptools' distutils.log); the plugin and the form
-    compiler log through their own loggers."""
+    after setting it to INFO (cffi, setuptools' distutils.log); the plugin and another
+    library (not ffcx's logger: a JIT sets its level) log through their own loggers."""
     saved = root.level
     root.setLevel(logging.INFO)  # as cffi does while the compiler runs
     root.info("running build_ext")
     root.setLevel(saved)
-    logging.getLogger("ffcx").info("compiling form")
+    logging.getLogger("test_log.compiler").info("compiling form")
     _log.get_logger("vnode_dolfinx.test").info("plugin info")
     _log.get_logger("vnode_dolfinx.test").debug("plugin debug")
     _log.get_logger("vnode_dolfinx.test").warning("plugin warning")
-    logging.getLogger("ffcx").warning("compiler warning")
+    logging.getLogger("test_log.compiler").warning("compiler warning")
 
 
 @pytest.mark.mpi(2, 3)
