@@ -39,10 +39,14 @@ def test_timed_measures_even_on_error():
 
 @pytest.fixture
 def root_state():
-    """Restore the root logger's handlers and level after the test."""
+    """The root logger, restored after the test (handlers, levels); the package logger
+    at NOTSET meanwhile (another test or a docs example may have set its level)."""
     root = logging.getLogger()
     handlers, level = list(root.handlers), root.level
+    package_level = _log.logger.level
+    _log.logger.setLevel(logging.NOTSET)
     yield root
+    _log.logger.setLevel(package_level)
     for h in list(root.handlers):
         root.removeHandler(h)
     for h in handlers:
