@@ -23,6 +23,10 @@ The package is split into tiers that only depend downstream (docs/architecture.m
 - composition: :mod:`vnode_dolfinx.dynamics`, :mod:`vnode_dolfinx.fracture`,
   :mod:`vnode_dolfinx.shells`, :mod:`vnode_dolfinx.study` and the scene adapters of
   collisions.
+
+:func:`configure_logging` is for applications (demos, ``vnode-study``, scripts): it
+shows the package's log records of a chosen level on rank 0, and the form compiler's
+only at DEBUG; the library itself never configures logging.
 """
 
 from __future__ import annotations
@@ -88,6 +92,7 @@ _NAMES: dict[str, str] = {
     "logger": "vnode_dolfinx._log",
     "rank_filter": "vnode_dolfinx._log",
     "timed": "vnode_dolfinx._log",
+    "configure_logging": "vnode_dolfinx._log",
 }
 
 __all__ = ["__version__", *_NAMES]

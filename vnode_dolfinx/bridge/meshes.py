@@ -225,7 +225,8 @@ def read_mesh_arrays(
         needed_for="read_mesh_arrays",
         install="pip install meshio (Debian: python3-meshio)",
     )
-    m = meshio.read(str(path))
+    # .msh is gmsh's: meshio would try ANSYS first and print its failure (a blank line)
+    m = meshio.read(str(path), file_format="gmsh" if str(path).endswith(".msh") else None)
     blocks = {name: [] for name in ("tetra", "triangle")}
     for block in m.cells:
         if block.type in blocks:

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from vnode_dolfinx._lazy import module
+from .cli import UsageError
 
 __all__ = ["HELP", "add_arguments", "run"]
 
@@ -37,6 +38,12 @@ def run(args: argparse.Namespace) -> int:
     comm = module("mpi4py.MPI").COMM_WORLD
     stability = module("vnode_dolfinx.study.stability")
     cases = None if args.cases == "all" else [c.strip() for c in args.cases.split(",")]
+    unknown = [c for c in cases or () if c not in stability.CASES]
+    if unknown:
+        raise UsageError(
+            f"--cases: unknown case(s) {', '.join(unknown)}; choose from "
+            f"{', '.join(stability.CASES)} or all"
+        )
     t0 = time.perf_counter()
 
     def progress(name: str) -> None:
