@@ -60,7 +60,6 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from vnode_dolfinx import logger, rank_filter
 from _cli import DemoParser, report_results
 
 from vnode_dolfinx.bridge import elasticity, meshes, output

@@ -60,8 +60,8 @@ from mpi4py import MPI
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 from _cli import DemoParser, report_results
+from scipy.sparse.csgraph import connected_components
 
 from vnode_dolfinx.bridge import spaces
 from vnode_dolfinx.bridge.cutbody import CutBody

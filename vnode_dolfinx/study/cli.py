@@ -30,7 +30,6 @@ an ``--output`` file that cannot be written is found by :func:`main` before ``ru
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import os
 import pkgutil
@@ -41,7 +40,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vnode_dolfinx._lazy import module
-
 from vnode_dolfinx._log import configure_logging, parse_level, world_rank
 
 __all__ = [

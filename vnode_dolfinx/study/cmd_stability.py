@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from vnode_dolfinx._lazy import module
+
 from .cli import UsageError
 
 __all__ = ["HELP", "add_arguments", "run"]
