@@ -676,14 +676,18 @@ def vector_function_space(
 
 
 def component_dirichletbc(
-    V: dolfinx.fem.FunctionSpace, component: int, blocks: npt.NDArray[np.integer]
+    V: dolfinx.fem.FunctionSpace,
+    component: int,
+    blocks: npt.NDArray[np.integer],
+    value: float = 0.0,
 ) -> typing.Any:
-    """Homogeneous Dirichlet condition on one component of a blocked P1 vector space.
+    """Constant Dirichlet condition on one component of a blocked P1 vector space.
 
     Args:
         V: The blocked space (block size ``bs``).
         component: The held component ``c`` in ``[0, bs)``.
         blocks: Local node blocks whose component ``c`` is held, shape ``(k,)``.
+        value: The prescribed value of the component (0: homogeneous).
 
     Returns:
         A ``DirichletBC`` on ``V.sub(c)`` whose dofs are ``bs * blocks + c`` (the
@@ -691,7 +695,7 @@ def component_dirichletbc(
     """
     bs = V.dofmap.index_map_bs
     dofs = (np.asarray(blocks, dtype=np.int32) * bs + component).astype(np.int32)
-    return dolfinx.fem.dirichletbc(ScalarType(0), dofs, V.sub(component))
+    return dolfinx.fem.dirichletbc(ScalarType(value), dofs, V.sub(component))
 
 
 def tensor_function_space(

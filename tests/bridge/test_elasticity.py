@@ -7,7 +7,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 
-from vnode_dolfinx.bridge import elasticity, meshes
+from vnode_dolfinx.bridge import elasticity, meshes, nullspace
 
 # Small meshes: the whole suite runs on 2 cores under mpirun -n 3 too.
 _CASES = {
@@ -82,7 +82,7 @@ def test_rigid_body_modes_orthonormal_and_in_kernel(comm):
     x, cells = meshes.box_simplices((2, 2, 2))
     msh = meshes.mesh_from_arrays(MPI.COMM_SELF, x, cells)
     problem = elasticity.LinearElasticity(msh)
-    modes = elasticity.rigid_body_modes(problem.V)
+    modes = nullspace.rigid_body_modes(problem.V)
     assert len(modes) == 6
     gram = np.array([[a.dot(b) for b in modes] for a in modes])
     np.testing.assert_allclose(gram, np.eye(6), atol=1e-12)

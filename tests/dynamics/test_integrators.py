@@ -187,7 +187,6 @@ def test_plastic_flow_under_a_pulling_grip(body2d, assert_all):
 
 @pytest.mark.mpi(2, 3)
 def test_quasistatic_matches_the_bridge(body2d, assert_all):
-    from vnode_dolfinx.bridge.quasistatic import Grip as QGrip
     from vnode_dolfinx.bridge.quasistatic import solve_quasistatic
 
     body2d.cut_plane((1.0 + 0.25 * 0.4, 0.0), (1.0, 0.0))  # right piece floats free
@@ -197,8 +196,8 @@ def test_quasistatic_matches_the_bridge(body2d, assert_all):
         1e6,
         0.3,
         [
-            QGrip(lambda X: X[:, 0] < 1e-9),
-            QGrip(lambda X: np.abs(X[:, 0] - 0.5) < 1e-9, (shift, 0.0)),
+            Grip(lambda X: X[:, 0] < 1e-9),
+            Grip(lambda X: np.abs(X[:, 0] - 0.5) < 1e-9, (shift, 0.0)),
         ],
         weighting="full",
         pc="lu",

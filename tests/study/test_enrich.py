@@ -136,7 +136,7 @@ def _patch_K(body, mode, K=(1.0, 0.5)):
         body,
         E,
         NU,
-        grips=[Grip(outer, exact)],
+        grips=[Grip(outer, lambda t, X: exact(X))],
         pc="lu",
         augment=None if mode == "none" else augment,
     )

@@ -29,7 +29,6 @@ from vnode_dolfinx.study.sif import (
     effective_modulus,
     q_function,
     sent_F,
-    simplex_rule,
     tip_frame,
     williams_fields,
 )
@@ -81,23 +80,6 @@ def test_williams_field_is_consistent(plane_stress):
         uy, _, _ = williams_fields(xi + [0, e], mode, E, NU, plane_stress)
         assert np.allclose((ux - u) / e, g[:, :, 0], atol=1e-4)
         assert np.allclose((uy - u) / e, g[:, :, 1], atol=1e-4)
-
-
-@pytest.mark.parametrize("tdim", [2, 3])
-def test_simplex_rule_is_exact(tdim):
-    from math import factorial
-
-    bary, w = simplex_rule(tdim, 3)
-    assert w.sum() == pytest.approx(1 / factorial(tdim))
-    p = bary[:, 1:]
-    if tdim == 2:
-        assert (w * p[:, 0] ** 2 * p[:, 1] ** 3).sum() == pytest.approx(
-            factorial(2) * factorial(3) / factorial(7)
-        )
-    else:
-        assert (w * p[:, 0] ** 2 * p[:, 1] * p[:, 2] ** 2).sum() == pytest.approx(
-            factorial(2) * factorial(2) / factorial(8)
-        )
 
 
 def _pointwise(points, weights, grad, sigma):

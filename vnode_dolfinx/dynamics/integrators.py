@@ -42,6 +42,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.nullspace import dof_fragments, fragment_rigid_modes, free_fragments
 
 from .system import Mechanics, check_dt
 
@@ -518,8 +519,10 @@ class QuasiStatic(_Newton):
     """Quasi-static equilibrium ``f_int(u) = f_ext(t)`` at each load step (Newton).
 
     Fragments that no grip holds float free: their rigid modes (per fragment, from
-    :mod:`vnode_dolfinx.bridge.quasistatic`) are handed to PETSc as the null space and
-    removed from the right-hand side and the solution. The velocity is set to zero.
+    :mod:`vnode_dolfinx.bridge.nullspace`, as in the linear
+    :class:`~vnode_dolfinx.bridge.quasistatic.QuasiStaticElasticity`) are handed to
+    PETSc as the null space and removed from the right-hand side and the solution. The
+    velocity is set to zero.
     """
 
     name = "quasi-static"
@@ -539,17 +542,10 @@ class QuasiStatic(_Newton):
         sys.arr(sys.v)[:] = 0.0
 
     def _step(self, sys: Mechanics, dt: float) -> StepInfo:
-        from vnode_dolfinx.bridge.quasistatic import _fragment_modes
-
         labels, nfrag = sys.body.fragment_labels()
-        dofs = sys.kin.dofs
-        dof_frag = np.full(len(sys.kin.X), -1, dtype=np.int64)
-        dof_frag[dofs.ravel()] = np.repeat(labels, dofs.shape[1])
-        held_frag = np.zeros(nfrag, dtype=np.int64)
-        held_frag[dof_frag[sys.held_dofs.any(axis=1)]] = 1
-        held_frag = sys.comm.allreduce(held_frag, op=MPI.SUM) > 0
-        free = np.flatnonzero(~held_frag)
-        modes = _fragment_modes(sys.V, dof_frag, free, sys.comm)
+        dof_frag = dof_fragments(sys.V, labels)
+        free = free_fragments(dof_frag, sys.held_dofs.any(axis=1), nfrag, sys.comm)
+        modes = fragment_rigid_modes(sys.V, dof_frag, free, sys.comm)
         self._ns = PETSc.NullSpace().create(vectors=modes, comm=sys.comm) if modes else None
         try:
             return super()._step(sys, dt)

@@ -21,7 +21,6 @@ all ranks. Every method is collective.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -37,7 +36,8 @@ import ufl
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge._mpi import raise_on_all
-from vnode_dolfinx.bridge.quasistatic import real_node_dofs
+from vnode_dolfinx.bridge.nullspace import elasticity_ksp, rigid_body_modes
+from vnode_dolfinx.bridge.quasistatic import select_grips
 from vnode_dolfinx.physics import materials as _materials
 from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
 
@@ -47,7 +47,6 @@ from .loads import BodyForce, Gravity, Grip, grip_components
 
 __all__ = ["Energy", "Mechanics", "check_dt"]
 
-_count = itertools.count()
 
 
 def check_dt(dt: float) -> float:
@@ -244,20 +243,10 @@ class Mechanics:
         ``_grip_sel`` (one array of local node blocks per grip), ``_grip_comp`` (one
         ``(gdim,)`` bool mask of held components per grip), ``held_dofs (n_blocks,
         gdim)`` (the held components) and ``held (n_blocks,)`` (all components held)."""
-        X = self.kin.X
-        d = X.shape[1]
-        real = real_node_dofs(body, V)
-        self._grip_sel, self._grip_comp = [], []
-        held_dofs = np.zeros((len(X), d), dtype=bool)
-        for i, g in enumerate(self.grips):
-            sel = np.flatnonzero(real & np.asarray(g.where(X), dtype=bool).ravel())
-            comp = np.zeros(d, dtype=bool)
-            comp[list(grip_components(g, d, i))] = True
-            self._grip_sel.append(sel)
-            self._grip_comp.append(comp)
-            held_dofs[np.ix_(sel, comp)] = True
-        self.held_dofs = held_dofs
-        self.held = held_dofs.all(axis=1)
+        sel = select_grips(body, V, self.grips, self.kin.X)
+        self._grip_sel, self._grip_comp = sel.blocks, sel.components
+        self.held_dofs = sel.held_dofs
+        self.held = sel.held
 
     def _grip_bcs(self, V) -> list:
         """Dirichlet conditions of the held dofs for the tangent's assembly: whole blocks
@@ -463,39 +452,9 @@ class Mechanics:
         """The KSP of the implicit solves (created on first use, per mesh)."""
         if self._ksp is not None:
             return self._ksp
-        ksp = PETSc.KSP().create(self.comm)
-        prefix = f"vnode_dyn_{next(_count)}_"
-        ksp.setOptionsPrefix(prefix)
-        opts = PETSc.Options()
-        if self.pc == "lu":
-            settings = {
-                "ksp_type": "preonly",
-                "pc_type": "lu",
-                "pc_factor_mat_solver_type": "mumps",
-            }
-        else:
-            settings = {
-                "ksp_type": "cg",
-                "ksp_rtol": self.ksp_rtol,
-                "ksp_atol": 1e-300,
-                "ksp_max_it": 2000,
-            }
-            if self.pc == "gamg":
-                settings.update(
-                    {
-                        "pc_type": "gamg",
-                        "pc_gamg_type": "agg",
-                        "mg_levels_ksp_type": "chebyshev",
-                        "mg_levels_pc_type": "jacobi",
-                    }
-                )
-            else:
-                settings["pc_type"] = "jacobi"
-        for key, val in settings.items():
-            opts[prefix + key] = val
-        ksp.setFromOptions()
-        for key in settings:
-            del opts[prefix + key]
+        ksp = elasticity_ksp(
+            self.comm, self.pc, rtol=self.ksp_rtol, atol=1e-300, max_it=2000, name="dyn"
+        )
         self._ksp = ksp
         self._near = None
         return ksp
@@ -511,8 +470,6 @@ class Mechanics:
         """
         ksp = self.solver()
         if self.pc == "gamg" and self._near is None:
-            from vnode_dolfinx.bridge.elasticity import rigid_body_modes
-
             self._near = rigid_body_modes(self.V)
         if self.pc == "gamg":
             A.setNearNullSpace(PETSc.NullSpace().create(vectors=self._near, comm=self.comm))

@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import _compat
+from ..physics.materials import lame_parameters
 
 __all__ = ["small_strain_parent_stress", "replicas_to_parent"]
 
@@ -65,9 +66,7 @@ def small_strain_parent_stress(
         ``(num_local_parent_cells, gdim, gdim)`` in ``body.local`` numbering; rows of
         cells without an owned replica on this rank (ghosts) are zero.
     """
-    from ..bridge.quasistatic import lame
-
-    mu, lam = lame(E, nu, plane_stress)
+    mu, lam = (float(p) for p in lame_parameters(E, nu, plane_stress))
     msh = body.mesh
     gdim, tdim = msh.geometry.dim, msh.topology.dim
     if tdim != gdim:

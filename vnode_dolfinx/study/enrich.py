@@ -22,7 +22,7 @@ at the simulation nodes ``J`` near the tip:
   plain ``atan2``. The enriched field is then continuous across every edge the
   material crosses and free to jump across the crack.
 - Integration over material only: the material simplices of each replica
-  (:func:`~vnode_dolfinx.study.sif.material_simplices`); a simplex holding the tip is
+  (:func:`~vnode_dolfinx.core.quadrature.material_simplices`); a simplex holding the tip is
   split into triangles with the tip as a corner and integrated with a collapsed
   (Duffy) Gauss rule in ``s = sigma^2``, which makes the ``1/r`` stiffness integrand
   smooth; the others take a degree-11 rule.
@@ -48,8 +48,10 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from vnode_dolfinx import _compat
+from vnode_dolfinx.core.quadrature import simplex_rule
+from vnode_dolfinx.physics.materials import lame_parameters
 
-from .sif import _branch_angle, _lame, material_simplices, simplex_rule, tip_frame
+from .sif import body_material_simplices, branch_angle, tip_frame
 
 __all__ = ["TipEnrichment", "branch_functions", "check_enrich", "parse_enrich", "tip_rule"]
 
@@ -228,7 +230,7 @@ class TipEnrichment:
         self.V = V
         self.tips = [(np.asarray(p, dtype=np.float64), tip_frame(d)) for p, d in tips]
         self.mode = parse_enrich(mode)
-        self.mu, self.lam = _lame(E, nu, plane_stress, 2)
+        self.mu, self.lam = (float(p) for p in lame_parameters(E, nu, plane_stress))
         self.n_quad = int(n_quad)
         msh = body.mesh
         self.n_own = msh.topology.index_map(2).size_local
@@ -299,7 +301,7 @@ class TipEnrichment:
         nodes = self.nodes[t]
         cells = np.flatnonzero(np.isin(self.gblock, nodes)[self.dofs].any(axis=1))
         pos = self._local_index(t, cells)
-        simp, own = material_simplices(self.body, cells)
+        simp, own = body_material_simplices(self.body, cells)
         vol = np.bincount(
             own,
             weights=np.abs(np.linalg.det(simp[:, 1:, :] - simp[:, :1, :])),
@@ -346,7 +348,7 @@ class TipEnrichment:
         N = np.column_stack([1 - l12.sum(axis=1), l12])  # (P, 3)
         xi = (points - p0) @ R.T
         xi_ref = ((centroid - p0) @ R.T)[owner]
-        th = _branch_angle(xi, xi_ref)
+        th = branch_angle(xi, xi_ref)
         F, dF = branch_functions(xi, th)
         dFx = dF @ R  # (P, 4, 2) global-frame gradients
         pos = self._local_index(t, cells)
@@ -358,7 +360,7 @@ class TipEnrichment:
     def _quadrature(self, t: int, cells):
         """Points, weights, owners and material centroids over the material of
         ``cells`` (tip-split collapsed rule at the tip)."""
-        simp, own = material_simplices(self.body, cells)
+        simp, own = body_material_simplices(self.body, cells)
         det = np.abs(np.linalg.det(simp[:, 1:, :] - simp[:, :1, :]))
         keep = det > 1e-14 * float(det.max(initial=0.0))
         simp, own, det = simp[keep], own[keep], det[keep]

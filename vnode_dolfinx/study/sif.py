@@ -48,12 +48,14 @@ import numpy.typing as npt
 import dolfinx
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.core.algorithm import sub_simplex_points
+from vnode_dolfinx.core.quadrature import material_simplices, simplex_quadrature
+from vnode_dolfinx.physics.materials import lame_parameters
 
 __all__ = [
     "CellFields",
     "MaterialQuadrature",
     "TipResult",
+    "branch_angle",
     "center_crack_F",
     "circular_front_J",
     "effective_modulus",
@@ -62,11 +64,10 @@ __all__ = [
     "front_interaction_integral",
     "interaction_integral",
     "material_quadrature",
-    "material_simplices",
+    "body_material_simplices",
     "penny_K",
     "q_function",
     "sent_F",
-    "simplex_rule",
     "tip_frame",
     "williams_fields",
 ]
@@ -123,14 +124,6 @@ def kolosov(nu: float, plane_stress: bool = False) -> float:
     return (3.0 - nu) / (1.0 + nu) if plane_stress else 3.0 - 4.0 * nu
 
 
-def _lame(E: float, nu: float, plane_stress: bool, gdim: int) -> tuple[float, float]:
-    mu = E / (2 * (1 + nu))
-    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
-    if plane_stress and gdim == 2:
-        lam = 2 * mu * lam / (lam + 2 * mu)
-    return mu, lam
-
-
 def _hooke(grad: Array, mu: float, lam: float) -> tuple[Array, Array]:
     """Strain and stress of displacement gradients ``(..., g, g)``."""
     eps = 0.5 * (grad + np.swapaxes(grad, -1, -2))
@@ -167,7 +160,7 @@ def williams_fields(
         ``sigma (..., gdim, gdim)``, in the tip frame.
     """
     ps = plane_stress and gdim == 2
-    mu, lam = _lame(E, nu, ps, gdim)
+    mu, lam = (float(p) for p in lame_parameters(E, nu, ps))
     kap = kolosov(nu, ps)
     x1, x2 = xi[..., 0], xi[..., 1]
     r = np.hypot(x1, x2)
@@ -202,46 +195,6 @@ def williams_fields(
 
 
 # ----------------------------------------------------------------- quadrature
-def simplex_rule(tdim: int, n: int = 3) -> tuple[Array, Array]:
-    """A Stroud conical product rule on the reference simplex (positive weights,
-    exact to degree ``2n - 1``).
-
-    Args:
-        tdim: 2 (triangle) or 3 (tetrahedron).
-        n: points per direction.
-
-    Returns:
-        Barycentric coordinates ``(nq, tdim + 1)`` and weights ``(nq,)`` summing to
-        ``1 / tdim!`` (the reference measure).
-    """
-    from scipy.special import roots_jacobi
-
-    xl, wl = np.polynomial.legendre.leggauss(n)
-    gl, wgl = (xl + 1) / 2, wl / 2
-    x1, w1 = roots_jacobi(n, 1, 0)
-    j1, wj1 = (x1 + 1) / 2, w1 / 4
-    if tdim == 2:
-        U, V = np.meshgrid(j1, gl, indexing="ij")
-        W = np.outer(wj1, wgl)
-        xi, eta = U.ravel(), (V * (1 - U)).ravel()
-        pts = np.column_stack([xi, eta])
-        w = W.ravel()
-    elif tdim == 3:
-        x2, w2 = roots_jacobi(n, 2, 0)
-        j2, wj2 = (x2 + 1) / 2, w2 / 8
-        U, V, S = np.meshgrid(j2, j1, gl, indexing="ij")
-        W = np.einsum("i,j,k->ijk", wj2, wj1, wgl)
-        a = U.ravel()
-        b = (V * (1 - U)).ravel()
-        c = (S * (1 - U) * (1 - V)).ravel()
-        pts = np.column_stack([a, b, c])
-        w = W.ravel()
-    else:
-        raise ValueError(f"tdim must be 2 or 3, got {tdim!r}")
-    bary = np.column_stack([1 - pts.sum(axis=1), pts])
-    return bary, w
-
-
 @dataclass(frozen=True)
 class MaterialQuadrature:
     """Quadrature over the material of owned simulation cells (this rank), as flat
@@ -262,47 +215,10 @@ class MaterialQuadrature:
     centroid: Array
 
 
-def material_simplices(body, cells: npt.ArrayLike) -> tuple[Array, npt.NDArray[np.int64]]:
-    """The material of simulation cells as simplices: the whole cell when it is uncut,
-    else every material sub-simplex of the replica (the core's sub-simplex tables).
-
-    Args:
-        body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
-        cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
-
-    Returns:
-        ``simplices (S, k, gdim)`` (corner positions) and ``owner (S,)``, the position
-        in ``cells`` of the cell each simplex belongs to.
-    """
-    cells = np.asarray(cells, dtype=np.int32)
-    topo = body.topology
-    parent = body.local.parent
-    tab = parent.tables
-    k = tab.k
-    rep = body.cell_replica[cells]
-    pcell = topo.cell_parent[rep]
-    bits = topo.cell_material[rep]
-    gdim = parent.gdim
-    whole = bits == tab.full_sub
-    cut = np.flatnonzero(~whole)
-    iw = np.flatnonzero(whole)
-    sx = parent.x[parent.cells[pcell[iw]]]  # (mw, k, gdim)
-    if len(cut):
-        pts = sub_simplex_points(parent, body.state, pcell[cut])  # (mc, npts, gdim)
-        sub = pts[:, tab.sub_points, :]  # (mc, nsub, k, gdim)
-        mask = ((bits[cut, None] >> np.arange(tab.n_sub)) & 1) > 0
-    else:
-        sub = np.zeros((0, tab.n_sub, k, gdim))
-        mask = np.zeros((0, tab.n_sub), dtype=bool)
-    simp = np.concatenate([sx, sub[mask]])
-    own = np.concatenate([iw, np.repeat(cut, tab.n_sub)[mask.ravel()]])
-    return simp, own
-
-
 def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadrature:
     """Quadrature over the material part of simulation cells, exact for the material
-    geometry: the rule of :func:`simplex_rule` on every simplex of
-    :func:`material_simplices`.
+    geometry: the rule of :func:`~vnode_dolfinx.core.quadrature.simplex_rule` on every
+    simplex of :func:`body_material_simplices`.
 
     Args:
         body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
@@ -313,33 +229,26 @@ def material_quadrature(body, cells: npt.ArrayLike, n: int = 3) -> MaterialQuadr
         The quadrature (rank-local).
     """
     cells = np.asarray(cells, dtype=np.int32)
-    simp, own = material_simplices(body, cells)
-    k, gdim = simp.shape[1], simp.shape[2]
-    bary, wref = simplex_rule(k - 1, n)
-    m = len(cells)
-    d = simp[:, 1:, :] - simp[:, :1, :]
-    det = np.abs(np.linalg.det(d))
-    qp = np.einsum("qk,skd->sqd", bary, simp)
-    w = det[:, None] * wref[None, :]
-    vol = np.bincount(own, weights=det, minlength=m)
-    cen = (
-        np.stack(
-            [
-                np.bincount(own, weights=det * simp[:, :, j].mean(axis=1), minlength=m)
-                for j in range(gdim)
-            ],
-            axis=1,
-        )
-        / np.maximum(vol, 1e-300)[:, None]
-    )
-    nq = len(wref)
+    simp, own = body_material_simplices(body, cells)
+    points, weights, owner, centroid = simplex_quadrature(simp, own, len(cells), n)
     return MaterialQuadrature(
-        cells=cells,
-        points=qp.reshape(-1, gdim),
-        weights=w.ravel(),
-        owner=np.repeat(own, nq),
-        centroid=cen,
+        cells=cells, points=points, weights=weights, owner=owner, centroid=centroid
     )
+
+
+def body_material_simplices(body, cells: npt.ArrayLike) -> tuple[Array, npt.NDArray[np.int64]]:
+    """:func:`~vnode_dolfinx.core.quadrature.material_simplices` of dolfinx cells.
+
+    Args:
+        body: a :class:`~vnode_dolfinx.bridge.cutbody.CutBody`.
+        cells: ``(m,)`` local (owned) dolfinx cells of ``body.mesh``.
+
+    Returns:
+        ``simplices (S, k, gdim)`` (corner positions) and ``owner (S,)``, the position
+        in ``cells`` of the cell each simplex belongs to.
+    """
+    rep = body.cell_replica[np.asarray(cells, dtype=np.int32)]
+    return material_simplices(body.local.parent, body.state, body.topology, rep)
 
 
 @dataclass(frozen=True)
@@ -382,7 +291,7 @@ def cell_fields(
     dU = U[:, 1:, :] - U[:, :1, :]
     gradT = np.linalg.solve(B, dU)  # B grad^T = dU
     grad = np.swapaxes(gradT, 1, 2)
-    mu, lam = _lame(E, nu, plane_stress, gdim)
+    mu, lam = (float(p) for p in lame_parameters(E, nu, plane_stress and gdim == 2))
     _, sig = _hooke(grad, mu, lam)
     return CellFields(cells=cells, grad=grad, sigma=sig)
 
@@ -458,7 +367,7 @@ class TipResult:
         }
 
 
-def _branch_angle(xi: Array, xi_ref: Array) -> Array:
+def branch_angle(xi: Array, xi_ref: Array) -> Array:
     """Polar angle of points ``xi (P, 2+)`` continuous with the angle of the reference
     points ``xi_ref (P, 2+)`` (the material centroid of each point's cell): material of
     the upper crack face sees angles near +pi, the lower face near -pi, and an uncut
@@ -506,7 +415,7 @@ def _domain_terms(
         gc = np.einsum("ia,mab,jb->mij", R, F.grad, R)[own]  # local frame, per point
         sc = np.einsum("ia,mab,jb->mij", R, F.sigma, R)[own]
     else:
-        mu, lam = _lame(E, nu, plane_stress, gdim)
+        mu, lam = (float(p) for p in lame_parameters(E, nu, plane_stress and gdim == 2))
         g = F.grad[own] + extra_grad[act]
         gc = np.einsum("ia,mab,jb->mij", R, g, R)
         sc = _hooke(gc, mu, lam)[1]
@@ -516,7 +425,7 @@ def _domain_terms(
     jv = np.einsum("mij,mi->mj", sc, gc[:, :, 0])
     jv[:, 0] -= Wd
     out[2] = np.einsum("pj,pj,p->", jv, dq, w)
-    th = _branch_angle(xi, xi_ref)
+    th = branch_angle(xi, xi_ref)
     s, g1 = sc, gc[:, :, 0]
     for k, mode in enumerate((1, 2)):
         _, ga, sa = williams_fields(xi, mode, E, nu, plane_stress, theta=th, gdim=gdim)
