@@ -168,18 +168,18 @@ def test_docs_self_collision_example_runs():
     exec(compile(blocks[0], "docs/collisions.md", "exec"), {"__name__": "__doc_example__"})
 
 
-def test_provably_apart_never_drops_a_sample_collision():
+def testprovably_apart_never_drops_a_sample_collision():
     from pathlib import Path
 
     from vnode_dolfinx.collisions._samples import load_sample_queries
-    from vnode_dolfinx.collisions.selfcollision import _provably_apart
+    from vnode_dolfinx.collisions.selfcollision import provably_apart
 
     root = Path(__file__).resolve().parents[3] / "shared" / "data" / "ccd-sample-queries"
     if not root.is_dir():
         pytest.skip(f"CCD sample queries not found at {root}")
     for kind, short in (("vertex-face", "vf"), ("edge-edge", "ee")):
         data = load_sample_queries(root, kind)
-        apart = _provably_apart(data.x0, data.x1, short, 1e-6)
+        apart = provably_apart(data.x0, data.x1, short, 1e-6)
         assert not (apart & data.truth).any(), f"{kind}: a true collision was dropped"
         assert apart.sum() > len(apart) // 2  # most sample queries are decided here
 
@@ -194,8 +194,8 @@ def test_fresh_crack_faces_offset_apart_stay_apart():
 
     from vnode_dolfinx.collisions import ccd
     from vnode_dolfinx.collisions.broadphase import candidates
-    from vnode_dolfinx.collisions.continuous import build_queries
-    from vnode_dolfinx.collisions.selfcollision import _surface_ccd
+    from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
+    from vnode_dolfinx.collisions.selfcollision import provably_apart
 
     x, f, n_first = two_cubes((1.0, 0.0, 0.0))
     x = x @ Rotation.from_rotvec([0.3, 0.5, 0.7]).as_matrix().T
@@ -207,11 +207,15 @@ def test_fresh_crack_faces_offset_apart_stay_apart():
     _, _, ee0, ee1 = build_queries(candidates(f, xs, x1), f, xs, x1)
     plain = ccd.edge_edge(ee0, ee1, tol, max_checks=2000)
     assert plain.hit.any()  # budget exhausted: conservative hits
-    res = _surface_ccd(f, xs, x1, tol, 2000)
+
+    def keep(q0, q1, kind):
+        return ~provably_apart(q0, q1, kind, tol)
+
+    res = surface_ccd(f, xs, x1, tol, max_checks=2000, keep=keep)
     assert len(res.vf) + len(res.ee) == 0
     x1 = xs.copy()
     x1[:n_first] += 0.01 * Rotation.from_rotvec([0.3, 0.5, 0.7]).as_matrix()[:, 0]
-    res = _surface_ccd(f, xs, x1, tol, 2000)  # the first cube moves into the second
+    res = surface_ccd(f, xs, x1, tol, max_checks=2000, keep=keep)  # first cube into second
     assert len(res.vf) + len(res.ee) > 0
     x_new, _, info = resolve(f, xs, x1, np.ones(len(xs)), thickness=1e-3)
     assert info.collision_free and len(surface_self_intersections(f, x_new)) == 0

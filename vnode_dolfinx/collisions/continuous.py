@@ -9,6 +9,7 @@ missed; a reported pair may be a near miss within ``tolerance``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -80,6 +81,8 @@ def surface_ccd(
     *,
     edges: npt.ArrayLike | None = None,
     cell_size: float | None = None,
+    max_checks: int = 100_000,
+    keep: Callable[[np.ndarray, np.ndarray, str], np.ndarray] | None = None,
 ) -> SurfaceCCDResult:
     """Colliding vertex-face and edge-edge pairs of a triangle surface moving linearly.
 
@@ -92,6 +95,13 @@ def surface_ccd(
             are inflated by the same amount.
         edges: Surface edges ``(num_edges, 2)``; by default all edges of ``faces``.
         cell_size: Broad-phase column width; by default from the mean box size.
+        max_checks: CCD budget per query (box evaluations); a query over budget is a
+            (conservative) hit at its earliest undecided time.
+        keep: Optional filter ``keep(q0, q1, kind) -> (k,) bool`` of the narrow-phase
+            queries (``q0``, ``q1``: ``(k, 4, 3)`` corner positions at ``t = 0`` and
+            ``1``; ``kind``: ``"vf"`` (``p, f0, f1, f2``) or ``"ee"``
+            (``a0, a1, b0, b1``)); queries it drops are not tested (e.g. pairs proved
+            apart by a cheaper test).
 
     Returns:
         The colliding pairs with their times of impact; indices are local to
@@ -109,16 +119,22 @@ def surface_ccd(
         raise ValueError(f"surface_ccd: tolerance must be finite and >= 0, got {tolerance}")
     cand = candidates(f, a, b, inflation=min_distance, edges=edges, cell_size=cell_size)
     vf0, vf1, ee0, ee1 = build_queries(cand, f, a, b)
-    rv = ccd.vertex_face(vf0, vf1, tolerance, min_distance)
-    re = ccd.edge_edge(ee0, ee1, tolerance, min_distance)
+    if keep is None:
+        vf_ids, ee_ids = np.arange(len(vf0)), np.arange(len(ee0))
+    else:
+        vf_ids = np.flatnonzero(keep(vf0, vf1, "vf"))
+        ee_ids = np.flatnonzero(keep(ee0, ee1, "ee"))
+        vf0, vf1, ee0, ee1 = vf0[vf_ids], vf1[vf_ids], ee0[ee_ids], ee1[ee_ids]
+    rv = ccd.vertex_face(vf0, vf1, tolerance, min_distance, max_checks=max_checks)
+    re = ccd.edge_edge(ee0, ee1, tolerance, min_distance, max_checks=max_checks)
     toi = min(
         float(rv.toi.min()) if rv.toi.size else np.inf,
         float(re.toi.min()) if re.toi.size else np.inf,
     )
     return SurfaceCCDResult(
-        vf=cand.vf[rv.hit],
+        vf=cand.vf[vf_ids[rv.hit]],
         vf_toi=rv.toi[rv.hit],
-        ee=cand.ee[re.hit],
+        ee=cand.ee[ee_ids[re.hit]],
         ee_toi=re.toi[re.hit],
         edges=cand.edges,
         toi=toi,

@@ -40,9 +40,8 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from . import ccd
 from .broadphase import _check_faces, _check_positions, candidates
-from .continuous import SurfaceCCDResult, build_queries
+from .continuous import surface_ccd
 
 __all__ = [
     "Contacts",
@@ -50,6 +49,7 @@ __all__ = [
     "apply_impulses",
     "closest_edge_edge",
     "closest_point_triangle",
+    "provably_apart",
     "proximity_contacts",
     "resolve",
     "rigid_zone_velocities",
@@ -483,11 +483,23 @@ def _closest_direction(q, kind):
     return n
 
 
-def _provably_apart(q0, q1, kind, gap):
-    """``(k,)`` queries ``(k, 4, 3)`` at ``t = 0`` (``q0``) and ``t = 1`` (``q1``) that
-    cannot come within ``gap``: along the closest-point direction at ``t = 0`` or at
-    ``t = 1``, every corner value of the offset exceeds ``gap`` (see
-    :func:`_surface_ccd`)."""
+def provably_apart(
+    q0: npt.NDArray[np.float64], q1: npt.NDArray[np.float64], kind: str, gap: float
+) -> npt.NDArray[np.bool_]:
+    """Which CCD queries provably stay apart (a ``keep`` filter of
+    :func:`.continuous.surface_ccd` is its negation).
+
+    Args:
+        q0, q1: ``(k, 4, 3)`` query corners at ``t = 0`` and ``t = 1`` (``"vf"``:
+            ``p, f0, f1, f2``; ``"ee"``: ``a0, a1, b0, b1``).
+        kind: ``"vf"`` or ``"ee"``.
+        gap: the distance they must keep.
+
+    Returns:
+        ``(k,)`` True for the queries that cannot come within ``gap``: along the
+        closest-point direction at ``t = 0`` or at ``t = 1``, every corner value of the
+        offset exceeds ``gap`` (the offset is multilinear, see :func:`resolve`'s CCD).
+    """
     out = np.zeros(len(q0), dtype=bool)
     if not len(q0):
         return out
@@ -496,33 +508,24 @@ def _provably_apart(q0, q1, kind, gap):
     return out
 
 
-def _surface_ccd(faces, x0, x1, tol, max_checks):
-    """Colliding pairs like :func:`.continuous.surface_ccd`, with a small CCD budget:
-    a query over budget is a (conservative) hit at its earliest undecided time.
+def _ccd(faces, x0, x1, tol, max_checks):
+    """:func:`.continuous.surface_ccd` with a small CCD budget (a query over budget is
+    a conservative hit) and the queries provably apart dropped beforehand.
 
-    Before the CCD, queries provably apart are dropped: the offset ``F(t, u, v)``
-    between the primitives is multilinear in ``(t, u, v)``, so along a fixed unit
-    direction ``n`` it is smallest at a corner (a vertex against the face vertices, an
-    edge end against the other edge's ends, at ``t = 0`` or ``1``); if every corner
-    value ``n . F`` exceeds ``tol`` (far above rounding), ``F`` has no zero. ``n`` is the
-    closest-point direction at ``x0`` or at ``x1``. This spares the inclusion search
-    the parallel, close, separating pairs of a fresh crack, which exhaust its budget."""
-    cand = candidates(faces, x0, x1)
-    vf0, vf1, ee0, ee1 = build_queries(cand, faces, x0, x1)
-    vf_keep = ~_provably_apart(vf0, vf1, "vf", tol)
-    ee_keep = ~_provably_apart(ee0, ee1, "ee", tol)
-    vf_ids, ee_ids = np.flatnonzero(vf_keep), np.flatnonzero(ee_keep)
-    rv = ccd.vertex_face(vf0[vf_ids], vf1[vf_ids], tol, max_checks=max_checks)
-    re = ccd.edge_edge(ee0[ee_ids], ee1[ee_ids], tol, max_checks=max_checks)
-    toi = min(np.min(rv.toi, initial=np.inf), np.min(re.toi, initial=np.inf))
-    return SurfaceCCDResult(
-        cand.vf[vf_ids[rv.hit]],
-        rv.toi[rv.hit],
-        cand.ee[ee_ids[re.hit]],
-        re.toi[re.hit],
-        cand.edges,
-        float(toi),
-        (len(cand.vf), len(cand.ee)),
+    The offset ``F(t, u, v)`` between the primitives is multilinear in ``(t, u, v)``,
+    so along a fixed unit direction ``n`` it is smallest at a corner (a vertex against
+    the face vertices, an edge end against the other edge's ends, at ``t = 0`` or
+    ``1``); if every corner value ``n . F`` exceeds ``tol`` (far above rounding), ``F``
+    has no zero. ``n`` is the closest-point direction at ``x0`` or at ``x1``. This
+    spares the inclusion search the parallel, close, separating pairs of a fresh crack,
+    which exhaust its budget."""
+    return surface_ccd(
+        faces,
+        x0,
+        x1,
+        tol,
+        max_checks=max_checks,
+        keep=lambda q0, q1, kind: ~provably_apart(q0, q1, kind, tol),
     )
 
 
@@ -598,7 +601,7 @@ def resolve(
 
     # 2. CCD impulses
     passes = pairs = 0
-    res = _surface_ccd(fa, a, a + dt * v, tol, max_checks)
+    res = _ccd(fa, a, a + dt * v, tol, max_checks)
     while len(res.vf) + len(res.ee) and passes < max_impulse_passes:
         passes += 1
         pairs += len(res.vf) + len(res.ee)
@@ -606,7 +609,7 @@ def resolve(
         con = _ccd_contacts(res, fa, a, x1c)
         target = (sep - con.gap) / dt
         apply_impulses(v, m_safe, con, target, friction)
-        res = _surface_ccd(fa, a, a + dt * v, tol, max_checks)
+        res = _ccd(fa, a, a + dt * v, tol, max_checks)
 
     # 3. rigid impact zones until collision free
     zone = np.full(n_vert, -1, dtype=np.int64)
@@ -616,7 +619,7 @@ def resolve(
         con = _ccd_contacts(res, fa, a, a + dt * v)
         zone = _merge_zones(zone, con.idx, n_vert)
         v = rigid_zone_velocities(a, v, m_safe, zone)
-        res = _surface_ccd(fa, a, a + dt * v, tol, max_checks)
+        res = _ccd(fa, a, a + dt * v, tol, max_checks)
     free = not (len(res.vf) + len(res.ee))
     in_zone = zone >= 0
     nz = int(np.unique(zone[in_zone]).size)
