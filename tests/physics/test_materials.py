@@ -19,7 +19,6 @@ from vnode_dolfinx.physics.materials import (
     RayleighDamping,
     check_deformation_gradient,
     lame_parameters,
-    membrane_deformation_gradient,
     signed_singular_values,
     signed_svd,
 )
@@ -461,90 +460,3 @@ def test_rayleigh_damping() -> None:
         RayleighDamping(beta=float("nan"))
     with pytest.raises(ValueError, match="frequencies"):
         RayleighDamping.from_damping_ratio(0.05, 0.0, 1.0)
-
-
-# --------------------------------------------------------------------------- membranes
-
-
-def _triangles(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rest triangles in a 2D chart, deformed mildly and rotated; the rotated rest normals."""
-    Dm = rng.normal(size=(n, 2, 2)) + 2.0 * np.eye(2)
-    X = np.concatenate([Dm, np.zeros((n, 1, 2))], axis=1)  # rest triangle in the z = 0 plane
-    R = rotations(rng, n, 3)
-    Ds = R @ (X + 0.3 * rng.normal(size=(n, 3, 2)))
-    normals = R[:, :, 2] * np.sign(np.linalg.det(Dm))[:, None]  # R (x1 - x0) x (x2 - x0)
-    return Ds, Dm, normals
-
-
-def test_membrane_qr() -> None:
-    rng = np.random.default_rng(11)
-    Ds, Dm, _ = _triangles(rng, 50)
-    mem = membrane_deformation_gradient(Ds, Dm)
-    F3 = Ds @ np.linalg.inv(Dm)
-    assert np.allclose(mem.Q @ mem.F, F3, atol=1e-12)
-    assert np.allclose(np.swapaxes(mem.Q, 1, 2) @ mem.Q, np.eye(2), atol=1e-12)
-    assert np.allclose(mem.F[:, 1, 0], 0.0)
-    assert np.all(np.linalg.det(mem.F) >= 0)
-    assert np.allclose(
-        np.linalg.svd(mem.F, compute_uv=False), np.linalg.svd(F3, compute_uv=False), atol=1e-12
-    )
-
-
-def test_membrane_flip_is_an_inversion() -> None:
-    rng = np.random.default_rng(12)
-    n = 30
-    Dm = rng.normal(size=(n, 2, 2)) + 2.0 * np.eye(2)
-    normals = np.broadcast_to([0.0, 0.0, 1.0], (n, 3)) * np.sign(np.linalg.det(Dm))[:, None]
-    X = np.concatenate([Dm, np.zeros((n, 1, 2))], axis=1)
-    mirror = np.diag([1.0, -1.0, 1.0])  # an in-plane reflection flips the triangle
-    same = membrane_deformation_gradient(X, Dm, normals)
-    flipped = membrane_deformation_gradient(mirror @ X, Dm, normals)
-    assert np.allclose(same.F, np.eye(2), atol=1e-12)
-    assert np.all(np.linalg.det(flipped.F) < 0)
-    assert np.allclose(flipped.Q @ flipped.F, mirror @ X @ np.linalg.inv(Dm), atol=1e-12)
-    # Degenerate (collinear) deformed triangle: finite, Q orthonormal, det R = 0.
-    line = X.copy()
-    line[:, 1:, :] = 0.0
-    deg = membrane_deformation_gradient(line, Dm, normals)
-    assert np.allclose(np.swapaxes(deg.Q, 1, 2) @ deg.Q, np.eye(2), atol=1e-12)
-    assert np.allclose(np.linalg.det(deg.F), 0.0)
-
-
-def test_membrane_stress_lift_is_gradient() -> None:
-    """d psi(R(F3)) / dF3 equals Q P(R) (with orientation from the normals)."""
-    rng = np.random.default_rng(13)
-    Ds, Dm, normals = _triangles(rng, 20)
-    m = NeoHookean(1.0, 0.3, plane_stress=True)
-    F3 = Ds @ np.linalg.inv(Dm)
-    mem = membrane_deformation_gradient(Ds, Dm, normals)
-    assert np.all(np.linalg.det(mem.F) > 0)
-    P3 = mem.lift(m.P(mem.F))
-    h = 1e-6
-    fd = np.zeros_like(F3)
-    for a in range(3):
-        for b in range(2):
-            dF = np.zeros((3, 2))
-            dF[a, b] = h
-            up = m.energy_density(membrane_deformation_gradient((F3 + dF) @ Dm, Dm, normals).F)
-            dn = m.energy_density(membrane_deformation_gradient((F3 - dF) @ Dm, Dm, normals).F)
-            fd[:, a, b] = (up - dn) / (2 * h)
-    assert np.abs(P3 - fd).max() <= 1e-6 * np.abs(P3).max()
-
-
-def test_membrane_bad_input() -> None:
-    Ds = np.zeros((2, 3, 2))
-    Dm = np.broadcast_to(np.eye(2), (2, 2, 2)).copy()
-    with pytest.raises(ValueError, match="Ds must have shape"):
-        membrane_deformation_gradient(np.zeros((2, 2, 2)), Dm)
-    with pytest.raises(ValueError, match="Dm must have shape"):
-        membrane_deformation_gradient(Ds, Dm[:1])
-    bad = Dm.copy()
-    bad[1] = 0.0
-    with pytest.raises(ValueError, match=r"singular.*cell 1"):
-        membrane_deformation_gradient(Ds, bad)
-    nan = Ds.copy()
-    nan[1, 0, 0] = np.nan
-    with pytest.raises(ValueError, match=r"Ds.*cell 1"):
-        membrane_deformation_gradient(nan, Dm)
-    with pytest.raises(ValueError, match="normals"):
-        membrane_deformation_gradient(Ds, Dm, np.zeros((3, 3)))

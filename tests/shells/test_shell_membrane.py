@@ -112,3 +112,21 @@ def test_bad_material_and_geometry():
     X[1, 2] = X[1, 0] + 2.0 * (X[1, 1] - X[1, 0])  # collinear
     with pytest.raises(ValueError, match="cell 1"):
         MembraneFrame(X)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_deformation_gradient_carries_the_edge_metric(seed):
+    # F = Ds Dm^-1 in the rest chart: the deformed edges' Gram matrix Ds^T Ds is
+    # Dm^T (F^T F) Dm, and the rest chart is isometric (Dm^T Dm = rest Gram matrix)
+    X = triangles(12, seed)
+    fr = MembraneFrame(X)
+    rng = np.random.default_rng(seed + 10)
+    x = X + 0.2 * rng.normal(size=X.shape)
+    F = fr.F(x)
+    Ds = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
+    D0 = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)
+    Dm = np.linalg.inv(fr.Dm_inv)
+    C = np.swapaxes(F, 1, 2) @ F
+    assert np.allclose(np.swapaxes(Dm, 1, 2) @ C @ Dm, np.swapaxes(Ds, 1, 2) @ Ds, atol=1e-12)
+    assert np.allclose(np.swapaxes(Dm, 1, 2) @ Dm, np.swapaxes(D0, 1, 2) @ D0, atol=1e-12)
+    assert np.allclose(np.einsum("nia,ni->na", fr.T, fr.normal), 0.0, atol=1e-12)

@@ -2,7 +2,8 @@
 
 - :mod:`vnode_dolfinx.physics.materials`: linear, corotated and neo-Hookean models in
   the invertible diagonalized form of Irving, Teran and Fedkiw 2004, with ``P`` and
-  ``dP/dF`` per cell; Rayleigh damping; membrane kinematics.
+  ``dP/dF`` per cell; Rayleigh damping (the membrane kinematics of triangles in 3D
+  is :mod:`vnode_dolfinx.shells.membrane`).
 - :mod:`vnode_dolfinx.physics.plasticity`: multiplicative plasticity ``F = Fe Fp``.
 
 See docs/materials.md.
@@ -16,12 +17,10 @@ from vnode_dolfinx.physics.materials import (
     FixedCorotated,
     LinearElastic,
     Material,
-    MembraneDeformation,
     NeoHookean,
     RayleighDamping,
     check_deformation_gradient,
     lame_parameters,
-    membrane_deformation_gradient,
     signed_singular_values,
     signed_svd,
 )
@@ -41,7 +40,6 @@ __all__ = [
     "HenckyPlasticity",
     "LinearElastic",
     "Material",
-    "MembraneDeformation",
     "NeoHookean",
     "PlasticState",
     "PlasticUpdate",
@@ -49,7 +47,6 @@ __all__ = [
     "check_deformation_gradient",
     "energy_density_with_plasticity",
     "lame_parameters",
-    "membrane_deformation_gradient",
     "signed_singular_values",
     "signed_svd",
     "stress_with_plasticity",

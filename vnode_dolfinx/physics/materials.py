@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -53,12 +52,10 @@ __all__ = [
     "FixedCorotated",
     "LinearElastic",
     "Material",
-    "MembraneDeformation",
     "NeoHookean",
     "RayleighDamping",
     "check_deformation_gradient",
     "lame_parameters",
-    "membrane_deformation_gradient",
     "signed_singular_values",
     "signed_svd",
 ]
@@ -289,7 +286,7 @@ class Material(abc.ABC):
         """First Lame parameter ``lambda`` (plane strain / 3D), scalar or ``(num_cells,)``."""
         return lame_parameters(self.E, self.nu)[1]
 
-    def _lame(self, n: int, d: int) -> tuple[FloatArray, FloatArray]:
+    def cellwise_lame(self, n: int, d: int) -> tuple[FloatArray, FloatArray]:
         """``(mu, lambda)`` broadcast to shape ``(n,)`` for ``d``-dimensional ``F``."""
         if self.plane_stress and d != 2:
             raise ValueError(f"plane_stress applies to 2D deformation gradients, got d = {d}")
@@ -406,7 +403,7 @@ class LinearElastic(Material):
     def energy_density(self, F: npt.ArrayLike) -> FloatArray:
         F = check_deformation_gradient(F)
         n, d = F.shape[0], F.shape[1]
-        mu, lam = self._lame(n, d)
+        mu, lam = self.cellwise_lame(n, d)
         eps = 0.5 * (F + np.swapaxes(F, 1, 2)) - np.eye(d)
         tr = np.trace(eps, axis1=1, axis2=2)
         return mu * np.einsum("nij,nij->n", eps, eps) + 0.5 * lam * tr**2
@@ -414,7 +411,7 @@ class LinearElastic(Material):
     def P(self, F: npt.ArrayLike) -> FloatArray:
         F = check_deformation_gradient(F)
         n, d = F.shape[0], F.shape[1]
-        mu, lam = self._lame(n, d)
+        mu, lam = self.cellwise_lame(n, d)
         eps = 0.5 * (F + np.swapaxes(F, 1, 2)) - np.eye(d)
         tr = np.trace(eps, axis1=1, axis2=2)
         return 2.0 * mu[:, None, None] * eps + (lam * tr)[:, None, None] * np.eye(d)
@@ -424,7 +421,7 @@ class LinearElastic(Material):
     ) -> tuple[FloatArray, FloatArray]:
         F = check_deformation_gradient(F)
         n, d = F.shape[0], F.shape[1]
-        mu, lam = self._lame(n, d)
+        mu, lam = self.cellwise_lame(n, d)
         I = np.eye(d)
         c_mu = np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I)
         c_lam = np.einsum("ij,kl->ijkl", I, I)
@@ -528,19 +525,19 @@ class DiagonalizedMaterial(Material):
 
     def energy_density(self, F: npt.ArrayLike) -> FloatArray:
         sigma = signed_singular_values(F)
-        mu, lam = self._lame(*sigma.shape)
+        mu, lam = self.cellwise_lame(*sigma.shape)
         return self.psi_hat(sigma, mu, lam)
 
     def P(self, F: npt.ArrayLike) -> FloatArray:
         U, sigma, V = signed_svd(F)
-        mu, lam = self._lame(*sigma.shape)
+        mu, lam = self.cellwise_lame(*sigma.shape)
         return (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
 
     def stress_and_tangent(
         self, F: npt.ArrayLike, enforce_definiteness: bool | None = None
     ) -> tuple[FloatArray, FloatArray]:
         U, sigma, V = signed_svd(F)
-        mu, lam = self._lame(*sigma.shape)
+        mu, lam = self.cellwise_lame(*sigma.shape)
         P = (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
         H = self.hessian_hat(sigma, mu, lam)
         A, B = self.pair_terms(sigma, mu, lam)
@@ -766,135 +763,3 @@ class RayleighDamping:
         """``alpha M + beta K`` for NumPy arrays, SciPy sparse matrices (or anything with
         ``*`` by a float and ``+``)."""
         return self.alpha * M + self.beta * K
-
-
-# --------------------------------------------------------------------------- membranes
-
-
-class MembraneDeformation(NamedTuple):
-    """In-plane kinematics of triangles in 3D: ``F3 = Q @ F`` exactly.
-
-    Attributes:
-        F: The 2x2 in-plane deformation gradient (upper triangular), shape
-            ``(num_cells, 2, 2)``; feed it to a 2D material (``plane_stress=True``).
-        Q: Orthonormal in-plane frame of the deformed triangle, shape ``(num_cells, 3, 2)``.
-    """
-
-    F: FloatArray
-    Q: FloatArray
-
-    def lift(self, P2: npt.ArrayLike) -> FloatArray:
-        """The 3x2 first Piola-Kirchhoff stress ``Q @ P2``.
-
-        Args:
-            P2: Stress of the 2D material at :attr:`F`, shape ``(num_cells, 2, 2)``.
-
-        Returns:
-            ``dpsi/dF3``, shape ``(num_cells, 3, 2)``; nodal forces are
-            ``-area * P3 @ Dm^{-T}`` as for solids.
-        """
-        return self.Q @ np.asarray(P2, dtype=np.float64)
-
-
-def _unit(v: FloatArray) -> tuple[FloatArray, FloatArray]:
-    norm = np.linalg.norm(v, axis=1)
-    return v / np.where(norm > 0, norm, 1.0)[:, None], norm
-
-
-def _any_orthogonal(v: FloatArray) -> FloatArray:
-    """A unit vector orthogonal to each row of ``v`` ``(n, 3)`` (``e_x`` for zero rows)."""
-    axis = np.eye(3)[np.argmin(np.abs(v), axis=1)]
-    w, norm = _unit(np.cross(v, axis))
-    return np.where((norm > 0)[:, None], w, np.array([1.0, 0.0, 0.0]))
-
-
-def membrane_deformation_gradient(
-    Ds: npt.ArrayLike, Dm: npt.ArrayLike, normals: npt.ArrayLike | None = None
-) -> MembraneDeformation:
-    """In-plane 2x2 deformation gradient of triangles embedded in 3D.
-
-    ``F3 = Ds Dm^{-1}`` (``3 x 2``) is reduced by a Gram-Schmidt QR, ``F3 = Q R``,
-    with ``Q`` an orthonormal frame of the deformed plane and ``R`` upper triangular:
-    ``R = [[|f1|, q1.f2], [0, +-|f2 - (q1.f2) q1|]]``. QR rather than a polar
-    decomposition (``sqrt(F3^T F3)``, symmetric and always positive) because it is
-    cheap, exact, and keeps the orientation: with reference ``normals``, ``q2`` is
-    chosen so that the frame agrees with them, and ``det R < 0`` exactly when the
-    deformed triangle normal ``(x1 - x0) x (x2 - x0)`` points against the reference
-    (the triangle has flipped, the membrane analogue of inversion) so the 2D material
-    sees one negative signed singular value. Without ``normals`` a flip cannot be told
-    from a rotation and ``det R >= 0``. Since ``F3^T F3 = R^T R`` an isotropic energy
-    satisfies ``psi(F3) = psi(R)`` and ``dpsi/dF3 = Q dpsi/dR``
-    (:meth:`MembraneDeformation.lift`).
-
-    Args:
-        Ds: Deformed edge vectors ``[x1 - x0, x2 - x0]`` as columns, shape
-            ``(num_cells, 3, 2)``.
-        Dm: Reference edge vectors in a 2D material chart, shape ``(num_cells, 2, 2)``.
-        normals: Optional orientation reference, shape ``(num_cells, 3)``: any vector
-            on the side of the triangle normal ``(x1 - x0) x (x2 - x0)`` that counts as
-            uninverted (e.g. the rest normals, or those of the previous time step).
-
-    Returns:
-        :class:`MembraneDeformation` with ``F`` ``(num_cells, 2, 2)`` and ``Q``
-        ``(num_cells, 3, 2)``.
-
-    Raises:
-        ValueError: On wrong shapes, non-finite entries, or a degenerate reference
-            triangle (``det Dm = 0``), naming the first offending cell.
-    """
-    Ds = np.ascontiguousarray(Ds, dtype=np.float64)
-    Dm = np.ascontiguousarray(Dm, dtype=np.float64)
-    n = Ds.shape[0] if Ds.ndim == 3 else -1
-    if Ds.shape != (n, 3, 2):
-        raise ValueError(f"Ds must have shape (num_cells, 3, 2), got {Ds.shape}")
-    if Dm.shape != (n, 2, 2):
-        raise ValueError(f"Dm must have shape ({n}, 2, 2), got {Dm.shape}")
-    for name, arr in (("Ds", Ds), ("Dm", Dm)):
-        bad = ~np.isfinite(arr).all(axis=(1, 2))
-        if bad.any():
-            raise ValueError(f"{name} has a NaN or inf entry in cell {_first_bad(bad)}")
-    detm = np.linalg.det(Dm)
-    bad = np.abs(detm) <= 1e-14 * np.maximum(np.einsum("nij,nij->n", Dm, Dm), 1e-300)
-    if bad.any():
-        i = _first_bad(bad)
-        raise ValueError(f"Dm is singular (degenerate reference triangle) in cell {i}")
-    if normals is not None:
-        normals = np.ascontiguousarray(normals, dtype=np.float64)
-        if normals.shape != (n, 3):
-            raise ValueError(f"normals must have shape ({n}, 3), got {normals.shape}")
-        bad = ~np.isfinite(normals).all(axis=1)
-        if bad.any():
-            raise ValueError(f"normals has a NaN or inf entry in cell {_first_bad(bad)}")
-
-    F3 = Ds @ np.linalg.inv(Dm)
-    f1, f2 = F3[:, :, 0], F3[:, :, 1]
-    if normals is not None:
-        # The triangle normal ds1 x ds2 is det(Dm) (f1 x f2): orient the chart accordingly.
-        normals = normals * np.sign(detm)[:, None]
-    tol = 1e-12 * np.linalg.norm(F3, axis=(1, 2))
-    q1, n1 = _unit(f1)
-    if normals is not None:
-        fallback1 = _any_orthogonal(normals)
-    else:
-        fallback1 = np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3))
-    q1 = np.where((n1 > tol)[:, None], q1, fallback1)
-    r12 = np.einsum("ni,ni->n", q1, f2)
-    q2, n2 = _unit(f2 - r12[:, None] * q1)
-    if normals is not None:
-        fallback2 = np.cross(normals, q1)
-        fallback2, nf = _unit(fallback2)
-        fallback2 = np.where((nf > 0)[:, None], fallback2, _any_orthogonal(q1))
-    else:
-        fallback2 = _any_orthogonal(q1)
-    degenerate = n2 <= tol
-    q2 = np.where(degenerate[:, None], fallback2, q2)
-    r22 = np.where(degenerate, 0.0, n2)
-    if normals is not None:
-        flip = np.einsum("ni,ni->n", np.cross(q1, q2), normals) < 0.0
-        q2 = np.where(flip[:, None], -q2, q2)
-        r22 = np.where(flip, -r22, r22)
-    R = np.zeros((n, 2, 2))
-    R[:, 0, 0] = np.where(n1 > tol, n1, np.einsum("ni,ni->n", q1, f1))
-    R[:, 0, 1] = r12
-    R[:, 1, 1] = r22
-    return MembraneDeformation(F=R, Q=np.stack([q1, q2], axis=2))

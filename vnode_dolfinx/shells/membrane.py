@@ -122,7 +122,7 @@ def membrane_stress(
     """
     F = np.asarray(F, dtype=np.float64)
     U, s, V = _svd(F)
-    mu, lam = material._lame(len(s), 2)
+    mu, lam = material.cellwise_lame(len(s), 2)
     psi = material.psi_hat(s, mu, lam)
     Ph = material.P_hat(s, mu, lam)
     P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
@@ -141,7 +141,7 @@ def membrane_stress_and_tangent(
     F = np.asarray(F, dtype=np.float64)
     n = F.shape[0]
     U, s, V = _svd(F)
-    mu, lam = material._lame(n, 2)
+    mu, lam = material.cellwise_lame(n, 2)
     psi = material.psi_hat(s, mu, lam)
     Ph = material.P_hat(s, mu, lam)
     P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
