@@ -4,8 +4,12 @@ Submodules (import them directly; importing this package imports no dolfinx):
 
 - :mod:`vnode_dolfinx.bridge.meshes`: dolfinx meshes from NumPy arrays, mesh files
   (meshio) and gmsh models, with collective validation.
-- :mod:`vnode_dolfinx.bridge.elasticity`: linear elasticity with CG + GAMG (the first
-  end-to-end slice).
+- :mod:`vnode_dolfinx.bridge.quasistatic`: the one linear (quasi-static) elasticity
+  solve, on cut bodies or plain meshes, and :class:`~.quasistatic.Grip`.
+- :mod:`vnode_dolfinx.bridge.nullspace`: rigid body modes (whole space, per fragment)
+  and the shared elasticity solver set-up.
+- :mod:`vnode_dolfinx.bridge.elasticity`: the clamped beam under gravity on that solve
+  (the first end-to-end slice).
 - :mod:`vnode_dolfinx.bridge.output`: XDMF files and PNG pictures.
 """
 
