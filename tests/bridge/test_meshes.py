@@ -36,6 +36,25 @@ def test_box_simplices_conforming(n):
     assert set(counts.tolist()) <= {1, 2}
 
 
+@pytest.mark.parametrize("n", [(3, 2), (2, 3, 2)])
+def test_box_simplices_is_the_core_mesh_renumbered(n):
+    """The one structured mesher: the same simplices (as sets of corner positions) as
+    ``core.meshgen.structured_simplices``, in the documented numbering."""
+    from vnode_dolfinx.core.meshgen import structured_simplices
+
+    upper = [2.0, 0.5, 0.7][: len(n)]
+    x, cells = meshes.box_simplices(n, upper=upper)
+    xc, cc = structured_simplices([np.linspace(0.0, u, m + 1) for u, m in zip(upper, n)])
+
+    def keys(x, cells):
+        corners = np.sort(np.round(x[cells] * 1e6).astype(np.int64).view("V%d" % (8 * len(n))), 1)
+        return np.sort(corners.ravel().view("V%d" % (8 * len(n) * (len(n) + 1))))
+
+    assert np.array_equal(keys(x, cells), keys(xc, cc))
+    i, j = 1, 1
+    assert np.allclose(x[i + (n[0] + 1) * j][:2], [upper[0] / n[0], upper[1] / n[1]])
+
+
 def _interior_facet(cells):
     facets = np.sort(np.concatenate([np.delete(cells, i, axis=1) for i in range(4)]), axis=1)
     uniq, counts = np.unique(facets, axis=0, return_counts=True)

@@ -11,7 +11,6 @@ Shapes: ``x`` is ``(num_nodes, gdim)`` float64, ``cells`` is
 
 from __future__ import annotations
 
-import itertools
 import typing
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy.typing as npt
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
+from vnode_dolfinx.core.meshgen import add_gmsh_box, structured_simplices
 
 __all__ = [
     "MESH_DIR",
@@ -47,9 +47,13 @@ def box_simplices(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Structured simplex mesh of a box: triangles in 2D, tetrahedra in 3D.
 
-    Each square is split along its ``(0,0)-(1,1)`` diagonal; each cube into the six
-    Kuhn (Freudenthal) tetrahedra around its main diagonal, which is conforming
-    between neighbouring cubes.
+    The mesh of :func:`~vnode_dolfinx.core.meshgen.structured_simplices` (each square
+    split along its ``(0,0)-(1,1)`` diagonal; each cube into the six Kuhn tetrahedra
+    around its main diagonal, conforming between neighbouring cubes), numbered with the
+    first index running fastest, the cells of each box together, every simplex the
+    path from the box's lowest corner adding one unit step at a time (axis order
+    ``(0, 1)``, ``(1, 0)`` in 2D; the six permutations of ``(0, 1, 2)`` in
+    lexicographic order in 3D; so half of them are negatively oriented).
 
     Args:
         n: Cells per direction, ``(nx, ny)`` or ``(nx, ny, nz)``.
@@ -68,23 +72,22 @@ def box_simplices(
     lo = np.zeros(dim) if lower is None else np.asarray(lower, dtype=np.float64)
     hi = np.ones(dim) if upper is None else np.asarray(upper, dtype=np.float64)
     axes = [np.linspace(lo[d], hi[d], n[d] + 1) for d in range(dim)]
-    grid = np.meshgrid(*axes, indexing="ij")
-    # Fortran order makes the first index run fastest: i + (nx+1) * (j + ...).
-    x = np.stack([g.ravel(order="F") for g in grid], axis=1)
-    strides = np.cumprod(np.concatenate([[1], n[:-1] + 1]))
-    base = (
-        np.stack(np.meshgrid(*[np.arange(m) for m in n], indexing="ij"), axis=-1).reshape(
-            -1, dim, order="F"
-        )
-        @ strides
-    )  # lowest corner of every box
-    simplices = []
-    for perm in itertools.permutations(range(dim)):
-        # Path from corner 0 to corner (1, ..., 1) adding one unit vector at a time.
-        offsets = np.cumsum([0] + [int(strides[p]) for p in perm])
-        simplices.append(base[:, None] + offsets[None, :])
-    cells = np.stack(simplices, axis=1).reshape(-1, dim + 1)
-    return x, cells.astype(np.int64)
+    xc, cc = structured_simplices(axes)  # last index fastest, oriented
+    # vertices: first index fastest (position f holds core vertex perm[f])
+    perm = np.arange(len(xc)).reshape(tuple(n + 1)).ravel(order="F")
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    k = dim + 1
+    if dim == 2:
+        nb = int(n[0] * n[1])
+        per_box = np.stack([cc[:nb], cc[nb:][:, [0, 2, 1]]], axis=1)  # (nb, 2, 3)
+    else:
+        per_box = cc.reshape(-1, 6, 4).copy()
+        swapped = per_box[:, :, 1] < per_box[:, :, 0]  # oriented by a swap of 0 and 1
+        per_box[swapped, :2] = per_box[swapped][:, [1, 0]]
+    order = tuple(range(dim))[::-1] + (dim, dim + 1)
+    per_box = per_box.reshape(*n, -1, k).transpose(order)  # boxes: first index fastest
+    return xc[perm], inv[per_box.reshape(-1, k)].astype(np.int64)
 
 
 def validate_simplices(x: npt.ArrayLike, cells: npt.ArrayLike, rtol: float = 1e-12) -> str | None:
@@ -279,10 +282,10 @@ def gmsh_box(
     h: float = 0.125,
     name: str = "box",
 ) -> None:
-    """Build and mesh a box ``[0, L0] x [0, L1] (x [0, L2])`` in the current gmsh model.
-
-    Physical groups: the volume (surface in 2D) is group 1, named ``"solid"``; its
-    boundary surfaces are groups 1..6 (curves 1..4 in 2D) in gmsh's order.
+    """Build and mesh a box in the current gmsh model: the core's
+    :func:`~vnode_dolfinx.core.meshgen.add_gmsh_box` (physical groups: the volume is
+    group 1, ``"solid"``; its boundary surfaces 1..6, curves 1..4 in 2D), ready for
+    :func:`mesh_from_gmsh`.
 
     Args:
         gmsh: The initialized ``gmsh`` module.
@@ -290,21 +293,7 @@ def gmsh_box(
         h: Target mesh size.
         name: Model name.
     """
-    gmsh.model.add(name)
-    dim = len(lengths)
-    if dim == 3:
-        tag = gmsh.model.occ.addBox(0.0, 0.0, 0.0, *lengths)
-    else:
-        tag = gmsh.model.occ.addRectangle(0.0, 0.0, 0.0, *lengths)
-    gmsh.model.occ.synchronize()
-    gmsh.model.addPhysicalGroup(dim, [tag], 1)
-    gmsh.model.setPhysicalName(dim, 1, "solid")
-    for i, (_, btag) in enumerate(gmsh.model.getBoundary([(dim, tag)], oriented=False)):
-        gmsh.model.addPhysicalGroup(dim - 1, [abs(btag)], i + 1)
-    gmsh.option.setNumber("General.NumThreads", 1)
-    gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
-    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
-    gmsh.model.mesh.generate(dim)
+    add_gmsh_box(gmsh, lengths, h, name)
 
 
 def mesh_from_gmsh(

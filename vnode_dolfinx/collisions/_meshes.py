@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.core.meshgen import sheet_triangles
+
 __all__ = ["sheet", "torus"]
 
 
@@ -47,21 +49,11 @@ def torus(
 def sheet(
     n: int, size: float = 1.0, z: float = 0.0
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """A flat square sheet ``[0, size]^2`` at height ``z``, ``n`` by ``n`` quads.
+    """A flat square sheet ``[0, size]^2`` at height ``z``, ``n`` by ``n`` quads (the
+    core's :func:`~vnode_dolfinx.core.meshgen.sheet_triangles`).
 
     Returns:
         ``(x, faces)``: vertices ``((n + 1)^2, 3)`` and triangles ``(2 n^2, 3)``.
     """
-    s = np.linspace(0.0, size, n + 1)
-    xx, yy = np.meshgrid(s, s, indexing="ij")
-    x = np.stack((xx, yy, np.full_like(xx, z)), axis=-1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    a = i * (n + 1) + j
-    b = a + (n + 1)
-    faces = np.concatenate(
-        (
-            np.stack((a, b, b + 1), axis=-1).reshape(-1, 3),
-            np.stack((a, b + 1, a + 1), axis=-1).reshape(-1, 3),
-        )
-    )
-    return x, faces.astype(np.int64)
+    x, faces = sheet_triangles((n, n), (size, size), z)
+    return x, faces

@@ -1,16 +1,34 @@
-"""Small structured parent meshes (for tests, demos and benchmarks)."""
+"""Parent meshes as NumPy arrays (for tests, demos, studies and benchmarks).
+
+One structured mesher, :func:`structured_simplices` (triangles or Kuhn tetrahedra on
+the tensor grid of per-axis coordinates, uniform or graded: :func:`uniform_axes`,
+:func:`graded_axis`, :func:`sized_axis`), and one gmsh box, :func:`add_gmsh_box`
+(:func:`gmsh_box`, :func:`gmsh_rectangle` return its arrays). The uniform boxes,
+sheets and the bridge's ``box_simplices`` and the studies' graded plates and cubes are
+built on them.
+"""
 
 from __future__ import annotations
+
+import itertools
+import typing
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "add_gmsh_box",
     "box_tetrahedra",
     "curved_sheet_triangles",
+    "gmsh_box",
+    "gmsh_rectangle",
+    "graded_axis",
     "rectangle_triangles",
     "sheet_triangles",
+    "sized_axis",
     "sphere_triangles",
+    "structured_simplices",
+    "uniform_axes",
 ]
 
 # Kuhn (Freudenthal) split of the unit cube into 6 positively oriented tetrahedra,
@@ -20,18 +38,50 @@ _KUHN = np.array(
 )
 
 
-def box_tetrahedra(
-    n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0)
+def structured_simplices(
+    axes: typing.Sequence[npt.ArrayLike], diagonal: str = "right"
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """A box split into ``6 * nx * ny * nz`` tetrahedra (conforming Kuhn split).
+    """Simplices on the tensor grid of per-axis coordinates: the one structured mesher.
+
+    Uniform or graded: the grid lines are the given coordinates (see
+    :func:`graded_axis`, :func:`sized_axis` for graded ones). In 2D each rectangle is
+    split into two counter-clockwise triangles; in 3D each box into the six Kuhn
+    (Freudenthal) tetrahedra around its main diagonal (conforming between neighbours),
+    positively oriented.
+
+    Args:
+        axes: 2 or 3 strictly increasing coordinate arrays, ``(n_d + 1,)`` each.
+        diagonal: 2D only: ``"right"`` (every rectangle split along its
+            ``(0, 0)-(1, 1)`` diagonal) or ``"crossed"`` (alternating diagonals).
 
     Returns:
-        ``x (num_vertices, 3)`` and ``cells (num_cells, 4)``, positively oriented.
+        ``x (num_vertices, gdim)`` with vertex ``(i, j[, k])`` at index
+        ``(i (n_1 + 1) + j)[ (n_2 + 1) + k]`` (the last index runs fastest), and
+        ``cells``: in 2D ``(2 n_0 n_1, 3)``, all first triangles of the rectangles
+        (rectangle order ``i n_1 + j``) then all second ones; in 3D
+        ``(6 n_0 n_1 n_2, 4)``, the six tetrahedra of each box in turn.
+
+    Raises:
+        ValueError: for other than 2 or 3 axes, an axis with fewer than 2 or
+            non-increasing coordinates, or an unknown ``diagonal``.
     """
-    nx, ny, nz = (n, n, n) if np.isscalar(n) else n
-    gx = np.linspace(0, lengths[0], nx + 1) + origin[0]
-    gy = np.linspace(0, lengths[1], ny + 1) + origin[1]
-    gz = np.linspace(0, lengths[2], nz + 1) + origin[2]
+    axes = [np.asarray(g, dtype=np.float64) for g in axes]
+    if len(axes) not in (2, 3):
+        raise ValueError(f"structured_simplices needs 2 or 3 axes, got {len(axes)}")
+    for d, g in enumerate(axes):
+        if g.ndim != 1 or len(g) < 2 or not np.all(np.diff(g) > 0):
+            raise ValueError(f"axis {d} must hold at least 2 increasing coordinates")
+    if diagonal not in ("right", "crossed"):
+        raise ValueError(f"diagonal must be 'right' or 'crossed', got {diagonal!r}")
+    if len(axes) == 2:
+        return _grid_triangles(*axes, diagonal)
+    if diagonal != "right":
+        raise ValueError("diagonal applies to triangles (2 axes) only")
+    return _grid_tetrahedra(*axes)
+
+
+def _grid_tetrahedra(gx, gy, gz):
+    nx, ny, nz = len(gx) - 1, len(gy) - 1, len(gz) - 1
     X, Y, Z = np.meshgrid(gx, gy, gz, indexing="ij")
     x = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
 
@@ -51,20 +101,8 @@ def box_tetrahedra(
     return x, cells.astype(np.int64)
 
 
-def rectangle_triangles(
-    n: tuple[int, int] | int, lengths=(1.0, 1.0), origin=(0.0, 0.0), diagonal: str = "right"
-):
-    """A rectangle split into ``2 * nx * ny`` counter-clockwise triangles.
-
-    Args:
-        diagonal: ``"right"`` or ``"crossed"`` (alternating diagonals).
-
-    Returns:
-        ``x (num_vertices, 2)`` and ``cells (num_cells, 3)``.
-    """
-    nx, ny = (n, n) if np.isscalar(n) else n
-    gx = np.linspace(0, lengths[0], nx + 1) + origin[0]
-    gy = np.linspace(0, lengths[1], ny + 1) + origin[1]
+def _grid_triangles(gx, gy, diagonal):
+    nx, ny = len(gx) - 1, len(gy) - 1
     X, Y = np.meshgrid(gx, gy, indexing="ij")
     x = np.column_stack([X.ravel(), Y.ravel()])
     I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
@@ -78,6 +116,105 @@ def rectangle_triangles(
     t1 = np.where(alt[:, None], np.column_stack([v00, v10, v01]), np.column_stack([v00, v10, v11]))
     t2 = np.where(alt[:, None], np.column_stack([v10, v11, v01]), np.column_stack([v00, v11, v01]))
     return x, np.concatenate([t1, t2]).astype(np.int64)
+
+
+def uniform_axes(
+    n: typing.Sequence[int] | int, lengths: typing.Sequence[float], origin: typing.Sequence[float]
+) -> list[npt.NDArray[np.float64]]:
+    """``len(lengths)`` uniform axes: ``n_d + 1`` coordinates from ``origin_d`` to
+    ``origin_d + lengths_d`` (``n`` an int: the same count on every axis)."""
+    dim = len(lengths)
+    n = (n,) * dim if np.isscalar(n) else tuple(n)
+    if len(n) != dim or any(int(m) != m or m < 1 for m in n):
+        raise ValueError(f"n must be {dim} positive integers, got {n!r}")
+    return [np.linspace(0, lengths[d], int(n[d]) + 1) + origin[d] for d in range(dim)]
+
+
+def box_tetrahedra(
+    n: tuple[int, int, int] | int, lengths=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0)
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """A uniform box split into ``6 * nx * ny * nz`` tetrahedra
+    (:func:`structured_simplices` on uniform axes).
+
+    Returns:
+        ``x (num_vertices, 3)`` and ``cells (num_cells, 4)``, positively oriented.
+    """
+    return structured_simplices(uniform_axes(n, lengths, origin))
+
+
+def rectangle_triangles(
+    n: tuple[int, int] | int, lengths=(1.0, 1.0), origin=(0.0, 0.0), diagonal: str = "right"
+):
+    """A uniform rectangle split into ``2 * nx * ny`` counter-clockwise triangles
+    (:func:`structured_simplices` on uniform axes).
+
+    Args:
+        diagonal: ``"right"`` or ``"crossed"`` (alternating diagonals).
+
+    Returns:
+        ``x (num_vertices, 2)`` and ``cells (num_cells, 3)``.
+    """
+    return structured_simplices(uniform_axes(n, lengths, origin), diagonal)
+
+
+def graded_axis(
+    L: float, lo: float, hi: float, h: float, grading: float
+) -> npt.NDArray[np.float64]:
+    """Grid coordinates on ``[0, L]``: spacing ``h`` on ``[lo, hi]`` (adjusted to fit a
+    whole number of cells), growing by ``grading`` per cell outside.
+
+    Returns:
+        ``(n + 1,)`` increasing coordinates with ``lo`` and ``hi`` among them.
+    """
+    n = max(1, int(round((hi - lo) / h)))
+    mid = np.linspace(lo, hi, n + 1)
+    hh = (hi - lo) / n
+
+    def side(length):
+        out, s, pos = [], hh, 0.0
+        while length - pos > 1e-12:
+            s = s * grading
+            if pos + s >= length or length - (pos + s) < 0.5 * s * grading:
+                out.append(length)
+                break
+            pos += s
+            out.append(pos)
+        return np.asarray(out)
+
+    left = lo - side(lo)[::-1] if lo > 0 else np.zeros(0)
+    right = hi + side(L - hi) if hi < L else np.zeros(0)
+    return np.concatenate([left, mid, right])
+
+
+def sized_axis(
+    L: float, fixed, h: float, focus=(), h_tip: float | None = None, growth: float = 1.2
+) -> npt.NDArray[np.float64]:
+    """Grid coordinates on ``[0, L]`` through the ``fixed`` points.
+
+    The spacing is ``h``, or, with ``focus`` points and ``h_tip < h``, the graded size
+    ``s(x) = min(h, h_tip + (growth - 1) dist(x, focus))`` (cells grow by about
+    ``growth`` per cell away from the focus). Returns ``(num_lines,)`` increasing.
+    """
+    f = np.unique(np.r_[0.0, L, [v for v in fixed if 0 < v < L]])
+    keep = np.r_[True, np.diff(f) > 1e-12 * L]
+    f = f[keep]
+    graded = len(focus) > 0 and h_tip is not None and h_tip < h
+    foc = np.asarray(list(focus), dtype=np.float64)
+    parts = [f[:1]]
+    for a, b in itertools.pairwise(f):
+        if not graded:
+            n = max(1, int(round((b - a) / h)))
+            parts.append(np.linspace(a, b, n + 1)[1:])
+            continue
+        m = max(64, int(8 * (b - a) / h_tip))
+        xs = np.linspace(a, b, m + 1)
+        dist = np.abs(xs[:, None] - foc[None, :]).min(axis=1)
+        inv = 1.0 / np.minimum(h, h_tip + (growth - 1.0) * dist)
+        cum = np.r_[0.0, np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(xs))]
+        n = max(1, int(round(cum[-1])))
+        parts.append(np.interp(np.linspace(0.0, cum[-1], n + 1)[1:], cum, xs))
+        parts[-1][-1] = b
+    return np.concatenate(parts)
 
 
 def sheet_triangles(n: tuple[int, int] | int, lengths=(1.0, 1.0), z: float = 0.0):
@@ -223,8 +360,47 @@ def sphere_triangles(
     return x, cells.astype(np.int64)
 
 
+def add_gmsh_box(
+    gmsh: typing.Any,
+    lengths: typing.Sequence[float] = (2.0, 0.5, 0.5),
+    h: float = 0.125,
+    name: str = "box",
+    seed: int | None = None,
+) -> None:
+    """Build and mesh a box ``[0, L0] x [0, L1] (x [0, L2])`` in the current gmsh
+    model: the one gmsh box.
+
+    Physical groups: the volume (surface in 2D) is group 1, named ``"solid"``; its
+    boundary surfaces are groups 1..6 (curves 1..4 in 2D) in gmsh's order.
+
+    Args:
+        gmsh: The initialized ``gmsh`` module.
+        lengths: Box edge lengths (2 or 3 of them: a rectangle or a box).
+        h: Target mesh size.
+        name: Model name.
+        seed: ``Mesh.RandomSeed`` of gmsh, or None to keep gmsh's.
+    """
+    gmsh.model.add(name)
+    dim = len(lengths)
+    if dim == 3:
+        tag = gmsh.model.occ.addBox(0.0, 0.0, 0.0, *lengths)
+    else:
+        tag = gmsh.model.occ.addRectangle(0.0, 0.0, 0.0, *lengths)
+    gmsh.model.occ.synchronize()
+    gmsh.model.addPhysicalGroup(dim, [tag], 1)
+    gmsh.model.setPhysicalName(dim, 1, "solid")
+    for i, (_, btag) in enumerate(gmsh.model.getBoundary([(dim, tag)], oriented=False)):
+        gmsh.model.addPhysicalGroup(dim - 1, [abs(btag)], i + 1)
+    gmsh.option.setNumber("General.NumThreads", 1)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
+    if seed is not None:
+        gmsh.option.setNumber("Mesh.RandomSeed", seed)
+    gmsh.model.mesh.generate(dim)
+
+
 def gmsh_box(h: float, lengths=(1.0, 1.0, 1.0), seed: int = 0):
-    """An unstructured tetrahedral mesh of a box made with gmsh.
+    """An unstructured tetrahedral mesh of a box (:func:`add_gmsh_box`) as arrays.
 
     Args:
         h: target element size.
@@ -238,29 +414,21 @@ def gmsh_box(h: float, lengths=(1.0, 1.0, 1.0), seed: int = 0):
 
 
 def gmsh_rectangle(h: float, lengths=(1.0, 1.0), seed: int = 0):
-    """An unstructured triangle mesh of a rectangle made with gmsh (2D coordinates)."""
+    """An unstructured triangle mesh of a rectangle (:func:`add_gmsh_box`) as arrays
+    (2D coordinates)."""
     x, cells = _gmsh_mesh(2, h, lengths, seed)
     return x[:, :2], cells
 
 
 def _gmsh_mesh(dim: int, h: float, lengths, seed: int):
-    import gmsh
+    import gmsh  # optional dependency, loaded on use
 
     started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
     if not started:
         gmsh.initialize(["-noenv"] if _gmsh_takes_noenv() else [])
     try:
         gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("vnode_box")
-        if dim == 3:
-            gmsh.model.occ.addBox(0, 0, 0, *lengths)
-        else:
-            gmsh.model.occ.addRectangle(0, 0, 0, *lengths)
-        gmsh.model.occ.synchronize()
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", h)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
-        gmsh.option.setNumber("Mesh.RandomSeed", seed)
-        gmsh.model.mesh.generate(dim)
+        add_gmsh_box(gmsh, tuple(lengths), h, name="vnode_box", seed=seed)
         tags, coords, _ = gmsh.model.mesh.getNodes()
         x = coords.reshape(-1, 3)
         etype = 4 if dim == 3 else 2

@@ -28,12 +28,13 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.core.meshgen import graded_axis, structured_simplices
+
 __all__ = [
     "PennyCase",
     "PennyResult",
     "cut_penny",
     "effective_radius",
-    "graded_axis",
     "penny_mesh",
     "run_penny",
 ]
@@ -102,41 +103,12 @@ def _check(case: PennyCase) -> None:
         raise ValueError(f"rule must be 'any', 'section' or 'all', got {case.rule!r}")
 
 
-def graded_axis(L: float, lo: float, hi: float, h: float, grading: float) -> Array:
-    """Grid coordinates on ``[0, L]``: spacing ``h`` on ``[lo, hi]`` (adjusted to fit a
-    whole number of cells), growing by ``grading`` per cell outside.
-
-    Returns:
-        ``(n + 1,)`` increasing coordinates with ``lo`` and ``hi`` among them.
-    """
-    n = max(1, int(round((hi - lo) / h)))
-    mid = np.linspace(lo, hi, n + 1)
-    hh = (hi - lo) / n
-
-    def side(length):
-        out, s, pos = [], hh, 0.0
-        while length - pos > 1e-12:
-            s = s * grading
-            if pos + s >= length or length - (pos + s) < 0.5 * s * grading:
-                out.append(length)
-                break
-            pos += s
-            out.append(pos)
-        return np.asarray(out)
-
-    left = lo - side(lo)[::-1] if lo > 0 else np.zeros(0)
-    right = hi + side(L - hi) if hi < L else np.zeros(0)
-    return np.concatenate([left, mid, right])
-
-
 def penny_mesh(case: PennyCase) -> tuple[Array, npt.NDArray[np.int64]]:
     """The graded Kuhn mesh of the cube (rank-local).
 
     Returns:
         ``x (num_nodes, 3)`` and positively oriented ``cells (num_cells, 4)``.
     """
-    from vnode_dolfinx.core.meshgen import box_tetrahedra
-
     L, a, h = case.side, case.a, case.h
     c = 0.5 * L
     w = a + max(case.radius or 0.5 * a, 2 * h) + 2 * h  # central box half-width
@@ -145,11 +117,7 @@ def penny_mesh(case: PennyCase) -> tuple[Array, npt.NDArray[np.int64]]:
     hz = w / (n_in + 0.5)  # the plane z = c is in the middle of a layer
     xy = graded_axis(L, c - w, c + w, h, case.grading)
     z = graded_axis(L, c - (n_in + 0.5) * hz, c + (n_in + 0.5) * hz, hz, case.grading)
-    n = (len(xy) - 1, len(xy) - 1, len(z) - 1)
-    xi, cells = box_tetrahedra(n, lengths=tuple(float(v) for v in n))
-    ii = np.rint(xi).astype(np.int64)
-    x = np.column_stack([xy[ii[:, 0]], xy[ii[:, 1]], z[ii[:, 2]]])
-    return x, cells
+    return structured_simplices([xy, xy, z])
 
 
 def cut_penny(body, centre: Array, a: float, rule: str = "any") -> int:

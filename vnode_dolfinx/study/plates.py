@@ -47,6 +47,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx._log import get_logger
+from vnode_dolfinx.core.meshgen import sized_axis, structured_simplices
 
 from .enrich import TipEnrichment, check_enrich, parse_enrich
 
@@ -64,7 +65,6 @@ __all__ = [
     "reference_K",
     "run_sif",
     "split_crack_nodes",
-    "tensor_triangles",
 ]
 
 _log = get_logger(__name__)
@@ -340,27 +340,6 @@ def _auto_radius(p: CrackedPlate, tip: Array) -> float:
 
 
 # ---------------------------------------------------------------------- meshes
-def tensor_triangles(xs: npt.ArrayLike, ys: npt.ArrayLike) -> tuple[Array, npt.NDArray[np.int64]]:
-    """A tensor grid of rectangles, each split along its (0,0)-(1,1) diagonal.
-
-    Args:
-        xs: ``(nx + 1,)`` increasing grid coordinates in x.
-        ys: ``(ny + 1,)`` in y.
-
-    Returns:
-        ``x (num_nodes, 2)`` and counter-clockwise ``cells (2 nx ny, 3)``.
-    """
-    xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
-    nx, ny = len(xs) - 1, len(ys) - 1
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    x = np.column_stack([X.ravel(), Y.ravel()])
-    I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    v00 = (I * (ny + 1) + J).ravel()
-    v10, v01, v11 = v00 + ny + 1, v00 + 1, v00 + ny + 2
-    cells = np.concatenate([np.column_stack([v00, v10, v11]), np.column_stack([v00, v11, v01])])
-    return x, cells.astype(np.int64)
-
-
 # A crack within this (relative) of 45 degrees runs along x: the main axis must not be
 # decided by round-off (the two choices are different meshes, K differs by ~0.4 %).
 _TIE = 1e-7
@@ -373,37 +352,6 @@ def _main_axis(d: Array) -> int:
     """The axis (0: x, 1: y) a crack of direction ``d (2,)`` mostly runs along; x at
     45 degrees (to within ``_TIE``)."""
     return 0 if abs(d[0]) >= abs(d[1]) * (1.0 - _TIE) else 1
-
-
-def _axis(
-    L: float, fixed, h: float, focus=(), h_tip: float | None = None, growth: float = 1.2
-) -> Array:
-    """Grid coordinates on ``[0, L]`` through the ``fixed`` points.
-
-    The spacing is ``h``, or, with ``focus`` points and ``h_tip < h``, the graded size
-    ``s(x) = min(h, h_tip + (growth - 1) dist(x, focus))`` (cells grow by about
-    ``growth`` per cell away from the focus). Returns ``(num_lines,)`` increasing.
-    """
-    f = np.unique(np.r_[0.0, L, [v for v in fixed if 0 < v < L]])
-    keep = np.r_[True, np.diff(f) > 1e-12 * L]
-    f = f[keep]
-    graded = len(focus) > 0 and h_tip is not None and h_tip < h
-    foc = np.asarray(list(focus), dtype=np.float64)
-    parts = [f[:1]]
-    for a, b in itertools.pairwise(f):
-        if not graded:
-            n = max(1, int(round((b - a) / h)))
-            parts.append(np.linspace(a, b, n + 1)[1:])
-            continue
-        m = max(64, int(8 * (b - a) / h_tip))
-        xs = np.linspace(a, b, m + 1)
-        dist = np.abs(xs[:, None] - foc[None, :]).min(axis=1)
-        inv = 1.0 / np.minimum(h, h_tip + (growth - 1.0) * dist)
-        cum = np.r_[0.0, np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(xs))]
-        n = max(1, int(round(cum[-1])))
-        parts.append(np.interp(np.linspace(0.0, cum[-1], n + 1)[1:], cum, xs))
-        parts[-1][-1] = b
-    return np.concatenate(parts)
 
 
 def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
@@ -428,9 +376,9 @@ def _structured(case: SifCase) -> tuple[Array, npt.NDArray[np.int64]]:
     focus_ax = [q[ax] for q in tips]
     focus_o = [q[1 - ax] for q in tips]
     g = [None, None]
-    g[ax] = _axis(L[ax], fixed_ax, h, focus_ax, ht, case.growth)
-    g[1 - ax] = _axis(L[1 - ax], fixed_o, h, focus_o, ht, case.growth)
-    return tensor_triangles(g[0], g[1])
+    g[ax] = sized_axis(L[ax], fixed_ax, h, focus_ax, ht, case.growth)
+    g[1 - ax] = sized_axis(L[1 - ax], fixed_o, h, focus_o, ht, case.growth)
+    return structured_simplices(g)
 
 
 def gmsh_plate(
