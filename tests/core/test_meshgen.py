@@ -79,3 +79,21 @@ def test_uniform_boxes_are_the_mesher_on_uniform_axes():
 def test_bad_axes_are_rejected(axes, diagonal, match):
     with pytest.raises(ValueError, match=match):
         structured_simplices(axes, diagonal)
+
+
+def test_graded_axis_spacing():
+    """Spacing h_tip at the focus, growing by at most about `growth` per cell, capped at h;
+    fixed points are grid lines; no grading when h_tip >= h."""
+    h, ht, g = 0.1, 0.1 / 16, 1.25
+    xs = sized_axis(2.0, [0.7 - ht / 2, 0.7 + ht / 2], h, [0.7], ht, g)
+    dx = np.diff(xs)
+    assert xs[0] == 0.0 and xs[-1] == 2.0 and np.all(dx > 0)
+    assert np.isclose(xs, 0.7 - ht / 2).any() and np.isclose(xs, 0.7 + ht / 2).any()
+    near = np.abs(xs[:-1] + 0.5 * dx - 0.7) <= 2 * ht
+    assert dx[near].max() <= 1.5 * ht
+    assert dx.max() <= 1.05 * h
+    ratio = dx[1:] / dx[:-1]
+    assert ratio.max() < g * 1.1 and ratio.min() > 1 / (g * 1.1)
+    assert len(xs) < 2.0 / h + 40  # grading adds a few lines, not a uniform fine grid
+    uniform = sized_axis(2.0, [0.7], h, [0.7], None, g)
+    assert np.allclose(np.diff(uniform), np.diff(uniform)[0], rtol=0.2)

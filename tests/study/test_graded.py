@@ -11,31 +11,12 @@ from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.core import CutError
 from vnode_dolfinx.study.convergence import make_case
 from vnode_dolfinx.study.plates import (
-    _axis,
     check_case,
     crack_cuts,
     cut_crack,
     plate_mesh,
     run_sif,
 )
-
-
-def test_graded_axis_spacing():
-    """Spacing h_tip at the focus, growing by at most about `growth` per cell, capped at h;
-    fixed points are grid lines; no grading when h_tip >= h."""
-    h, ht, g = 0.1, 0.1 / 16, 1.25
-    xs = _axis(2.0, [0.7 - ht / 2, 0.7 + ht / 2], h, [0.7], ht, g)
-    dx = np.diff(xs)
-    assert xs[0] == 0.0 and xs[-1] == 2.0 and np.all(dx > 0)
-    assert np.isclose(xs, 0.7 - ht / 2).any() and np.isclose(xs, 0.7 + ht / 2).any()
-    near = np.abs(xs[:-1] + 0.5 * dx - 0.7) <= 2 * ht
-    assert dx[near].max() <= 1.5 * ht
-    assert dx.max() <= 1.05 * h
-    ratio = dx[1:] / dx[:-1]
-    assert ratio.max() < g * 1.1 and ratio.min() > 1 / (g * 1.1)
-    assert len(xs) < 2.0 / h + 40  # grading adds a few lines, not a uniform fine grid
-    uniform = _axis(2.0, [0.7], h, [0.7], None, g)
-    assert np.allclose(np.diff(uniform), np.diff(uniform)[0], rtol=0.2)
 
 
 @pytest.mark.parametrize("mesh", ["structured", "unstructured"])

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.study.plate_cases import auto_radius
+from vnode_dolfinx.study.plate_meshes import main_axis
 from vnode_dolfinx.study.plates import (
     SifCase,
-    _auto_radius,
-    _main_axis,
     crack_cuts,
     edge_crack,
     interior_crack,
@@ -46,7 +46,7 @@ def test_45_degree_crack_gets_one_mesh(p0, p1):
     meshes = []
     for q0, q1 in [(p0, p1), _shifted(p0, p1)]:
         plate = interior_crack(1.0, 2.0, q0, q1)
-        assert _main_axis(plate.direction) == 0
+        assert main_axis(plate.direction) == 0
         meshes.append(plate_mesh(SifCase(plate, h=0.05)))
     (x0, c0), (x1, c1) = meshes
     assert x0.shape == x1.shape
@@ -75,7 +75,7 @@ def _k_on_mesh(case, x, cells, plate):
     want = plate.tips()
     disc = [(q, d) for q, (_, d) in zip(tips, want)]
     res, _ = solve_plate(body, c, disc)
-    radii = [_auto_radius(plate, q) for q, _ in want]
+    radii = [auto_radius(plate, q) for q, _ in want]
     kt = interaction_integral(body, res.u, disc, c.E, c.nu, radius=radii, inner=c.inner)
     return len(sel), [[t.K_I, t.K_II] for t in kt]
 
@@ -105,7 +105,7 @@ def test_crack_through_grid_vertices(name):
     s = (x - plate.p0) @ plate.direction
     on = (np.abs(phi) < 1e-12) & (s > -1e-12) & (s < plate.length - 1e-12)
     assert on.sum() >= 3  # the case is what it claims to be
-    across = 1 - _main_axis(plate.direction)  # the tip edges run along this axis
+    across = 1 - main_axis(plate.direction)  # the tip edges run along this axis
     n0, k0 = _k_on_mesh(case, x, cells, plate)
     for sign in (1, -1):
         shift = np.zeros(2)
