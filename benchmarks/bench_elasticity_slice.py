@@ -1,8 +1,9 @@
 """Elasticity slice: assemble + GAMG setup + CG solve, against create_mesh of the same mesh.
 
 value: wall time of matrix assembly, GAMG set-up, right-hand side and CG solve of
-P1 elasticity (forms compiled beforehand, so JIT time is excluded); baseline: wall
-time of ``create_mesh`` of the same mesh, in the same run. The reference figures of
+P1 elasticity (``LinearElasticity``, the bridge's one quasi-static solve; forms
+compiled beforehand, so JIT time is excluded); baseline: wall time of
+``create_mesh`` of the same mesh, in the same run. The reference figures of
 this machine (384 K tets: create_mesh 1.4 s; assembly 1.2 s + GAMG 4.9 s + solve 3.7 s)
 give a ratio of about 7; the target allows for the fixed costs of smaller meshes.
 """

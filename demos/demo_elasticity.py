@@ -46,8 +46,10 @@
 # $$
 #
 # The load is applied in `--steps` equal increments (linear elasticity: each step
-# reuses the matrix and the preconditioner and reassembles only the right-hand
-# side), so the XDMF file holds a small time series to play in ParaView.
+# reuses the matrix, the preconditioner and the right-hand side, scaled by the load
+# factor), so the XDMF file holds a small time series to play in ParaView.
+# `LinearElasticity` is the package's one linear elasticity solve
+# (`bridge.quasistatic.QuasiStaticElasticity`) set up with a clamp grip and gravity.
 #
 # For comparison, Euler-Bernoulli beam theory predicts a tip deflection of
 # $w = q L^4 / (8 E I)$ with $q = \rho g A$, $I = b h^3 / 12$.

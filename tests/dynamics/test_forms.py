@@ -10,14 +10,13 @@ import ufl
 
 from vnode_dolfinx.dynamics import Mechanics, UFLMaterial
 from vnode_dolfinx.dynamics.integrators import _start_vector
-from vnode_dolfinx.physics import Corotated, NeoHookean
+from vnode_dolfinx.physics import Corotated, NeoHookean, lame_parameters
 
 E, NU, RHO = 1e6, 0.3, 1000.0
 
 
 def _ufl_neo_hookean(F):
-    mu = E / (2 * (1 + NU))
-    lam = E * NU / ((1 + NU) * (1 - 2 * NU))
+    mu, lam = (float(p) for p in lame_parameters(E, NU))
     d = F.ufl_shape[0]
     J = ufl.det(F)
     return mu / 2 * (ufl.tr(F.T * F) - d) - mu * ufl.ln(J) + lam / 2 * ufl.ln(J) ** 2
