@@ -48,6 +48,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from vnode_dolfinx import _compat
+from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
 from vnode_dolfinx.core.quadrature import simplex_rule
 from vnode_dolfinx.physics.materials import lame_parameters
 
@@ -221,7 +222,6 @@ class TipEnrichment:
         n_quad: int = 8,
         min_fraction: float = 1e-4,
     ):
-        from vnode_dolfinx.bridge._mpi import raise_on_all
 
         t0 = time.perf_counter()
         comm = body.comm
@@ -443,7 +443,6 @@ class TipEnrichment:
             of the solution into ``uh``, keeps the enrichment coefficients and returns
             the strain energy ``x . M x / 2``. The inputs are destroyed.
         """
-        from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
 
         t0 = time.perf_counter()
         comm = self.comm

@@ -28,7 +28,13 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx.bridge.cutbody import CutBody
+from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
+from vnode_dolfinx.core import CutError, cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import graded_axis, structured_simplices
+
+from .sif import circular_front_J, front_interaction_integral, penny_K
 
 __all__ = [
     "PennyCase",
@@ -136,9 +142,6 @@ def cut_penny(body, centre: Array, a: float, rule: str = "any") -> int:
     Returns:
         The number of cut cells (global).
     """
-    from vnode_dolfinx.bridge._mpi import raise_on_all
-    from vnode_dolfinx.core import CutError, cut_cells_with_planes
-
     parent = body.local.parent
     x, cells = parent.x, parent.cells
     phi = x[:, 2] - centre[2]
@@ -251,8 +254,6 @@ class PennyResult:
     info: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        from .sif import penny_K
-
         ref = penny_K(self.case.sigma, self.case.a)
         KI = np.array([s["K_I"] for s in self.stations])
         KX = np.array([s["K_I_interaction"] for s in self.stations])
@@ -289,12 +290,6 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     Raises:
         ValueError: on every rank, for bad input, before anything is built.
     """
-    from vnode_dolfinx.bridge._mpi import raise_on_all
-    from vnode_dolfinx.bridge.cutbody import CutBody
-    from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
-
-    from .sif import circular_front_J, front_interaction_integral
-
     err = None
     try:
         _check(case)
