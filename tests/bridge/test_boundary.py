@@ -18,13 +18,13 @@ import ufl
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge import boundary as bd
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.bridge.quasistatic import Grip, Traction, lame, solve_quasistatic
+from vnode_dolfinx.bridge.quasistatic import Grip, Traction, solve_quasistatic
 from vnode_dolfinx.bridge.spaces import function_space
 from vnode_dolfinx.core import meshgen
 from vnode_dolfinx.dynamics import BackwardEuler, Mechanics, QuasiStatic
 from vnode_dolfinx.dynamics import Grip as DynGrip
 from vnode_dolfinx.dynamics import Traction as DynTraction
-from vnode_dolfinx.physics import LinearElastic, NeoHookean
+from vnode_dolfinx.physics import LinearElastic, NeoHookean, lame_parameters
 from vnode_dolfinx.shells import ShellMechanics, ShellModel
 
 E, NU = 1e3, 0.3
@@ -56,7 +56,7 @@ def _held_fragments(body, V, held_blocks):
 
 def _fragment_energy(body, u, fragments):
     """Strain energy (fraction weighting) of the cells of the given fragments."""
-    mu, lam = lame(E, NU, plane_stress=False)
+    mu, lam = (float(p) for p in lame_parameters(E, NU, plane_stress=False))
     labels, _ = body.fragment_labels()
     ind = body.volume_fraction()
     dm = _compat.dofmap_array(ind.function_space)[:, 0]
@@ -230,7 +230,7 @@ def test_dirichlet_through_real_dofs(comm, assert_all):
     assert_all(abs(strain) < 1e-12, f"dynamics grips: {strain:.3e} J")
 
     V = function_space(body.mesh, shape=(body.mesh.geometry.dim,))
-    mu, lam = lame(E, NU)
+    mu, lam = (float(p) for p in lame_parameters(E, NU))
     w = body.volume_fraction()
     u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
 

@@ -4,11 +4,15 @@
   MPI as a dolfinx mesh, rebuilt after every cut with an exact state transfer.
 - :mod:`vnode_dolfinx.bridge.meshes`: dolfinx meshes from NumPy arrays, mesh files
   (meshio) and gmsh models, with collective validation.
+- :mod:`vnode_dolfinx.bridge.quasistatic`: the one linear (quasi-static) elasticity
+  solve, on cut bodies or plain meshes, and :class:`~.quasistatic.Grip`.
+- :mod:`vnode_dolfinx.bridge.nullspace`: rigid body modes (whole space, per fragment)
+  and the shared elasticity solver set-up.
+- :mod:`vnode_dolfinx.bridge.elasticity`: the clamped beam under gravity on that solve
+  (the first end-to-end slice).
 - :mod:`vnode_dolfinx.bridge.frames`: the material surface gathered per frame,
   written as VTU and PNG (:class:`FrameWriter`).
-- :mod:`vnode_dolfinx.bridge.quasistatic`, :mod:`vnode_dolfinx.bridge.elasticity`:
-  quasi-static elasticity solves; :mod:`vnode_dolfinx.bridge.output`: XDMF and
-  pictures.
+- :mod:`vnode_dolfinx.bridge.output`: XDMF files and PNG pictures.
 
 Importing this package imports no dolfinx: the names below load on first use.
 """

@@ -58,6 +58,7 @@ __all__ = [
     "FULL",
     "PARTIAL",
     "MaterialBoundary",
+    "Traction",
     "boundary_integral",
     "material_area",
     "material_boundary",
@@ -72,6 +73,37 @@ FULL = 1
 PARTIAL = 2
 
 _cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+@dataclass(frozen=True)
+class Traction:
+    """A traction [Pa] on the material part of the parent boundary: the one surface
+    load of the package (quasi-static solves, the dynamics, shells).
+
+    Only the material of each replica is loaded (:func:`traction_load`): a piece that
+    a cut has separated from the loaded face carries none of it, and a partly material
+    facet carries exactly its material's share. On a shell the load acts on its
+    boundary edges, over the edge length times the thickness.
+
+    Attributes:
+        where: dolfinx locator ``x (3, n) -> (n,) bool``: the parent boundary facets
+            whose vertices are all marked are loaded (found again after every cut).
+        value: ``(gdim,)`` constant traction, or a callable ``(t, X (n, gdim)) -> (n,
+            gdim)`` of time [s] and rest position (integrated exactly when linear in
+            ``X``).
+    """
+
+    where: Callable
+    value: npt.ArrayLike | Callable
+
+    def value_at(self, t: float) -> npt.ArrayLike | Callable:
+        """The traction at time ``t``: the constant, or ``X (n, gdim) -> (n, gdim)``
+        (what :func:`traction_load` takes)."""
+        if callable(self.value):
+            value = self.value
+            return lambda X: value(t, X)
+        return self.value
+
 
 # degree-2 rules on the reference simplex: barycentric points (q, p) and weights (sum 1)
 _TRI_BARY = np.array([[2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
