@@ -35,8 +35,8 @@ sys.path.insert(0, str(ROOT))
 from _harness import emit  # noqa: E402
 
 from vnode_dolfinx.collisions import broadphase as bp  # noqa: E402
-from vnode_dolfinx.collisions._meshes import torus  # noqa: E402
 from vnode_dolfinx.collisions.ipc_backend import ipctk_available  # noqa: E402
+from vnode_dolfinx.core.meshgen import torus_triangles  # noqa: E402
 
 GOAL = 1.0e6
 
@@ -107,8 +107,8 @@ def rates(n_prim: int, cpu: list) -> dict:
 
 def scene(nu: int, nv: int, seed: int = 0):
     """Two interlocked tori moving by a random step; ``(faces, x0, x1)``."""
-    xa, fa = torus(nu, nv)
-    xb, fb = torus(nu, nv, center=(1.0, 0.0, 0.0))
+    xa, fa = torus_triangles(nu, nv)
+    xb, fb = torus_triangles(nu, nv, center=(1.0, 0.0, 0.0))
     xb = xb[:, [0, 2, 1]]  # in the xz plane, through the first one's hole
     x0 = np.vstack([xa, xb])
     faces = np.vstack([fa, fb + len(xa)])

@@ -31,13 +31,13 @@ sys.path.insert(0, str(ROOT))
 from _harness import emit  # noqa: E402
 
 from vnode_dolfinx.collisions import ccd  # noqa: E402
-from vnode_dolfinx.collisions._samples import load_sample_queries  # noqa: E402
 from vnode_dolfinx.collisions.ipc_backend import (  # noqa: E402
     ipc_edge_edge,
     ipc_vertex_face,
     ipctk_available,
     ipctk_version,
 )
+from vnode_dolfinx.collisions.samples import load_sample_queries  # noqa: E402
 
 SAMPLES = ROOT / ".." / "shared" / "data" / "ccd-sample-queries"
 TOLERANCE = 1e-6

@@ -30,10 +30,6 @@ def _load_checker():
 check_architecture = _load_checker()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="other branches of issue 14 remove their violations; passes once all are merged",
-)
 def test_the_tree_follows_the_rules():
     violations = check_architecture.check(ROOT)
     assert not violations, "\n".join(map(str, violations))

@@ -47,8 +47,8 @@ def test_box_simplices_is_the_core_mesh_renumbered(n):
     xc, cc = structured_simplices([np.linspace(0.0, u, m + 1) for u, m in zip(upper, n)])
 
     def keys(x, cells):
-        corners = np.sort(np.round(x[cells] * 1e6).astype(np.int64).view("V%d" % (8 * len(n))), 1)
-        return np.sort(corners.ravel().view("V%d" % (8 * len(n) * (len(n) + 1))))
+        corners = np.sort(np.round(x[cells] * 1e6).astype(np.int64).view(f"V{8 * len(n)}"), 1)
+        return np.sort(corners.ravel().view(f"V{8 * len(n) * (len(n) + 1)}"))
 
     assert np.array_equal(keys(x, cells), keys(xc, cc))
     i, j = 1, 1

@@ -9,8 +9,8 @@ import pytest
 
 from vnode_dolfinx.collisions import broadphase as bp
 from vnode_dolfinx.collisions import ccd
-from vnode_dolfinx.collisions._meshes import sheet, torus
 from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
+from vnode_dolfinx.core.meshgen import sheet_triangles, torus_triangles
 
 
 def lexsorted(p):
@@ -58,7 +58,7 @@ def test_aabb_overlaps_degenerate_sets():
 
 
 def perturbed_torus(rng, nu, nv, motion):
-    x, f = torus(nu, nv)
+    x, f = torus_triangles(nu, nv)
     x = x + 0.02 * rng.standard_normal(x.shape)
     return f, x, x + motion * rng.standard_normal(x.shape)
 
@@ -93,14 +93,14 @@ def test_candidates_triangle_soup_and_static():
 
 
 def test_candidates_skip_unused_vertices():
-    x, f = sheet(3)
+    x, f = sheet_triangles(3)
     x = np.vstack([x, [[0.5, 0.5, 0.0]]])  # a vertex on the sheet but in no face
     c = bp.candidates(f, x, x)
     assert (c.vf[:, 0] < len(x) - 1).all()
 
 
 def test_bad_input():
-    x, f = sheet(2)
+    x, f = sheet_triangles(2)
     with pytest.raises(ValueError, match="x0 must have shape"):
         bp.candidates(f, x[:, :2], x[:, :2])
     with pytest.raises(ValueError, match="x1 must have the shape"):
@@ -138,8 +138,8 @@ def test_bad_input():
 
 def test_surface_ccd_falling_sheet():
     """A sheet falls from z = 1 through a sheet at z = 0 (offset so vertices hit faces)."""
-    xa, fa = sheet(4)
-    xb, fb = sheet(4, z=1.0)
+    xa, fa = sheet_triangles(4)
+    xb, fb = sheet_triangles(4, z=1.0)
     xb[:, :2] += 0.1  # offset in the plane
     x0 = np.vstack([xa, xb])
     faces = np.vstack([fa, fb + len(xa)])
@@ -155,7 +155,7 @@ def test_surface_ccd_falling_sheet():
 
 
 def test_surface_ccd_no_motion_no_collision():
-    x, f = torus(20, 10)
+    x, f = torus_triangles(20, 10)
     res = surface_ccd(f, x, x)
     assert res.vf.shape == (0, 2) and res.ee.shape == (0, 2) and res.toi == np.inf
     assert res.num_candidates[0] > 0  # neighbours overlap as boxes, never as geometry
@@ -185,8 +185,8 @@ def test_surface_ccd_equals_all_pairs():
 
 
 def test_surface_ccd_min_distance_and_bad_input():
-    xa, fa = sheet(2)
-    xb, fb = sheet(2, z=0.05)
+    xa, fa = sheet_triangles(2)
+    xb, fb = sheet_triangles(2, z=0.05)
     x0 = np.vstack([xa, xb])
     faces = np.vstack([fa, fb + len(xa)])
     assert surface_ccd(faces, x0, x0).toi == np.inf

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vnode_dolfinx.collisions import ccd
-from vnode_dolfinx.collisions._samples import load_sample_queries
+from vnode_dolfinx.collisions.samples import load_sample_queries
 
 SAMPLES = Path(__file__).parents[2] / ".." / "shared" / "data" / "ccd-sample-queries"
 

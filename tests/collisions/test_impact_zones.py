@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vnode_dolfinx.collisions._meshes import torus
 from vnode_dolfinx.collisions.continuous import surface_ccd
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.collisions.selfcollision import resolve, rigid_zone_velocities
+from vnode_dolfinx.core.meshgen import torus_triangles
 
 
 def momenta(x, v, m):
@@ -48,7 +48,7 @@ def test_zone_velocities_conserve_momentum_and_are_rigid(collinear):
 
 
 def colliding_tori():
-    xt, ft = torus(16, 8, 1.0, 0.3)
+    xt, ft = torus_triangles(16, 8, 1.0, 0.3)
     x0 = np.vstack((xt, xt @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]]) + [3.0, 0.0, 0.0]))
     f = np.vstack((ft, ft + len(xt)))
     rng = np.random.default_rng(5)

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from _surfaces import cube_surface, two_cubes
 
-from vnode_dolfinx.collisions._meshes import torus
 from vnode_dolfinx.collisions.intersect import (
     orient3d,
     segment_triangle,
     surface_self_intersections,
     triangle_pairs_intersect,
 )
+from vnode_dolfinx.core.meshgen import torus_triangles
 
 TRI = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
 
@@ -95,7 +95,7 @@ def test_segment_triangle_edges_and_ends():
 
 
 def test_closed_surfaces_do_not_self_intersect():
-    x, f = torus(20, 10)
+    x, f = torus_triangles(20, 10)
     assert len(surface_self_intersections(f, x)) == 0
     x, f = cube_surface(3)
     assert len(surface_self_intersections(f, x)) == 0

@@ -10,8 +10,8 @@ import scipy.sparse as sp
 from vnode_dolfinx.collisions import broadphase as bp
 from vnode_dolfinx.collisions import ccd
 from vnode_dolfinx.collisions import ipc_backend as ipc
-from vnode_dolfinx.collisions._meshes import sheet, torus
 from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
+from vnode_dolfinx.core.meshgen import sheet_triangles, torus_triangles
 
 pytestmark = pytest.mark.skipif(
     not ipc.ipctk_available(),
@@ -21,8 +21,8 @@ pytestmark = pytest.mark.skipif(
 
 def two_sheets(gap=0.5, n=4):
     """A sheet at z = 0 and a smaller, offset one at z = gap; (x, faces, top vertices)."""
-    xa, fa = sheet(n)
-    xb, fb = sheet(n, z=gap)
+    xa, fa = sheet_triangles(n)
+    xb, fb = sheet_triangles(n, z=gap)
     xb[:, :2] = 0.1 + 0.8 * xb[:, :2]
     x = np.vstack([xa, xb])
     return x, np.vstack([fa, fb + len(xa)]), np.arange(len(xa), len(x))
@@ -135,7 +135,7 @@ def test_surface_map_weights_enter_every_quantity():
 def test_ccd_agrees_with_ours_on_the_same_candidates():
     """Both narrow phases on one candidate set of a self-intersecting motion."""
     rng = np.random.default_rng(3)
-    x, f = torus(10, 6)
+    x, f = torus_triangles(10, 6)
     x0 = x + 0.02 * rng.standard_normal(x.shape)
     x1 = x0 + 0.3 * rng.standard_normal(x.shape)
     cand = bp.candidates(f, x0, x1)

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from _surfaces import two_cubes
 
-from vnode_dolfinx.collisions._meshes import sheet
 from vnode_dolfinx.collisions.continuous import surface_ccd
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.collisions.selfcollision import (
@@ -18,11 +17,12 @@ from vnode_dolfinx.collisions.selfcollision import (
     resolve,
 )
 from vnode_dolfinx.collisions.untangle import interfering_faces, perturb, untangle
+from vnode_dolfinx.core.meshgen import sheet_triangles
 
 
 def two_sheets(gap=0.1, n=6):
-    xa, fa = sheet(n, 1.0, 0.0)
-    xb, fb = sheet(n, 1.0, gap)
+    xa, fa = sheet_triangles(n, (1.0, 1.0), 0.0)
+    xb, fb = sheet_triangles(n, (1.0, 1.0), gap)
     xb[:, :2] += [0.031, 0.057]
     return np.vstack((xa, xb)), np.vstack((fa, fb + len(xa))), len(xa)
 
@@ -171,7 +171,7 @@ def test_docs_self_collision_example_runs():
 def testprovably_apart_never_drops_a_sample_collision():
     from pathlib import Path
 
-    from vnode_dolfinx.collisions._samples import load_sample_queries
+    from vnode_dolfinx.collisions.samples import load_sample_queries
     from vnode_dolfinx.collisions.selfcollision import provably_apart
 
     root = Path(__file__).resolve().parents[3] / "shared" / "data" / "ccd-sample-queries"

@@ -157,9 +157,7 @@ ARRAY_MODULES = [
     ],
 )
 def test_lower_tiers_import_no_higher_one(module, forbidden):
-    # the collective-error helpers are moving out of the bridge into one package-wide
-    # MPI module; until then they are the one allowed import
-    names = _module_imports(PKG / module) - {"vnode_dolfinx.bridge._mpi"}
+    names = _module_imports(PKG / module)
     bad = sorted(n for n in names for f in forbidden if n.startswith(f"vnode_dolfinx.{f}"))
     assert not bad, f"{module} imports {bad}"
 

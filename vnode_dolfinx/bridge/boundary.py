@@ -51,8 +51,7 @@ import dolfinx.fem
 import dolfinx.mesh
 
 from vnode_dolfinx import _compat
-
-from ._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 
 __all__ = [
     "FULL",

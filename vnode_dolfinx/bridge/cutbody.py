@@ -26,6 +26,7 @@ ranks.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +43,7 @@ import dolfinx.fem
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
+from vnode_dolfinx._mpi import exchange_rows, exscan, raise_on_all
 from vnode_dolfinx.core import (
     DEFAULT_EPS,
     CutError,
@@ -55,7 +57,6 @@ from vnode_dolfinx.core import (
 from vnode_dolfinx.core import cutstate as _cutstate
 from vnode_dolfinx.core import sources as _sources
 
-from ._mpi import exchange_rows, exscan, raise_on_all
 from .meshes import mesh_from_arrays, mesh_from_file, mesh_from_gmsh
 from .numbering import Numbering
 from .tags import ParentTags, parent_tags, sim_cell_tags, sim_facet_tags
@@ -222,8 +223,6 @@ def _digest(obj) -> str:
     numeric arrays (lists or tuples of numbers included) by their value as ``float64``
     or ``int64`` contiguous arrays, so ``[1, 2]``, ``(1, 2)`` and ``np.array([1, 2])``
     agree; callables by name; dataclasses by their fields."""
-    import hashlib
-
     h = hashlib.sha1()
 
     def numeric(o):

@@ -44,9 +44,9 @@ import ufl
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.physics.materials import lame_parameters
 
-from ._mpi import raise_on_all
 from .boundary import Traction, traction_load
 from .cutbody import CutBody
 from .nullspace import (

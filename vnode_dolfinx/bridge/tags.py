@@ -27,8 +27,7 @@ import dolfinx
 import dolfinx.mesh
 
 from vnode_dolfinx import _compat
-
-from ._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 
 __all__ = ["ParentTags", "parent_tags", "sim_cell_tags", "sim_facet_tags"]
 

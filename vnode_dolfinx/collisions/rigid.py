@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx.bridge._mpi import raise_gathered
+from vnode_dolfinx._mpi import raise_gathered
 
 from .obstacles import Obstacle, contact_response_unchecked
 from .scene_map import system_surface_map

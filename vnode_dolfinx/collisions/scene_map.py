@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 
 from .surface_map import SurfaceMap
 

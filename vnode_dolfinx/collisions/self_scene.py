@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 
 from .intersect import surface_self_intersections
 from .scene_map import system_surface_map

@@ -30,7 +30,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.linalg import lsmr
 
-from vnode_dolfinx.bridge._mpi import raise_gathered, raise_on_all
+from vnode_dolfinx._mpi import raise_gathered, raise_on_all
 
 __all__ = ["GlobalSurface", "SurfaceMap"]
 

@@ -43,7 +43,7 @@ import numpy.typing as npt
 
 import dolfinx.fem
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.nullspace import dof_fragments, fragment_rigid_modes, free_fragments
 
 from .system import Mechanics, check_dt

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 
 try:  # optional (Debian: python3-tqdm): without it a run shows no progress bar
     from tqdm import tqdm as _tqdm

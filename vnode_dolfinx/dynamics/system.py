@@ -35,7 +35,7 @@ import dolfinx.fem
 import ufl
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.boundary import traction_load
 from vnode_dolfinx.bridge.embedding import EmbeddedNodes
 from vnode_dolfinx.bridge.nullspace import elasticity_ksp, rigid_body_modes

@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
+
 from ..core.cutstate import CutState
 from .criterion import smooth_stress
 from .fracture import Decisions, Fracture

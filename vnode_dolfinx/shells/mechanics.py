@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
+from vnode_dolfinx._mpi import exchange_rows, raise_on_all
 from vnode_dolfinx.dynamics.loads import BodyForce, Gravity, Grip
 from vnode_dolfinx.dynamics.system import Mechanics
 from vnode_dolfinx.physics import materials as _materials

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.frames import gather_surface
 
 __all__ = ["CrackPerturbation", "PerturbInfo", "perturb_cracks"]

@@ -48,7 +48,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.bridge._mpi import exchange_rows, raise_on_all
+from vnode_dolfinx._mpi import exchange_rows, raise_on_all
 from vnode_dolfinx.core.quadrature import simplex_rule
 from vnode_dolfinx.physics.materials import lame_parameters
 

@@ -28,7 +28,7 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 from vnode_dolfinx.core import CutError, cut_cells_with_planes

@@ -11,6 +11,7 @@ import itertools
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx._lazy import optional
 from vnode_dolfinx.core.meshgen import sized_axis, structured_simplices
 
 from .plate_cases import SifCase
@@ -102,7 +103,11 @@ def gmsh_plate(
     Returns:
         ``x (num_nodes, 2)`` and ``cells (num_cells, 3)``.
     """
-    import gmsh
+    gmsh = optional(
+        "gmsh",
+        needed_for="conforming crack meshes",
+        install="pip install gmsh (Debian: python3-gmsh)",
+    )
 
     started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
     if not started:

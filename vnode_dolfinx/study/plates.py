@@ -51,7 +51,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx._log import get_logger
-from vnode_dolfinx.bridge._mpi import raise_on_all
+from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 
