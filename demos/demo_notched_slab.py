@@ -135,10 +135,7 @@ class Recorder:
         sys = scene.system
         X, x = sys.kin.X, sys.positions
         h = HEIGHT / CELLS[1]
-        real = np.zeros(len(X), bool)
-        from vnode_dolfinx.bridge.quasistatic import real_node_dofs
-
-        real = real_node_dofs(sys.body, sys.V)
+        real = sys.body.numbering.real_dof_mask(sys.V)  # grips and probes: real nodes
         lo = real & (np.abs(X[:, 0]) < 1e-9) & (np.abs(X[:, 1] - 0.5 * HEIGHT) < 1e-9)
         hi = real & (np.abs(X[:, 0]) < 1e-9) & (np.abs(X[:, 1] - 0.5 * HEIGHT - h) < 1e-9)
         y_lo = self.comm.allreduce(float(x[lo, 1].max()) if lo.any() else -np.inf, op=MPI.MAX)
