@@ -20,9 +20,9 @@ import ufl
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge import boundary as bd
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.physics import lame_parameters
 from vnode_dolfinx.bridge.spaces import function_space
 from vnode_dolfinx.core.sources import Blade
+from vnode_dolfinx.physics import lame_parameters
 
 gmsh = pytest.importorskip("gmsh")
 
