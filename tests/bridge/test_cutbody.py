@@ -225,7 +225,7 @@ def test_bad_transfer_input_raises_on_all_ranks(comm, assert_all):
     f2 = dolfinx.fem.Function(V2)
     old_mesh = body.mesh
     tr = body.cut_plane(*PLANE_A)
-    with pytest.raises(ValueError, match="can only transfer P1 and DG0"):
+    with pytest.raises(ValueError, match="only P1 and DG0 spaces are supported"):
         tr(f2)
     other = _body(comm, "tet")
     g = dolfinx.fem.Function(_compat.vector_function_space(other.mesh))

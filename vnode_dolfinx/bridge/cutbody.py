@@ -58,7 +58,7 @@ from vnode_dolfinx.core import cutstate as _cutstate
 from vnode_dolfinx.core import sources as _sources
 
 from .meshes import mesh_from_arrays, mesh_from_file, mesh_from_gmsh
-from .numbering import Numbering
+from .numbering import Numbering, space_kind
 from .tags import ParentTags, parent_tags, sim_cell_tags, sim_facet_tags
 
 __all__ = ["CutBody", "LocalParent", "Transfer", "distribute_parent"]
@@ -331,7 +331,7 @@ class Transfer:
                 raise ValueError(
                     "the Function lives on another mesh than the previous simulation mesh"
                 )
-            kind = _space_kind(V)
+            kind = space_kind(V)
         except ValueError as e:
             error = e
         raise_on_all(comm, error)
@@ -351,17 +351,6 @@ class Transfer:
             new[dn] = old[do[self.cell_old]]
         f.x.scatter_forward()
         return f
-
-
-def _space_kind(V) -> str:
-    layout = V.dofmap.dof_layout
-    tdim = V.mesh.topology.dim
-    n = layout.num_dofs
-    if n == tdim + 1 and _compat.num_entity_dofs(layout, 0) == 1:
-        return "P1"
-    if n == 1 and _compat.num_entity_dofs(layout, tdim) == 1:
-        return "DG0"
-    raise ValueError(f"can only transfer P1 and DG0 Functions, not a space with {n} dofs per cell")
 
 
 class CutBody:

@@ -61,7 +61,10 @@ def space_kind(V: dolfinx.fem.FunctionSpace) -> str:
         return "P1"
     if n == 1 and _compat.num_entity_dofs(layout, tdim) == 1:
         return "DG0"
-    raise ValueError(f"only P1 and DG0 spaces are supported, not a space with {n} dofs per cell")
+    raise ValueError(
+        f"only P1 and DG0 spaces are supported (numbering, transfer), not a space with {n} "
+        "dofs per cell"
+    )
 
 
 @dataclass(frozen=True, eq=False)
