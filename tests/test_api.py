@@ -62,7 +62,7 @@ def test_cut_plane_loads_only_the_core():
 def test_collision_arrays_do_not_load_the_scene_adapters():
     ours = _loaded_after("import vnode_dolfinx.collisions")["ours"]
     assert not [m for m in ours if m.startswith("vnode_dolfinx.dynamics")], ours
-    for adapter in ("rigid", "self_scene", "surface_map"):
+    for adapter in ("rigid", "scene_map", "self_scene", "surface_map"):
         assert f"vnode_dolfinx.collisions.{adapter}" not in ours
 
 

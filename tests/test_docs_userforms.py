@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "cutting.md"
-SECTION = "## 7. Your own forms on a cut body"
+SECTION = "## 8. Your own forms on a cut body"
 
 
 @pytest.mark.mpi(2, 3)

@@ -24,9 +24,10 @@
 
 See ``docs/collisions.md`` for the method, its guarantees and measured figures.
 
-The array modules (:class:`SurfaceMap` included) load with the package; the scene
-adapters (:mod:`.scene_map`, :mod:`.rigid`, :mod:`.self_scene`: they read a dynamics
-system, duck typed) load on first use of their names.
+The array modules load with the package, except the MPI-collective
+:class:`SurfaceMap` (it loads mpi4py); it and the scene adapters (:mod:`.scene_map`,
+:mod:`.rigid`, :mod:`.self_scene`: they read a dynamics system, duck typed) load on
+first use of their names.
 """
 
 from __future__ import annotations
@@ -41,7 +42,6 @@ from . import (
     ipc_backend,
     obstacles,
     selfcollision,
-    surface_map,
     untangle,
 )
 from .broadphase import (
@@ -72,7 +72,6 @@ from .obstacles import (
     spin_motion,
 )
 from .selfcollision import SelfCollisionInfo, resolve, rigid_zone_velocities
-from .surface_map import GlobalSurface, SurfaceMap
 from .untangle import interfering_faces, perturb, untangle_displacements
 
 __all__ = [
@@ -134,11 +133,13 @@ __all__ = [
 __getattr__, __dir__ = lazy_attributes(
     __name__,
     {
+        "GlobalSurface": f"{__name__}.surface_map",
+        "SurfaceMap": f"{__name__}.surface_map",
         "system_surface_map": f"{__name__}.scene_map",
         "RigidCollider": f"{__name__}.rigid",
         "RigidStats": f"{__name__}.rigid",
         "SelfCollider": f"{__name__}.self_scene",
         "SelfStats": f"{__name__}.self_scene",
     },
-    submodules=("rigid", "scene_map", "self_scene"),
+    submodules=("rigid", "scene_map", "self_scene", "surface_map"),
 )
