@@ -3,6 +3,8 @@ are localised), validated on every rank alike, the body unchanged on error."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -137,3 +139,84 @@ def test_wrong_argument_types_raise_on_every_rank(comm, assert_all):
     with pytest.raises(CutError, match="booleans"):
         body.cut_cells([True], [[0.5, 0.5, 0.5]], [[1.0, 0.0, 0.0]])
     assert_all(body.summary() == before, "body changed")
+
+
+def _error_on_every_rank(comm, call):
+    """The message of the CutError ``call()`` raises on this rank (None if none)."""
+    try:
+        call()
+    except CutError as e:
+        return str(e)
+    return None
+
+
+@pytest.mark.mpi(2, 3)
+@pytest.mark.parametrize("method", ["cut_level_set", "sculpt"])
+def test_a_rank_dependent_level_set_callable_raises_the_same_error_everywhere(
+    comm, assert_all, method
+):
+    body = _body(comm)
+    before, state = body.summary(), body.state
+    rank = comm.rank
+    msg = _error_on_every_rank(
+        comm, lambda: getattr(body, method)(lambda p: p[:, 0] - 0.513 + 0.01 * rank)
+    )
+    msgs = comm.allgather(msg)
+    if comm.size == 1:
+        assert_all(msg is None, f"a serial callable raised: {msg}")
+    else:
+        assert_all(msg is not None, "no error on this rank")
+        assert_all(len(set(msgs)) == 1, f"the messages differ between ranks: {msgs}")
+        assert_all(
+            msg is not None and "different values on different ranks at global vertex" in msg,
+            f"unclear message: {msg}",
+        )
+        assert_all(msg is not None and msg.startswith(method), f"method not named: {msg}")
+    if comm.size > 1:
+        assert_all(body.state is state and body.summary() == before, "body changed")
+
+
+@pytest.mark.mpi(2, 3)
+def test_a_rank_dependent_callable_names_the_global_vertex_where_it_differs(comm, assert_all):
+    """Only vertex 62 (global id) gets a rank-dependent value: the error names it."""
+    body = _body(comm)
+    rank = comm.rank
+    target = X[62]
+
+    def phi(p):
+        at = np.all(p == target, axis=1)
+        return p[:, 0] - 0.513 + np.where(at, 0.01 * rank, 0.0)
+
+    msg = _error_on_every_rank(comm, lambda: body.cut_level_set(phi))
+    holders = comm.allreduce(int(np.any(body.local.vertex_gid == 62)))
+    if holders > 1:
+        assert_all(msg is not None and "at global vertex 62 " in msg, f"message: {msg}")
+    else:
+        assert_all(msg is None, f"raised with one holder: {msg}")
+
+
+@pytest.mark.mpi(2, 3)
+@pytest.mark.parametrize(
+    "phi, match",
+    [
+        (lambda p: np.zeros(3), r"cut_level_set: the level set callable must return one value"),
+        (lambda p: p[:, 0] / 0.0 * 0.0, "cut_level_set is not finite at global vertex"),
+        (lambda p: 1 / 0, "cut_level_set: the level set callable raised ZeroDivisionError"),
+    ],
+)
+def test_bad_level_set_callables_raise_on_every_rank(comm, assert_all, phi, match):
+    body = _body(comm)
+    before = body.summary()
+    with np.errstate(all="ignore"):
+        msg = _error_on_every_rank(comm, lambda: body.cut_level_set(phi))
+    assert_all(msg is not None and re.search(match, msg) is not None, f"message: {msg}")
+    assert_all(body.summary() == before, "body changed")
+
+
+@pytest.mark.mpi(2, 3)
+def test_a_rank_independent_callable_cuts_like_its_nodal_values(comm, assert_all):
+    body = _body(comm)
+    body.cut_level_set(lambda p: np.sin(3.0 * p[:, 0]) - 0.5 * p[:, 1] - 0.3)
+    ref = _serial(lambda s: cut_level_set(s, np.sin(3.0 * X[:, 0]) - 0.5 * X[:, 1] - 0.3))
+    got = body.summary()
+    assert_all(got == ref, f"{got} != {ref}")

@@ -43,7 +43,7 @@ import dolfinx.fem
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
-from vnode_dolfinx._mpi import exchange_rows, exscan, raise_on_all
+from vnode_dolfinx._mpi import collective_errors, exchange_rows, exscan, raise_on_all
 from vnode_dolfinx.core import (
     DEFAULT_EPS,
     CutError,
@@ -548,9 +548,82 @@ class CutBody:
         raise_on_all(self.comm, err)
         return a
 
-    def _local_phi(self, phi):
-        """The global level set of :meth:`_global_phi` at this rank's vertices."""
-        return phi if callable(phi) else phi[self.local.vertex_gid]
+    def _local_phi(self, phi, name: str = "phi"):
+        """The global level set of :meth:`_global_phi` at this rank's vertices:
+        ``(num_local_vertices,)`` values in local vertex numbering (collective).
+
+        A callable is evaluated at the local parent vertices and checked by value: every
+        rank holding a vertex (owned or ghost) must get the same value there (to a
+        relative ``1e-12``), else a CutError naming the smallest such global vertex id
+        is raised on every rank. The values kept are the smallest one found for each
+        vertex, so all ranks cut exactly alike.
+        """
+        if not callable(phi):
+            return phi[self.local.vertex_gid]
+        lp = self.local
+        vals = None
+        with collective_errors(self.comm, (CutError,)):
+            try:
+                raw = phi(lp.parent.x)
+            except Exception as e:
+                raise CutError(
+                    f"{name}: the level set callable raised {type(e).__name__}: {e}"
+                ) from e
+            vals = _cutstate.real_values(raw, name)
+            n = lp.parent.num_vertices
+            if vals.shape not in ((n,), (n, 1)):
+                raise CutError(
+                    f"{name}: the level set callable must return one value per point, shape "
+                    f"({n},), got shape {vals.shape}"
+                )
+            vals = np.ascontiguousarray(vals.reshape(n))
+            bad = ~np.isfinite(vals)
+            if bad.any():
+                g = int(lp.vertex_gid[np.flatnonzero(bad)[0]])
+                raise CutError(f"{name} is not finite at global vertex {g}")
+        return self._agreed_values(vals, name)
+
+    def _agreed_values(self, vals, name: str):
+        """Collective: the smallest value each global vertex gets on any rank, after
+        checking that all ranks holding it agree (rendezvous at rank ``gid % size``)."""
+        comm, gid = self.comm, self.local.vertex_gid
+        if comm.size == 1:
+            return vals
+        rows = np.column_stack([gid.astype(np.float64), vals, np.full(len(gid), comm.rank)])
+        got, _ = exchange_rows(comm, gid % comm.size, rows)
+        g, v, r = got[:, 0].astype(np.int64), got[:, 1], got[:, 2].astype(np.int64)
+        o = np.lexsort((v, g))
+        g, v, r = g[o], v[o], r[o]
+        start = np.r_[True, g[1:] != g[:-1]] if len(g) else np.zeros(0, bool)
+        grp = np.cumsum(start) - 1
+        first = np.flatnonzero(start)
+        lo = v[first][grp]  # each row's group minimum (rows sorted by value in a group)
+        tol = 1e-12 * np.maximum(1.0, np.maximum(np.abs(v), np.abs(lo)))
+        wrong = np.flatnonzero(np.abs(v - lo) > tol)
+        mine = (
+            (
+                int(g[wrong[0]]),
+                float(lo[wrong[0]]),
+                int(r[first][grp][wrong[0]]),
+                float(v[wrong[0]]),
+                int(r[wrong[0]]),
+            )
+            if len(wrong)
+            else None
+        )
+        found = [m for m in comm.allgather(mine) if m is not None]
+        if found:
+            g0, a, ra, b, rb = min(found)
+            raise CutError(
+                f"{name}: the level set callable gives different values on different ranks "
+                f"at global vertex {g0} ({a!r} on rank {ra}, {b!r} on rank {rb}); it must "
+                "depend on the rest position only"
+            )
+        # send each vertex's agreed value back to every rank holding it
+        back, _ = exchange_rows(comm, r, np.column_stack([g.astype(np.float64), lo]))
+        out = vals.copy()
+        out[np.searchsorted(gid, back[:, 0].astype(np.int64))] = back[:, 1]
+        return out
 
     def _global_indelible(self, indelible):
         """Indelible global vertex ids (``(m,)`` integers or a ``(num_global_vertices,)``
@@ -641,7 +714,9 @@ class CutBody:
         values per global parent vertex ``(num_global_vertices,)``, the same on every
         rank (compared as given, before they are localised)."""
         g = self._global_phi(phi)
-        return self._after(self._apply(_sources.cut_level_set, self._local_phi(g), compared=(g,)))
+        return self._after(
+            self._apply(_sources.cut_level_set, self._local_phi(g, "cut_level_set"), compared=(g,))
+        )
 
     def cut_blade(self, blade) -> Transfer | None:
         """Cut the cells a finite blade crosses completely (partial cuts allowed)."""
@@ -676,7 +751,7 @@ class CutBody:
         return self._after(
             self._apply(
                 _sources.sculpt,
-                self._local_phi(g),
+                self._local_phi(g, "sculpt"),
                 indelible=local_ind,
                 compared=(g, ind),
                 check=self._keeps_material,
