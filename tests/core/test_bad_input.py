@@ -20,8 +20,9 @@ from vnode_dolfinx.core import (
     cut_plane,
     material_surface,
     sculpt,
+    swept_blade,
 )
-from vnode_dolfinx.core.meshgen import box_tetrahedra
+from vnode_dolfinx.core.meshgen import box_tetrahedra, rectangle_triangles
 
 TET = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
 
@@ -220,3 +221,31 @@ def test_bad_degenerate_tolerance_is_rejected(tol):
 def test_boolean_cells_are_rejected():
     with pytest.raises(MeshError, match="integer vertex ids"):
         ParentMesh.from_arrays(TET, np.ones((1, 4), dtype=bool))
+
+
+@pytest.mark.parametrize(
+    "vertices, faces, what",
+    [
+        ([[0.5, 0.5, 0.5]] * 3, [[0, 1, 2]], "area"),  # one point
+        ([[0, 0, 0.5], [1, 1, 0.5], [2, 2, 0.5]], [[0, 1, 2]], "area"),  # collinear
+        ([[0, 0, 0.5], [1, 0, 0.5], [1, 1, 0.5]], np.zeros((0, 3), int), "area"),  # no face
+        ([[0.5, 0.5], [0.5, 0.5]], [[0, 1]], "length"),
+    ],
+)
+@pytest.mark.parametrize("scale", [1e-30, 1.0, 1e30])
+def test_a_blade_of_zero_measure_is_an_error_naming_the_blade(vertices, faces, what, scale):
+    gdim = len(vertices[0])
+    x, cells = box_tetrahedra(2) if gdim == 3 else rectangle_triangles(2)
+    s0 = CutState.empty(ParentMesh.from_arrays(x * scale, cells))
+    blade = Blade(np.asarray(vertices, float) * scale, np.asarray(faces))
+    with pytest.raises(CutError, match=f"cut_blade: the blade .* has zero {what}"):
+        cut_blade(s0, blade)
+
+
+@pytest.mark.parametrize("scale", [1e-30, 1.0, 1e30])
+def test_a_scalpel_that_paused_still_cuts(scale):
+    """Degenerate faces (a pose repeated) are fine while the blade has area."""
+    s0 = CutState.empty(ParentMesh.from_arrays(box_tetrahedra(2)[0] * scale, box_tetrahedra(2)[1]))
+    e0 = np.array([[0.37, -0.1, 1.1], [0.37, 1.1, 1.1]])
+    poses = np.stack([e0, e0, e0 - [0, 0, 1.2]]) * scale
+    assert len(cut_blade(s0, swept_blade(poses)).cut_cells) > 0

@@ -262,6 +262,32 @@ def _segment_segment(p, d, a, b):
     return np.where(hit, np.clip(t, 0.0, 1.0), np.nan)
 
 
+def _blade_measures(blade: Blade) -> npt.NDArray[np.float64]:
+    """``(num_faces,)`` the length (2D segments) or area (3D triangles) of each face."""
+    bv = blade.vertices[blade.faces]
+    if blade.vertices.shape[1] == 2:
+        return np.linalg.norm(bv[:, 1] - bv[:, 0], axis=1)
+    return 0.5 * np.linalg.norm(np.cross(bv[:, 1] - bv[:, 0], bv[:, 2] - bv[:, 0]), axis=1)
+
+
+def _check_blade_measure(blade: Blade) -> None:
+    """Raise a CutError for a blade of zero total length (2D) or area (3D): it can cut
+    nothing (measured on the blade scaled to unit extent, below ``1e-12``)."""
+    what = "length" if blade.vertices.shape[1] == 2 else "area"
+    v = blade.vertices
+    extent = float(np.ptp(v, axis=0).max()) if len(v) else 0.0
+    total = 0.0
+    if extent > 0.0:
+        unit = Blade((v - v.min(axis=0)) / extent, blade.faces)
+        total = float(_blade_measures(unit).sum())
+    if total <= 1e-12:
+        raise CutError(
+            f"cut_blade: the blade ({len(v)} vertices, {len(blade.faces)} faces) has zero "
+            f"{what}: every face is degenerate, so it cuts nothing (move the scalpel "
+            "before cutting)"
+        )
+
+
 def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> CutState:
     """Cut with a finite blade: only the cells the blade crosses completely are cut,
     so partial cuts and crack fronts inside the mesh exist (paper figure 4).
@@ -286,6 +312,7 @@ def cut_blade(state: CutState, blade: Blade, *, on_conflict: str = "skip") -> Cu
     parent = state.parent
     if blade.vertices.shape[1] != parent.gdim:
         raise CutError(f"blade is {blade.vertices.shape[1]}D but the mesh is {parent.gdim}D")
+    _check_blade_measure(blade)
     x, edges = parent.x, parent.edges
     pa, pb = x[edges[:, 0]], x[edges[:, 1]]
     mid = 0.5 * (pa + pb)
