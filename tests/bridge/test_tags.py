@@ -20,9 +20,9 @@ import ufl
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge import boundary as bd
 from vnode_dolfinx.bridge.cutbody import CutBody
-from vnode_dolfinx.bridge.quasistatic import lame
 from vnode_dolfinx.bridge.spaces import function_space
 from vnode_dolfinx.core.sources import Blade
+from vnode_dolfinx.physics import lame_parameters
 
 gmsh = pytest.importorskip("gmsh")
 
@@ -95,7 +95,7 @@ def _energy(body):
         return ufl.sym(ufl.grad(z))
 
     def energy_density(a, b, E):
-        mu, lam = lame(E, 0.3)
+        mu, lam = (float(p) for p in lame_parameters(E, 0.3))
         return w * (2 * mu * ufl.inner(eps(a), eps(b)) + lam * ufl.div(a) * ufl.div(b))
 
     a = energy_density(u, v, 1e3) * dx(SOFT) + energy_density(u, v, 1e4) * dx(HARD)
