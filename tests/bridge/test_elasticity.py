@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vnode_dolfinx.bridge import elasticity, meshes, nullspace
+from vnode_dolfinx.bridge.quasistatic import Grip, QuasiStaticElasticity, solve_quasistatic
 
 # Small meshes: the whole suite runs on 2 cores under mpirun -n 3 too.
 _CASES = {
@@ -101,3 +102,33 @@ def test_no_clamped_face_raises():
     msh = meshes.mesh_from_arrays(MPI.COMM_SELF, x, cells)
     with pytest.raises(ValueError, match="clamp_axis must be in 0..1"):
         elasticity.LinearElasticity(msh, elasticity.ElasticityParameters(clamp_axis=5))
+
+
+_BAD_MATERIALS = [
+    (-1.0e7, 0.3, r"E \(Young's modulus\)"),
+    (0.0, 0.3, r"E \(Young's modulus\)"),
+    (float("nan"), 0.3, r"E \(Young's modulus\)"),
+    (1.0e7, 0.5, r"nu \(Poisson's ratio\)"),
+    (1.0e7, 0.6, r"nu \(Poisson's ratio\)"),
+    (1.0e7, -1.0, r"nu \(Poisson's ratio\)"),
+]
+
+
+@pytest.mark.parametrize("E, nu, match", _BAD_MATERIALS)
+def test_elasticity_parameters_reject_meaningless_materials_up_front(E, nu, match):
+    with pytest.raises(ValueError, match=match):
+        elasticity.ElasticityParameters(E=E, nu=nu)
+
+
+@pytest.mark.mpi(2, 3)
+@pytest.mark.parametrize("E, nu, match", _BAD_MATERIALS)
+def test_every_elasticity_entry_point_names_a_bad_E_or_nu(comm, assert_all, E, nu, match):
+    x, cells = meshes.box_simplices(**_CASES["2d"])
+    msh = meshes.mesh_from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    clamp = Grip(lambda X: X[:, 0] < 1e-9)
+    with pytest.raises(ValueError, match=match):
+        QuasiStaticElasticity(msh, E, nu, [clamp])
+    with pytest.raises(ValueError, match=match):
+        solve_quasistatic(msh, E, nu, [clamp])

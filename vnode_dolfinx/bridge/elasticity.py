@@ -58,6 +58,10 @@ class ElasticityParameters:
         clamp_axis: The face ``x[clamp_axis] == min`` is clamped.
         rtol: Relative residual tolerance of CG.
         max_it: Iteration limit of CG.
+
+    Raises:
+        ValueError: ``E <= 0``, ``nu`` outside (-1, 0.5) or not finite (naming the
+            parameter).
     """
 
     E: float = 1.0e7
@@ -67,6 +71,11 @@ class ElasticityParameters:
     clamp_axis: int = 0
     rtol: float = 1.0e-12
     max_it: int = 500
+
+    def __post_init__(self) -> None:
+        """Check ``E`` and ``nu`` up front (ValueError naming them, as
+        :func:`~vnode_dolfinx.physics.materials.lame_parameters`)."""
+        lame_parameters(self.E, self.nu)
 
     @property
     def lame(self) -> tuple[float, float]:
