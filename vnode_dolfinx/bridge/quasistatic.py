@@ -66,6 +66,7 @@ __all__ = [
     "fixed_grip",
     "grip_components",
     "grip_real_dofs",
+    "warn_about_grips",
     "moving_grip",
     "select_grips",
     "solve_quasistatic",
@@ -238,6 +239,78 @@ def select_grips(
         comps.append(comp)
         held_dofs[np.ix_(sel, comp)] = True
     return GripSelection(blocks, comps, held_dofs, held_dofs.all(axis=1))
+
+
+def warn_about_grips(
+    comm: MPI.Comm,
+    V,
+    sel: GripSelection,
+    real: npt.NDArray[np.bool_],
+    warned: set | None = None,
+) -> list[str]:
+    """Warn about meaningless grips (collective; counts are global, the same on any
+    number of ranks): a grip whose region selects no real node (it holds nothing and
+    its motion is dropped), and a grip, or the grips together, holding every real node
+    in every component (nothing is left to deform).
+
+    The warnings go to the package logger on rank 0 of ``comm``, each cause once per
+    ``warned`` set (pass the same set on every mesh of one problem).
+
+    Args:
+        comm: communicator of ``V``'s mesh.
+        V: the blocked P1 space of the selection.
+        sel: the selection of :func:`select_grips`.
+        real: ``(num_local_dof_blocks,)`` True for blocks of real nodes
+            (:func:`grip_real_dofs`).
+        warned: causes already warned about (updated); None for a new set.
+
+    Returns:
+        The warning messages of this call (the same on every rank, also those already
+        warned about before).
+    """
+    n_own = V.dofmap.index_map.size_local
+    counts = np.array(
+        [np.count_nonzero(b < n_own) for b in sel.blocks]
+        + [
+            int(real[:n_own].sum()),
+            int((sel.held[:n_own] & real[:n_own]).sum()),
+        ],
+        dtype=np.int64,
+    )
+    counts = comm.allreduce(counts, op=MPI.SUM) if comm.size > 1 else counts
+    per_grip, total, held = counts[:-2], int(counts[-2]), int(counts[-1])
+    messages = []
+    for i, (n, comp) in enumerate(zip(per_grip, sel.components)):
+        if n == 0:
+            messages.append(
+                (
+                    ("empty", i),
+                    f"grip {i} selects no real node: its region holds nothing, so the "
+                    "grip (and its displacement) has no effect",
+                )
+            )
+        elif n == total and comp.all():
+            messages.append(
+                (
+                    ("all", i),
+                    f"grip {i} holds every real node of the body ({total}) in every "
+                    "component: nothing is left to deform",
+                )
+            )
+    if total and held == total and not any(k[0] == "all" for k, _ in messages):
+        messages.append(
+            (
+                ("all", -1),
+                f"the grips together hold every real node of the body ({total}) in every "
+                "component: nothing is left to deform",
+            )
+        )
+    warned = set() if warned is None else warned
+    for key, text in messages:
+        if key not in warned and comm.rank == 0:
+            _log.warning(text)
+        warned.add(key)
+    return [text for _, text in messages]
 
 
 @dataclass
@@ -429,6 +502,7 @@ class QuasiStaticElasticity:
         # Grips on real nodes.
         xg = V.tabulate_dof_coordinates()[:, :gdim]
         sel = select_grips(body, V, grips, xg)
+        warn_about_grips(comm, V, sel, grip_real_dofs(body, V))
         bcs = []
         for g, blocks, comp in zip(grips, sel.blocks, sel.components):
             if comp.all():

@@ -39,7 +39,7 @@ from vnode_dolfinx._mpi import raise_on_all
 from vnode_dolfinx.bridge.boundary import traction_load
 from vnode_dolfinx.bridge.embedding import EmbeddedNodes
 from vnode_dolfinx.bridge.nullspace import elasticity_ksp, rigid_body_modes
-from vnode_dolfinx.bridge.quasistatic import select_grips
+from vnode_dolfinx.bridge.quasistatic import grip_real_dofs, select_grips, warn_about_grips
 from vnode_dolfinx.physics import materials as _materials
 from vnode_dolfinx.physics.plasticity import HenckyPlasticity, PlasticState
 
@@ -187,6 +187,7 @@ class Mechanics:
         self.plastic: PlasticState | None = None
         self.embedded: EmbeddedNodes | None = None  # see embedded_nodes()
         self._ksp = None
+        self._grip_warned: set = set()
         self._setup(None)
 
     # ------------------------------------------------------------------ setup
@@ -293,6 +294,8 @@ class Mechanics:
         ``(gdim,)`` bool mask of held components per grip), ``held_dofs (n_blocks,
         gdim)`` (the held components) and ``held (n_blocks,)`` (all components held)."""
         sel = select_grips(body, V, self.grips, self.kin.X)
+        if self.grips:  # warned once per cause over all meshes of this system
+            warn_about_grips(self.comm, V, sel, grip_real_dofs(body, V), self._grip_warned)
         self._grip_sel, self._grip_comp = sel.blocks, sel.components
         self.held_dofs = sel.held_dofs
         self.held = sel.held
