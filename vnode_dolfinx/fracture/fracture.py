@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx._log import get_logger, world_rank
+
 from ..core.cutstate import CutState
 from ..core.mesh import ParentMesh
 from .criterion import (
@@ -47,6 +49,8 @@ from .criterion import (
     unit_directions,
 )
 from .grain import GrainField, world_grain
+
+_log = get_logger(__name__)
 
 __all__ = ["Fracture", "Decisions"]
 
@@ -135,6 +139,11 @@ class Decisions:
             self.edge_cell[ke],
             self.edge_existing[ke],
         )
+
+
+def _which(mask: npt.NDArray[np.bool_], free: npt.NDArray[np.bool_]) -> str:
+    """``"every cell"`` or ``"some cells"`` for a per-cell condition on the free cells."""
+    return "every cell" if mask[free].all() else "some cells"
 
 
 def _popcount(x: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -321,6 +330,42 @@ class Fracture:
         elif prescored is not None:
             raise ValueError("prescored: given without prescore_phi")
         self._adj = face_adjacency(parent)
+        self.warnings = self._meaningless_options()
+        if world_rank() == 0:
+            for text in self.warnings:
+                _log.warning(text)
+
+    def _meaningless_options(self) -> list[str]:
+        """Messages for options that make fracture impossible or unconditional (on the
+        cells of this parent mesh; logged as warnings on rank 0 by the constructor)."""
+        free = ~self.no_crack
+        first = self.tensile[:, 0]
+        out = []
+        if not free.any():
+            out.append("no_crack covers every cell: nothing can fracture")
+            return out
+        stressless = (self.beta0 <= 0) & free
+        if stressless.all() or stressless[free].all():
+            out.append(
+                "beta0 <= 0 in every cell: the stress does not drive fracture (only the "
+                "biases beta1, beta2 do)"
+            )
+        if ((self.beta1 >= first) & free).any():
+            out.append(
+                "beta1 >= tensile_threshold (first cut) in "
+                f"{_which(self.beta1 >= first, free)}: the propagation bias alone breaks "
+                "every uncut cell next to a crack, so a crack runs through even an "
+                "unloaded body"
+            )
+        if self.grain is not None:
+            gmax = np.linalg.eigvalsh(0.5 * (self.grain + np.swapaxes(self.grain, 1, 2)))[:, -1]
+            breaks = self.beta2 * gmax >= first
+            if (breaks & free).any():
+                out.append(
+                    f"beta2 >= tensile_threshold (first cut) in {_which(breaks, free)}: the "
+                    "grain bias alone breaks those cells, even in an unloaded body"
+                )
+        return out
 
     def _mask(self, name, value) -> npt.NDArray[np.bool_]:
         if value is None:
