@@ -162,3 +162,13 @@ def test_the_volume_writer_is_a_scene_output(comm, assert_all, mpi_tmp_path, eve
         ok &= {"displacement", "velocity"} <= set(m.point_data)
         ok &= np.abs(m.point_data["velocity"]).max() > 0
     assert_all(ok, f"{len(writer.frames)} frames")
+
+
+@pytest.mark.mpi(2, 3)
+def test_taken_names_and_other_spaces_are_refused_on_every_rank(comm):
+    body = _body(comm, "2d")
+    with pytest.raises(ValueError, match="the field name 'volume_fraction' is taken"):
+        gather_volume(body, functions=[body.volume_fraction()])
+    P2 = _compat.function_space(body.mesh, "Lagrange", 2)
+    with pytest.raises(ValueError, match="only P1 and DG0 spaces"):
+        gather_volume(body, functions=[dolfinx.fem.Function(P2, name="q")])

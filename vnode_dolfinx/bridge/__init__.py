@@ -11,7 +11,8 @@
 - :mod:`vnode_dolfinx.bridge.elasticity`: the clamped beam under gravity on that solve
   (the first end-to-end slice).
 - :mod:`vnode_dolfinx.bridge.frames`: the material surface gathered per frame,
-  written as VTU and PNG (:class:`FrameWriter`).
+  written as VTU and PNG (:class:`FrameWriter`), and the whole simulation mesh with
+  every field in one meshio-readable VTU per frame (:class:`VolumeWriter`).
 - :mod:`vnode_dolfinx.bridge.output`: XDMF files and PNG pictures.
 
 Importing this package imports no dolfinx: the names below load on first use.
@@ -25,6 +26,7 @@ __all__ = [
     "CutBody",
     "Transfer",
     "FrameWriter",
+    "VolumeWriter",
     "box_simplices",
     "mesh_from_arrays",
     "mesh_from_file",
@@ -37,6 +39,7 @@ __getattr__, __dir__ = lazy_attributes(
         "CutBody": f"{__name__}.cutbody",
         "Transfer": f"{__name__}.cutbody",
         "FrameWriter": f"{__name__}.frames",
+        "VolumeWriter": f"{__name__}.frames",
         "box_simplices": f"{__name__}.meshes",
         "mesh_from_arrays": f"{__name__}.meshes",
         "mesh_from_file": f"{__name__}.meshes",
