@@ -13,7 +13,7 @@ from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import (
     Grip,
     QuasiStaticElasticity,
-    real_node_dofs,
+    grip_real_dofs,
     select_grips,
     solve_quasistatic,
 )
@@ -113,7 +113,7 @@ def test_grips_hold_real_nodes_only(comm, assert_all):
         [on_face[:n_owned].sum(), sel.held_dofs[:n_owned].any(axis=1).sum(), sel.held.sum()]
     )
     counts = comm.allreduce(counts, op=MPI.SUM)
-    real = real_node_dofs(body, V)
+    real = grip_real_dofs(body, V)
     ok = np.array_equal(sel.blocks[0], np.flatnonzero(on_face & real))
     ok &= bool((sel.held_dofs[:, [0, 2]].any(axis=1) == (on_face & real)).all())
     ok &= not sel.held_dofs[:, 1].any() and not sel.held.any()
