@@ -51,7 +51,7 @@ import dolfinx.fem
 import dolfinx.mesh
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 __all__ = [
     "FULL",
@@ -335,10 +335,7 @@ def traction_load(
     """
     mb = material_boundary(body)
     bs = V.dofmap.index_map_bs
-    err = None
-    s2d = None
-    G = None
-    try:
+    with collective_errors(body.comm, (ValueError,)):
         s2d = body.numbering.sim_to_dof(V)
         sel = mb.select(where, facets)
         pts, wq, bary = mb.quadrature(sel)
@@ -348,9 +345,6 @@ def traction_load(
         g = np.einsum("mq,qp,mqb->mpb", wq, bary, t)
         G = np.zeros((mb.x.shape[0], bs))
         np.add.at(G, mb.faces[sel].ravel(), g.reshape(-1, bs))
-    except ValueError as e:
-        err = e
-    raise_on_all(body.comm, err)
     Wc = mb.W.tocoo()
     nb = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
     col = s2d[Wc.col]

@@ -43,7 +43,7 @@ import dolfinx.fem
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
-from vnode_dolfinx._mpi import exchange_rows, exscan, raise_on_all
+from vnode_dolfinx._mpi import collective_errors, exchange_rows, exscan
 from vnode_dolfinx.core import (
     DEFAULT_EPS,
     CutError,
@@ -182,13 +182,11 @@ def distribute_parent(
     x = np.empty((len(vertex_gid), gdim))
     x[inv.ravel()] = lcx.reshape(-1, gdim)
 
-    error = None
-    parent = None
-    try:
-        parent = ParentMesh.from_arrays(x, inv, reorient=True)
-    except MeshError as e:
-        error = MeshError(_global_message(str(e), cell_gid, vertex_gid))
-    raise_on_all(comm, error)
+    with collective_errors(comm, (MeshError,)):
+        try:
+            parent = ParentMesh.from_arrays(x, inv, reorient=True)
+        except MeshError as e:
+            raise MeshError(_global_message(str(e), cell_gid, vertex_gid)) from e
 
     # sharing info of local vertices (only vertices of owned cells have it)
     li = np.searchsorted(vertex_gid, reply[:, 0])
@@ -321,10 +319,8 @@ class Transfer:
                 that is not P1 or DG0.
         """
         comm = self.new_mesh.comm
-        error = None
         V = f_old.function_space
-        kind = None
-        try:
+        with collective_errors(comm, (ValueError,)):
             if V.mesh is not self.old_mesh and _compat.cpp_mesh(V.mesh) is not _compat.cpp_mesh(
                 self.old_mesh
             ):
@@ -332,9 +328,6 @@ class Transfer:
                     "the Function lives on another mesh than the previous simulation mesh"
                 )
             kind = _space_kind(V)
-        except ValueError as e:
-            error = e
-        raise_on_all(comm, error)
         Vn = _compat.same_space(self.new_mesh, V) if space is None else space
         f = dolfinx.fem.Function(Vn, name=name or f_old.name)
         bs = V.dofmap.index_map_bs
@@ -486,14 +479,11 @@ class CutBody:
     # ------------------------------------------------------------------ cuts
     def _same_on_all_ranks(self, name: str, args) -> None:
         digests = self.comm.allgather(_digest((name, args)))
-        if len(set(digests)) > 1:
+        if len(set(digests)) > 1:  # every rank gathered the same digests: all raise
             bad = [r for r, d in enumerate(digests) if d != digests[0]]
-            raise_on_all(
-                self.comm,
-                CutError(
-                    f"{name}: the arguments differ between ranks (rank 0 and rank "
-                    f"{bad[0]}); every rank must pass the same cut"
-                ),
+            raise CutError(
+                f"{name}: the arguments differ between ranks (rank 0 and rank "
+                f"{bad[0]}); every rank must pass the same cut"
             )
 
     def _apply(self, fn, *args, compared=None, check=None, **kwargs) -> bool:
@@ -504,22 +494,23 @@ class CutBody:
             compared: the arguments as the user gave them (normalised, before they
                 were localised to this rank's vertices), which must be the same on
                 every rank (compared by a digest); default ``(args, kwargs)``.
-            check: optional ``check(new_state) -> CutError | None`` run collectively
-                before the new state is kept.
+            check: optional ``check(new_state) -> CutError | None``, collective and
+                the same on every rank, run before the new state is kept.
 
         Returns:
             True on every rank if the state changed on any rank.
         """
-        error, new = None, None
         compared = (args, kwargs) if compared is None else compared
         self._same_on_all_ranks(fn.__name__, compared)
-        try:
-            new = fn(self.state, *args, **kwargs)
-        except (CutError, ValueError, TypeError) as e:
-            error = e if isinstance(e, CutError) else CutError(f"{fn.__name__}: {e}")
-        raise_on_all(self.comm, error)
-        if check is not None:
-            raise_on_all(self.comm, check(new))
+        with collective_errors(self.comm, (CutError,)):
+            try:
+                new = fn(self.state, *args, **kwargs)
+            except CutError:
+                raise
+            except (ValueError, TypeError) as e:
+                raise CutError(f"{fn.__name__}: {e}") from e
+        if check is not None and (failure := check(new)) is not None:
+            raise failure  # the check is collective: every rank raises it
         changed = not new.is_same(self.state)
         self.state = new
         return bool(self.comm.allreduce(changed, op=MPI.LOR))
@@ -530,8 +521,7 @@ class CutBody:
         rank for a wrong size, complex or non-finite values)."""
         if callable(phi):
             return phi
-        err, a = None, None
-        try:
+        with collective_errors(self.comm, (CutError,)):
             a = _cutstate.real_values(phi, name)
             n = self.local.num_global_vertices
             if a.shape not in ((n,), (n, 1)):
@@ -543,9 +533,6 @@ class CutBody:
             bad = ~np.isfinite(a)
             if bad.any():
                 raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
-        except CutError as e:
-            err = e
-        raise_on_all(self.comm, err)
         return a
 
     def _local_phi(self, phi):
@@ -558,9 +545,8 @@ class CutBody:
         non-integer or out-of-range ids."""
         if indelible is None:
             return None
-        err, g = None, None
         n = self.local.num_global_vertices
-        try:
+        with collective_errors(self.comm, (CutError,)):
             a = np.asarray(indelible)
             if a.dtype == bool:
                 if a.shape != (n,):
@@ -575,9 +561,6 @@ class CutBody:
                 if out.any():
                     raise CutError(f"sculpt: indelible node {int(g[out][0])} out of range [0, {n})")
                 g = np.unique(g)
-        except CutError as e:
-            err = e
-        raise_on_all(self.comm, err)
         return g
 
     def cut_cells(self, cells, points, normals) -> Transfer | None:
@@ -600,34 +583,35 @@ class CutBody:
     def _cut_cells(self, cells, points, normals) -> bool:
         lp = self.local
         gdim = lp.parent.gdim
-        err, gid, pts, nrm = None, None, None, None
-        try:
-            gid = _cutstate.integer_ids(cells, "cut_cells: cells").ravel()
-            m = len(gid)
-            pts = _cutstate.real_values(points, "cut_cells: points")
-            nrm = _cutstate.real_values(normals, "cut_cells: normals")
-            if pts.shape != (m, gdim) or nrm.shape != (m, gdim):
-                raise CutError(
-                    f"cut_cells: points and normals must have shape ({m}, {gdim}), "
-                    f"got {pts.shape} and {nrm.shape}"
-                )
-            out = (gid < 0) | (gid >= lp.num_global_cells)
-            if out.any():
-                raise CutError(
-                    f"cut_cells: cell {int(gid[out][0])} out of range [0, {lp.num_global_cells})"
-                )
-        except (CutError, ValueError, TypeError) as e:
-            err = CutError(str(e))
-        raise_on_all(self.comm, err)
+        with collective_errors(self.comm, (CutError,)):
+            try:
+                gid = _cutstate.integer_ids(cells, "cut_cells: cells").ravel()
+                m = len(gid)
+                pts = _cutstate.real_values(points, "cut_cells: points")
+                nrm = _cutstate.real_values(normals, "cut_cells: normals")
+                if pts.shape != (m, gdim) or nrm.shape != (m, gdim):
+                    raise CutError(
+                        f"cut_cells: points and normals must have shape ({m}, {gdim}), "
+                        f"got {pts.shape} and {nrm.shape}"
+                    )
+                out = (gid < 0) | (gid >= lp.num_global_cells)
+                if out.any():
+                    raise CutError(
+                        f"cut_cells: cell {int(gid[out][0])} out of range "
+                        f"[0, {lp.num_global_cells})"
+                    )
+            except CutError:
+                raise
+            except (ValueError, TypeError) as e:
+                raise CutError(str(e)) from e
         self._same_on_all_ranks("cut_cells", (gid, pts, nrm))
         pos = np.minimum(np.searchsorted(lp.cell_gid, gid), max(len(lp.cell_gid) - 1, 0))
         here = np.flatnonzero(lp.cell_gid[pos] == gid) if len(lp.cell_gid) else pos[:0]
-        new = None
-        try:
-            new = _sources.cut_cells_with_planes(self.state, pos[here], pts[here], nrm[here])
-        except CutError as e:
-            err = CutError(_global_message(str(e), lp.cell_gid, lp.vertex_gid))
-        raise_on_all(self.comm, err)
+        with collective_errors(self.comm, (CutError,)):
+            try:
+                new = _sources.cut_cells_with_planes(self.state, pos[here], pts[here], nrm[here])
+            except CutError as e:
+                raise CutError(_global_message(str(e), lp.cell_gid, lp.vertex_gid)) from e
         changed = not new.is_same(self.state)
         self.state = new
         return bool(self.comm.allreduce(changed, op=MPI.LOR))
@@ -645,11 +629,9 @@ class CutBody:
 
     def cut_blade(self, blade) -> Transfer | None:
         """Cut the cells a finite blade crosses completely (partial cuts allowed)."""
-        if not isinstance(blade, _sources.Blade):
-            raise_on_all(
-                self.comm,
-                TypeError(f"cut_blade: blade must be a Blade, got {type(blade).__name__}"),
-            )
+        with collective_errors(self.comm, (TypeError,)):
+            if not isinstance(blade, _sources.Blade):
+                raise TypeError(f"cut_blade: blade must be a Blade, got {type(blade).__name__}")
         return self._after(self._apply(_sources.cut_blade, blade))
 
     def sculpt(self, phi, indelible=None) -> Transfer | None:

@@ -22,6 +22,7 @@ import numpy.typing as npt
 from vnode_dolfinx import _compat
 from vnode_dolfinx._lazy import optional
 from vnode_dolfinx._log import get_logger, timed
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.core.meshgen import add_gmsh_box, structured_simplices
 
 __all__ = [
@@ -187,15 +188,13 @@ def mesh_from_arrays(
     Raises:
         ValueError: On every rank, when the arrays on ``root`` are invalid.
     """
-    message = None
-    if comm.rank == root:
-        x = np.asarray(x, dtype=np.float64)
-        cells = np.asarray(cells)
-        if validate:
-            message = validate_simplices(x, cells)
-    message = comm.bcast(message, root=root)
-    if message is not None:
-        raise ValueError(f"invalid mesh: {message}")
+    with collective_errors(comm, (ValueError,)):
+        if comm.rank == root:
+            x = np.asarray(x, dtype=np.float64)
+            cells = np.asarray(cells)
+            message = validate_simplices(x, cells) if validate else None
+            if message is not None:
+                raise ValueError(f"invalid mesh: {message}")
     if comm.rank == root:
         x_local = np.asarray(x, dtype=np.float64)
         cells_local = np.asarray(cells, dtype=np.int64)
@@ -269,15 +268,12 @@ def mesh_from_file(
         A :class:`dolfinx.mesh.Mesh`.
     """
     x = cells = None
-    error = None
-    if comm.rank == root:
-        try:
-            x, cells = read_mesh_arrays(path, gdim)
-        except Exception as exc:  # re-raised on every rank below
-            error = f"cannot read mesh file {path}: {exc}"
-    error = comm.bcast(error, root=root)
-    if error is not None:
-        raise ValueError(error)
+    with collective_errors(comm, (ValueError,)):
+        if comm.rank == root:
+            try:
+                x, cells = read_mesh_arrays(path, gdim)
+            except Exception as exc:  # any failure of the reader, raised on every rank
+                raise ValueError(f"cannot read mesh file {path}: {exc}") from exc
     return mesh_from_arrays(comm, x, cells, root=root, partitioner=partitioner, ghost=ghost)
 
 

@@ -44,7 +44,7 @@ import ufl
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx._log import get_logger, timed
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.physics.materials import lame_parameters
 
 from .boundary import Traction, traction_load
@@ -345,8 +345,7 @@ class QuasiStaticElasticity:
         comm = msh.comm
         gdim = msh.geometry.dim
         tdim = msh.topology.dim
-        err = None
-        try:
+        with collective_errors(comm, (ValueError,)):
             if tdim != gdim:
                 raise ValueError(f"need a volume mesh (tdim == gdim), got tdim {tdim}, gdim {gdim}")
             mu, lam = (float(p) for p in lame_parameters(E, nu, plane_stress))
@@ -372,9 +371,6 @@ class QuasiStaticElasticity:
                         f"grip {i}: a quasi-static grip with components needs a constant "
                         "displacement, not a callable"
                     )
-        except ValueError as e:
-            err = e
-        raise_on_all(comm, err)
         self.body, self.msh, self.comm = body, msh, comm
         self.timings: dict[str, float] = {}
         self.V = V = _compat.vector_function_space(msh)

@@ -27,7 +27,7 @@ import dolfinx
 import dolfinx.mesh
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 __all__ = ["ParentTags", "parent_tags", "sim_cell_tags", "sim_facet_tags"]
 
@@ -65,11 +65,10 @@ def parent_tags(msh: dolfinx.mesh.Mesh, cell_tags=None, facet_tags=None) -> Pare
     """
     comm = msh.comm
     tdim = msh.topology.dim
-    err = None
-    for name, t, dim in (("cell_tags", cell_tags, tdim), ("facet_tags", facet_tags, tdim - 1)):
-        if t is not None and t.dim != dim:
-            err = ValueError(f"{name} must have dimension {dim}, got {t.dim}")
-    raise_on_all(comm, err)
+    with collective_errors(comm, (ValueError,)):
+        for name, t, dim in (("cell_tags", cell_tags, tdim), ("facet_tags", facet_tags, tdim - 1)):
+            if t is not None and t.dim != dim:
+                raise ValueError(f"{name} must have dimension {dim}, got {t.dim}")
     n_own = msh.topology.index_map(tdim).size_local
     cgid = np.zeros(0, dtype=np.int64)
     cval = np.zeros(0, dtype=np.int32)
