@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx._mpi import exchange_rows, raise_on_all
+from vnode_dolfinx._mpi import collective_errors, exchange_rows
 from vnode_dolfinx.dynamics.loads import BodyForce, Gravity, Grip
 from vnode_dolfinx.dynamics.system import Mechanics
 from vnode_dolfinx.physics import materials as _materials
@@ -104,27 +104,26 @@ def check_shell_orientation(body) -> None:
     """ValueError on every rank if two parent triangles sharing an edge traverse it in
     the same direction (the surface is not consistently oriented, which the signed
     hinge angle needs); names the edge and cells by global ids (collective)."""
-    err = None
     lp = body.local
     parent = lp.parent
     fc = parent.facet_cells
     inner = np.flatnonzero(
         (fc[:, 1] >= 0) & (lp.owned[fc[:, 0]] | lp.owned[np.maximum(fc[:, 1], 0)])
     )
-    if len(inner):
-        loc = parent.facet_local[inner]  # (m, 2 sides, 2 facet vertices)
-        forward = (loc[:, :, 0] + 1) % 3 == loc[:, :, 1]  # side traverses v0 -> v1
-        bad = forward[:, 0] == forward[:, 1]
-        if bad.any():
-            f = inner[np.flatnonzero(bad)[0]]
-            ev = lp.vertex_gid[parent.facets[f]].tolist()
-            cg = lp.cell_gid[fc[f]].tolist()
-            err = ValueError(
-                f"inconsistent orientation: triangles {cg[0]} and {cg[1]} "
-                f"traverse their common edge {ev} in the same direction; "
-                "orient the surface consistently (bending needs it)"
-            )
-    raise_on_all(body.comm, err)
+    with collective_errors(body.comm, (ValueError,)):
+        if len(inner):
+            loc = parent.facet_local[inner]  # (m, 2 sides, 2 facet vertices)
+            forward = (loc[:, :, 0] + 1) % 3 == loc[:, :, 1]  # side traverses v0 -> v1
+            bad = forward[:, 0] == forward[:, 1]
+            if bad.any():
+                f = inner[np.flatnonzero(bad)[0]]
+                ev = lp.vertex_gid[parent.facets[f]].tolist()
+                cg = lp.cell_gid[fc[f]].tolist()
+                raise ValueError(
+                    f"inconsistent orientation: triangles {cg[0]} and {cg[1]} "
+                    f"traverse their common edge {ev} in the same direction; "
+                    "orient the surface consistently (bending needs it)"
+                )
 
 
 class _ShellForms:
@@ -241,8 +240,7 @@ class ShellMechanics(Mechanics):
         ksp_rtol: float = 1e-10,
         definite: bool = True,
     ):
-        err = None
-        try:
+        with collective_errors(body.comm, (ValueError,)):
             msh = body.mesh
             if not (msh.topology.dim == 2 and msh.geometry.dim == 3):
                 raise ValueError(
@@ -263,9 +261,6 @@ class ShellMechanics(Mechanics):
                         f"grip {i}: components={g.components!r}: a shell grip holds whole "
                         "nodes (all components); component grips are for volumes"
                     )
-        except ValueError as e:
-            err = e
-        raise_on_all(body.comm, err)
         check_shell_orientation(body)
         self.shell = shell
         self.bending_stiffness = shell.stiffness(material)
@@ -391,12 +386,8 @@ class ShellMechanics(Mechanics):
         local = recs[dest < 0]
         got, _ = exchange_rows(self.comm, dest[dest >= 0], recs[dest >= 0])
         allr = np.concatenate([local, got]) if len(got) else local
-        err = None
-        try:
+        with collective_errors(self.comm, (ValueError,)):
             pairs = self._pair(allr)
-        except ValueError as e:
-            err, pairs = e, (np.zeros(0, int), np.zeros(0, int))
-        raise_on_all(self.comm, err)
         ia, ib = pairs
         A, B = allr[ia], allr[ib]
         blocks = np.column_stack([A[:, _BLO], A[:, _BHI], A[:, _BFLAP], B[:, _BFLAP]]).astype(

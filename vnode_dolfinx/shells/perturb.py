@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.frames import gather_surface
 
 __all__ = ["CrackPerturbation", "PerturbInfo", "perturb_cracks"]
@@ -182,8 +182,8 @@ def perturb_cracks(
             infinite ``amount`` or a body that is not a shell.
     """
     comm = sys.comm
-    err, a, sel = None, 0.0, None
-    try:
+    sel = None
+    with collective_errors(comm, (ValueError,)):
         a = _check(sys, amount)
         if check is not None and not callable(check):
             raise ValueError(
@@ -196,9 +196,6 @@ def perturb_cracks(
             except (TypeError, ValueError):
                 msg = f"cells must be global cell ids (integers), got {cells!r}"
                 raise ValueError(msg) from None
-    except ValueError as e:
-        err = e
-    raise_on_all(comm, err)
     if a < 0.0:
         a = DEFAULT_RELATIVE_AMOUNT * _body_size(sys)
     bk = sys.block_keys()  # collective
