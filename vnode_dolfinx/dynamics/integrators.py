@@ -43,7 +43,7 @@ import numpy.typing as npt
 
 import dolfinx.fem
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.nullspace import dof_fragments, fragment_rigid_modes, free_fragments
 
 from .system import Mechanics, check_dt
@@ -113,12 +113,8 @@ class Integrator(abc.ABC):
     def step(self, sys: Mechanics, dt: float) -> StepInfo:
         """Advance by ``dt`` (collective). ValueError on every rank, before anything
         changes, for a non-positive ``dt`` or a NaN/inf in the state."""
-        err = None
-        try:
+        with collective_errors(sys.comm, (ValueError,)):
             dt = check_dt(dt)
-        except ValueError as e:
-            err = e
-        raise_on_all(sys.comm, err)
         sys.check_state()
         info = self._step(sys, dt)
         sys.t += dt
@@ -372,8 +368,8 @@ class _Newton(Integrator):
         try:
             return self._newton(sys, dt)
         except _NewtonFailure as failure:
-            if depth >= self.max_halvings:
-                raise_on_all(sys.comm, RuntimeError(str(failure)))
+            if depth >= self.max_halvings:  # Newton's test is global: every rank fails
+                raise RuntimeError(str(failure)) from None
         t0 = sys.t
         first = self._substep(sys, 0.5 * dt, depth + 1)
         sys.t = t0 + 0.5 * dt

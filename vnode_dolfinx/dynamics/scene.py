@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 try:  # optional (Debian: python3-tqdm): without it a run shows no progress bar
     from tqdm import tqdm as _tqdm
@@ -154,7 +154,6 @@ class Scene:
         progress_min_steps: int = 200,
         after_topology_change: Sequence[Callable] = (),
     ):
-        err = None
         options = dict(
             mass_rule=mass_rule,
             floor=floor,
@@ -164,7 +163,7 @@ class Scene:
             grips=tuple(grips),
             pc=pc,
         )
-        try:
+        with collective_errors(body.comm, (ValueError,)):
             if dt is not None:
                 dt = check_dt(dt)
             if system is not None:
@@ -185,9 +184,6 @@ class Scene:
                     raise ValueError("Scene: the system is built on another body")
             elif material is None:
                 raise ValueError("Scene: give a material (or a built system=...)")
-        except ValueError as e:
-            err = e
-        raise_on_all(body.comm, err)
         self.body = body
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()

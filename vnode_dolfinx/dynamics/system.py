@@ -35,7 +35,7 @@ import dolfinx.fem
 import ufl
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.boundary import traction_load
 from vnode_dolfinx.bridge.embedding import EmbeddedNodes
 from vnode_dolfinx.bridge.nullspace import elasticity_ksp, rigid_body_modes
@@ -135,8 +135,7 @@ class Mechanics:
         definite: bool = True,
     ):
         comm = body.comm
-        err = None
-        try:
+        with collective_errors(comm, (ValueError,)):
             d = body.mesh.geometry.dim
             _material_checks(material, d)
             _mass.check_rule(mass_rule, floor)
@@ -163,9 +162,6 @@ class Mechanics:
                 if not isinstance(g, Grip):
                     raise ValueError(f"grips must be Grip instances, got {g!r}")
                 grip_components(g, d, i)
-        except ValueError as e:
-            err = e
-        raise_on_all(comm, err)
         self.body = body
         self.comm = comm
         self.material = material
@@ -347,16 +343,14 @@ class Mechanics:
     # ------------------------------------------------------------ checks
     def check_state(self) -> None:
         """ValueError on every rank if ``u`` or ``v`` has a NaN or inf (naming a node)."""
-        err = None
-        for name, f in (("displacement", self.u), ("velocity", self.v)):
-            bad = ~np.isfinite(self.arr(f)).all(axis=1)
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                node = int(self.body.numbering.dof_to_sim(self.V)[i])
-                gid = int(self.body.numbering.node_gid[node]) if node >= 0 else -1
-                err = ValueError(f"the state has a NaN or inf {name} at sim node {gid}")
-                break
-        raise_on_all(self.comm, err)
+        with collective_errors(self.comm, (ValueError,)):
+            for name, f in (("displacement", self.u), ("velocity", self.v)):
+                bad = ~np.isfinite(self.arr(f)).all(axis=1)
+                if bad.any():
+                    i = int(np.flatnonzero(bad)[0])
+                    node = int(self.body.numbering.dof_to_sim(self.V)[i])
+                    gid = int(self.body.numbering.node_gid[node]) if node >= 0 else -1
+                    raise ValueError(f"the state has a NaN or inf {name} at sim node {gid}")
 
     def block_keys(self) -> npt.NDArray[np.int64]:
         """``(num_local_blocks,)`` a key of each dof block's sim node that does not
