@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 from .surface_map import SurfaceMap
 
@@ -36,15 +36,14 @@ def system_surface_map(sys) -> SurfaceMap:
     """
     emb = sys.embedded_nodes()
     comm = sys.body.comm
-    err = None
     nb = len(sys.kin.X)
     W = emb.W
-    if W.shape[1] != nb:
-        err = ValueError(
-            f"the surface map W has shape {W.shape} but the system has {nb} "
-            "dof blocks (rebuild sys.embedded after a topology change)"
-        )
-    raise_on_all(comm, err)
+    with collective_errors(comm, (ValueError,)):
+        if W.shape[1] != nb:
+            raise ValueError(
+                f"the surface map W has shape {W.shape} but the system has {nb} "
+                "dof blocks (rebuild sys.embedded after a topology change)"
+            )
     faces = np.asarray(emb.faces, dtype=np.int64)
     used, inv = np.unique(faces, return_inverse=True)
     smap = SurfaceMap(sp.csr_matrix(W)[used], inv.reshape(faces.shape), sys.block_keys(), comm)

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 from .intersect import surface_self_intersections
 from .scene_map import system_surface_map
@@ -247,18 +247,17 @@ class SelfCollider:
         t0 = time.perf_counter()
         smap = self.surface_map(sys)
         x, v = smap.check_all((x, "positions"), (v, "velocities"))
-        err = None
         dt = float(getattr(sys, "t_next", np.nan)) - float(sys.t)
         if not (np.isfinite(dt) and dt > 0):
             dt = self.dt
-        if x.shape[1] != 3 or smap.faces.shape[1] != 3:
-            err = ValueError(
-                f"SelfCollider handles 3D triangle surfaces; got positions {x.shape} and "
-                f"faces {smap.faces.shape}"
-            )
-        elif dt is None:
-            err = ValueError("SelfCollider: no step length (sys.t_next unset; pass dt=...)")
-        raise_on_all(smap.comm, err)
+        with collective_errors(smap.comm, (ValueError,)):
+            if x.shape[1] != 3 or smap.faces.shape[1] != 3:
+                raise ValueError(
+                    f"SelfCollider handles 3D triangle surfaces; got positions {x.shape} and "
+                    f"faces {smap.faces.shape}"
+                )
+            if dt is None:
+                raise ValueError("SelfCollider: no step length (sys.t_next unset; pass dt=...)")
         t1 = time.perf_counter()
         g = smap.gather()
         ng = g.num_vertices

@@ -30,7 +30,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.linalg import lsmr
 
-from vnode_dolfinx._mpi import raise_gathered, raise_on_all
+from vnode_dolfinx._mpi import collective_errors, raise_gathered
 
 __all__ = ["GlobalSurface", "SurfaceMap"]
 
@@ -138,12 +138,8 @@ class SurfaceMap:
         comm=None,
     ):
         comm = _SerialComm() if comm is None else comm
-        err, built = None, None
-        try:
+        with collective_errors(comm, (ValueError,)):
             built = self._check(W, faces, block_key)
-        except ValueError as e:
-            err = e
-        raise_on_all(comm, err)
         W, faces, block_key = built
         self.comm = comm
         self.W = W
@@ -252,12 +248,8 @@ class SurfaceMap:
 
     def check_all(self, *arrays_and_names) -> list[npt.NDArray[np.float64]]:
         """:meth:`check` on every rank (collective): ``check_all((x, "x"), (v, "v"))``."""
-        err, out = None, []
-        try:
+        with collective_errors(self.comm, (ValueError,)):
             out = [self.check(a, n) for a, n in arrays_and_names]
-        except ValueError as e:
-            err = e
-        raise_on_all(self.comm, err)
         return out
 
     def positions(self, x_blocks: npt.ArrayLike) -> npt.NDArray[np.float64]:
