@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 
 from ..core.cutstate import CutState
 from .criterion import smooth_stress
@@ -108,20 +108,14 @@ def fracture_body_step(
         when nothing broke (no rebuild).
     """
     loc = body.local
-    error = None
     nc, d = loc.parent.num_cells, loc.parent.gdim
     s = np.asarray(sigma_cells, dtype=np.float64)
-    if fracture.parent is not loc.parent:
-        error = ValueError("fracture: must be built on body.local.parent")
-    elif s.shape != (nc, d, d):
-        error = ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
-    F = None
-    if error is None:
-        try:
-            F = fracture.check_deformation_gradient(deformation_gradient)
-        except ValueError as e:
-            error = e
-    raise_on_all(body.comm, error)
+    with collective_errors(body.comm, (ValueError,)):
+        if fracture.parent is not loc.parent:
+            raise ValueError("fracture: must be built on body.local.parent")
+        if s.shape != (nc, d, d):
+            raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
+        F = fracture.check_deformation_gradient(deformation_gradient)
     if F is not None:
         F = owner_to_ghost(body, F.reshape(nc, -1)).reshape(nc, d, d)
 
