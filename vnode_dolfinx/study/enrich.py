@@ -48,7 +48,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx._mpi import exchange_rows, raise_on_all
+from vnode_dolfinx._mpi import collective_errors, exchange_rows
 from vnode_dolfinx.core.quadrature import simplex_rule
 from vnode_dolfinx.physics.materials import lame_parameters
 
@@ -259,16 +259,18 @@ class TipEnrichment:
         for t in range(len(self.tips)):
             self.nodes[t], nd = self._with_material(t, min_fraction)
             dropped.append(nd)
-        err = None
-        if any(len(n) == 0 for n in self.nodes):
-            err = ValueError("enrichment: a tip lies in no simulation cell")
         enr_cells = [np.isin(self.gblock, n)[self.dofs].any(axis=1) for n in self.nodes]
         both = np.zeros(self.n_own, dtype=int)
         for c in enr_cells:
             both += c
-        if comm.allreduce(int((both > 1).sum()), op=MPI.SUM) and err is None:
-            err = ValueError("enrichment: the regions of two tips share a cell (crack too short)")
-        raise_on_all(comm, err)
+        shared = comm.allreduce(int((both > 1).sum()), op=MPI.SUM)
+        with collective_errors(comm, (ValueError,)):
+            if any(len(n) == 0 for n in self.nodes):
+                raise ValueError("enrichment: a tip lies in no simulation cell")
+            if shared:
+                raise ValueError(
+                    "enrichment: the regions of two tips share a cell (crack too short)"
+                )
         self.offsets = np.r_[0, np.cumsum([8 * len(n) for n in self.nodes])].astype(np.int64)
         self.num_dofs = int(self.offsets[-1])
         self.coefficients = np.zeros(self.num_dofs)
@@ -463,13 +465,11 @@ class TipEnrichment:
         r_in = recv[:, 0].astype(np.int64)
         std = r_in < self.N_s
         hit = int(bc_row[r_in[std] - rs].sum())
-        err = None
-        if comm.allreduce(hit, op=MPI.SUM):
-            err = ValueError(
+        if comm.allreduce(hit, op=MPI.SUM):  # a global sum: every rank raises
+            raise ValueError(
                 "enrichment: the enriched cells touch held (Dirichlet) nodes; use a "
                 "smaller enrichment radius or keep the grips away from the tip"
             )
-        raise_on_all(comm, err)
         n_new = nloc + (self.num_dofs if comm.rank == last else 0)
         N = self.N_s + self.num_dofs
         r_recv = recv[:, 0].astype(np.int64)

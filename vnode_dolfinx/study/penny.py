@@ -28,7 +28,7 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 from vnode_dolfinx.core import CutError, cut_cells_with_planes
@@ -168,14 +168,10 @@ def cut_penny(body, centre: Array, a: float, rule: str = "any") -> int:
     else:
         raise ValueError(f"rule must be 'section', 'any' or 'all', got {rule!r}")
     sel = ids[inside]
-    err = None
-    try:
+    with collective_errors(body.comm, (CutError,)):
         body.state = cut_cells_with_planes(
             body.state, sel, np.tile(centre, (len(sel), 1)), np.tile([0.0, 0.0, 1.0], (len(sel), 1))
         )
-    except CutError as e:
-        err = e
-    raise_on_all(body.comm, err)
     body.rebuild()
     return int(body.comm.allreduce(int(body.local.owned[sel].sum()), op=MPI.SUM))
 
@@ -290,12 +286,8 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     Raises:
         ValueError: on every rank, for bad input, before anything is built.
     """
-    err = None
-    try:
+    with collective_errors(comm, (ValueError,)):
         _check(case)
-    except ValueError as e:
-        err = e
-    raise_on_all(comm, err)
     comm.barrier()
     t0 = time.perf_counter()
     L, a = case.side, case.a

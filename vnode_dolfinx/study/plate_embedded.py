@@ -8,8 +8,6 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from vnode_dolfinx._mpi import raise_on_all
-
 from .plate_cases import CrackedPlate
 
 __all__ = [
@@ -210,8 +208,8 @@ def cut_crack(body, plate: CrackedPlate, placement: str = "mesh") -> list[Array]
     gid = np.concatenate(comm.allgather(lp.cell_gid[sel]))
     order = np.argsort(gid)
     gid = gid[order]
-    if len(gid) == 0:
-        raise_on_all(comm, ValueError(NO_CUT))
+    if len(gid) == 0:  # gathered from every rank: every rank raises
+        raise ValueError(NO_CUT)
     # the tips from the gathered cells' own geometry (the same on every rank)
     cx = np.concatenate(comm.allgather(lp.parent.x[lp.parent.cells[sel]]))[order]
     x = cx.reshape(-1, 2)

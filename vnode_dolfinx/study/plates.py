@@ -51,7 +51,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vnode_dolfinx._log import get_logger
-from vnode_dolfinx._mpi import raise_on_all
+from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 
@@ -123,12 +123,11 @@ class SifResult:
 def _build_body(comm: MPI.Comm, case: SifCase):
     """Mesh on rank 0, split nodes (conforming), distribute, cut (embedded)."""
     x = cells = cuts = None
-    err = None
     nsplit = 0
     tips = [t[0] for t in case.plate.tips()]
     t0 = time.perf_counter()
-    if comm.rank == 0:
-        try:
+    with collective_errors(comm, (ValueError,)):
+        if comm.rank == 0:
             x, cells = plate_mesh(case)
             if case.method == "conforming":
                 x, cells, nsplit = split_crack_nodes(x, cells, case.plate)
@@ -137,9 +136,6 @@ def _build_body(comm: MPI.Comm, case: SifCase):
                 if len(sel) == 0:
                     raise ValueError(NO_CUT)
                 cuts = (sel, pts, nrm)
-        except ValueError as e:
-            err = e
-    raise_on_all(comm, err)
     t_mesh = comm.bcast(time.perf_counter() - t0, root=0)
     if case.method == "embedded":
         # the cuts go into the body's constructor: one simulation mesh, already cut
@@ -199,12 +195,8 @@ def run_sif(case: SifCase, comm: MPI.Comm = MPI.COMM_WORLD) -> SifResult:
     Raises:
         ValueError: on every rank, for bad input, before anything is built.
     """
-    err = None
-    try:
+    with collective_errors(comm, (ValueError,)):
         check_case(case)
-    except ValueError as e:
-        err = e
-    raise_on_all(comm, err)
     timings = {}
     comm.barrier()
     t0 = time.perf_counter()
