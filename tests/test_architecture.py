@@ -239,3 +239,17 @@ def test_command_line_exits_0_on_a_clean_tree(tmp_path):
     )
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout == ""
+
+
+def test_collective_errors_are_not_written_by_hand():
+    """One implementation of the collective error: ``collective_errors`` (or
+    ``raise_gathered`` where the error rides along a data allgather); no module outside
+    ``_mpi.py`` calls ``raise_on_all``."""
+    calls = [
+        f"{p.relative_to(ROOT)}:{i}"
+        for p in sorted((ROOT / "vnode_dolfinx").rglob("*.py"))
+        if p.name != "_mpi.py"
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if "raise_on_all(" in line
+    ]
+    assert not calls, calls
