@@ -346,6 +346,24 @@ class Transfer:
         return f
 
 
+def _level_set_values(
+    values, n: int, vertex_gid, name: str, shape_message: str, vertex: str = "node"
+) -> npt.NDArray[np.float64]:
+    """``(n,)`` contiguous real, finite level-set values, or a CutError: ``shape_message``
+    plus the expected and given shapes for a wrong shape, the ``vertex`` id (from
+    ``vertex_gid (n,)``) of the first non-finite value."""
+    a = _cutstate.real_values(values, name)
+    if a.shape not in ((n,), (n, 1)):
+        raise CutError(f"{shape_message} ({n},), got shape {a.shape}")
+    a = np.ascontiguousarray(a.reshape(n))
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise CutError(
+            f"{name} is not finite at {vertex} {int(vertex_gid[np.flatnonzero(bad)[0]])}"
+        )
+    return a
+
+
 class CutBody:
     """A parent body, its accumulated cuts and its current dolfinx simulation mesh.
 
@@ -510,18 +528,11 @@ class CutBody:
         rank for a wrong size, complex or non-finite values)."""
         if callable(phi):
             return phi
+        n = self.local.num_global_vertices
         with collective_errors(self.comm, (CutError,)):
-            a = _cutstate.real_values(phi, name)
-            n = self.local.num_global_vertices
-            if a.shape not in ((n,), (n, 1)):
-                raise CutError(
-                    f"{name} must have one value per global parent vertex ({n},), got "
-                    f"shape {a.shape}"
-                )
-            a = np.ascontiguousarray(a.reshape(n))
-            bad = ~np.isfinite(a)
-            if bad.any():
-                raise CutError(f"{name} is not finite at node {int(np.flatnonzero(bad)[0])}")
+            a = _level_set_values(
+                phi, n, np.arange(n), name, f"{name} must have one value per global parent vertex"
+            )
         return a
 
     def _local_phi(self, phi, name: str = "phi"):
@@ -545,18 +556,14 @@ class CutBody:
                 raise CutError(
                     f"{name}: the level set callable raised {type(e).__name__}: {e}"
                 ) from e
-            vals = _cutstate.real_values(raw, name)
-            n = lp.parent.num_vertices
-            if vals.shape not in ((n,), (n, 1)):
-                raise CutError(
-                    f"{name}: the level set callable must return one value per point, shape "
-                    f"({n},), got shape {vals.shape}"
-                )
-            vals = np.ascontiguousarray(vals.reshape(n))
-            bad = ~np.isfinite(vals)
-            if bad.any():
-                g = int(lp.vertex_gid[np.flatnonzero(bad)[0]])
-                raise CutError(f"{name} is not finite at global vertex {g}")
+            vals = _level_set_values(
+                raw,
+                lp.parent.num_vertices,
+                lp.vertex_gid,
+                name,
+                f"{name}: the level set callable must return one value per point, shape",
+                vertex="global vertex",
+            )
         return self._agreed_values(vals, name)
 
     def _agreed_values(self, vals, name: str):
