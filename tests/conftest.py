@@ -2,8 +2,7 @@
 
 The same test files run serially and under ``mpirun -n 2`` / ``-n 3`` with
 ``python -m mpi4py -m pytest`` (an uncaught exception then aborts all ranks instead
-of hanging them). Every rank runs every collected test; pure NumPy tests simply run
-once per rank.
+of hanging them). Every rank runs every collected test, except the serial ones below.
 
 Markers (registered in ``pyproject.toml``):
 
@@ -13,6 +12,11 @@ Markers (registered in ``pyproject.toml``):
   ``--only-mpi`` keeps only the ``mpi`` tests meant for the current size: the
   Makefile's 3-rank leg uses it.
 - ``@pytest.mark.slow``: more than a few seconds; the Makefile runs these serially only.
+- ``@pytest.mark.serial`` (as a module's ``pytestmark``): no communicator is involved,
+  so under mpirun the test would only repeat its serial run once per rank; it is
+  deselected there (unless it is also marked ``mpi``). Every test under
+  :data:`SERIAL_DIRS` (the tier-1 array packages, which may not import mpi4py or
+  dolfinx) is serial without the mark.
 
 Fixtures:
 
@@ -54,6 +58,18 @@ if _hyp_settings is not None:
     _hyp_settings.load_profile("vnode-mpi" if MPI.COMM_WORLD.size > 1 else "vnode")
 
 
+# Test directories of the tier-1 array packages (docs/architecture.md): serial only.
+SERIAL_DIRS = ("core", "physics")
+_TESTS = Path(__file__).resolve().parent
+
+
+def _is_serial(item: pytest.Item) -> bool:
+    if item.get_closest_marker("serial") is not None:
+        return True
+    rel = Path(str(item.fspath)).resolve().relative_to(_TESTS)
+    return len(rel.parts) > 1 and rel.parts[0] in SERIAL_DIRS
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--only-mpi",
@@ -78,7 +94,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         spec = _mpi_marker(item)
         if spec is None:
-            (drop if only_mpi else keep).append(item)
+            (drop if only_mpi or (size > 1 and _is_serial(item)) else keep).append(item)
             continue
         sizes, min_size = spec
         wanted = size == 1 or not sizes or size in sizes

@@ -23,6 +23,8 @@ import pytest
 
 import vnode_dolfinx
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 ROOMS = ("core", "bridge", "physics", "dynamics", "fracture", "collisions", "shells", "study")

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 _BLOCK = re.compile(r"^```python[^\n]*\n(?P<code>.*?)^```", re.M | re.S)
 _FORBIDDEN = (

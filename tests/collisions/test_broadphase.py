@@ -12,6 +12,8 @@ from vnode_dolfinx.collisions import ccd
 from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
 from vnode_dolfinx.core.meshgen import sheet_triangles, torus_triangles
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 
 def lexsorted(p):
     return p[np.lexsort((p[:, 1], p[:, 0]))]

@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from vnode_dolfinx.collisions import ccd
 from vnode_dolfinx.collisions.samples import load_sample_queries
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 SAMPLES = Path(__file__).parents[2] / ".." / "shared" / "data" / "ccd-sample-queries"
 
 #: False positives measured on the sample data (tolerance 1e-6); the tests allow a

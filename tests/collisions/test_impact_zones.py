@@ -11,6 +11,8 @@ from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.collisions.selfcollision import resolve, rigid_zone_velocities
 from vnode_dolfinx.core.meshgen import torus_triangles
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 
 def momenta(x, v, m):
     return (m[:, None] * v).sum(axis=0), np.cross(x, m[:, None] * v).sum(axis=0)

@@ -17,6 +17,8 @@ from vnode_dolfinx.collisions.intersect import (
 )
 from vnode_dolfinx.core.meshgen import torus_triangles
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 TRI = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
 
 

@@ -13,10 +13,13 @@ from vnode_dolfinx.collisions import ipc_backend as ipc
 from vnode_dolfinx.collisions.continuous import build_queries, surface_ccd
 from vnode_dolfinx.core.meshgen import sheet_triangles, torus_triangles
 
-pytestmark = pytest.mark.skipif(
-    not ipc.ipctk_available(),
-    reason="ipctk is not importable (optional: pip install ipctk, or scripts/setup*.sh)",
-)
+pytestmark = [
+    pytest.mark.serial,  # arrays only: no communicator (tests/conftest.py)
+    pytest.mark.skipif(
+        not ipc.ipctk_available(),
+        reason="ipctk is not importable (optional: pip install ipctk, or scripts/setup*.sh)",
+    ),
+]
 
 
 def two_sheets(gap=0.5, n=4):

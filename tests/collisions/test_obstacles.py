@@ -18,6 +18,8 @@ from vnode_dolfinx.collisions.obstacles import (
     spin_motion,
 )
 
+pytestmark = pytest.mark.serial  # arrays only: no communicator (tests/conftest.py)
+
 RNG = np.random.default_rng(7)
 PTS = RNG.uniform(-2.0, 2.0, size=(4000, 3))
 
