@@ -18,7 +18,7 @@ APT_PACKAGES=(
   python3-dolfinx python3-gmsh python3-meshio python3-scipy python3-matplotlib python3-tqdm
   mpi-default-bin gcc
   python3-venv python3-pip python3-setuptools python3-wheel
-  python3-pytest python3-pytest-timeout python3-hypothesis
+  python3-pytest python3-pytest-timeout python3-pytest-xdist python3-hypothesis
 )
 
 say() { echo "setup: $*"; }
