@@ -58,6 +58,10 @@ if _hyp_settings is not None:
     _hyp_settings.load_profile("vnode-mpi" if MPI.COMM_WORLD.size > 1 else "vnode")
 
 
+# The longest test files, started first so that the serial leg's xdist workers
+# (--dist loadfile, files handed out in collection order) finish together.
+LONGEST_FIRST = ("test_demos.py",)
+
 # Test directories of the tier-1 array packages (docs/architecture.md): serial only.
 SERIAL_DIRS = ("core", "physics")
 _TESTS = Path(__file__).resolve().parent
@@ -108,7 +112,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.skip(reason=f"meant for {sizes} ranks, not {size}"))
     if drop:
         config.hook.pytest_deselected(items=drop)
-        items[:] = keep
+    keep.sort(key=lambda item: Path(str(item.fspath)).name not in LONGEST_FIRST)  # stable
+    items[:] = keep
 
 
 @pytest.fixture(autouse=True)
