@@ -416,7 +416,7 @@ def cracked_beam_frequencies(case: CantileverCase, modes: int | None = None) -> 
     c = crack_compliance(D, case.crack_depth, case.E, case.nu, plane_stress=True)
 
     def roots(spring: float) -> list:
-        betas = np.linspace(0.05, (k_modes + 2) * np.pi / L, 4000)
+        betas = np.linspace(0.05, (k_modes + 2) * np.pi / L, 50 * (k_modes + 2))
         vals = np.array(
             [np.linalg.det(_beam_matrix(b, L, case.crack_at, spring * b)) for b in betas]
         )
@@ -424,7 +424,7 @@ def cracked_beam_frequencies(case: CantileverCase, modes: int | None = None) -> 
         for i in np.flatnonzero(np.sign(vals[1:]) != np.sign(vals[:-1])):
             lo, hi = betas[i], betas[i + 1]
             flo = vals[i]
-            for _ in range(80):  # bisection
+            for _ in range(60):  # bisection
                 mid = 0.5 * (lo + hi)
                 fm = np.linalg.det(_beam_matrix(mid, L, case.crack_at, spring * mid))
                 if np.sign(fm) == np.sign(flo):
