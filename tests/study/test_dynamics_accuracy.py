@@ -205,7 +205,7 @@ def test_cli_bad_usage(tmp_path, capsys):
             code = e.code
         err = capsys.readouterr().err
         assert code == 2, name
-        assert "error" in err, name
+        assert MPI.COMM_WORLD.rank != 0 or "error" in err, name  # printed by rank 0
         assert not (tmp_path / "out" / "dynamics.md").exists(), name
 
 
@@ -223,8 +223,10 @@ def test_rank_independent_errors(assert_all):
         fs = np.asarray(run_modal(c, local).frequencies)
         rel = float(np.max(np.abs(fw / fs - 1)))
         assert_all(rel < 1e-10, f"modal {method}: serial and parallel differ by {rel:.2e}")
-    for integ in ("paper-newmark", "newmark"):
-        c = replace(PULSE, integrator=integ)
+    # the explicit scheme on the smallest bar; an implicit one on a coarser, wider bar
+    # (fewer steps: every Newton step has a dozen collective reductions)
+    for c in (PULSE, replace(PULSE, n=10, height=0.1, integrator="newmark")):
+        integ = c.integrator
         pw, ps = run_pulse(c, world), run_pulse(c, local)
         d = max(
             abs(pw.arrival_error - ps.arrival_error), abs(pw.amplitude_error - ps.amplitude_error)

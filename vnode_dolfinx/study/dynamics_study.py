@@ -275,19 +275,21 @@ def modal_markdown(rows: Sequence[dict], ref: dict, base: CantileverCase) -> str
         "first ladder point, log-log interpolation in brackets):\n\n"
     )
     _reach_table(buf, rows)
-    buf.write("\nRun time of embedded over conforming at equal error:\n\n")
+    buf.write(
+        "\nEmbedded over conforming at equal error: run time, and (independent of the "
+        "machine's load) dofs:\n\n"
+    )
+    by_dofs = [{**r, "wall_time": float(r["dofs"])} for r in rows]
     for label in dict.fromkeys(r["curve"] for r in rows if r["method"] == "embedded"):
         peer = "conforming" if "," not in label else f"conforming,{label.split(',', 1)[1]}"
-        txt = ", ".join(
-            f"{100 * t:g} %: "
-            + (
-                "not reached"
-                if (v := ratio_at_equal_error(rows, label, peer, t)) is None
-                else f"{v:.2f}"
+        txt = []
+        for t in TOLS:
+            v = ratio_at_equal_error(rows, label, peer, t)
+            w = ratio_at_equal_error(by_dofs, label, peer, t)
+            txt.append(
+                f"{100 * t:g} %: " + ("not reached" if v is None else f"time {v:.2f}, dofs {w:.2f}")
             )
-            for t in TOLS
-        )
-        buf.write(f"- {label}: {txt}\n")
+        buf.write(f"- {label}: {', '.join(txt)}\n")
     acc = modal_acceptance(rows)
     buf.write("\nAcceptance (every mode within 1 % where the conforming mesh is): ")
     if acc["n"] is None:
