@@ -76,6 +76,7 @@ __all__ = [
     "richardson",
     "run_modal",
     "run_pulse",
+    "sensor_cells",
     "senb_bending_factor",
 ]
 
@@ -489,8 +490,12 @@ class PulseCase:
 
     @property
     def arrival(self) -> float:
-        """Analytic time of the reflected peak at the sensor [s]."""
-        return 0.5 * self.duration + (2 * self.cut_at - self.sensor_at) / self.wave_speed
+        """Analytic time of the reflected peak at ``x_s`` [s]."""
+        return self.arrival_at(self.sensor_at)
+
+    def arrival_at(self, x: float) -> float:
+        """Analytic time of the reflected peak at ``x`` [s]."""
+        return 0.5 * self.duration + (2 * self.cut_at - x) / self.wave_speed
 
     @property
     def end_time(self) -> float:
@@ -574,8 +579,12 @@ class PulseResult:
     Attributes:
         dt: the step [s]; dt_critical: the element estimate of the critical explicit
             step of the body [s]; dt_lanczos: the Lanczos estimate [s].
-        arrival: measured time of the reflected peak [s]; arrival_error: its error
-            in steps (``(t - t_r) / dt``).
+        sensor_position: the area-weighted mean ``x`` of the sensor cells [m] (the
+            point whose stress their mean is, to second order; within ``h / 2`` of
+            ``x_s``).
+        arrival: measured time of the reflected peak [s]; arrival_reference: the
+            analytic time at the sensor position [s]; arrival_error:
+            ``(arrival - arrival_reference) / dt`` [steps].
         amplitude: measured reflected peak over ``sigma0``; amplitude_error: minus 1.
         incident: the incident peak over ``sigma0`` (compressive, sign removed).
     """
@@ -586,7 +595,9 @@ class PulseResult:
     dt_lanczos: float
     steps: int
     num_dofs: int
+    sensor_position: float
     arrival: float
+    arrival_reference: float
     arrival_error: float
     amplitude: float
     amplitude_error: float
@@ -641,12 +652,36 @@ def _peak(t: Array, s: Array) -> tuple[float, float]:
     return float(t[i] + off * (t[i + 1] - t[i])), float(y1 - 0.25 * (y0 - y2) * off)
 
 
+def sensor_cells(pts: Array, case: PulseCase) -> tuple[npt.NDArray[np.int64], Array, float]:
+    """The sensor of a pulse run: the cells whose centroid lies in the grid column
+    ``[k h, (k + 1) h)`` that holds ``x_s``.
+
+    Args:
+        pts: ``(num_cells, 3, 2)`` rest corners of the (local, owned) cells.
+        case: the pulse case.
+
+    Returns:
+        ``sel (k,)`` rows of ``pts``, their areas ``(k,)`` and the first moment
+        ``sum area * centroid_x`` (rank-local; sum over ranks for the position).
+    """
+    cen = pts.mean(axis=1)
+    col = np.floor(case.sensor_at / case.h)
+    sel = np.flatnonzero(np.floor(cen[:, 0] / case.h) == col)
+    p = pts[sel]
+    area = 0.5 * np.abs(
+        (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+        - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+    )
+    return sel, area, float(area @ cen[sel, 0])
+
+
 def run_pulse(case: PulseCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PulseResult:
     """Run the pulse to :attr:`PulseCase.end_time` and measure its reflection
     (collective).
 
     The sensor reads ``sigma_xx`` averaged (by area) over the cells of the grid column
-    that holds ``x_s``, after every step.
+    that holds ``x_s`` (:func:`sensor_cells`), after every step; the analytic arrival
+    is taken at the sensor's position (the cells' mean ``x``).
 
     Raises:
         ValueError: on every rank for a bad case, before anything is built.
@@ -673,18 +708,10 @@ def run_pulse(case: PulseCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PulseResult:
     dt = case.end_time / steps
     cls, _ = INTEGRATORS[case.integrator]
     integ = cls(cfl=case.cfl) if cls is PaperNewmark else cls(rtol=1e-10)
-    # sensor: owned cells whose centroid lies in the grid column holding x_s
     kin = sys.kin
-    nown = kin.num_owned_cells
-    cen = kin.X[kin.dofs[:nown]].mean(axis=1)
-    col = np.floor(case.sensor_at / case.h)
-    sensor = np.flatnonzero(np.floor(cen[:, 0] / case.h) == col)
-    pts = kin.X[kin.dofs[sensor]]
-    area = 0.5 * np.abs(
-        (pts[:, 1, 0] - pts[:, 0, 0]) * (pts[:, 2, 1] - pts[:, 0, 1])
-        - (pts[:, 2, 0] - pts[:, 0, 0]) * (pts[:, 1, 1] - pts[:, 0, 1])
-    )
-    total_area = comm.allreduce(float(area.sum()), op=MPI.SUM)
+    sensor, area, moment = sensor_cells(kin.X[kin.dofs[: kin.num_owned_cells]], case)
+    total_area, moment = comm.allreduce(np.array([area.sum(), moment]), op=MPI.SUM)
+    sensor_x = float(moment / total_area)
     t1 = time.perf_counter()
     ts = np.empty(steps)
     sig = np.empty(steps)
@@ -710,8 +737,10 @@ def run_pulse(case: PulseCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PulseResult:
         dt_lanczos=float(dt_lanczos),
         steps=steps,
         num_dofs=int(sys.num_dofs),
+        sensor_position=sensor_x,
         arrival=t_r,
-        arrival_error=float((t_r - case.arrival) / dt),
+        arrival_reference=case.arrival_at(sensor_x),
+        arrival_error=float((t_r - case.arrival_at(sensor_x)) / dt),
         amplitude=a_r / s0,
         amplitude_error=float(a_r / s0 - 1.0),
         incident=a_i / s0,

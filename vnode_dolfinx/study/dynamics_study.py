@@ -353,9 +353,10 @@ def pulse_ladder(
                 "steps": b.steps,
                 "wall_time": b.wall_time,
                 "arrival": b.arrival,
-                "arrival_reference": c.arrival,
+                "sensor_position": b.sensor_position,
+                "arrival_reference": b.arrival_reference,
                 "arrival_error_steps": b.arrival_error,
-                "arrival_error": abs(b.arrival - c.arrival) / c.arrival,
+                "arrival_error": abs(b.arrival - b.arrival_reference) / b.arrival_reference,
                 "amplitude": b.amplitude,
                 "amplitude_error_signed": b.amplitude_error,
                 "incident": b.incident,
@@ -405,9 +406,11 @@ def pulse_markdown(rows: Sequence[dict], base: PulseCase) -> str:
         f"Bar [0, {base.length:g}] x [0, {base.height:g}] (at least 2 rows of cells), "
         f"E = {base.E:g}, nu = 0, rho = {base.density:g} (c = {base.wave_speed:g}); "
         f"pulse sigma0 sin^2(pi t / T), T = {base.duration:g}, on x = 0; cut at "
-        f"x_c = {base.cut_at:g}, sensor at x_s = {base.sensor_at:g}; analytic reflected "
-        f"peak +sigma0 at t_r = {base.arrival:.6g}. Steps: {base.cfl:g} x the element "
-        "critical step of each body, for every integrator.\n\n"
+        f"x_c = {base.cut_at:g}, sensor at x_s = {base.sensor_at:g} (the mean of the "
+        "column of cells there: the analytic time is taken at their mean x, within h/2 "
+        f"of x_s; at x_s itself t_r = {base.arrival:.6g}); analytic reflected peak "
+        f"+sigma0. Steps: {base.cfl:g} x the element critical step of each body, for "
+        "every integrator.\n\n"
     )
     buf.write(
         "| curve | n = L/h | dofs | dt | dt_crit (element) | dt_crit (Lanczos) | steps | "
