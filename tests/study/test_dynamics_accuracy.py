@@ -99,6 +99,9 @@ def test_pulse_smallest(pulse_runs):
     for r in pulse_runs.values():
         assert r.amplitude > 0.3 and 0.5 < r.incident < 1.5
         assert r.dt <= 0.5 * r.dt_critical * (1 + 1e-12)
+        # the analytic time is taken where the sensor column's mean stress lives
+        assert abs(r.sensor_position - PULSE.sensor_at) <= 0.5 * PULSE.h + 1e-12
+        assert r.arrival_reference == pytest.approx(PULSE.arrival_at(r.sensor_position))
     conf, frac, paper = (
         pulse_runs["conforming", "fraction"],
         pulse_runs["embedded", "fraction"],
