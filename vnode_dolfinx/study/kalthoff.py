@@ -29,7 +29,7 @@ The model here (``vnode-study fracture``, ``demos/demo_kalthoff_winkler.py``):
 Measured: the initial crack angle (:func:`crack_angle`: the direction of the line
 through the notch tip that fits the crack nodes within ``angle_radius`` of it,
 against the notch axis ``+x``), the crack's chord angle at the end, and the crack
-speed (:func:`crack_speeds`: the tip's path length over time) against the Rayleigh
+speed (:func:`crack_speeds`: the tip's distance from the notch tip over time) against the Rayleigh
 wave speed (:func:`rayleigh_speed`). Positions are rest positions (the plate moves
 about 1 mm at the impacted edge in 80 us). Everything is collective and does not
 depend on the number of ranks (the fracture decisions are the library's; see
@@ -137,13 +137,15 @@ class KalthoffResult:
         path: ``(m, 2)`` crack nodes (rest positions, not the notch's), in the order
             they appeared (within a step: by distance from the tip) [m].
         path_time: ``(m,)`` time at which each node appeared [s].
-        history: ``(k, 2)`` time [s] and crack path length [m] after every step that
+        history: ``(k, 2)`` time [s] and the crack's reach (distance of its farthest
+            node from the notch tip: the tip position) [m] after every step that
             grew the crack.
         angle: initial crack angle [degrees] (:func:`crack_angle` within
             ``setup.angle_radius``), NaN without a crack.
         chord_angle: angle of the chord from the tip to the last crack node [deg].
         initiation_time: time of the first crack growth [s] (NaN: none).
-        mean_speed, peak_speed: crack speeds [m/s] (:func:`crack_speeds`).
+        mean_speed, peak_speed: crack speeds [m/s] (:func:`crack_speeds` of
+            ``history``; the peak over windows of 2 us).
         rayleigh: Rayleigh wave speed [m/s] (:func:`rayleigh_speed`).
         reached_edge: whether the crack reached the plate's edge.
         cut_cells: cut parent cells at the end (notch included).
@@ -184,6 +186,7 @@ class KalthoffResult:
             angle_deg=self.angle,
             chord_angle_deg=self.chord_angle,
             initiation_us=self.initiation_time * 1e6,
+            last_growth_us=float(self.history[-1, 0] * 1e6) if len(self.history) else np.nan,
             crack_length_mm=float(self.history[-1, 1] * 1e3) if len(self.history) else 0.0,
             crack_nodes=len(self.path),
             mean_speed=self.mean_speed,
@@ -410,9 +413,8 @@ class _CrackTracker:
         self.known = np.concatenate([self.known, allp])
         self.points.append(allp)
         self.times.append(np.full(len(allp), scene.system.t))
-        path = np.concatenate([self.tip[None], self.known])
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        self.history.append((scene.system.t, length))
+        reach = float(np.linalg.norm(self.known - self.tip, axis=1).max())
+        self.history.append((scene.system.t, reach))
 
     def close(self) -> None:
         pass
