@@ -155,6 +155,9 @@ BAD_USAGE = {
     "zero-time": lambda tmp: ["fracture", "--t-end", "0", "--out", str(tmp)],
     "zero-threshold": lambda tmp: ["fracture", "--threshold", "-5", "--out", str(tmp)],
     "out-under-file": lambda tmp: ["fracture", "--out", _file_under(tmp)],
+    "unknown-case": lambda tmp: ["fracture", "--cases", "kalthoff,bogus", "--out", str(tmp)],
+    "zero-drop-steps": lambda tmp: ["fracture", "--drop-steps", "0", "--out", str(tmp)],
+    "bad-drop-threshold": lambda tmp: ["fracture", "--drop-thresholds", "1e4,x", "--out", str(tmp)],
 }
 
 
@@ -167,3 +170,19 @@ def test_fracture_bad_usage_is_error_and_status_2(name, tmp_path_factory, capsys
     if comm.rank == 0:
         assert err.startswith("error: ") and len(err.splitlines()) == 1, err
     assert not (tmp / "fracture.csv").exists()  # no work started
+
+
+def test_fracture_command_writes_its_report(mpi_tmp_path, capsys, comm):
+    """The smallest run of both cases: one coarse Kalthoff-Winkler mesh, two drop steps.
+    Status 0 or 1 (the checks are the study's, not this test's); the files are there."""
+    argv = ["fracture", "--quick", "--sizes", "16", "--t-end", "30", "--drop-steps", "2"]
+    code = cli.main([*argv, "--out", str(mpi_tmp_path)])
+    out = capsys.readouterr().out
+    assert code in (0, 1)
+    if comm.rank == 0:
+        md = (mpi_tmp_path / "fracture.md").read_text()
+        assert "Kalthoff-Winkler" in md and "block dropped" in md
+        assert (mpi_tmp_path / "fracture.csv").read_text().startswith("h_mm,")
+        assert (mpi_tmp_path / "fracture_drop.csv").exists()
+        assert (mpi_tmp_path / "kalthoff_h16mm.png").exists()
+        assert "written to" in out
