@@ -173,12 +173,13 @@ def test_fracture_bad_usage_is_error_and_status_2(name, tmp_path_factory, capsys
 
 
 def test_fracture_command_writes_its_report(mpi_tmp_path, capsys, comm):
-    """The smallest run of both cases: one coarse Kalthoff-Winkler mesh, two drop steps.
-    Status 0 or 1 (the checks are the study's, not this test's); the files are there."""
-    argv = ["fracture", "--quick", "--sizes", "16", "--t-end", "30", "--drop-steps", "2"]
+    """The smallest run of both cases: one coarse Kalthoff-Winkler mesh for 5 us (before
+    any crack: the report copes with none), one drop step. Status 1 (no angle, so the
+    angle check fails); the files are there."""
+    argv = ["fracture", "--quick", "--sizes", "16", "--t-end", "5", "--drop-steps", "1"]
     code = cli.main([*argv, "--out", str(mpi_tmp_path)])
     out = capsys.readouterr().out
-    assert code in (0, 1)
+    assert code == 1
     if comm.rank == 0:
         md = (mpi_tmp_path / "fracture.md").read_text()
         assert "Kalthoff-Winkler" in md and "block dropped" in md
