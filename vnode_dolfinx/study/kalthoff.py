@@ -63,6 +63,7 @@ __all__ = [
     "crack_speeds",
     "kalthoff_mesh",
     "plot_crack",
+    "quick_setup",
     "rayleigh_speed",
     "run_kalthoff",
     "wave_speeds",
