@@ -28,18 +28,29 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx._lazy import optional
 from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.quasistatic import Traction, solve_quasistatic
 from vnode_dolfinx.core import CutError, cut_cells_with_planes
 from vnode_dolfinx.core.meshgen import graded_axis, structured_simplices
 
-from .sif import circular_front_J, front_interaction_integral, penny_K
+from .sif import (
+    circular_front_J,
+    circular_front_sif,
+    front_interaction_integral,
+    penny_K,
+    penny_shear_K,
+)
 
 __all__ = [
     "PennyCase",
     "PennyResult",
+    "conforming_penny_mesh",
     "cut_penny",
+    "penny_reference",
+    "remote_tractions",
+    "split_penny_nodes",
     "effective_radius",
     "penny_mesh",
     "run_penny",
@@ -66,6 +77,17 @@ class PennyCase:
         rule: which crossed cells are cut (see :func:`cut_penny`): ``"any"`` (default:
             a vertex projects into the disc, so every vertex inside opens),
             ``"section"`` or ``"all"``.
+        tilt: angle [deg] between the remote tension and the crack normal: the
+            uniform stress ``sigma m m^T``, ``m = (sin tilt, 0, cos tilt)``, is applied
+            as tractions on all six faces (an inclined penny crack, mixed mode:
+            ``sigma_n = sigma cos^2``, ``tau = sigma sin cos`` along ``x``).
+        method: ``"embedded"`` (virtual node algorithm on the Kuhn grid) or
+            ``"conforming"`` (a gmsh mesh with the disc as an internal surface, its
+            nodes inside the circle duplicated; :func:`conforming_penny_mesh`).
+        h_front: conforming only: cell size at the front (default ``h``), growing
+            by ``grading - 1`` per unit distance up to ``h_far``.
+        h_far: conforming only: the largest cell size (default ``L / 8``).
+        seed: gmsh random seed.
     """
 
     side: float = 1.0
@@ -80,6 +102,11 @@ class PennyCase:
     inner: float = 0.3
     rtol: float = 1e-11
     rule: str = "any"
+    tilt: float = 0.0
+    method: str = "embedded"
+    h_front: float | None = None
+    h_far: float | None = None
+    seed: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -105,6 +132,10 @@ def _check(case: PennyCase) -> None:
         raise ValueError(f"grading must be >= 1, got {case.grading!r}")
     if case.stations < 1:
         raise ValueError(f"stations must be >= 1, got {case.stations!r}")
+    if case.method not in ("embedded", "conforming"):
+        raise ValueError(f"method must be 'embedded' or 'conforming', got {case.method!r}")
+    if not (np.isfinite(case.tilt) and 0.0 <= case.tilt <= 90.0):
+        raise ValueError(f"tilt must lie in [0, 90] degrees, got {case.tilt!r}")
     if case.rule not in ("any", "section", "all"):
         raise ValueError(f"rule must be 'any', 'section' or 'all', got {case.rule!r}")
 
@@ -124,6 +155,145 @@ def penny_mesh(case: PennyCase) -> tuple[Array, npt.NDArray[np.int64]]:
     xy = graded_axis(L, c - w, c + w, h, case.grading)
     z = graded_axis(L, c - (n_in + 0.5) * hz, c + (n_in + 0.5) * hz, hz, case.grading)
     return structured_simplices([xy, xy, z])
+
+
+def conforming_penny_mesh(case: PennyCase) -> tuple[Array, npt.NDArray[np.int64]]:
+    """A gmsh tetrahedral mesh of the cube with the crack disc as an internal surface
+    (on the calling rank; not yet split, see :func:`split_penny_nodes`).
+
+    The cell size is ``h_front`` (default ``h``) within ``radius + 2 h`` of the front
+    circle and on the disc, growing by ``grading - 1`` per unit distance up to
+    ``h_far`` (default ``L / 8``).
+
+    Returns:
+        ``x (num_nodes, 3)`` and positively oriented ``cells (num_cells, 4)``.
+    """
+    gmsh = optional(
+        "gmsh",
+        needed_for="conforming penny crack meshes",
+        install="pip install gmsh (Debian: python3-gmsh)",
+    )
+    L, a = case.side, case.a
+    c = 0.5 * L
+    hf = case.h_front or case.h
+    hfar = case.h_far or L / 8
+    R = case.radius or 0.5 * a
+    started = gmsh.isInitialized() if hasattr(gmsh, "isInitialized") else False
+    if not started:
+        gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("vnode_penny")
+        occ = gmsh.model.occ
+        box = occ.addBox(0, 0, 0, L, L, L)
+        disk = occ.addDisk(c, c, c, a, a)
+        occ.fragment([(3, box)], [(2, disk)])
+        occ.synchronize()
+        circles = [t for d, t in gmsh.model.getEntities(1) if _is_front(gmsh, t, c, a)]
+        fld = gmsh.model.mesh.field
+        dist = fld.add("Distance")
+        fld.setNumbers(dist, "CurvesList", circles)
+        fld.setNumber(dist, "NumPointsPerCurve", max(64, int(8 * np.pi * a / hf)))
+        ramp = fld.add("Threshold")
+        fld.setNumber(ramp, "InField", dist)
+        fld.setNumber(ramp, "SizeMin", hf)
+        fld.setNumber(ramp, "SizeMax", hfar)
+        d0 = R + 2 * hf
+        fld.setNumber(ramp, "DistMin", d0)
+        fld.setNumber(ramp, "DistMax", d0 + (hfar - hf) / max(case.grading - 1.0, 1e-3))
+        fld.setAsBackgroundMesh(ramp)
+        for opt in ("MeshSizeFromPoints", "MeshSizeFromCurvature", "MeshSizeExtendFromBoundary"):
+            gmsh.option.setNumber(f"Mesh.{opt}", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", hf)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMax", hfar)
+        gmsh.option.setNumber("Mesh.RandomSeed", case.seed)
+        gmsh.model.mesh.generate(3)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        x = coords.reshape(-1, 3)
+        _, enodes = gmsh.model.mesh.getElementsByType(4)
+        order = np.argsort(tags)
+        cells = order[np.searchsorted(tags[order], enodes)].reshape(-1, 4)
+        used = np.unique(cells)
+        remap = np.full(len(x), -1)
+        remap[used] = np.arange(len(used))
+        gmsh.model.remove()
+    finally:
+        if not started:
+            gmsh.finalize()
+    x = np.ascontiguousarray(x[used])
+    cells = remap[cells].astype(np.int64)
+    d = x[cells[:, 1:]] - x[cells[:, :1]]
+    neg = np.linalg.det(d) < 0
+    cells[neg, 1], cells[neg, 2] = cells[neg, 2].copy(), cells[neg, 1].copy()
+    return x, cells
+
+
+def _is_front(gmsh, tag: int, c: float, a: float) -> bool:
+    """Whether the gmsh curve ``tag`` is the crack front circle (its bounding box)."""
+    b = np.array(gmsh.model.getBoundingBox(1, tag))
+    want = np.array([c - a, c - a, c, c + a, c + a, c])
+    return bool(np.abs(b - want).max() < 1e-3 * a)
+
+
+def split_penny_nodes(
+    x: Array, cells: npt.NDArray[np.int64], centre: Array, a: float
+) -> tuple[Array, npt.NDArray[np.int64], int]:
+    """Open a disc crack that is a surface of mesh faces: duplicate its nodes strictly
+    inside the circle (the front nodes stay shared); cells below the plane (centroid)
+    take the copies.
+
+    Args:
+        x: ``(num_nodes, 3)``; cells: ``(num_cells, 4)``, the disc ``z = centre[2]``,
+            ``|(x, y) - centre| <= a`` a union of their faces.
+        centre: ``(3,)``; a: the radius.
+
+    Returns:
+        ``x (num_nodes + m, 3)``, ``cells (num_cells, 4)`` and ``m`` (nodes split).
+
+    Raises:
+        ValueError: if no face of the mesh lies on the disc, or a cell crosses it.
+    """
+    hmin = np.linalg.norm(x[cells[:, 1]] - x[cells[:, 0]], axis=1).min()
+    tol = 1e-6 * hmin
+    z = x[:, 2] - centre[2]
+    rho = np.linalg.norm(x[:, :2] - centre[:2], axis=1)
+    inside = (np.abs(z) <= tol) & (rho < a - tol)
+    zc = z[cells]
+    rc = np.linalg.norm(x[cells].mean(axis=1)[:, :2] - centre[:2], axis=1)
+    cross = (zc.max(axis=1) > tol) & (zc.min(axis=1) < -tol) & (rc < a)
+    if not inside.any() or cross.any():
+        raise ValueError(
+            f"the penny crack is not a surface of mesh faces ({int(inside.sum())} nodes on "
+            f"the disc, {int(cross.sum())} cells crossing it)"
+        )
+    ids = np.flatnonzero(inside)
+    new_id = np.full(len(x), -1, dtype=np.int64)
+    new_id[ids] = len(x) + np.arange(len(ids))
+    below = x[cells].mean(axis=1)[:, 2] < centre[2]
+    cells = cells.copy()
+    touch = below[:, None] & (new_id[cells] >= 0)
+    cells[touch] = new_id[cells[touch]]
+    return np.concatenate([x, x[ids]]), cells, int(len(ids))
+
+
+def penny_reference(case: PennyCase, angles_deg: npt.ArrayLike) -> dict:
+    """The infinite-solid K along the front of a penny crack under the remote uniaxial
+    tension ``sigma`` at ``tilt`` from its normal: ``K_I = 2 sigma_n sqrt(a / pi)``
+    (Sneddon 1946), ``K_II, K_III`` of the shear ``tau`` (Kassir and Sih 1966; see
+    :func:`~vnode_dolfinx.study.sif.penny_shear_K`), ``sigma_n = sigma cos^2 tilt``,
+    ``tau = sigma sin tilt cos tilt``.
+
+    Args:
+        case: the case; angles_deg: ``(n,)`` front angles from ``+x`` [deg].
+
+    Returns:
+        ``{"K_I": (n,), "K_II": (n,), "K_III": (n,)}``.
+    """
+    b = np.deg2rad(case.tilt)
+    phi = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    KI = np.full(len(phi), penny_K(case.sigma * np.cos(b) ** 2, case.a))
+    KII, KIII = penny_shear_K(case.sigma * np.sin(b) * np.cos(b), case.a, case.nu, phi)
+    return {"K_I": KI, "K_II": KII, "K_III": KIII}
 
 
 def cut_penny(body, centre: Array, a: float, rule: str = "any") -> int:
@@ -234,8 +404,10 @@ class PennyResult:
     Attributes:
         case: the case.
         stations: per front station: ``K_I`` (from the G-theta J, ``sqrt(E' J)``),
-            ``J``, and the frozen-frame interaction integral ``K_I_interaction``,
-            ``K_II_interaction``.
+            ``J``, the mixed-mode ``K_I_mixed, K_II, K_III`` of
+            :func:`~vnode_dolfinx.study.sif.circular_front_sif`, the references
+            ``reference_K_I, reference_K_II, reference_K_III`` and the frozen-frame
+            interaction integral ``K_I_interaction``, ``K_II_interaction``.
         num_dofs, num_cells, cut_cells: sizes (global).
         wall_time: whole computation [s] (max over ranks); timings: its stages.
     """
@@ -249,19 +421,46 @@ class PennyResult:
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
+    def errors(self) -> dict:
+        """Errors of the mixed-mode K at the stations, relative to the reference's
+        largest value of each mode (``K_II``, ``K_III`` vanish at some stations):
+        ``{"K_I": (n,), "K_II": (n,), "K_III": (n,)}`` (modes with a zero reference
+        are left out), and ``"K_I_J"``, the G-theta ``sqrt(E' J)`` against ``K_I``
+        where the crack is in pure mode I."""
+        out = {}
+        for m, key in (("K_I", "K_I_mixed"), ("K_II", "K_II"), ("K_III", "K_III")):
+            ref = np.array([s[f"reference_{m}"] for s in self.stations])
+            got = np.array([s[key] for s in self.stations])
+            scale = np.abs(ref).max()
+            if scale > 0:
+                out[m] = (got - ref) / scale
+        if self.case.tilt == 0.0:
+            ref = np.array([s["reference_K_I"] for s in self.stations])
+            out["K_I_J"] = np.array([s["K_I"] for s in self.stations]) / ref - 1
+        return out
+
     def as_dict(self) -> dict:
         ref = penny_K(self.case.sigma, self.case.a)
         KI = np.array([s["K_I"] for s in self.stations])
         KX = np.array([s["K_I_interaction"] for s in self.stations])
+        err = self.errors()
+        method = (
+            "embedded (virtual node algorithm), structured graded Kuhn tets"
+            if self.case.method == "embedded"
+            else "conforming (gmsh, disc as an internal surface, nodes split)"
+        )
         return {
             "case": self.case.as_dict(),
             "dim": 3,
-            "method": "embedded (virtual node algorithm), structured graded Kuhn tets",
+            "method": method,
             "extraction": "K_I = sqrt(E' J), J by the domain G-theta integral with the "
-            "exact radial crack extension, windowed per station; "
+            "exact radial crack extension, windowed per station; K_I_mixed, K_II, K_III: "
+            "interaction integral with front-following auxiliary fields and the "
+            "curvature terms (circular_front_sif); "
             "K_I_interaction: frozen-frame interaction integral",
             "reference_K_I": ref,
-            "reference": "penny crack in an infinite solid, 2 sigma sqrt(a/pi)",
+            "reference": "penny crack in an infinite solid, 2 sigma sqrt(a/pi) (Sneddon); "
+            "inclined: sigma_n = sigma cos^2, shear K_II, K_III of Kassir and Sih (1966)",
             "K_I_mean": float(KI.mean()),
             "K_I_min": float(KI.min()),
             "K_I_max": float(KI.max()),
@@ -270,6 +469,8 @@ class PennyResult:
             "error_K_I_max": float(KI.max() / ref - 1),
             "K_I_interaction_mean": float(KX.mean()),
             "error_K_I_interaction_mean": float(KX.mean() / ref - 1),
+            "errors": {k: [float(v) for v in e] for k, e in err.items()},
+            "max_abs_error": {k: float(np.abs(e).max()) for k, e in err.items()},
             "stations": self.stations,
             "num_dofs": self.num_dofs,
             "num_cells": self.num_cells,
@@ -278,6 +479,26 @@ class PennyResult:
             "timings": self.timings,
             **self.info,
         }
+
+
+def remote_tractions(case: PennyCase) -> list[Traction]:
+    """Tractions of the remote stress on the cube faces: ``+-sigma`` on ``z = 0, L``
+    (``tilt = 0``), or ``sigma (m . nu) m`` on all six faces (``nu`` the outward
+    normal, ``m = (sin tilt, 0, cos tilt)``)."""
+    L = case.side
+    if case.tilt == 0.0:
+        return [
+            Traction(lambda p: np.isclose(p[2], L), [0.0, 0.0, case.sigma]),
+            Traction(lambda p: np.isclose(p[2], 0.0), [0.0, 0.0, -case.sigma]),
+        ]
+    b = np.deg2rad(case.tilt)
+    m = np.array([np.sin(b), 0.0, np.cos(b)])
+    out = []
+    for axis in range(3):
+        for side, sign in ((L, 1.0), (0.0, -1.0)):
+            t = case.sigma * sign * m[axis] * m
+            out.append(Traction(lambda p, axis=axis, side=side: np.isclose(p[axis], side), list(t)))
+    return out
 
 
 def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
@@ -293,23 +514,42 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     L, a = case.side, case.a
     centre = np.full(3, 0.5 * L)
     x = cells = None
-    if comm.rank == 0:
-        x, cells = penny_mesh(case)
-    body = CutBody.from_arrays(comm, x, cells)
-    ncut = cut_penny(body, centre, a, case.rule)
-    a_eff, closed = effective_radius(body, centre[2])
+    info = {"ranks": comm.size}
+    if case.method == "embedded":
+        if comm.rank == 0:
+            x, cells = penny_mesh(case)
+        tm = time.perf_counter()
+        body = CutBody.from_arrays(comm, x, cells)
+        ncut = cut_penny(body, centre, a, case.rule)
+        a_eff, closed = effective_radius(body, centre[2])
+        info.update(effective_radius=a_eff, closed_cut_cells=closed)
+    else:
+        split = 0
+        with collective_errors(comm, (ValueError,)):
+            if comm.rank == 0:
+                x, cells = conforming_penny_mesh(case)
+                x, cells, split = split_penny_nodes(x, cells, centre, a)
+        tm = time.perf_counter()
+        body = CutBody.from_arrays(comm, x, cells)
+        ncut = 0
+        info.update(split_nodes=int(comm.bcast(split, root=0)))
     t1 = time.perf_counter()
-    tr = [
-        Traction(lambda p: np.isclose(p[2], L), [0.0, 0.0, case.sigma]),
-        Traction(lambda p: np.isclose(p[2], 0.0), [0.0, 0.0, -case.sigma]),
-    ]
     res = solve_quasistatic(
-        body, case.E, case.nu, grips=[], tractions=tr, pc="gamg", rtol=case.rtol
+        body,
+        case.E,
+        case.nu,
+        grips=[],
+        tractions=remote_tractions(case),
+        pc="gamg",
+        rtol=case.rtol,
     )
     t2 = time.perf_counter()
     R = case.radius or 0.5 * a
     ez = np.array([0.0, 0.0, 1.0])
     jt = circular_front_J(
+        body, res.u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
+    )
+    mixed = circular_front_sif(
         body, res.u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
     )
     stations = [(t.tip, t.direction, ez) for t in jt]
@@ -329,22 +569,37 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
         inner=case.inner,
     )
     t3 = time.perf_counter()
+    angles = [float(np.rad2deg(np.arctan2(j.tip[1] - centre[1], j.tip[0] - centre[0]))) for j in jt]
+    refs = penny_reference(case, angles)
     out = []
-    for j, k in zip(jt, kt):
+    for i, (j, k, mx) in enumerate(zip(jt, kt, mixed)):
         rec = {
             "tip": [float(v) for v in j.tip],
-            "angle_deg": j.extra["angle_deg"],
+            "angle_deg": angles[i],
             "K_I": j.K_I,
             "J": j.J,
+            "K_I_mixed": mx.K_I,
+            "K_II": mx.K_II,
+            "K_III": mx.extra["K_III"],
+            "G_from_K": mx.G_from_K,
+            "reference_K_I": float(refs["K_I"][i]),
+            "reference_K_II": float(refs["K_II"][i]),
+            "reference_K_III": float(refs["K_III"][i]),
             "K_I_interaction": k.K_I,
             "K_II_interaction": k.K_II,
             "domain_radius": R,
             "domain_cells": j.cells,
         }
         out.append(rec)
-    timings = {"mesh_and_crack": t1 - t0, "solve": t2 - t1, "sif": t3 - t2}
+    timings = {
+        "mesh_generation": tm - t0,
+        "mesh_and_crack": t1 - t0,
+        "solve": t2 - t1,
+        "sif": t3 - t2,
+    }
     timings = {k: comm.allreduce(v, op=MPI.MAX) for k, v in timings.items()}
     ncells = int(comm.allreduce(body.mesh.topology.index_map(3).size_local, op=MPI.SUM))
+    info["iterations"] = res.iterations
     return PennyResult(
         case=case,
         stations=out,
@@ -353,10 +608,5 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
         cut_cells=ncut,
         wall_time=comm.allreduce(t3 - t0, op=MPI.MAX),
         timings=timings,
-        info={
-            "ranks": comm.size,
-            "iterations": res.iterations,
-            "effective_radius": a_eff,
-            "closed_cut_cells": closed,
-        },
+        info=info,
     )

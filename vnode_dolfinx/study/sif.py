@@ -48,7 +48,7 @@ import numpy.typing as npt
 import dolfinx
 
 from vnode_dolfinx import _compat
-from vnode_dolfinx.core.quadrature import material_simplices, simplex_quadrature
+from vnode_dolfinx.core.quadrature import material_simplices, simplex_quadrature, simplex_rule
 from vnode_dolfinx.physics.materials import lame_parameters
 
 __all__ = [
@@ -58,6 +58,7 @@ __all__ = [
     "branch_angle",
     "center_crack_F",
     "circular_front_J",
+    "circular_front_sif",
     "effective_modulus",
     "kolosov",
     "cell_fields",
@@ -66,6 +67,7 @@ __all__ = [
     "material_quadrature",
     "body_material_simplices",
     "penny_K",
+    "penny_shear_K",
     "q_function",
     "sent_F",
     "tip_frame",
@@ -738,6 +740,361 @@ def circular_front_J(
                 radius=float(radius),
                 cells=ncell,
                 extra={"angle_deg": float(np.rad2deg(pk))},
+            )
+        )
+    return results
+
+
+_DBG = (1, 1, 1)
+
+
+def penny_shear_K(tau: float, a: float, nu: float, phi: Array) -> tuple[Array, Array]:
+    """K_II and K_III along a penny crack of radius ``a`` in an infinite solid under a
+    remote shear ``tau`` (the traction on the crack plane, along the in-plane axis
+    ``phi = 0``); Kassir and Sih (1966), Tada, Paris and Irwin, *The Stress Analysis of
+    Cracks Handbook* (3rd ed.), penny-shaped crack under shear.
+
+    .. math::
+
+        K_{II} = \\frac{4}{2 - \\nu} \\tau \\sqrt{a / \\pi} \\cos\\varphi, \\qquad
+        K_{III} = \\frac{4 (1 - \\nu)}{2 - \\nu} \\tau \\sqrt{a / \\pi} \\sin\\varphi,
+
+    with the front frame of :func:`circular_front_sif` (``e1`` outward radial, ``e2`` the
+    crack normal, ``e3 = e1 x e2``): the face on the ``+e2`` side slides along ``+e1``
+    (mode II) and ``+e3`` (mode III) for positive values.
+
+    Args:
+        tau: remote shear [Pa]; a: crack radius; nu: Poisson's ratio.
+        phi: ``(n,)`` angles of the front points from the shear direction.
+
+    Returns:
+        ``K_II (n,)`` and ``K_III (n,)``.
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    k0 = 4.0 / (2.0 - nu) * tau * np.sqrt(a / np.pi)
+    return k0 * np.cos(phi), (1.0 - nu) * k0 * np.sin(phi)
+
+
+def _front_aux_displacement(
+    x: Array, c: Array, nz: Array, a: float, theta0: Array, mode: int, mu: float, kap: float
+) -> Array:
+    """Auxiliary displacement of unit ``K`` (mode 1, 2 or 3) about a circular front, in
+    the local frame of each point: the plane-strain (modes I, II) or antiplane (III)
+    Williams field in the meridional half-plane ``(rho - a, z)``, on components
+    ``e1 = rho_hat``, ``e2 = nz``, ``e3 = e1 x e2``.
+
+    Args:
+        x: ``(..., P, 3)`` points; theta0: ``(P,)`` the branch of the polar angle to
+            follow (the angle of the unperturbed point).
+
+    Returns:
+        ``(..., P, 3)`` Cartesian displacement.
+    """
+    d = x - c
+    z = d @ nz
+    p = d - z[..., None] * nz
+    rho = np.linalg.norm(p, axis=-1)
+    e1 = p / rho[..., None]
+    e3 = np.cross(e1, nz)
+    x1 = rho - a
+    r = np.hypot(x1, z)
+    th = np.arctan2(z, x1)
+    th = theta0 + np.angle(np.exp(1j * (th - theta0)))
+    h = 0.5 * th
+    s, co = np.sin(h), np.cos(h)
+    sr = np.sqrt(r / (2 * np.pi))
+    if mode == 3:
+        u3 = 2.0 / mu * sr * s
+        return u3[..., None] * e3
+    amp = sr / (2 * mu)
+    if mode == 1:
+        f1, f2 = co * (kap - 1 + 2 * s**2), s * (kap + 1 - 2 * co**2)
+    else:
+        f1, f2 = s * (kap + 1 + 2 * co**2), -co * (kap - 1 - 2 * s**2)
+    return (amp * f1)[..., None] * e1 + (amp * f2)[..., None] * nz
+
+
+def _aux_derivatives(
+    x: Array,
+    c: Array,
+    nz: Array,
+    a: float,
+    theta0: Array,
+    mode: int,
+    mu: float,
+    lam: float,
+    kap: float,
+    step: Array,
+) -> tuple[Array, Array, Array]:
+    """Gradient, stress and divergence of the stress of the auxiliary field at points
+    ``x (P, 3)`` by central differences (steps ``step (P,)``).
+
+    Returns:
+        ``grad (P, 3, 3)`` (``[i, j] = dU_i/dx_j``), ``sigma (P, 3, 3)`` (Hooke's law of
+        ``sym grad``) and ``div sigma (P, 3)``.
+    """
+    eye = np.eye(3)
+    hs = step[:, None]
+
+    def U(y):
+        return _front_aux_displacement(y, c, nz, a, theta0, mode, mu, kap)
+
+    # values on the 3 x 3 x 3 stencil (offsets -1, 0, 1 per axis); 19 points needed
+    vals = {}
+    offsets = [(0, 0, 0)]
+    for i in range(3):
+        for s in (-1, 1):
+            o = [0, 0, 0]
+            o[i] = s
+            offsets.append(tuple(o))
+    for i in range(3):
+        for j in range(i + 1, 3):
+            for si in (-1, 1):
+                for sj in (-1, 1):
+                    o = [0, 0, 0]
+                    o[i], o[j] = si, sj
+                    offsets.append(tuple(o))
+    ys = np.stack([x + hs * np.asarray(o, dtype=np.float64) for o in offsets])
+    us = U(ys)
+    for o, uo in zip(offsets, us):
+        vals[o] = uo
+    grad = np.zeros(x.shape + (3,))
+    for j in range(3):
+        op, om = tuple(eye[j].astype(int)), tuple(-eye[j].astype(int))
+        grad[:, :, j] = (vals[op] - vals[om]) / (2 * hs)
+    # second derivatives d2 U_i / dx_j dx_k
+    d2 = np.zeros(x.shape + (3, 3))
+    for j in range(3):
+        op, om = tuple(eye[j].astype(int)), tuple(-eye[j].astype(int))
+        d2[:, :, j, j] = (vals[op] - 2 * vals[(0, 0, 0)] + vals[om]) / hs**2
+        for k in range(j + 1, 3):
+
+            def v(sj, sk, j=j, k=k):
+                o = [0, 0, 0]
+                o[j], o[k] = sj, sk
+                return vals[tuple(o)]
+
+            m = (v(1, 1) - v(1, -1) - v(-1, 1) + v(-1, -1)) / (4 * hs**2)
+            d2[:, :, j, k] = m
+            d2[:, :, k, j] = m
+    _, sig = _hooke(grad, mu, lam)
+    lap = np.einsum("pijj->pi", d2)
+    graddiv = np.einsum("pjji->pi", d2)
+    div = mu * lap + (lam + mu) * graddiv
+    return grad, sig, div
+
+
+def circular_front_sif(
+    body,
+    u: dolfinx.fem.Function,
+    centre: npt.ArrayLike,
+    normal: npt.ArrayLike,
+    a: float,
+    stations: int,
+    E: float,
+    nu: float,
+    *,
+    radius: float,
+    inner: float = 0.3,
+    n_quad: int = 2,
+    plane_tol: float = 1e-9,
+) -> list[TipResult]:
+    """K_I, K_II and K_III along a plane circular crack front by the domain interaction
+    integral with the curvature terms, with the exact virtual extension of a circle
+    (collective).
+
+    The extension is that of :func:`circular_front_J`, ``theta = q rho_hat`` windowed per
+    station. The auxiliary field of unit ``K`` (mode I, II or III) is the plane-strain or
+    antiplane Williams displacement in each point's own meridional half-plane (so it
+    follows the front), ``U = u_1 e1 + u_2 e2 + u_3 e3`` with ``e1 = rho_hat``,
+    ``e2 = n``, ``e3 = e1 x e2``; its strain is ``sym grad U`` and its stress Hooke's
+    law of that, so it is compatible but, on a curved front, neither in equilibrium
+    nor traction-free on the crack faces (the hoop strain ``u_1 / rho``). Both defects
+    enter exactly:
+
+    .. math::
+
+        \\bar I_k \\int_{front} w_k ds = \\int_V M_{kj} \\theta_{k,j} dV
+            + \\int_V \\sigma^{aux}_{ij,j} u_{i,k} \\theta_k dV
+            - \\int_{faces} \\sigma^{aux}_{ij} n_j u_{i,k} \\theta_k dS,
+
+    ``M_kj = sigma_ij U_i,k + sigma^aux_ij u_i,k - sigma_il eps^aux_il delta_kj`` (``n``
+    the outward normal of the material), and
+    ``K_I = E' I_I / 2``, ``K_II = E' I_II / 2``, ``K_III = mu I_III`` (plane-strain
+    ``E'``). ``grad U`` and ``div sigma^aux`` are taken by central differences of the
+    closed-form ``U`` (steps ``1e-3`` of the distance to the front). The crack faces are
+    the faces of the material sub-simplices that lie in the crack plane inside the
+    circle (the cut planes of an embedded crack, the split facets of a conforming one).
+
+    Args:
+        body, u: the cut body and the P1 displacement on its mesh.
+        centre: ``(3,)`` centre of the circle; normal: ``(3,)`` crack plane normal.
+        a: radius of the front.
+        stations: number of stations (as in :func:`circular_front_J`).
+        E, nu: elastic constants.
+        radius: ``q_r`` vanishes at this distance from the front.
+        inner: ``q_r`` is 1 inside ``inner * radius``.
+        n_quad: points per direction of the rule on each material sub-simplex.
+        plane_tol: a face lies in the crack plane when its corners are within
+            ``plane_tol * a`` of it.
+
+    Returns:
+        One :class:`TipResult` per station, equal on every rank, with ``K_I``,
+        ``K_II``, ``G_from_K = (K_I^2 + K_II^2) / E' + K_III^2 / (2 mu)`` and
+        ``extra = {"K_III", "angle_deg"}`` (``J`` is ``G_from_K``).
+    """
+    comm = body.comm
+    msh = body.mesh
+    n_own = msh.topology.index_map(3).size_local
+    gdm = _compat.geometry_dofmap(msh)[:n_own]
+    xc = msh.geometry.x[gdm][:, :, :3]
+    cen = xc.mean(axis=1)
+    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
+    c = np.asarray(centre, dtype=np.float64)
+    nz = np.asarray(normal, dtype=np.float64)
+    nz = nz / np.linalg.norm(nz)
+    ea = np.cross(nz, [1.0, 0.0, 0.0])
+    if np.linalg.norm(ea) < 1e-8:
+        ea = np.cross(nz, [0.0, 1.0, 0.0])
+    ea /= np.linalg.norm(ea)
+    eb = np.cross(nz, ea)
+    Ep = effective_modulus(E, nu, False)
+    mu, lam = (float(p) for p in lame_parameters(E, nu, False))
+    kap = kolosov(nu, False)
+
+    def polar(x):
+        d = x - c
+        z = d @ nz
+        p = d - z[..., None] * nz
+        rho = np.linalg.norm(p, axis=-1)
+        return z, p, rho
+
+    z, p, rho = polar(cen)
+    near = np.flatnonzero(np.hypot(rho - a, z) <= radius + hc).astype(np.int32)
+    simp, sown = body_material_simplices(body, near)
+    pts, wts, own, centroid = simplex_quadrature(simp, sown, len(near), n_quad)
+    F = cell_fields(u, near, E, nu, False)
+    # crack faces: faces of material sub-simplices in the plane, inside the circle
+    dz = (simp - c) @ nz  # (S, 4)
+    tri, town, tn = [], [], []
+    tol = plane_tol * a
+    for omit in range(4):
+        keep = [i for i in range(4) if i != omit]
+        on = (np.abs(dz[:, keep]) <= tol).all(axis=1) & (np.abs(dz[:, omit]) > tol)
+        if on.any():
+            t = simp[on][:, keep]
+            _, _, rt = polar(t)
+            ins = rt.min(axis=1) < a
+            tri.append(t[ins])
+            town.append(sown[on][ins])
+            tn.append(-np.sign(dz[on, omit][ins])[:, None] * nz)
+    if tri:
+        tri = np.concatenate(tri)
+        town = np.concatenate(town)
+        tn = np.concatenate(tn)
+    else:
+        tri, town, tn = np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros((0, 3))
+    bt, bw = simplex_rule(2, n_quad + 1)
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    nb = len(bw)
+    fpts = np.einsum("qk,skd->sqd", bt, tri).reshape(-1, 3)
+    fw = (area[:, None] * bw[None, :]).ravel()
+    fown = np.repeat(town, nb)
+    fn = np.repeat(tn, nb, axis=0)
+    _, _, rf = polar(fpts)
+    ins = rf < a  # the crack faces end at the front circle
+    fpts, fw, fown, fn = fpts[ins], fw[ins], fown[ins], fn[ins]
+    # geometry of volume points (index 0) and face points (index 1)
+    geo = []
+    for x_, o_ in ((pts, own), (fpts, fown)):
+        z_, p_, rho_ = polar(x_)
+        rh = p_ / rho_[:, None]
+        th_ = np.cross(nz, rh)
+        xi1 = rho_ - a
+        r_ = np.hypot(xi1, z_)
+        zr, _, rr = polar(centroid[o_]) if len(o_) else (z_, None, rho_)
+        t0 = np.arctan2(zr, rr - a)
+        tht = t0 + np.angle(np.exp(1j * (np.arctan2(z_, xi1) - t0)))
+        qr, dqr = q_function(r_, inner * radius, radius)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            grad_r = np.where(
+                r_[:, None] > 0, (xi1[:, None] * rh + z_[:, None] * nz) / r_[:, None], 0.0
+            )
+        psi = np.arctan2(p_ @ eb, p_ @ ea)
+        geo.append((x_, o_, rh, th_, rho_, r_, tht, qr, dqr, grad_r, psi))
+    half = 2 * np.pi / stations
+    # per-point terms, per mode: A_pj (contracts grad q_j), B_p (times q)
+    terms = []
+    (x0, o0, rh0, th0, rho0, r0, tht0, qr0, dqr0, gr0, psi0) = geo[0]
+    act = (qr0 > 0) & (wts > 0)
+    gu = F.grad[o0]  # (P, 3, 3)
+    su = F.sigma[o0]
+    gu_rh = np.einsum("pik,pk->pi", gu, rh0)
+    (x1, o1, rh1, th1, rho1, r1, tht1, qr1, dqr1, gr1, psi1) = geo[1]
+    gu1_rh = np.einsum("pik,pk->pi", F.grad[o1], rh1)
+    for mode in (1, 2, 3):
+        A = np.zeros((len(x0), 3))
+        B = np.zeros(len(x0))
+        if act.any():
+            xa = x0[act]
+            ga, sa, da = _aux_derivatives(
+                xa, c, nz, a, tht0[act], mode, mu, lam, kap, 1e-3 * r0[act]
+            )
+            ea_ = 0.5 * (ga + np.swapaxes(ga, 1, 2))
+            s_, g_ = su[act], gu[act]
+            Gm = np.einsum("pij,pik->pjk", s_, ga) + np.einsum("pij,pik->pjk", sa, g_)
+            Wm = np.einsum("pij,pij->p", s_, ea_)
+            r_h, t_h, rr = rh0[act], th0[act], rho0[act]
+            # G_jk theta_k,j - Wm div theta, theta_k,j = rh_k dq_j + q/rho t_k t_j
+            A[act] = np.einsum("pjk,pk->pj", Gm, r_h) - Wm[:, None] * r_h
+            B[act] = (
+                np.einsum("pjk,pk,pj->p", Gm, t_h, t_h) / rr
+                - Wm / rr
+                + _DBG[1] * np.einsum("pi,pi->p", da, gu_rh[act])
+            )
+        # face term: - (sigma_aux n) . (grad u rho_hat) q
+        Bf = np.zeros(len(x1))
+        fa = qr1 > 0
+        if fa.any():
+            _, saf, _ = _aux_derivatives(
+                x1[fa], c, nz, a, tht1[fa], mode, mu, lam, kap, 1e-3 * r1[fa]
+            )
+            tr_ = np.einsum("pij,pj->pi", saf, fn[fa])
+            Bf[fa] = -_DBG[2] * np.einsum("pi,pi->p", tr_, gu1_rh[fa])
+        terms.append((A, B, Bf))
+    results = []
+    for k in range(stations):
+        pk = np.pi * (2 * k + 1) / stations
+        loc = np.zeros(3)
+        for which, (_, _, _, th_, rho_, _, _, qr, dqr, grad_r, psi) in enumerate(geo):
+            dpsi = np.angle(np.exp(1j * (psi - pk)))
+            inw = np.abs(dpsi) < half
+            w = np.where(inw, np.cos(0.5 * np.pi * dpsi / half) ** 2, 0.0)
+            dw = np.where(inw, -0.5 * np.pi / half * np.sin(np.pi * dpsi / half), 0.0)
+            q = qr * w
+            for m in range(3):
+                A, B, Bf = terms[m]
+                if which == 0:
+                    grad_q = (dqr * w)[:, None] * grad_r + (qr * dw / rho_)[:, None] * th_
+                    val = np.einsum("pj,pj->p", A, grad_q) + B * q
+                    loc[m] += float((val * wts).sum())
+                else:
+                    loc[m] += float((Bf * q * fw).sum())
+        tot = comm.allreduce(loc, op=MPI.SUM) / (a * half)
+        KI, KII, KIII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1], mu * tot[2]
+        G = (KI**2 + KII**2) / Ep + KIII**2 / (2 * mu)
+        e1 = np.cos(pk) * ea + np.sin(pk) * eb
+        results.append(
+            TipResult(
+                tip=c + a * e1,
+                direction=e1,
+                K_I=float(KI),
+                K_II=float(KII),
+                J=float(G),
+                G_from_K=float(G),
+                radius=float(radius),
+                cells=int(comm.allreduce(len(near), op=MPI.SUM)),
+                extra={"K_III": float(KIII), "angle_deg": float(np.rad2deg(pk))},
             )
         )
     return results
