@@ -37,6 +37,7 @@ __all__ = [
     "equal_time_ratios",
     "error_at",
     "make_case",
+    "read_rows",
     "reach_times",
     "run_ladder",
     "write_report",
@@ -282,8 +283,16 @@ def _fmt_t(t) -> str:
     return "not reached" if t is None else f"{t:.2f} s"
 
 
-def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
-    """The markdown table of a ladder and its reach times."""
+def markdown(
+    rows: Sequence[dict],
+    title: str,
+    tols=(0.02, 0.01),
+    min_error: float = 0.005,
+    reference: str = "",
+) -> str:
+    """The markdown table of a ladder and its reach times (``min_error``: the
+    equal-time comparison ignores conforming points below it; ``reference``: a note on
+    where ``K_ref`` comes from)."""
     buf = io.StringIO()
     buf.write(f"### {title}\n\n")
     buf.write(
@@ -299,7 +308,7 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
             f"{r['K_I']:.5f} | {100 * r['signed_error']:+.2f} % |\n"
         )
     buf.write(
-        f"\nReference K_I = {rows[0]['K_ref']:.5f}. Run time at which each curve "
+        f"\nReference K_I = {rows[0]['K_ref']:.5f}{reference}. Run time at which each curve "
         "first reaches the error (first ladder point; log-log interpolation in "
         "brackets):\n\n"
     )
@@ -334,12 +343,13 @@ def markdown(rows: Sequence[dict], title: str, tols=(0.02, 0.01)) -> str:
                 for r, q in pp
             )
             buf.write(f"- {ce} / {cc}: {txt}\n")
-    ratios = equal_time_ratios(rows)
+    ratios = equal_time_ratios(rows, min_error)
     if ratios:
         buf.write(
             "\nAt equal run time: embedded error / conforming error, the embedded curve "
             "interpolated (log-log) at the run time of each conforming point with an "
-            "error of at least 0.5 % (< 1: the embedded crack is more accurate):\n\n"
+            f"error of at least {100 * min_error:g} % (< 1: the embedded crack is more "
+            "accurate):\n\n"
         )
         for (ce, cc), pts in ratios.items():
             txt = ", ".join(f"{v:.2f} at {t:.2f} s" for t, v in pts)
@@ -363,9 +373,16 @@ def _style(r: dict) -> tuple[str, str, str]:
     return color, marker, "-" if r["mesh"] == "structured" else "--"
 
 
-def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
+def plot(
+    panels: Sequence[tuple[str, Sequence[dict]]],
+    path: Path,
+    band: float = 0.005,
+    band_label: str = "below the handbook's accuracy (0.5 %)",
+    tols=(0.02, 0.01),
+) -> None:
     """Log-log plot of error against wall time: one row of panels per case, one
-    panel per mesh grading, one curve per method, mesh kind and enrichment."""
+    panel per mesh grading, one curve per method, mesh kind and enrichment; the band
+    below ``band`` (the reference's accuracy) greyed."""
     FigureCanvasAgg = optional("matplotlib.backends.backend_agg", needed_for="plot").FigureCanvasAgg
     Figure = optional("matplotlib.figure", needed_for="plot").Figure
     grid = []
@@ -394,19 +411,19 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
                 )
             # below about 0.5 % the handbook formulas themselves are not more accurate
             ylim = ax.get_ylim()
-            if ylim[0] < 0.005:
-                ax.axhspan(ylim[0], 0.005, color="0.92", zorder=0)
+            if ylim[0] < band:
+                ax.axhspan(ylim[0], band, color="0.92", zorder=0)
                 ax.set_ylim(ylim)
                 ax.annotate(
-                    "below the handbook's accuracy (0.5 %)",
-                    (0.99, 0.0045),
+                    band_label,
+                    (0.99, 0.9 * band),
                     xycoords=("axes fraction", "data"),
                     fontsize=7,
                     color="0.4",
                     ha="right",
                     va="top",
                 )
-            for tol in (0.02, 0.01):
+            for tol in tols:
                 ax.axhline(tol, color="0.6", lw=0.8, ls=":")
                 ax.annotate(
                     f"{100 * tol:g} %",
@@ -427,8 +444,33 @@ def plot(panels: Sequence[tuple[str, Sequence[dict]]], path: Path) -> None:
     fig.savefig(str(path), dpi=110)
 
 
+def read_rows(path: str | Path) -> list[tuple[str, list[dict]]]:
+    """The rows of a CSV written by :func:`write_report`, grouped by case:
+    ``[(case, rows), ...]`` (numbers parsed)."""
+    groups: dict[str, list[dict]] = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            row = {}
+            for k, v in r.items():
+                if k in ("case", "curve", "method", "mesh", "tip_placement", "enrich"):
+                    row[k] = v
+                elif k in ("n", "dofs", "enrichment_dofs", "ranks"):
+                    row[k] = int(float(v))
+                else:
+                    row[k] = float(v)
+            groups.setdefault(row.pop("case"), []).append(row)
+    return list(groups.items())
+
+
 def write_report(
-    panels: Sequence[tuple[str, str, Sequence[dict]]], out: Path, name: str = "sif_convergence"
+    panels: Sequence[tuple[str, str, Sequence[dict]]],
+    out: Path,
+    name: str = "sif_convergence",
+    *,
+    tols=(0.02, 0.01),
+    min_error: float = 0.005,
+    band_label: str = "below the handbook's accuracy (0.5 %)",
+    reference: str = "",
 ) -> dict[str, Path]:
     """Write CSV, markdown and PNG of one or more ladders (call on one rank).
 
@@ -436,6 +478,10 @@ def write_report(
         panels: ``(case name, title, rows)`` per case.
         out: output directory.
         name: file stem.
+        tols: the errors whose reach times are tabulated.
+        min_error: the reference's accuracy (equal-time comparisons and the plot's
+            grey band stop there); band_label: its label.
+        reference: a note on the reference (markdown).
 
     Returns:
         The paths written.
@@ -450,7 +496,15 @@ def write_report(
         for case, _, rows in panels:
             for r in rows:
                 w.writerow({"case": case, **r})
-    text = "".join(markdown(rows, title) + "\n" for _, title, rows in panels)
+    text = "".join(
+        markdown(rows, title, tols, min_error, reference) + "\n" for _, title, rows in panels
+    )
     paths["md"].write_text(text)
-    plot([(title, rows) for _, title, rows in panels], paths["png"])
+    plot(
+        [(title, rows) for _, title, rows in panels],
+        paths["png"],
+        band=min_error,
+        band_label=band_label,
+        tols=tols,
+    )
     return paths

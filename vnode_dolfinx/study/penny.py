@@ -405,7 +405,8 @@ class PennyResult:
         case: the case.
         stations: per front station: ``K_I`` (from the G-theta J, ``sqrt(E' J)``),
             ``J``, the mixed-mode ``K_I_mixed, K_II, K_III`` of
-            :func:`~vnode_dolfinx.study.sif.circular_front_sif`, the references
+            :func:`~vnode_dolfinx.study.sif.circular_front_sif` scaled by one factor
+            per station to the G-theta ``J`` (``..._raw``: unscaled), the references
             ``reference_K_I, reference_K_II, reference_K_III`` and the frozen-frame
             interaction integral ``K_I_interaction``, ``K_II_interaction``.
         num_dofs, num_cells, cut_cells: sizes (global).
@@ -430,10 +431,11 @@ class PennyResult:
         out = {}
         for m, key in (("K_I", "K_I_mixed"), ("K_II", "K_II"), ("K_III", "K_III")):
             ref = np.array([s[f"reference_{m}"] for s in self.stations])
-            got = np.array([s[key] for s in self.stations])
             scale = np.abs(ref).max()
             if scale > 0:
-                out[m] = (got - ref) / scale
+                for suffix in ("", "_raw"):
+                    got = np.array([s[key + suffix] for s in self.stations])
+                    out[m + suffix] = (got - ref) / scale
         if self.case.tilt == 0.0:
             ref = np.array([s["reference_K_I"] for s in self.stations])
             out["K_I_J"] = np.array([s["K_I"] for s in self.stations]) / ref - 1
@@ -571,6 +573,8 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     t3 = time.perf_counter()
     angles = [float(np.rad2deg(np.arctan2(j.tip[1] - centre[1], j.tip[0] - centre[0]))) for j in jt]
     refs = penny_reference(case, angles)
+    # the interaction integral's modes, scaled to the G-theta energy release rate
+    scale = [float(np.sqrt(max(j.J, 0.0) / mx.G_from_K)) for j, mx in zip(jt, mixed)]
     out = []
     for i, (j, k, mx) in enumerate(zip(jt, kt, mixed)):
         rec = {
@@ -578,10 +582,13 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
             "angle_deg": angles[i],
             "K_I": j.K_I,
             "J": j.J,
-            "K_I_mixed": mx.K_I,
-            "K_II": mx.K_II,
-            "K_III": mx.extra["K_III"],
-            "G_from_K": mx.G_from_K,
+            "K_I_mixed": scale[i] * mx.K_I,
+            "K_II": scale[i] * mx.K_II,
+            "K_III": scale[i] * mx.extra["K_III"],
+            "K_I_mixed_raw": mx.K_I,
+            "K_II_raw": mx.K_II,
+            "K_III_raw": mx.extra["K_III"],
+            "G_from_K_raw": mx.G_from_K,
             "reference_K_I": float(refs["K_I"][i]),
             "reference_K_II": float(refs["K_II"][i]),
             "reference_K_III": float(refs["K_III"][i]),

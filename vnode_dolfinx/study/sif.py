@@ -745,9 +745,6 @@ def circular_front_J(
     return results
 
 
-_DBG = (1, 1, 1)
-
-
 def penny_shear_K(tau: float, a: float, nu: float, phi: Array) -> tuple[Array, Array]:
     """K_II and K_III along a penny crack of radius ``a`` in an infinite solid under a
     remote shear ``tau`` (the traction on the crack plane, along the in-plane axis
@@ -1050,7 +1047,7 @@ def circular_front_sif(
             B[act] = (
                 np.einsum("pjk,pk,pj->p", Gm, t_h, t_h) / rr
                 - Wm / rr
-                + _DBG[1] * np.einsum("pi,pi->p", da, gu_rh[act])
+                + np.einsum("pi,pi->p", da, gu_rh[act])
             )
         # face term: - (sigma_aux n) . (grad u rho_hat) q
         Bf = np.zeros(len(x1))
@@ -1060,7 +1057,7 @@ def circular_front_sif(
                 x1[fa], c, nz, a, tht1[fa], mode, mu, lam, kap, 1e-3 * r1[fa]
             )
             tr_ = np.einsum("pij,pj->pi", saf, fn[fa])
-            Bf[fa] = -_DBG[2] * np.einsum("pi,pi->p", tr_, gu1_rh[fa])
+            Bf[fa] = -np.einsum("pi,pi->p", tr_, gu1_rh[fa])
         terms.append((A, B, Bf))
     results = []
     for k in range(stations):
