@@ -112,3 +112,57 @@ def test_penny_errors_same_on_any_number_of_ranks(comm, assert_all, method):
     for key, e in ser.items():
         diff = float(np.abs(par[key] - e).max())
         assert_all(diff < 1e-10, f"{method} {key}: {diff:.3g}")
+
+
+# ------------------------------------------------------- sharper 2D references
+def test_richardson_recovers_a_power_law():
+    """K(n) = K_inf + C n^-p: exact for p in [0.5, 3]; first order otherwise."""
+    from vnode_dolfinx.study.references import richardson
+
+    ns = [20, 40, 80, 160]
+    for p in (0.7, 1.0, 2.0):
+        K = [1.5 - 0.8 * n**-p for n in ns]
+        K_inf, q = richardson(ns, K)
+        assert abs(K_inf - 1.5) < 1e-12 and abs(q - p) < 1e-9
+    K_inf, q = richardson(ns, [1.0, 1.2, 1.1, 1.15])  # not monotone: first order
+    assert q == 1.0 and abs(K_inf - 1.2) < 1e-12
+    with pytest.raises(ValueError, match="double"):
+        richardson([10, 30, 90], [1, 2, 3])
+
+
+def test_rescore_and_reference_cache(tmp_path):
+    """Rows rescored against a cached reference; a missing case is an error."""
+    from vnode_dolfinx.study.convergence import read_rows, write_report
+    from vnode_dolfinx.study.references import load_reference, rescore, write_references
+
+    rows = [
+        {
+            "curve": "conforming, structured",
+            "method": "conforming",
+            "mesh": "structured",
+            "tip_placement": "mesh",
+            "refine": 1.0,
+            "enrich": "none",
+            "n": n,
+            "dofs": 10 * n,
+            "wall_time": 0.01 * n,
+            "solve_time": 0.0,
+            "mesh_time": 0.0,
+            "body_time": 0.0,
+            "sif_time": 0.0,
+            "K_I": 2.0 - 1.0 / n,
+            "K_ref": 1.99,
+            "error": 0.0,
+            "signed_error": 0.0,
+        }
+        for n in (10, 20, 40)
+    ]
+    write_report([("sent", "t", rows)], tmp_path, "x")
+    [(case, back)] = read_rows(tmp_path / "x.csv")
+    assert case == "sent" and back[2]["n"] == 40
+    path = write_references([{"case": "sent", "K_ref": 2.0}], tmp_path / "ref.json")
+    ref = load_reference(path, "sent")
+    new = rescore(back, ref["K_ref"])
+    assert np.allclose([r["signed_error"] for r in new], [-0.05, -0.025, -0.0125])
+    with pytest.raises(ValueError, match="no case 'centre'"):
+        load_reference(path, "centre")

@@ -54,6 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="3D: penny-shaped crack of radius A in a cube of side --width",
     )
     g.add_argument(
+        "--tilt",
+        type=float,
+        default=0.0,
+        help="penny: angle of the remote tension from the crack normal [deg] (mixed mode)",
+    )
+    g.add_argument(
         "--angle", type=float, default=0.0, help="edge crack angle to the x axis [deg] (default 0)"
     )
     g.add_argument(
@@ -131,7 +137,16 @@ def case_from_args(args: argparse.Namespace):
             raise ValueError("--enrich is 2D only (not for the penny crack)")
 
         h = args.h if args.h is not None else args.penny / 6
-        return PennyCase(side=args.width, a=args.penny, E=args.E, nu=args.nu, sigma=args.sigma, h=h)
+        return PennyCase(
+            side=args.width,
+            a=args.penny,
+            E=args.E,
+            nu=args.nu,
+            sigma=args.sigma,
+            h=h,
+            tilt=args.tilt,
+            method=args.method,
+        )
     plates = module("vnode_dolfinx.study.plates")
     SifCase, edge_crack, interior_crack = plates.SifCase, plates.edge_crack, plates.interior_crack
     if args.crack is not None:
