@@ -5,6 +5,8 @@ wiring, signs and symmetry, not accuracy (the accuracy is measured by
 
 from __future__ import annotations
 
+import csv
+
 from mpi4py import MPI
 
 import numpy as np
@@ -132,7 +134,7 @@ def test_richardson_recovers_a_power_law():
 
 def test_rescore_and_reference_cache(tmp_path):
     """Rows rescored against a cached reference; a missing case is an error."""
-    from vnode_dolfinx.study.convergence import read_rows, write_report
+    from vnode_dolfinx.study.convergence import read_rows
     from vnode_dolfinx.study.references import load_reference, rescore, write_references
 
     rows = [
@@ -157,7 +159,11 @@ def test_rescore_and_reference_cache(tmp_path):
         }
         for n in (10, 20, 40)
     ]
-    write_report([("sent", "t", rows)], tmp_path, "x")
+    with open(tmp_path / "x.csv", "w", newline="") as f:  # as write_report writes it
+        w = csv.DictWriter(f, fieldnames=["case", *rows[0]])
+        w.writeheader()
+        for r in rows:
+            w.writerow({"case": "sent", **r})
     [(case, back)] = read_rows(tmp_path / "x.csv")
     assert case == "sent" and back[2]["n"] == 40
     path = write_references([{"case": "sent", "K_ref": 2.0}], tmp_path / "ref.json")

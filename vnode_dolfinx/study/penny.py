@@ -28,6 +28,8 @@ from mpi4py import MPI
 import numpy as np
 import numpy.typing as npt
 
+import dolfinx
+
 from vnode_dolfinx._lazy import optional
 from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.bridge.cutbody import CutBody
@@ -49,6 +51,7 @@ __all__ = [
     "conforming_penny_mesh",
     "cut_penny",
     "penny_reference",
+    "remote_stress",
     "remote_tractions",
     "split_penny_nodes",
     "effective_radius",
@@ -88,6 +91,11 @@ class PennyCase:
             by ``grading - 1`` per unit distance up to ``h_far``.
         h_far: conforming only: the largest cell size (default ``L / 8``).
         seed: gmsh random seed.
+        split: with ``tilt > 0``, solve the symmetric (normal) and the shear parts of
+            the remote stress apart (two right-hand sides on the same body): K_I from
+            the symmetric part's G-theta J, K_II and K_III from the shear part's
+            interaction integral scaled to its J. Otherwise one solve, all three
+            modes from the interaction integral scaled to the total J.
     """
 
     side: float = 1.0
@@ -107,6 +115,7 @@ class PennyCase:
     h_front: float | None = None
     h_far: float | None = None
     seed: int = 0
+    split: bool = True
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -483,22 +492,37 @@ class PennyResult:
         }
 
 
-def remote_tractions(case: PennyCase) -> list[Traction]:
-    """Tractions of the remote stress on the cube faces: ``+-sigma`` on ``z = 0, L``
-    (``tilt = 0``), or ``sigma (m . nu) m`` on all six faces (``nu`` the outward
-    normal, ``m = (sin tilt, 0, cos tilt)``)."""
+def remote_stress(case: PennyCase, part: str = "all") -> Array:
+    """The remote stress ``sigma m m^T`` (``m = (sin tilt, 0, cos tilt)``), ``(3, 3)``:
+    ``part = "all"``, ``"symmetric"`` (the normal and in-plane components: mode I
+    only) or ``"shear"`` (the ``xz`` components: modes II and III only)."""
+    b = np.deg2rad(case.tilt)
+    m = np.array([np.sin(b), 0.0, np.cos(b)])
+    S = case.sigma * np.outer(m, m)
+    if part == "symmetric":
+        S[0, 2] = S[2, 0] = 0.0
+    elif part == "shear":
+        S = S * np.array([[0.0, 0, 1], [0, 0, 0], [1, 0, 0]])
+    elif part != "all":
+        raise ValueError(f"part must be 'all', 'symmetric' or 'shear', got {part!r}")
+    return S
+
+
+def remote_tractions(case: PennyCase, part: str = "all") -> list[Traction]:
+    """Tractions of the remote stress (:func:`remote_stress`) on the cube faces:
+    ``+-sigma`` on ``z = 0, L`` (``tilt = 0``), or ``S nu`` on all six faces (``nu``
+    the outward normal)."""
     L = case.side
-    if case.tilt == 0.0:
+    if case.tilt == 0.0 and part == "all":
         return [
             Traction(lambda p: np.isclose(p[2], L), [0.0, 0.0, case.sigma]),
             Traction(lambda p: np.isclose(p[2], 0.0), [0.0, 0.0, -case.sigma]),
         ]
-    b = np.deg2rad(case.tilt)
-    m = np.array([np.sin(b), 0.0, np.cos(b)])
+    S = remote_stress(case, part)
     out = []
     for axis in range(3):
         for side, sign in ((L, 1.0), (0.0, -1.0)):
-            t = case.sigma * sign * m[axis] * m
+            t = sign * S[:, axis]
             out.append(Traction(lambda p, axis=axis, side=side: np.isclose(p[axis], side), list(t)))
     return out
 
@@ -536,31 +560,78 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
         ncut = 0
         info.update(split_nodes=int(comm.bcast(split, root=0)))
     t1 = time.perf_counter()
-    res = solve_quasistatic(
-        body,
-        case.E,
-        case.nu,
-        grips=[],
-        tractions=remote_tractions(case),
-        pc="gamg",
-        rtol=case.rtol,
-    )
+    split = case.split and case.tilt > 0.0
+    parts = ("symmetric", "shear") if split else ("all",)
+    sols = []
+    for part in parts:
+        sols.append(
+            solve_quasistatic(
+                body,
+                case.E,
+                case.nu,
+                grips=[],
+                tractions=remote_tractions(case, part),
+                pc="gamg",
+                rtol=case.rtol,
+            )
+        )
+    res = sols[0]
+    if split:
+        res = sols[0]
+        u_tot = dolfinx.fem.Function(res.u.function_space)
+        u_tot.x.array[:] = sols[0].u.x.array + sols[1].u.x.array
+    else:
+        u_tot = res.u
     t2 = time.perf_counter()
     R = case.radius or 0.5 * a
     ez = np.array([0.0, 0.0, 1.0])
-    jt = circular_front_J(
-        body, res.u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
-    )
-    mixed = circular_front_sif(
-        body, res.u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
-    )
+
+    def J_of(u):
+        return circular_front_J(
+            body, u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
+        )
+
+    def sif_of(u):
+        return circular_front_sif(
+            body, u, centre, ez, a, case.stations, case.E, case.nu, radius=R, inner=case.inner
+        )
+
+    jt = J_of(u_tot)
+    Ep = case.E / (1 - case.nu**2)
+    if split:
+        # by linearity: K_I from the symmetric part's own J, K_II and K_III from the
+        # shear part's interaction integral scaled to the shear part's J
+        jA, jB = J_of(sols[0].u), J_of(sols[1].u)
+        mA, mB = sif_of(sols[0].u), sif_of(sols[1].u)
+        scaled = []
+        for ja, jb, mb in zip(jA, jB, mB):
+            sb = float(np.sqrt(max(jb.J, 0.0) / mb.G_from_K))
+            scaled.append(
+                (
+                    float(np.sign(ja.J) * np.sqrt(abs(ja.J) * Ep)),
+                    sb * mb.K_II,
+                    sb * mb.extra["K_III"],
+                )
+            )
+        raw = [
+            (ma.K_I + mb.K_I, ma.K_II + mb.K_II, ma.extra["K_III"] + mb.extra["K_III"])
+            for ma, mb in zip(mA, mB)
+        ]
+    else:
+        mixed = sif_of(u_tot)
+        raw = [(mx.K_I, mx.K_II, mx.extra["K_III"]) for mx in mixed]
+        scaled = []
+        for j, r in zip(jt, raw):
+            G = (r[0] ** 2 + r[1] ** 2) / Ep + r[2] ** 2 * (1 + case.nu) / case.E
+            f = float(np.sqrt(max(j.J, 0.0) / G))
+            scaled.append((f * r[0], f * r[1], f * r[2]))
     stations = [(t.tip, t.direction, ez) for t in jt]
     m = 2048
     ph = 2 * np.pi * np.arange(m) / m
     curve_n = np.column_stack([np.cos(ph), np.sin(ph), np.zeros(m)])
     kt = front_interaction_integral(
         body,
-        res.u,
+        u_tot,
         stations,
         case.E,
         case.nu,
@@ -573,22 +644,19 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     t3 = time.perf_counter()
     angles = [float(np.rad2deg(np.arctan2(j.tip[1] - centre[1], j.tip[0] - centre[0]))) for j in jt]
     refs = penny_reference(case, angles)
-    # the interaction integral's modes, scaled to the G-theta energy release rate
-    scale = [float(np.sqrt(max(j.J, 0.0) / mx.G_from_K)) for j, mx in zip(jt, mixed)]
     out = []
-    for i, (j, k, mx) in enumerate(zip(jt, kt, mixed)):
+    for i, (j, k) in enumerate(zip(jt, kt)):
         rec = {
             "tip": [float(v) for v in j.tip],
             "angle_deg": angles[i],
             "K_I": j.K_I,
             "J": j.J,
-            "K_I_mixed": scale[i] * mx.K_I,
-            "K_II": scale[i] * mx.K_II,
-            "K_III": scale[i] * mx.extra["K_III"],
-            "K_I_mixed_raw": mx.K_I,
-            "K_II_raw": mx.K_II,
-            "K_III_raw": mx.extra["K_III"],
-            "G_from_K_raw": mx.G_from_K,
+            "K_I_mixed": scaled[i][0],
+            "K_II": scaled[i][1],
+            "K_III": scaled[i][2],
+            "K_I_mixed_raw": raw[i][0],
+            "K_II_raw": raw[i][1],
+            "K_III_raw": raw[i][2],
             "reference_K_I": float(refs["K_I"][i]),
             "reference_K_II": float(refs["K_II"][i]),
             "reference_K_III": float(refs["K_III"][i]),
@@ -606,7 +674,8 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
     }
     timings = {k: comm.allreduce(v, op=MPI.MAX) for k, v in timings.items()}
     ncells = int(comm.allreduce(body.mesh.topology.index_map(3).size_local, op=MPI.SUM))
-    info["iterations"] = res.iterations
+    info["iterations"] = [r.iterations for r in sols]
+    info["split_load"] = split
     return PennyResult(
         case=case,
         stations=out,
