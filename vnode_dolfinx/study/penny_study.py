@@ -4,8 +4,8 @@
 resolution ``a/h`` and method (the embedded crack on the graded Kuhn grid, the
 conforming gmsh peer with the same cell size at the front), and
 :func:`write_penny_report` writes ``<name>.csv`` (one row per run), ``<name>.md`` (the
-table) and ``<name>.png`` (the largest error of each mode along the front against the
-wall time).
+table), ``<name>.json`` (the rows with the K of every station) and ``<name>.png``
+(the largest error of each mode along the front against the wall time).
 
 Errors are those of :meth:`~vnode_dolfinx.study.penny.PennyResult.errors`: per mode,
 ``max_k |K(k) - K_ref(k)| / max_k |K_ref|`` over the front stations (all stations:
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -72,7 +73,19 @@ def run_penny_ladder(
             for key, e in err.items():
                 row[f"err_{key}"] = float(np.abs(e).max())
             row["stations"] = [
-                {k: s[k] for k in ("angle_deg", "K_I", "K_I_mixed", "K_II", "K_III")}
+                {
+                    k: s[k]
+                    for k in (
+                        "angle_deg",
+                        "K_I",
+                        "K_I_mixed",
+                        "K_II",
+                        "K_III",
+                        "reference_K_I",
+                        "reference_K_II",
+                        "reference_K_III",
+                    )
+                }
                 for s in r.stations
             ]
             rows.append(row)
@@ -111,6 +124,9 @@ def write_penny_report(rows: Sequence[dict], title: str, out: Path, name: str) -
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"csv": out / f"{name}.csv", "md": out / f"{name}.md", "png": out / f"{name}.png"}
+    if all("stations" in r for r in rows):
+        paths["json"] = out / f"{name}.json"
+        paths["json"].write_text(json.dumps(list(rows), indent=1) + "\n")
     keys = [k for k in rows[0] if k != "stations"]
     for r in rows:
         keys += [k for k in r if k not in keys and k != "stations"]
