@@ -602,7 +602,7 @@ def run_penny(case: PennyCase, comm: MPI.Comm = MPI.COMM_WORLD) -> PennyResult:
         # by linearity: K_I from the symmetric part's own J, K_II and K_III from the
         # shear part's interaction integral scaled to the shear part's J
         jA, jB = J_of(sols[0].u), J_of(sols[1].u)
-        mA, mB = sif_of(sols[0].u), sif_of(sols[1].u)
+        mA, mB = sif_of([sols[0].u, sols[1].u])
         scaled = []
         for ja, jb, mb in zip(jA, jB, mB):
             sb = float(np.sqrt(max(jb.J, 0.0) / mb.G_from_K))

@@ -883,7 +883,7 @@ def _aux_derivatives(
 
 def circular_front_sif(
     body,
-    u: dolfinx.fem.Function,
+    u: dolfinx.fem.Function | Sequence[dolfinx.fem.Function],
     centre: npt.ArrayLike,
     normal: npt.ArrayLike,
     a: float,
@@ -924,7 +924,9 @@ def circular_front_sif(
     circle (the cut planes of an embedded crack, the split facets of a conforming one).
 
     Args:
-        body, u: the cut body and the P1 displacement on its mesh.
+        body, u: the cut body and the P1 displacement on its mesh, or a sequence of
+            displacements (the auxiliary fields, which do not depend on ``u``, are
+            then computed once).
         centre: ``(3,)`` centre of the circle; normal: ``(3,)`` crack plane normal.
         a: radius of the front.
         stations: number of stations (as in :func:`circular_front_J`).
@@ -938,7 +940,8 @@ def circular_front_sif(
     Returns:
         One :class:`TipResult` per station, equal on every rank, with ``K_I``,
         ``K_II``, ``G_from_K = (K_I^2 + K_II^2) / E' + K_III^2 / (2 mu)`` and
-        ``extra = {"K_III", "angle_deg"}`` (``J`` is ``G_from_K``).
+        ``extra = {"K_III", "angle_deg"}`` (``J`` is ``G_from_K``); for a sequence
+        ``u``, one such list per displacement.
     """
     comm = body.comm
     msh = body.mesh
@@ -970,7 +973,8 @@ def circular_front_sif(
     near = np.flatnonzero(np.hypot(rho - a, z) <= radius + hc).astype(np.int32)
     simp, sown = body_material_simplices(body, near)
     pts, wts, own, centroid = simplex_quadrature(simp, sown, len(near), n_quad)
-    F = cell_fields(u, near, E, nu, False)
+    many = not isinstance(u, dolfinx.fem.Function)
+    us = list(u) if many else [u]
     # crack faces: faces of material sub-simplices in the plane, inside the circle
     dz = (simp - c) @ nz  # (S, 4)
     tri, town, tn = [], [], []
@@ -1021,77 +1025,87 @@ def circular_front_sif(
         geo.append((x_, o_, rh, th_, rho_, r_, tht, qr, dqr, grad_r, psi))
     half = 2 * np.pi / stations
     # per-point terms, per mode: A_pj (contracts grad q_j), B_p (times q)
-    terms = []
     (x0, o0, rh0, th0, rho0, r0, tht0, qr0, dqr0, gr0, psi0) = geo[0]
-    act = (qr0 > 0) & (wts > 0)
-    gu = F.grad[o0]  # (P, 3, 3)
-    su = F.sigma[o0]
-    gu_rh = np.einsum("pik,pk->pi", gu, rh0)
     (x1, o1, rh1, th1, rho1, r1, tht1, qr1, dqr1, gr1, psi1) = geo[1]
-    gu1_rh = np.einsum("pik,pk->pi", F.grad[o1], rh1)
+    act = (qr0 > 0) & (wts > 0)
+    fa = qr1 > 0
+    # the auxiliary fields do not depend on u: once per mode
+    aux = []
     for mode in (1, 2, 3):
-        A = np.zeros((len(x0), 3))
-        B = np.zeros(len(x0))
+        vol = face = None
         if act.any():
-            xa = x0[act]
-            ga, sa, da = _aux_derivatives(
-                xa, c, nz, a, tht0[act], mode, mu, lam, kap, 1e-3 * r0[act]
-            )
-            ea_ = 0.5 * (ga + np.swapaxes(ga, 1, 2))
-            s_, g_ = su[act], gu[act]
-            Gm = np.einsum("pij,pik->pjk", s_, ga) + np.einsum("pij,pik->pjk", sa, g_)
-            Wm = np.einsum("pij,pij->p", s_, ea_)
-            r_h, t_h, rr = rh0[act], th0[act], rho0[act]
-            # G_jk theta_k,j - Wm div theta, theta_k,j = rh_k dq_j + q/rho t_k t_j
-            A[act] = np.einsum("pjk,pk->pj", Gm, r_h) - Wm[:, None] * r_h
-            B[act] = (
-                np.einsum("pjk,pk,pj->p", Gm, t_h, t_h) / rr
-                - Wm / rr
-                + np.einsum("pi,pi->p", da, gu_rh[act])
-            )
-        # face term: - (sigma_aux n) . (grad u rho_hat) q
-        Bf = np.zeros(len(x1))
-        fa = qr1 > 0
+            vol = _aux_derivatives(x0[act], c, nz, a, tht0[act], mode, mu, lam, kap, 1e-3 * r0[act])
         if fa.any():
             _, saf, _ = _aux_derivatives(
                 x1[fa], c, nz, a, tht1[fa], mode, mu, lam, kap, 1e-3 * r1[fa]
             )
-            tr_ = np.einsum("pij,pj->pi", saf, fn[fa])
-            Bf[fa] = -np.einsum("pi,pi->p", tr_, gu1_rh[fa])
-        terms.append((A, B, Bf))
-    results = []
-    for k in range(stations):
-        pk = np.pi * (2 * k + 1) / stations
-        loc = np.zeros(3)
-        for which, (_, _, _, th_, rho_, _, _, qr, dqr, grad_r, psi) in enumerate(geo):
-            dpsi = np.angle(np.exp(1j * (psi - pk)))
-            inw = np.abs(dpsi) < half
-            w = np.where(inw, np.cos(0.5 * np.pi * dpsi / half) ** 2, 0.0)
-            dw = np.where(inw, -0.5 * np.pi / half * np.sin(np.pi * dpsi / half), 0.0)
-            q = qr * w
-            for m in range(3):
-                A, B, Bf = terms[m]
-                if which == 0:
-                    grad_q = (dqr * w)[:, None] * grad_r + (qr * dw / rho_)[:, None] * th_
-                    val = np.einsum("pj,pj->p", A, grad_q) + B * q
-                    loc[m] += float((val * wts).sum())
-                else:
-                    loc[m] += float((Bf * q * fw).sum())
-        tot = comm.allreduce(loc, op=MPI.SUM) / (a * half)
-        KI, KII, KIII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1], mu * tot[2]
-        G = (KI**2 + KII**2) / Ep + KIII**2 / (2 * mu)
-        e1 = np.cos(pk) * ea + np.sin(pk) * eb
-        results.append(
-            TipResult(
-                tip=c + a * e1,
-                direction=e1,
-                K_I=float(KI),
-                K_II=float(KII),
-                J=float(G),
-                G_from_K=float(G),
-                radius=float(radius),
-                cells=int(comm.allreduce(len(near), op=MPI.SUM)),
-                extra={"K_III": float(KIII), "angle_deg": float(np.rad2deg(pk))},
+            face = np.einsum("pij,pj->pi", saf, fn[fa])  # sigma_aux n
+        aux.append((vol, face))
+    ncells = int(comm.allreduce(len(near), op=MPI.SUM))
+    out = []
+    for u_ in us:
+        F = cell_fields(u_, near, E, nu, False)
+        gu = F.grad[o0]  # (P, 3, 3)
+        su = F.sigma[o0]
+        gu_rh = np.einsum("pik,pk->pi", gu, rh0)
+        gu1_rh = np.einsum("pik,pk->pi", F.grad[o1], rh1)
+        terms = []
+        for vol, face in aux:
+            A = np.zeros((len(x0), 3))
+            B = np.zeros(len(x0))
+            if vol is not None:
+                ga, sa, da = vol
+                ea_ = 0.5 * (ga + np.swapaxes(ga, 1, 2))
+                s_, g_ = su[act], gu[act]
+                Gm = np.einsum("pij,pik->pjk", s_, ga) + np.einsum("pij,pik->pjk", sa, g_)
+                Wm = np.einsum("pij,pij->p", s_, ea_)
+                r_h, t_h, rr = rh0[act], th0[act], rho0[act]
+                # G_jk theta_k,j - Wm div theta, theta_k,j = rh_k dq_j + q/rho t_k t_j
+                A[act] = np.einsum("pjk,pk->pj", Gm, r_h) - Wm[:, None] * r_h
+                B[act] = (
+                    np.einsum("pjk,pk,pj->p", Gm, t_h, t_h) / rr
+                    - Wm / rr
+                    + np.einsum("pi,pi->p", da, gu_rh[act])
+                )
+            # face term: - (sigma_aux n) . (grad u rho_hat) q
+            Bf = np.zeros(len(x1))
+            if face is not None:
+                Bf[fa] = -np.einsum("pi,pi->p", face, gu1_rh[fa])
+            terms.append((A, B, Bf))
+        results = []
+        for k in range(stations):
+            pk = np.pi * (2 * k + 1) / stations
+            loc = np.zeros(3)
+            for which, (_, _, _, th_, rho_, _, _, qr, dqr, grad_r, psi) in enumerate(geo):
+                dpsi = np.angle(np.exp(1j * (psi - pk)))
+                inw = np.abs(dpsi) < half
+                w = np.where(inw, np.cos(0.5 * np.pi * dpsi / half) ** 2, 0.0)
+                dw = np.where(inw, -0.5 * np.pi / half * np.sin(np.pi * dpsi / half), 0.0)
+                q = qr * w
+                for m in range(3):
+                    A, B, Bf = terms[m]
+                    if which == 0:
+                        grad_q = (dqr * w)[:, None] * grad_r + (qr * dw / rho_)[:, None] * th_
+                        val = np.einsum("pj,pj->p", A, grad_q) + B * q
+                        loc[m] += float((val * wts).sum())
+                    else:
+                        loc[m] += float((Bf * q * fw).sum())
+            tot = comm.allreduce(loc, op=MPI.SUM) / (a * half)
+            KI, KII, KIII = 0.5 * Ep * tot[0], 0.5 * Ep * tot[1], mu * tot[2]
+            G = (KI**2 + KII**2) / Ep + KIII**2 / (2 * mu)
+            e1 = np.cos(pk) * ea + np.sin(pk) * eb
+            results.append(
+                TipResult(
+                    tip=c + a * e1,
+                    direction=e1,
+                    K_I=float(KI),
+                    K_II=float(KII),
+                    J=float(G),
+                    G_from_K=float(G),
+                    radius=float(radius),
+                    cells=ncells,
+                    extra={"K_III": float(KIII), "angle_deg": float(np.rad2deg(pk))},
+                )
             )
-        )
-    return results
+        out.append(results)
+    return out if many else out[0]
