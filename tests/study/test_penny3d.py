@@ -172,3 +172,46 @@ def test_rescore_and_reference_cache(tmp_path):
     assert np.allclose([r["signed_error"] for r in new], [-0.05, -0.025, -0.0125])
     with pytest.raises(ValueError, match="no case 'centre'"):
         load_reference(path, "centre")
+
+
+@pytest.mark.slow
+def test_cli_reference_rescore_and_penny_bad_input(tmp_path, capsys):
+    """``vnode-study reference --rescore`` writes the rescored report; ``penny`` with
+    a resolution coarser than a/2 is an error (exit 2)."""
+    from vnode_dolfinx.study import cli
+
+    rows = [
+        {
+            "case": "sent",
+            "curve": "conforming, structured",
+            "method": "conforming",
+            "mesh": "structured",
+            "tip_placement": "mesh",
+            "refine": 1.0,
+            "enrich": "none",
+            "n": n,
+            "dofs": 10 * n,
+            "wall_time": 0.01 * n,
+            "solve_time": 0.0,
+            "mesh_time": 0.0,
+            "body_time": 0.0,
+            "sif_time": 0.0,
+            "K_I": 2.0 - 1.0 / n,
+            "K_ref": 1.99,
+            "error": 0.0,
+            "signed_error": 0.0,
+        }
+        for n in (10, 20, 40)
+    ]
+    with open(tmp_path / "c.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    ref = tmp_path / "ref.json"
+    ref.write_text('{"sent": {"case": "sent", "K_ref": 2.0, "relative_error_estimate": 1e-4}}')
+    args = ["reference", "--rescore", str(tmp_path / "c.csv"), "--output", str(ref)]
+    assert cli.main([*args, "--out", str(tmp_path / "o"), "--name", "s"]) == 0
+    text = (tmp_path / "o" / "s.md").read_text()
+    assert "Reference K_I = 2.00000 (sharp reference" in text and "-1.25 %" in text
+    assert cli.main(["penny", "--a-over-h", "1", "--out", str(tmp_path / "p")]) == 2
+    assert "mesh size h" in capsys.readouterr().err
