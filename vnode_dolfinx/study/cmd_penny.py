@@ -13,6 +13,8 @@ import sys
 
 from vnode_dolfinx._lazy import module
 
+from .cli import check_output_dir
+
 __all__ = ["HELP", "add_arguments", "run"]
 
 HELP = "3D penny crack (inclined: mixed mode), K error against wall time, embedded vs conforming"
@@ -44,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     penny = module("vnode_dolfinx.study.penny")
     study = module("vnode_dolfinx.study.penny_study")
     try:
+        check_output_dir(args.out)
         base = penny.PennyCase(
             side=args.side,
             a=args.a,

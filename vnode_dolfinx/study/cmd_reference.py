@@ -13,8 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from vnode_dolfinx._lazy import module
+
+from .cli import check_output_dir
 
 __all__ = ["HELP", "add_arguments", "run"]
 
@@ -55,7 +58,9 @@ def run(args: argparse.Namespace) -> int:
     refs = module("vnode_dolfinx.study.references")
     conv = module("vnode_dolfinx.study.convergence")
     try:
+        check_output_dir(Path(args.output).parent, "--output")
         if args.rescore is not None:
+            check_output_dir(args.out)
             panels = []
             for case, rows in conv.read_rows(args.rescore):
                 ref = refs.load_reference(args.output, case)
