@@ -15,6 +15,13 @@ gives surface positions and velocities, ``x_surf = W @ x_sim`` (DESIGN.md sectio
 Vertex identity: a corner is its sim node; an embedded node is the pair of sim nodes
 at the ends of its edge (so replicas that share both nodes share the embedded node,
 and those that do not are split apart); a quad centre belongs to its replica.
+
+Pinches: the paper keeps one embedded node per edge (section 4), so two cuts that
+cross an edge snap to one node, and the pieces on either side can meet at that
+point (the triangles round it form two fans) or along an edge (used by four
+triangles). For volume surfaces every fan then gets its own copy of the vertex, at
+the same position with the same row of ``W`` (:func:`split_pinches`), so the surface
+is a closed 2-manifold; ``vertex_origin`` tells the copies of one point.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from scipy.sparse.csgraph import connected_components
 from .algorithm import SimTopology, sub_simplex_barycentric
 from .tables import FACE_PATTERNS
 
-__all__ = ["MaterialSurface", "material_surface"]
+__all__ = ["MaterialSurface", "material_surface", "split_pinches"]
 
 KIND_NODE, KIND_EMBEDDED, KIND_CENTRE = 0, 1, 2
 
@@ -67,6 +74,11 @@ class MaterialSurface:
             2 quad centre.
         vertex_node: ``(num_surface_vertices,)`` the sim node of kind-0 vertices,
             -1 otherwise.
+        vertex_origin: ``(num_surface_vertices,)`` the vertex this one is a copy of:
+            itself, except at a pinch, where every fan of triangles after the first
+            has its own copy of the vertex (same position, same row of ``W``;
+            :func:`split_pinches`) that points to the first. ``faces`` on
+            ``vertex_origin`` are the surface before the split.
     """
 
     topology: SimTopology
@@ -75,6 +87,11 @@ class MaterialSurface:
     W: sp.csr_matrix
     vertex_kind: npt.NDArray[np.int64]
     vertex_node: npt.NDArray[np.int64]
+    vertex_origin: npt.NDArray[np.int64] | None = None
+
+    def __post_init__(self):
+        if self.vertex_origin is None:
+            object.__setattr__(self, "vertex_origin", np.arange(self.W.shape[0]))
 
     @property
     def num_vertices(self) -> int:
@@ -141,10 +158,13 @@ class MaterialSurface:
     def nonmanifold_edges(self) -> npt.NDArray[np.int64]:
         """``(m, 2)`` sorted surface-vertex pairs of edges used by more than two
         triangles (for 2D segment surfaces: ``(m, 1)`` vertices used by more than two
-        segments). Where the cuts pinch the material along an edge (a partial
-        crack's two faces sharing all their nodes, or two cuts snapping to one
-        embedded node, see docs/cutting.md), the surface is not edge-manifold there,
-        and this says where."""
+        segments).
+
+        Empty for volume surfaces (tetrahedra): where wedges of material meet along
+        an edge, :func:`split_pinches` has given them separate vertices (see
+        docs/architecture.md, "What is guaranteed"); the exception is a degenerate,
+        coplanar ring of wedges, reported here. 2D segment and shell surfaces are not
+        split: this says where they are pinched."""
         e, c = self.edge_use()
         return e[c > 2]
 
@@ -153,6 +173,9 @@ class MaterialSurface:
         triangles around the vertex form more than one fan (sequence of triangles
         sharing edges at the vertex), so the material touches itself at a point.
         For 2D segment surfaces, the vertices of :meth:`nonmanifold_edges`.
+
+        Empty for volume surfaces (tetrahedra), whose pinches :func:`split_pinches`
+        has split into one vertex per fan (``vertex_origin`` tells the copies).
 
         Cost: linear in the number of faces (one connected-components pass).
         """
@@ -349,6 +372,180 @@ def _cancel(faces: np.ndarray, reps: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return faces[keep], reps[keep]
 
 
+def _edge_groups(eid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-edges grouped by undirected edge: ``order`` (half-edges sorted by edge),
+    and per sorted position the offset of its group in ``order`` and the group's size."""
+    order = np.argsort(eid, kind="stable")
+    se = eid[order]
+    new = np.r_[True, se[1:] != se[:-1]]
+    starts = np.flatnonzero(new)
+    sizes = np.diff(np.r_[starts, len(se)])
+    grp = np.cumsum(new) - 1
+    return order, starts[grp], sizes[grp]
+
+
+def _edge_rings(faces, x, hes, lo, hi):
+    """The triangles around each edge used by more than two triangles, in angular order.
+
+    The angle of a triangle is that of its third vertex about the axis ``lo -> hi``
+    (rest positions). The outward normal of a triangle that holds ``lo -> hi`` points
+    towards increasing angle, so going round the edge, the sector after a *forward*
+    triangle (``lo -> hi``) is outside the material and the sector after a *backward*
+    one is material; on a closed oriented surface the two kinds alternate.
+
+    Args:
+        faces: ``(num_faces, 3)`` triangles.
+        x: ``(num_vertices, 3)`` rest positions.
+        hes: ``(m,)`` half-edges ``3 * face + position`` (from ``faces[face, position]``
+            to the next vertex of the face), grouped by edge (consecutive).
+        lo, hi: ``(m,)`` lower and higher vertex of each one's edge.
+
+    Returns:
+        ``(ring, nxt, edge, forward, regular)``: ``ring (m,)`` positions into ``hes``
+        sorted by edge, then angle; ``nxt (m,)`` the next position round the same edge
+        (into ``ring``); ``edge (m,)`` the edge (``0 .. num_edges-1``) of each ring
+        position; ``forward (m,)`` of each ring position; ``regular (num_edges,)``
+        whether the kinds alternate round the edge.
+    """
+    fi, pos = hes // 3, hes % 3
+    third = faces[fi, (pos + 2) % 3]
+    u = x[hi] - x[lo]
+    d = x[third] - x[lo]
+    d = d - (np.einsum("ij,ij->i", d, u) / np.einsum("ij,ij->i", u, u))[:, None] * u
+    edge = np.cumsum(np.r_[True, (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])]) - 1
+    head = np.flatnonzero(np.r_[True, edge[1:] != edge[:-1]])
+    e1 = d[head][edge]
+    e1 = e1 / np.linalg.norm(e1, axis=1)[:, None]
+    e2 = np.cross(u / np.linalg.norm(u, axis=1)[:, None], e1)
+    ang = np.arctan2(np.einsum("ij,ij->i", d, e2), np.einsum("ij,ij->i", d, e1))
+    ring = np.lexsort((ang, edge))
+    es = edge[ring]
+    fwd = faces[fi, pos][ring] == lo[ring]
+    size = np.bincount(es)
+    start = np.r_[0, np.cumsum(size)[:-1]]
+    nxt = start[es] + (np.arange(len(ring)) - start[es] + 1) % size[es]
+    regular = np.bincount(es, weights=fwd == fwd[nxt], minlength=len(size)) == 0
+    return ring, nxt, es, fwd, regular
+
+
+def _pair_rings(hes, ring, nxt, es, fwd, regular, across_material):
+    """Twins of the half-edges round the edges of :func:`_edge_rings`: each triangle is
+    paired with its neighbour across a sector of material (``across_material[edge]``)
+    or across a sector outside it. Where the kinds do not alternate (coplanar,
+    degenerate wedges) the ``k``-th backward triangle by angle takes the ``k``-th
+    forward one."""
+    twin = np.empty(len(hes), dtype=np.int64)
+    start_kind = np.where(across_material[es], ~fwd, fwd) & regular[es]
+    s = np.flatnonzero(start_kind)
+    twin[ring[s]] = hes[ring[nxt[s]]]
+    twin[ring[nxt[s]]] = hes[ring[s]]
+    sel = np.flatnonzero(~regular[es])
+    if len(sel):  # lexsort is stable: backward first, each kind by angle
+        b = sel[np.lexsort((fwd[sel], es[sel]))]
+        new = np.r_[True, es[b][1:] != es[b][:-1]]
+        loc = np.arange(len(b)) - np.flatnonzero(new)[np.cumsum(new) - 1]
+        size = np.bincount(es)
+        low = loc < size[es[b]] // 2
+        bk, fw = b[low], b[~low]
+        twin[ring[bk]] = hes[ring[fw]]
+        twin[ring[fw]] = hes[ring[bk]]
+    return twin
+
+
+def _fans(faces, twin, nv):
+    """One vertex per fan of triangles round each vertex, fans followed through
+    ``twin``; see :func:`split_pinches` for the numbering."""
+    nf = len(faces)
+    tail = faces.ravel()
+    # corner 3 i + p sits at faces[i, p]; half-edge h = (i, p) and its twin (j, q) run
+    # between the same two vertices in opposite directions, so the corner at h's tail
+    # is the corner after q in face j
+    h = np.flatnonzero(twin >= 0)
+    t = twin[h]
+    joined = 3 * (t // 3) + (t % 3 + 1) % 3
+    g = sp.coo_matrix((np.ones(len(h), dtype=np.int8), (h, joined)), shape=(3 * nf, 3 * nf))
+    _, lab = connected_components(g.tocsr(), directed=False)
+    nfan = int(lab.max()) + 1
+    first_corner = np.full(nfan, 3 * nf, dtype=np.int64)
+    np.minimum.at(first_corner, lab, np.arange(3 * nf))
+    fan_vertex = tail[first_corner]
+    by_vertex = np.lexsort((first_corner, fan_vertex))
+    fv = fan_vertex[by_vertex]
+    keeps = np.r_[True, fv[1:] != fv[:-1]]
+    new_id = np.empty(nfan, dtype=np.int64)
+    new_id[by_vertex[keeps]] = fv[keeps]
+    new_id[by_vertex[~keeps]] = nv + np.arange(int((~keeps).sum()))
+    source = np.r_[np.arange(nv, dtype=np.int64), fv[~keeps]]
+    return new_id[lab].reshape(nf, 3), source
+
+
+def split_pinches(
+    faces: npt.ArrayLike, x: npt.ArrayLike
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Make a closed, consistently oriented triangle surface a 2-manifold by giving
+    each fan of triangles round a vertex its own copy of the vertex.
+
+    Where two cuts snap to one embedded node, the triangles round that vertex can form
+    several fans (the pieces on the other side touch at a point), and an edge can be
+    used by four triangles (wedges that meet along it). Each fan gets its own vertex,
+    at the same position. Round an edge of ``2 m`` triangles, the triangles are paired
+    across the sectors outside the material, as at a pinched vertex (the material is
+    taken as joined along the edge, the outside as parted); where that leaves the edge
+    shared by more than two triangles (the outside is connected round both its ends),
+    they are paired across the material sectors instead, which then parts the fans at
+    an end. Fans are followed through these pairs. The order round an edge is taken
+    from the rest positions; nothing else depends on them.
+
+    Args:
+        faces: ``(num_faces, 3)`` outward triangles on ``num_vertices`` vertices, every
+            directed edge matched by its reverse (:meth:`MaterialSurface.is_closed`).
+        x: ``(num_vertices, 3)`` rest positions of the vertices.
+
+    Returns:
+        ``(faces_new, source)``: ``faces_new (num_faces, 3)`` the same triangles on the
+        new vertices and ``source (num_new_vertices,)`` the old vertex of each new one.
+        The first fan of each vertex (the one holding its first corner in face order)
+        keeps its number, so ``source[:num_vertices]`` is ``arange(num_vertices)``;
+        further fans are appended, by old vertex, then by their first corner. The rows
+        ``W[source]`` are the new map, and every edge of ``faces_new`` is used by exactly
+        two triangles and every vertex by one fan, except where the pairing of a
+        degenerate (coplanar) ring of wedges leaves an edge shared
+        (:meth:`MaterialSurface.nonmanifold_edges` then reports it).
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    x = np.asarray(x, dtype=np.float64)
+    nv = max(int(f.max()) + 1 if f.size else 0, len(x))
+    nf = len(f)
+    if nf == 0:
+        return f.reshape(0, 3).copy(), np.arange(nv, dtype=np.int64)
+    tail = f.ravel()
+    head = f[:, [1, 2, 0]].ravel()
+    lo, hi = np.minimum(tail, head), np.maximum(tail, head)
+    order, start, size = _edge_groups(lo * np.int64(nv) + hi)
+    twin = np.full(3 * nf, -1, dtype=np.int64)
+    pos = np.arange(3 * nf) - start
+    two = np.flatnonzero(size == 2)
+    a, b = order[two[pos[two] == 0]], order[two[pos[two] == 1]]
+    twin[a], twin[b] = b, a
+    many = np.flatnonzero(size > 2)
+    if not len(many):
+        return _fans(f, twin, nv)
+    hes = order[many]
+    ring, nxt, es, fwd, regular = _edge_rings(f, x, hes, lo[hes], hi[hes])
+    across = np.zeros(len(regular), dtype=bool)
+    for _ in range(4):  # the edges left shared switch to pairing across material
+        twin[hes] = _pair_rings(hes, ring, nxt, es, fwd, regular, across)
+        new, source = _fans(f, twin, nv)
+        nt, nh = new.ravel()[hes[ring]], new[:, [1, 2, 0]].ravel()[hes[ring]]
+        key = np.minimum(nt, nh) * np.int64(len(source)) + np.maximum(nt, nh)
+        _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        shared = np.bincount(es, weights=cnt[np.ravel(inv)] > 2, minlength=len(across)) > 0
+        if not shared.any():
+            break
+        across = across ^ shared
+    return new, source
+
+
 def material_surface(topo: SimTopology) -> MaterialSurface:
     """Build the material surface of a simulation topology.
 
@@ -520,6 +717,11 @@ def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
     W.sum_duplicates()
     W.eliminate_zeros()
     vnode = np.where(kind == KIND_NODE, keys, -1)
+    origin = np.arange(nsv)
+    if cancel and p == 3:  # closed volume surfaces: one vertex per fan at pinches
+        faces_v, origin = split_pinches(faces_v, np.asarray(W @ topo.x))
+        if len(origin) > nsv:
+            W, kind, vnode = W[origin], kind[origin], vnode[origin]
     return MaterialSurface(
         topology=topo,
         faces=faces_v,
@@ -527,4 +729,5 @@ def _finish(topo: SimTopology, em: _Emitter, cancel: bool) -> MaterialSurface:
         W=W,
         vertex_kind=kind.astype(np.int64),
         vertex_node=vnode,
+        vertex_origin=origin,
     )
