@@ -1,6 +1,6 @@
 """Exact cut geometry under cut sequences: earlier pieces never move, fractions stay in
-(0, 1], sculpted corner material is held by real nodes, and pinches of the material
-surface are reported (issue: exact cut geometry under every cut sequence)."""
+(0, 1], sculpted corner material is held by real nodes (issue: exact cut geometry under every
+cut sequence; the material surface's pinches: test_surface_manifold.py)."""
 
 from __future__ import annotations
 
@@ -132,41 +132,8 @@ def test_sculpted_corner_material_is_held_by_real_nodes():
     assert np.array_equal(t.node_parent[rv], np.flatnonzero(t.real_of_vertex >= 0))
 
 
-def fans(faces: np.ndarray, v: int) -> int:
-    """Brute force: number of edge-connected fans of the triangles around ``v``."""
-    fs = [set(f) for f in faces.tolist() if v in f]
-    label = list(range(len(fs)))
-
-    def find(i):
-        while label[i] != i:
-            i = label[i]
-        return i
-
-    for i in range(len(fs)):
-        for j in range(i + 1, len(fs)):
-            if len((fs[i] & fs[j]) - {v}) >= 1:
-                label[find(i)] = find(j)
-    return len({find(i) for i in range(len(fs))})
-
-
-def check_pinches_reported(s) -> None:
-    """``pinched_vertices`` is exactly the brute-force set of multi-fan vertices."""
-    brute = [v for v in np.unique(s.faces) if fans(s.faces, int(v)) > 1]
-    assert np.array_equal(np.sort(s.pinched_vertices()), np.array(brute, dtype=np.int64))
-
-
-def test_two_planes_snapping_to_one_node_pinch_a_vertex_and_it_is_reported():
-    parent = ParentMesh.from_arrays(*box_tetrahedra(2))
-    q = [0.0, 1.0, 0.75]  # midpoint of a boundary edge: both planes snap to its node
-    s = cut_plane(
-        cut_plane(CutState.empty(parent), q, [-1.68, -0.54, 1.33]), q, [-1.36, -1.2, 0.52]
-    )
-    surf = material_surface(build_topology(s))
-    assert surf.is_closed() and len(surf.nonmanifold_edges()) == 0
-    pinched = surf.pinched_vertices()
-    assert len(pinched) == 1
-    assert surf.vertex_kind[pinched[0]] == 1  # the shared embedded node
-    check_pinches_reported(surf)
+# Pinches of the material surface (two planes snapping to one embedded node):
+# tests/core/test_surface_manifold.py.
 
 
 @pytest.mark.parametrize(
@@ -177,34 +144,3 @@ def test_one_complete_plane_gives_a_vertex_and_edge_manifold_surface(point, norm
     parent = ParentMesh.from_arrays(*box_tetrahedra(4))
     surf = material_surface(build_topology(cut_plane(CutState.empty(parent), point, normal)))
     assert len(surf.pinched_vertices()) == 0 and len(surf.nonmanifold_edges()) == 0
-
-
-def test_non_manifold_edge_of_two_plane_cuts_on_an_unstructured_mesh_is_reported():
-    """With gmsh 4.8 (Debian) this mesh and these planes give an edge used by four
-    triangles; other gmsh versions mesh differently, so only the reports are checked
-    against the brute force there."""
-    gmsh = pytest.importorskip("gmsh")
-    from vnode_dolfinx.core.meshgen import gmsh_box
-
-    x, c = gmsh_box(0.3, seed=1)
-    parent = ParentMesh.from_arrays(x, c, reorient=True)
-    s = CutState.empty(parent)
-    planes = [
-        (
-            [0.04575317547305473, 0.1830127018922189, 0.13725952641916417],
-            [-0.16985618561438942, 0.8435904683028892, -0.16985618561438945],
-        ),
-        (
-            [0.0, 0.0, 0.2499999999999997],
-            [-0.5797646301193803, 0.6173633106935738, -0.2057877702311909],
-        ),
-    ]
-    for p, n in planes:
-        s = cut_plane(s, p, n)
-    surf = material_surface(build_topology(s))
-    assert surf.is_closed()
-    e, count = surf.edge_use()
-    if gmsh.__version__.startswith("4.8."):
-        assert len(surf.nonmanifold_edges()) > 0
-    assert np.array_equal(surf.nonmanifold_edges(), e[count > 2])
-    check_pinches_reported(surf)

@@ -460,15 +460,15 @@ def check_step(new, old, removed: bool) -> None:
         assert np.all(has_real > 0)
     assert s.is_closed()
     if new.parent.k == 4:
-        # a closed orientable 2-manifold has an even Euler characteristic; where a
-        # fragment's surface does not, the surface reports where it is pinched
-        flagged = np.zeros(s.num_vertices, dtype=bool)
-        flagged[s.pinched_vertices()] = True
-        flagged[s.nonmanifold_edges().ravel()] = True
-        for frag in range(new.num_fragments):
-            f = s.faces[s.face_fragment == frag]
-            if len(f) and s.euler_characteristic(f) % 2:
-                assert flagged[f.ravel()].any()
+        # complete cuts (planes, level sets, sculpting): a closed 2-manifold, pinches
+        # split one vertex per fan, so every closed component has an even Euler
+        # characteristic of at most 2
+        _, use = s.edge_use()
+        assert np.all(use == 2) and len(s.pinched_vertices()) == 0
+        n, label = s.components()
+        for c in range(n):
+            chi = s.euler_characteristic(s.faces[label == c])
+            assert chi <= 2 and chi % 2 == 0
 
 
 def _run_sequence(name: str, ops) -> None:
