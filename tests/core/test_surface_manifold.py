@@ -11,9 +11,15 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from vnode_dolfinx.collisions.surface_map import SurfaceMap
-from vnode_dolfinx.core import CutState, ParentMesh, build_topology, cut_plane, material_surface
+from vnode_dolfinx.core import (
+    CutState,
+    ParentMesh,
+    build_topology,
+    cut_plane,
+    material_surface,
+    split_pinches,
+)
 from vnode_dolfinx.core.meshgen import box_tetrahedra
-from vnode_dolfinx.core.surface import split_pinches
 
 _meshes: dict[str, ParentMesh] = {}
 

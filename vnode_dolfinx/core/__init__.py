@@ -23,7 +23,7 @@ from .sources import (
     sculpt,
     swept_blade,
 )
-from .surface import MaterialSurface, material_surface
+from .surface import MaterialSurface, material_surface, split_pinches
 
 __all__ = [
     "ParentMesh",
@@ -35,6 +35,7 @@ __all__ = [
     "build_topology",
     "MaterialSurface",
     "material_surface",
+    "split_pinches",
     "Blade",
     "Scalpel",
     "swept_blade",

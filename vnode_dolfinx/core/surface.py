@@ -508,9 +508,9 @@ def split_pinches(
         keeps its number, so ``source[:num_vertices]`` is ``arange(num_vertices)``;
         further fans are appended, by old vertex, then by their first corner. The rows
         ``W[source]`` are the new map, and every edge of ``faces_new`` is used by exactly
-        two triangles and every vertex by one fan, except where the pairing of a
-        degenerate (coplanar) ring of wedges leaves an edge shared
-        (:meth:`MaterialSurface.nonmanifold_edges` then reports it).
+        two triangles and every vertex by one fan, except where neither pairing parts
+        an edge: a ring of coplanar wedges (the coincident faces of a partial crack's
+        slits), reported by :meth:`MaterialSurface.nonmanifold_edges`.
     """
     f = np.asarray(faces, dtype=np.int64)
     x = np.asarray(x, dtype=np.float64)
@@ -533,16 +533,16 @@ def split_pinches(
     hes = order[many]
     ring, nxt, es, fwd, regular = _edge_rings(f, x, hes, lo[hes], hi[hes])
     across = np.zeros(len(regular), dtype=bool)
-    for _ in range(4):  # the edges left shared switch to pairing across material
+    for _ in range(4):  # edges left shared switch, once, to pairing across material
         twin[hes] = _pair_rings(hes, ring, nxt, es, fwd, regular, across)
         new, source = _fans(f, twin, nv)
         nt, nh = new.ravel()[hes[ring]], new[:, [1, 2, 0]].ravel()[hes[ring]]
         key = np.minimum(nt, nh) * np.int64(len(source)) + np.maximum(nt, nh)
         _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         shared = np.bincount(es, weights=cnt[np.ravel(inv)] > 2, minlength=len(across)) > 0
-        if not shared.any():
+        if not (shared & ~across).any():
             break
-        across = across ^ shared
+        across |= shared
     return new, source
 
 
