@@ -170,7 +170,8 @@ def test_two_planes_meeting_along_an_edge_give_an_edge_manifold_surface(name, pl
     before = s.vertex_origin[s.faces]
     e = np.sort(np.concatenate([before[:, [0, 1]], before[:, [1, 2]], before[:, [2, 0]]]), axis=1)
     _, use = np.unique(e, axis=0, return_counts=True)
-    if name == "box3" or parent.num_cells == 387:  # the campaign's mesh (gmsh 4.8)
+    if name == "box3" or pytest.importorskip("gmsh").__version__.startswith("4.8."):
+        # the campaign's mesh is gmsh 4.8's; other versions mesh differently
         assert np.any(use == 4)  # the edge the split parted
     for frag in range(topo.num_fragments):
         assert s.euler_characteristic(s.faces[s.face_fragment == frag]) == 2
