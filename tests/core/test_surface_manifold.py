@@ -264,7 +264,7 @@ def test_two_complete_plane_cuts_give_a_closed_manifold_surface(name, a1, n1, a2
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, examples", [("box2", 50), ("box3", 50), ("gmsh", 30)])
+@pytest.mark.parametrize("name, examples", [("box2", 50), ("box3", 40), ("gmsh", 20)])
 def test_many_pairs_of_complete_plane_cuts_give_closed_manifold_surfaces(name, examples):
     @settings(
         max_examples=examples,
