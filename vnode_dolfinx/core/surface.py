@@ -409,14 +409,16 @@ def _edge_rings(faces, x, hes, lo, hi):
     """
     fi, pos = hes // 3, hes % 3
     third = faces[fi, (pos + 2) % 3]
+    tiny = np.finfo(np.float64).tiny  # degenerate triangles give ties, not NaN
     u = x[hi] - x[lo]
     d = x[third] - x[lo]
-    d = d - (np.einsum("ij,ij->i", d, u) / np.einsum("ij,ij->i", u, u))[:, None] * u
+    uu = np.maximum(np.einsum("ij,ij->i", u, u), tiny)
+    d = d - (np.einsum("ij,ij->i", d, u) / uu)[:, None] * u
     edge = np.cumsum(np.r_[True, (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])]) - 1
     head = np.flatnonzero(np.r_[True, edge[1:] != edge[:-1]])
     e1 = d[head][edge]
-    e1 = e1 / np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(u / np.linalg.norm(u, axis=1)[:, None], e1)
+    e1 = e1 / np.maximum(np.linalg.norm(e1, axis=1), tiny)[:, None]
+    e2 = np.cross(u / np.sqrt(uu)[:, None], e1)
     ang = np.arctan2(np.einsum("ij,ij->i", d, e2), np.einsum("ij,ij->i", d, e1))
     ring = np.lexsort((ang, edge))
     es = edge[ring]
