@@ -52,9 +52,12 @@ from .intersect import surface_self_intersections
 from .scene_map import system_surface_map
 from .selfcollision import SelfCollisionInfo, resolve
 from .surface_map import SurfaceMap
-from .untangle import facing_pairs, interfering_faces, perturb, untangle_displacements
+from .untangle import facing_pairs, interfering_faces, separate, untangle_displacements
 
-__all__ = ["SelfCollider", "SelfStats"]
+__all__ = ["CCD_TOLERANCE", "SelfCollider", "SelfStats"]
+
+#: CCD tolerance of :func:`.selfcollision.resolve` relative to the surface's size.
+CCD_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -133,6 +136,8 @@ class SelfCollider:
         dt: float | None = None,
         crack_offset: float | None = None,
         check: bool = False,
+        max_offset_fraction: float = 0.02,
+        separate_rounds: int = 20,
     ):
         for name, val in (
             ("thickness", thickness),
@@ -164,6 +169,15 @@ class SelfCollider:
         self.dt = dt
         self.crack_offset = crack_offset
         self.check = bool(check)
+        if not (np.isfinite(max_offset_fraction) and max_offset_fraction > 0):
+            raise ValueError(
+                f"max_offset_fraction must be a finite number > 0, got {max_offset_fraction!r}"
+            )
+        if int(separate_rounds) < 1:
+            raise ValueError(f"separate_rounds must be >= 1, got {separate_rounds!r}")
+        self.max_offset_fraction = float(max_offset_fraction)
+        self.separate_rounds = int(separate_rounds)
+        self.separate_info = None
         self.stats = SelfStats()
         self._map: SurfaceMap | None = None
         self._key = None
@@ -205,23 +219,32 @@ class SelfCollider:
         return self._ignore
 
     def _start(self, faces, x_start) -> int:
-        """Save the state of a new surface: interfering faces move inwards by the crack
-        offset (saved state only); those still interfering are ignored. Returns the
-        number of faces moved."""
-        lo, hi = x_start.min(axis=0), x_start.max(axis=0)
-        diag = float(np.linalg.norm(hi - lo)) if len(x_start) else 1.0
-        self._margin = float(self.margin) if self.margin is not None else 1e-5 * diag
-        offset = float(self.crack_offset) if self.crack_offset is not None else 1e-5 * diag
+        """Save the state of a new surface: only the faces in intersecting pairs (the
+        coincident sides of fresh cracks, and what the drift of the old saved surface
+        leaves) retreat into their own material until the exact test finds none
+        (:func:`.untangle.separate`, saved state only); faces it cannot part are
+        ignored. Returns the number of faces moved."""
+        diag = float(np.linalg.norm(np.ptp(x_start, axis=0))) if len(x_start) else 1.0
+        e = x_start[faces[:, [1, 2, 0]]] - x_start[faces]
+        edge = float(np.median(np.linalg.norm(e, axis=2))) if len(faces) else diag
+        offset = self.crack_offset
+        if offset is None:  # ten CCD tolerances
+            offset = 10.0 * CCD_TOLERANCE * diag
+        offset = float(offset)
+        self._margin = float(self.margin) if self.margin is not None else max(offset, 1e-300)
         self._faces = faces
-        interfering = interfering_faces(faces, x_start, self._margin)
-        saved = x_start.copy()
-        if offset > 0.0 and interfering.any():
-            saved, _ = perturb(faces, x_start, offset, interfering)
-            self._ignore = interfering_faces(faces, saved, 0.1 * offset)
-        else:
-            self._ignore = interfering
-        self._saved = saved
-        return int(interfering.sum()) if offset > 0.0 else 0
+        if offset > 0.0:
+            cap = max(offset, self.max_offset_fraction * edge)
+            saved, moved, sep = separate(faces, x_start, offset, cap, self.separate_rounds)
+            self.separate_info = sep
+            self._ignore = (
+                interfering_faces(faces, saved) if sep.pairs_after else np.zeros(len(faces), bool)
+            )
+            self._saved = saved
+            return int(moved.sum())
+        self._ignore = interfering_faces(faces, x_start, self._margin)
+        self._saved = x_start.copy()
+        return 0
 
     # ------------------------------------------------------------ gathering
     @staticmethod

@@ -28,16 +28,20 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .broadphase import aabb_overlaps, candidates, check_faces, check_positions, swept_aabbs
 from .intersect import surface_self_intersections
 from .selfcollision import closest_point_triangle, edge_edge_contacts, vertex_face_contacts
 
 __all__ = [
+    "SeparateInfo",
     "UntangleInfo",
     "facing_pairs",
     "interfering_faces",
     "perturb",
+    "retreat_directions",
+    "separate",
     "untangle",
     "untangle_displacements",
     "vertex_normals",
@@ -140,6 +144,12 @@ def facing_pairs(
     return pr[facing]
 
 
+def _unit_normals(f, x):
+    n = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+    nn = np.linalg.norm(n, axis=1)
+    return n / np.where(nn > 0, nn, 1.0)[:, None]
+
+
 def vertex_normals(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Area-weighted unit vertex normals ``(num_vertices, 3)`` (zero where unused)."""
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -183,6 +193,172 @@ def perturb(
     out = a.copy()
     out[move] -= amount * vn[move]
     return out, not len(surface_self_intersections(f, out))
+
+
+def retreat_directions(
+    faces: npt.ArrayLike, x: npt.ArrayLike, mask: npt.ArrayLike | None = None
+) -> npt.NDArray[np.float64]:
+    """Unit directions ``(num_vertices, 3)`` into each vertex's own material.
+
+    A vertex on a boundary edge (an edge of one face only: the rim of a shell or of a
+    cracked open surface) retreats in the plane of its faces, perpendicular to its
+    boundary edges and towards the faces' interiors (the sum over its boundary edges
+    ``(a, b)`` of face ``(a, b, c)`` of the unit component of ``c - a`` normal to
+    ``b - a``), so a shell stays in its plane and coincident rims of two pieces part;
+    the other vertices of a piece with a rim (an open, connected set of faces) stay;
+    any other vertex retreats against the area-weighted normal of its *masked* faces
+    (those that intersect: the crack faces at a crack's rim, not the outer faces
+    there), or of all its faces where that sum vanishes (into a closed surface's
+    volume: the two coincident sides of a crack part along the crack's normal). Zero
+    where unused or degenerate.
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        mask: Faces whose normals count, bool ``(num_faces,)``; default all.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    out = -vertex_normals(f, x)
+    if mask is not None:
+        sel = np.asarray(mask, dtype=bool)
+        own = -vertex_normals(f[sel], x)
+        has = np.linalg.norm(own, axis=1) > 0
+        out[has] = own[has]
+    if not len(f):
+        return out
+    e = np.concatenate((f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]))
+    third = np.concatenate((f[:, 2], f[:, 0], f[:, 1]))
+    key = np.sort(e, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = np.ravel(inv)
+    bnd = cnt[inv] == 1
+    if not bnd.any():
+        return out
+    a, b, c = x[e[bnd, 0]], x[e[bnd, 1]], x[third[bnd]]
+    t = b - a
+    tt = np.einsum("ij,ij->i", t, t)
+    w = (c - a) - (np.einsum("ij,ij->i", c - a, t) / np.where(tt > 0, tt, 1.0))[:, None] * t
+    wn = np.linalg.norm(w, axis=1)
+    w = w / np.where(wn > 0, wn, 1.0)[:, None]
+    d = np.zeros_like(x)
+    on_rim = np.zeros(len(x), dtype=bool)
+    for k in (0, 1):
+        np.add.at(d, e[bnd, k], w)
+        on_rim[e[bnd, k]] = True
+    dn = np.linalg.norm(d, axis=1)
+    d = d / np.where(dn > 0, dn, 1.0)[:, None]
+    # open pieces (a shell): only the rim moves, in plane; their other vertices stay
+    inc = _incidence(f, len(x))
+    _, lab = connected_components(inc.T @ inc, directed=False)
+    open_piece = np.zeros(lab.max() + 1, dtype=bool)
+    open_piece[lab[np.flatnonzero(bnd) % len(f)]] = True  # edge row r is of face r % nf
+    in_open = np.zeros(len(x), dtype=bool)
+    in_open[f[open_piece[lab]].ravel()] = True
+    out[in_open] = 0.0
+    out[on_rim] = d[on_rim]
+    return out
+
+
+class SeparateInfo(NamedTuple):
+    """What :func:`separate` did.
+
+    Attributes:
+        rounds: Retreat rounds run (0: the surface was free of intersections).
+        moved_faces: Faces whose vertices retreated (over all rounds).
+        amount: Largest retreat of a vertex [m].
+        pairs_before: Intersecting face pairs at the start.
+        pairs_after: Intersecting face pairs at the end (0: separated).
+    """
+
+    rounds: int
+    moved_faces: int
+    amount: float
+    pairs_before: int
+    pairs_after: int
+
+
+def separate(
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    amount: float,
+    max_amount: float,
+    max_rounds: int = 12,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], SeparateInfo]:
+    """Make a surface free of intersections by retreating only the faces that intersect.
+
+    Round ``k`` (``k = 0, 1, ...``) moves the vertices of every face in an intersecting
+    pair (exact test) by ``amount 2^k`` (at most ``max_amount``) along
+    :func:`retreat_directions` of the surface at the start, from the positions of the
+    previous round; the faces found stay flagged. The directions use the normals of the
+    faces of *facing* pairs found so far (unit normals ``n_f . n_g < -0.5``: the two
+    sides of a crack), so a vertex on a crack's rim retreats along the crack's normal,
+    not the mean with the outer faces that touch the other side there; a vertex shared
+    by the two faces of a facing pair (the front of a crack, where both sides still
+    meet) stays put, and the pair opens into a wedge about it. It stops when the exact test finds
+    no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
+    or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
+    of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
+    pushed out of the other face's side). The two coincident sides of a fresh crack part by about
+    twice the amount; a surface already free of intersections is returned unchanged,
+    so faces closer than any margin (a shell's ``perturb_cracks`` rims) stay put.
+    Cost: one exact test per round plus the flagged faces.
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        amount: First retreat (> 0) [m].
+        max_amount: Cap of a round's retreat (>= ``amount``) [m].
+        max_rounds: Limit of rounds.
+
+    Returns:
+        ``(x_new, moved, info)``: positions, the faces moved ``(num_faces,)`` bool and a
+        :class:`SeparateInfo`.
+    """
+    a, _ = check_positions(x, None, "separate")
+    f = check_faces(faces, a.shape[0], "separate")
+    if not (np.isfinite(amount) and amount > 0.0 and np.isfinite(max_amount)):
+        raise ValueError(f"separate: amount must be finite and > 0, got {amount}")
+    if max_amount < amount:
+        raise ValueError(f"separate: max_amount {max_amount} must be >= amount {amount}")
+    out = a.copy()
+    moved = np.zeros(len(f), dtype=bool)
+    pairs = surface_self_intersections(f, out)
+    before = len(pairs)
+    if not before:
+        return out, moved, SeparateInfo(0, 0, 0.0, 0, 0)
+    shift = np.zeros(len(a))
+    crack = np.zeros(len(f), dtype=bool)
+    pinned = np.zeros(len(a), dtype=bool)
+    rounds = 0
+    step = float(amount)
+    while len(pairs) and rounds < int(max_rounds):
+        rounds += 1
+        moved[pairs.ravel()] = True
+        n = _unit_normals(f, a)
+        facing = np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]]) < -0.5
+        crack[pairs[facing].ravel()] = True
+        fp = pairs[facing]
+        both = (f[fp[:, 0]][:, :, None] == f[fp[:, 1]][:, None, :]).any(axis=2)
+        pinned[f[fp[:, 0]][both]] = True
+        direction = retreat_directions(f, a, crack)
+        direction[pinned] = 0.0
+        verts = np.unique(f[pairs.ravel()])
+        out[verts] += min(step, max_amount) * direction[verts]
+        shift[verts] += min(step, max_amount)
+        step *= 2.0
+        pairs = surface_self_intersections(f, out)
+    push = 0
+    while len(pairs) and push < int(max_rounds):  # what retreats cannot part: pair pushes
+        push += 1
+        moved[pairs.ravel()] = True
+        dx = untangle_displacements(f, out, pairs, max_amount)
+        out += dx
+        shift += np.linalg.norm(dx, axis=1)
+        pairs = surface_self_intersections(f, out)
+    rounds += push
+    info = SeparateInfo(rounds, int(moved.sum()), float(shift.max()), before, len(pairs))
+    return out, moved, info
 
 
 def untangle_displacements(
