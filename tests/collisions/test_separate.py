@@ -61,6 +61,15 @@ def test_surface_free_of_intersections_is_unchanged(gap):
     assert np.array_equal(xs, x) and not moved.any() and info.rounds == 0
 
 
+def test_near_rims_part_in_plane_with_a_margin():
+    x, f = two_sheets_rim_to_rim(1e-9)  # apart, but closer than CCD's tolerance
+    xs, moved, info = separate(f, x, 1e-6, 1e-4, margin=1e-6)
+    assert moved.any() and info.rounds == 1 and info.pairs_after == 0
+    assert np.array_equal(xs[:, 2], x[:, 2])
+    gap = xs[len(x) // 2 :, 0].min() - xs[: len(x) // 2, 0].max()
+    assert gap > 1e-6
+
+
 def test_bad_amounts_raise():
     x, f, _ = two_cubes((1.0, 0.2, 0.1))
     for amount, cap in ((0.0, 1.0), (np.nan, 1.0), (1e-3, 1e-4)):

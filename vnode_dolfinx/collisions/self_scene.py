@@ -219,11 +219,11 @@ class SelfCollider:
         return self._ignore
 
     def _start(self, faces, x_start) -> int:
-        """Save the state of a new surface: only the faces in intersecting pairs (the
-        coincident sides of fresh cracks, and what the drift of the old saved surface
-        leaves) retreat into their own material until the exact test finds none
-        (:func:`.untangle.separate`, saved state only); faces it cannot part are
-        ignored. Returns the number of faces moved."""
+        """Save the state of a new surface: the faces in intersecting pairs (the
+        coincident sides of fresh cracks) and those within the margin of a primitive
+        retreat into their own material until the exact test finds none
+        (:func:`.untangle.separate`); faces it cannot part are ignored. Returns the
+        number of faces moved."""
         diag = float(np.linalg.norm(np.ptp(x_start, axis=0))) if len(x_start) else 1.0
         e = x_start[faces[:, [1, 2, 0]]] - x_start[faces]
         edge = float(np.median(np.linalg.norm(e, axis=2))) if len(faces) else diag
@@ -235,7 +235,9 @@ class SelfCollider:
         self._faces = faces
         if offset > 0.0:
             cap = max(offset, self.max_offset_fraction * edge)
-            saved, moved, sep = separate(faces, x_start, offset, cap, self.separate_rounds)
+            saved, moved, sep = separate(
+                faces, x_start, offset, cap, self.separate_rounds, self._margin
+            )
             self.separate_info = sep
             self._ignore = (
                 interfering_faces(faces, saved) if sep.pairs_after else np.zeros(len(faces), bool)

@@ -284,6 +284,7 @@ def separate(
     amount: float,
     max_amount: float,
     max_rounds: int = 12,
+    margin: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], SeparateInfo]:
     """Make a surface free of intersections by retreating only the faces that intersect.
 
@@ -300,8 +301,8 @@ def separate(
     or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
     pushed out of the other face's side). The two coincident sides of a fresh crack part by about
-    twice the amount; a surface already free of intersections is returned unchanged,
-    so faces closer than any margin (a shell's ``perturb_cracks`` rims) stay put.
+    twice the amount; a surface free of intersections and of pairs closer than
+    ``margin`` is returned unchanged.
     Cost: one exact test per round plus the flagged faces.
 
     Args:
@@ -310,6 +311,9 @@ def separate(
         amount: First retreat (> 0) [m].
         max_amount: Cap of a round's retreat (>= ``amount``) [m].
         max_rounds: Limit of rounds.
+        margin: The first round also moves the faces of vertex-face and edge-edge
+            pairs closer than this (:func:`interfering_faces`: near-touching pairs
+            make CCD conservative and slow); 0: intersecting faces only.
 
     Returns:
         ``(x_new, moved, info)``: positions, the faces moved ``(num_faces,)`` bool and a
@@ -325,29 +329,34 @@ def separate(
     moved = np.zeros(len(f), dtype=bool)
     pairs = surface_self_intersections(f, out)
     before = len(pairs)
-    if not before:
+    flag = interfering_faces(f, out, margin) if margin > 0.0 else np.zeros(len(f), bool)
+    flag[pairs.ravel()] = True
+    if not flag.any():
         return out, moved, SeparateInfo(0, 0, 0.0, 0, 0)
     shift = np.zeros(len(a))
     crack = np.zeros(len(f), dtype=bool)
     pinned = np.zeros(len(a), dtype=bool)
+    n = _unit_normals(f, a)
     rounds = 0
     step = float(amount)
-    while len(pairs) and rounds < int(max_rounds):
+    while flag.any() and rounds < int(max_rounds):
         rounds += 1
-        moved[pairs.ravel()] = True
-        n = _unit_normals(f, a)
-        facing = np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]]) < -0.5
-        crack[pairs[facing].ravel()] = True
-        fp = pairs[facing]
+        moved |= flag
+        near = facing_pairs(f, a, margin, flag) if margin > 0.0 else np.zeros((0, 2), np.int64)
+        cand = np.concatenate((pairs, near))
+        fp = cand[np.einsum("ij,ij->i", n[cand[:, 0]], n[cand[:, 1]]) < -0.5]
+        crack[fp.ravel()] = True
         both = (f[fp[:, 0]][:, :, None] == f[fp[:, 1]][:, None, :]).any(axis=2)
         pinned[f[fp[:, 0]][both]] = True
         direction = retreat_directions(f, a, crack)
         direction[pinned] = 0.0
-        verts = np.unique(f[pairs.ravel()])
+        verts = np.unique(f[flag])
         out[verts] += min(step, max_amount) * direction[verts]
         shift[verts] += min(step, max_amount)
         step *= 2.0
         pairs = surface_self_intersections(f, out)
+        flag = np.zeros(len(f), dtype=bool)
+        flag[pairs.ravel()] = True
     push = 0
     while len(pairs) and push < int(max_rounds):  # what retreats cannot part: pair pushes
         push += 1
