@@ -24,8 +24,11 @@
 #   impulses and rigid impact zones on the gathered material surface, between the
 #   position and the velocity update of the paper's Newmark scheme). Its rim strikes
 #   the lower rim and slides over it; the shells bend where they touch;
-# - every frame counts the intersecting triangle pairs of the collision surface
-#   (exact test): it stays 0.
+# - after *every* step the saved collision surface is checked for intersecting
+#   triangle pairs (exact test, `SelfCollider(check=True)`): the summary's
+#   `max_intersections_any_step` must be 0. The collider leaves a surface that is
+#   already free of intersections as it is (no offset of its own pushes the rims out
+#   of their plane).
 #
 # Outputs in `--out` (default `out_shell_collide/`): `frame_NNNN.png`,
 # `summary.json` (contacts per frame, intersections, seconds per frame).
@@ -113,7 +116,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
     )
     body.cut_plane(CUT_POINT, CUT_NORMAL)  # the fracture: two pieces, coincident rims
-    collider = SelfCollider(thickness=COLLISION_THICKNESS)
+    collider = SelfCollider(thickness=COLLISION_THICKNESS, check=True)
     scene = shell_scene(
         body,
         MATERIAL,
@@ -144,6 +147,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
                     ccd_pairs=sum(h["ccd_pairs"] for h in hist),
                     collision_free=all(h["collision_free"] for h in hist),
                     intersections=int(len(surface_self_intersections(faces, xs))),
+                    max_intersections_any_step=max(h["intersections"] for h in hist),
                     intersections_synced=int(len(surface_self_intersections(frame.faces, frame.x))),
                 )
             )
@@ -173,6 +177,8 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         intersections_after_perturbation=perturbed.intersections,
         fragment_areas=[float(a) for a in areas],
         surface_faces=collider.stats.num_faces,
+        max_intersections_any_step=max(h["intersections"] for h in hist),
+        steps_with_intersections=sum(h["intersections"] != 0 for h in hist),
         steps_with_contact=sum(h["proximity"] > 0 or h["ccd_pairs"] > 0 for h in hist),
         all_collision_free=all(h["collision_free"] for h in hist),
         collision_seconds=sum(h["seconds"] for h in hist),
@@ -185,6 +191,7 @@ def main(argv=None, comm=MPI.COMM_WORLD):
     write_summary(out, "shell_collide", result, comm)
     if comm.rank == 0:
         assert result["fragments"] == 2 and result["max_intersections"] == 0, result
+        assert result["max_intersections_any_step"] == 0, result
         assert result["intersections_after_perturbation"] == 0, result
     return result
 

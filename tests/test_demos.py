@@ -186,9 +186,12 @@ CLAIMS = {
     "demo_shell_prescored": lambda s: (
         s["fragments"] == 2 and s["cut_cells"] == s["prescored_cells"]
     ),
-    # rim-on-rim collision of the fractured shell, never intersecting
+    # rim-on-rim collision of the fractured shell, never intersecting (at any step)
     "demo_shell_collide": lambda s: (
-        s["fragments"] == 2 and s["steps_with_contact"] > 0 and _collision_free(s)
+        s["fragments"] == 2
+        and s["steps_with_contact"] > 0
+        and _collision_free(s)
+        and s["max_intersections_any_step"] == 0
     ),
     # a straight cut: the crack follows the blade's path
     "demo_shell_blade": lambda s: s["fragments"] == 2 and abs(s["length_ratio"] - 1.0) < 1e-3,

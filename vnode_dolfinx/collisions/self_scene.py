@@ -222,8 +222,8 @@ class SelfCollider:
         """Save the state of a new surface: the faces in intersecting pairs (the
         coincident sides of fresh cracks) and those within the margin of a primitive
         retreat into their own material until the exact test finds none
-        (:func:`.untangle.separate`); faces it cannot part are ignored. Returns the
-        number of faces moved."""
+        (:func:`.untangle.separate`); faces it leaves intersecting or within a tenth of
+        the offset of a primitive are ignored. Returns the number of faces moved."""
         diag = float(np.linalg.norm(np.ptp(x_start, axis=0))) if len(x_start) else 1.0
         e = x_start[faces[:, [1, 2, 0]]] - x_start[faces]
         edge = float(np.median(np.linalg.norm(e, axis=2))) if len(faces) else diag
@@ -239,9 +239,9 @@ class SelfCollider:
                 faces, x_start, offset, cap, self.separate_rounds, self._margin
             )
             self.separate_info = sep
-            self._ignore = (
-                interfering_faces(faces, saved) if sep.pairs_after else np.zeros(len(faces), bool)
-            )
+            # what is still intersecting, or nearer than a tenth of the offset (CCD
+            # would be conservative there), is ignored until it separates
+            self._ignore = interfering_faces(faces, saved, 0.1 * offset)
             self._saved = saved
             return int(moved.sum())
         self._ignore = interfering_faces(faces, x_start, self._margin)

@@ -285,18 +285,20 @@ def separate(
     max_amount: float,
     max_rounds: int = 12,
     margin: float = 0.0,
+    crack_normals: bool = False,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], SeparateInfo]:
     """Make a surface free of intersections by retreating only the faces that intersect.
 
     Round ``k`` (``k = 0, 1, ...``) moves the vertices of every face in an intersecting
     pair (exact test) by ``amount 2^k`` (at most ``max_amount``) along
     :func:`retreat_directions` of the surface at the start, from the positions of the
-    previous round; the faces found stay flagged. The directions use the normals of the
-    faces of *facing* pairs found so far (unit normals ``n_f . n_g < -0.5``: the two
-    sides of a crack), so a vertex on a crack's rim retreats along the crack's normal,
-    not the mean with the outer faces that touch the other side there; a vertex shared
-    by the two faces of a facing pair (the front of a crack, where both sides still
-    meet) stays put, and the pair opens into a wedge about it. It stops when the exact test finds
+    previous round; the faces found stay flagged. With ``crack_normals`` the
+    directions use the normals of the faces of *facing* pairs found so far (unit
+    normals ``n_f . n_g < -0.5``: the two sides of a crack), so a vertex on a crack's
+    rim retreats along the crack's normal, and a vertex shared by both faces of a
+    facing pair (a crack front) stays put; by default (the measured better choice on
+    acute cuts, see docs/collisions.md) closed-surface vertices retreat against their
+    vertex normals. It stops when the exact test finds
     no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
     or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
@@ -314,6 +316,9 @@ def separate(
         margin: The first round also moves the faces of vertex-face and edge-edge
             pairs closer than this (:func:`interfering_faces`: near-touching pairs
             make CCD conservative and slow); 0: intersecting faces only.
+        crack_normals: retreat closed-surface vertices along the normals of their
+            faces in facing pairs, and keep vertices shared by both faces of a facing
+            pair (crack fronts) in place, instead of against the whole vertex normal.
 
     Returns:
         ``(x_new, moved, info)``: positions, the faces moved ``(num_faces,)`` bool and a
@@ -348,8 +353,9 @@ def separate(
         crack[fp.ravel()] = True
         both = (f[fp[:, 0]][:, :, None] == f[fp[:, 1]][:, None, :]).any(axis=2)
         pinned[f[fp[:, 0]][both]] = True
-        direction = retreat_directions(f, a, crack)
-        direction[pinned] = 0.0
+        direction = retreat_directions(f, a, crack if crack_normals else None)
+        if crack_normals:
+            direction[pinned] = 0.0
         verts = np.unique(f[flag])
         out[verts] += min(step, max_amount) * direction[verts]
         shift[verts] += min(step, max_amount)
