@@ -838,6 +838,42 @@ class CutBody:
             old_mesh=old_mesh, new_mesh=self.mesh, cell_old=cell_old, vertex_pos=vertex_pos
         )
 
+    def reset_state(self, state: CutState, epoch: int | None = None) -> None:
+        """Replace the cut state by ``state`` and build the topology and the mesh from
+        scratch, with no map to the previous mesh (collective; for restarts, see
+        :mod:`vnode_dolfinx.dynamics.checkpoint`).
+
+        The simulation topology is a function of the cut state alone, so the mesh is
+        the one the cuts that made ``state`` built, in the same numbering.
+
+        Args:
+            state: a cut state of ``local.parent`` (this rank's cells, local numbering).
+            epoch: the new :attr:`epoch` (default: unchanged).
+
+        Raises:
+            CutError: on every rank, for a state of another parent mesh or with a cut
+                combination the tables do not allow (naming the global cell).
+        """
+        with collective_errors(self.comm, (CutError,)):
+            if not isinstance(state, CutState) or state.parent is not self.local.parent:
+                raise CutError("reset_state: the cut state must be one of body.local.parent")
+            ok = state.parent.tables.allowed[state.mask, state.void]
+            if not ok.all():
+                i = int(np.flatnonzero(~ok)[0])
+                raise CutError(
+                    f"reset_state: cell {int(self.local.cell_gid[i])} has the cut mask "
+                    f"{int(state.mask[i])} with void corners {int(state.void[i])}, which "
+                    "is not allowed"
+                )
+        self.state = state
+        with timed("vnode: virtual node algorithm", _log):
+            self.topology = build_topology(state)
+        self._make_mesh()
+        self._tags_cache = None
+        if epoch is not None:
+            self.epoch = int(epoch)
+        self._count()
+
     def _make_mesh(self) -> None:
         comm, lp, topo = self.comm, self.local, self.topology
         rank = comm.rank

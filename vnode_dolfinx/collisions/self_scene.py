@@ -204,6 +204,33 @@ class SelfCollider:
         """``(num_faces,)`` faces currently ignored by the collision loop."""
         return self._ignore
 
+    def checkpoint_state(self, scene) -> dict:
+        """For checkpoints: the saved collision-free surface (global numbering, the
+        same on every rank), its ignored faces and margin; empty before the first
+        call on the current surface."""
+        if self._saved is None:
+            return {}
+        return {
+            "faces": self._faces,
+            "saved": self._saved,
+            "ignore": self._ignore,
+            "margin": np.array(self._margin),
+        }
+
+    def restore_state(self, scene, state: dict) -> None:
+        """Put back :meth:`checkpoint_state` on the restored system (collective)."""
+        self._map = None
+        self.surface_map(scene.system)  # the map of the restored surface
+        if "saved" not in state:
+            return
+        with collective_errors(scene.body.comm, (ValueError,)):
+            if not np.array_equal(state["faces"], self._map.gather().faces):
+                raise ValueError("SelfCollider: the saved surface is not the restored one")
+        self._faces = np.asarray(state["faces"], dtype=np.int64)
+        self._saved = np.asarray(state["saved"], dtype=np.float64)
+        self._ignore = np.asarray(state["ignore"], dtype=bool)
+        self._margin = float(state["margin"])
+
     def _start(self, faces, x_start) -> int:
         """Save the state of a new surface: interfering faces move inwards by the crack
         offset (saved state only); those still interfering are ignored. Returns the

@@ -5,6 +5,13 @@ equilibrium, critical time steps, and a scene driver. See docs/dynamics.md.
 
 from __future__ import annotations
 
+from .checkpoint import (
+    CheckpointError,
+    FaultPolicy,
+    PeriodicCheckpoints,
+    SimulationFault,
+    read_checkpoint,
+)
 from .forms import CellForms, Kinematics, UFLForms, UFLMaterial, make_forms
 from .integrators import (
     BackwardEuler,
@@ -26,9 +33,11 @@ __all__ = [
     "MASS_RULES",
     "BackwardEuler",
     "BodyForce",
+    "CheckpointError",
     "CellForms",
     "EnergyLog",
     "Energy",
+    "FaultPolicy",
     "Gravity",
     "Grip",
     "ImplicitNewmark",
@@ -36,10 +45,12 @@ __all__ = [
     "Kinematics",
     "Mechanics",
     "PaperNewmark",
+    "PeriodicCheckpoints",
     "QuasiStatic",
     "RunReport",
     "Scene",
     "ScheduledCut",
+    "SimulationFault",
     "StepInfo",
     "Traction",
     "UFLForms",
@@ -52,6 +63,7 @@ __all__ = [
     "make_forms",
     "moving_grip",
     "nominal_mass",
+    "read_checkpoint",
     "start_vector",
     "stiffness_weight",
 ]

@@ -125,6 +125,15 @@ class Integrator(abc.ABC):
         """A step this integrator is comfortable with (inf: no stability limit)."""
         return np.inf
 
+    def checkpoint_state(self, sys: Mechanics) -> dict:
+        """The history a restart needs (collective): ``{name: array}``, significant on
+        rank 0 and independent of the number of ranks. None here."""
+        return {}
+
+    def restore_state(self, sys: Mechanics, state: dict) -> None:  # noqa: B027
+        """Put back :meth:`checkpoint_state` (the same dict on every rank; collective),
+        after :meth:`prepare` on the restored system."""
+
 
 # ------------------------------------------------------------------- explicit
 class PaperNewmark(Integrator):
@@ -166,6 +175,17 @@ class PaperNewmark(Integrator):
     def prepare(self, sys: Mechanics) -> None:
         self._f_int = None
         self._dt_crit = None
+
+    def checkpoint_state(self, sys: Mechanics) -> dict:
+        """The critical-step estimate in use and the steps since it was made (the
+        force cache is recomputed, to the same bits, at the first step)."""
+        crit = np.nan if self._dt_crit is None else float(self._dt_crit)
+        return {"dt_crit": np.array(crit), "since": np.array(int(self._since))}
+
+    def restore_state(self, sys: Mechanics, state: dict) -> None:
+        crit = float(state["dt_crit"])
+        self._dt_crit = None if np.isnan(crit) else crit
+        self._since = int(state["since"])
 
     def critical_step(self, sys: Mechanics) -> float:
         if self.estimate == "lanczos":
@@ -451,6 +471,21 @@ class ImplicitNewmark(_Newton):
 
     def prepare(self, sys: Mechanics) -> None:
         self._a = None
+
+    def checkpoint_state(self, sys: Mechanics) -> dict:
+        """The acceleration ``a_n`` per sim node (if there is one yet)."""
+        if self._a is None:
+            return {}
+        got = sys.gather_blocks(self._a)
+        return {} if got is None else {"a_ids": got[0], "a": got[1]}
+
+    def restore_state(self, sys: Mechanics, state: dict) -> None:
+        if "a" not in state:
+            self._a = None
+            return
+        with collective_errors(sys.comm, (ValueError,)):
+            a = sys.scatter_rows(state["a_ids"], state["a"], sys.block_ids(), "sim node")
+        self._a = np.ascontiguousarray(a, dtype=np.float64)
 
     def _acceleration(self, sys: Mechanics) -> np.ndarray:
         u, v = sys.arr(sys.u), sys.arr(sys.v)

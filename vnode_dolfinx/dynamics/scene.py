@@ -23,6 +23,16 @@ hooks          ``after_topology_change``: ``hook(scene)``       after every rebu
                each hook, e.g. ``shells.CrackPerturbation``     before re-preparing
 ============== ================================================ =======================
 
+Checkpoints: :meth:`Scene.checkpoint` writes, :meth:`Scene.restore` reads back
+(:mod:`.checkpoint`, docs/reliability.md); a component with
+``checkpoint_state(scene) -> dict`` and ``restore_state(scene, dict)`` has its state
+saved under a stable name (:meth:`Scene.checkpoint_components`), and
+``checkpoints=PeriodicCheckpoints(...)`` writes them every N steps or T seconds. After
+the integrator of every step the scene checks for faults (NaN or inf, a failed solve,
+cells inverted beyond ``FaultPolicy.min_jacobian``) and raises
+:class:`~.checkpoint.SimulationFault` naming the step, time and cell, or retries the
+step with a smaller one (``faults=FaultPolicy(retries=...)``).
+
 After a topology change (a cut or fracture), the state moves exactly to the new mesh
 (:meth:`Mechanics.on_topology_change`) and the integrator is re-prepared. The driver
 times every stage (``report.timings``, this rank's wall seconds) and shows a progress
@@ -37,6 +47,9 @@ import sys as _sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+
+from mpi4py import MPI
 
 import numpy as np
 
@@ -47,6 +60,15 @@ try:  # optional (Debian: python3-tqdm): without it a run shows no progress bar
 except ImportError:  # pragma: no cover - depends on the stack
     _tqdm = None
 
+from .checkpoint import (
+    FaultPolicy,
+    PeriodicCheckpoints,
+    SimulationFault,
+    cell_of_blocks,
+    min_jacobian_cell,
+    restore_checkpoint,
+    write_checkpoint,
+)
 from .integrators import Integrator, PaperNewmark, StepInfo
 from .system import Mechanics, check_dt
 
@@ -75,6 +97,13 @@ class EnergyLog:
     def __call__(self, scene: Scene) -> None:
         e = scene.system.energy()
         self.rows.append((scene.system.t, e.kinetic, e.strain, e.potential))
+
+    def checkpoint_state(self, scene: Scene) -> dict:
+        """The rows so far (a restarted log goes on from them)."""
+        return {"rows": np.array(self.rows, dtype=np.float64).reshape(-1, 4)}
+
+    def restore_state(self, scene: Scene, state: dict) -> None:
+        self.rows = [tuple(float(x) for x in r) for r in state["rows"]]
 
 
 @dataclass
@@ -127,6 +156,12 @@ class Scene:
         fracture, obstacles, self_collision, outputs: components (duck typed).
         after_topology_change: callables ``hook(scene)`` run after every rebuild, once
             the state is on the new mesh and before the integrator is re-prepared.
+        checkpoints: a :class:`~vnode_dolfinx.dynamics.checkpoint.PeriodicCheckpoints`
+            called after every step (writes every N steps or T seconds, keeps the last
+            K), or None.
+        faults: the :class:`~vnode_dolfinx.dynamics.checkpoint.FaultPolicy` of the
+            checks after every step (default ``FaultPolicy()``: stop at the first
+            fault, no retry).
     """
 
     def __init__(
@@ -153,6 +188,8 @@ class Scene:
         progress: bool | None = None,
         progress_min_steps: int = 200,
         after_topology_change: Sequence[Callable] = (),
+        checkpoints: PeriodicCheckpoints | None = None,
+        faults: FaultPolicy | None = None,
     ):
         options = dict(
             mass_rule=mass_rule,
@@ -184,6 +221,15 @@ class Scene:
                     raise ValueError("Scene: the system is built on another body")
             elif material is None:
                 raise ValueError("Scene: give a material (or a built system=...)")
+            if checkpoints is not None and not isinstance(checkpoints, PeriodicCheckpoints):
+                raise ValueError(
+                    f"Scene: checkpoints must be a PeriodicCheckpoints, got "
+                    f"{type(checkpoints).__name__}"
+                )
+            if faults is not None and not isinstance(faults, FaultPolicy):
+                raise ValueError(
+                    f"Scene: faults must be a FaultPolicy, got {type(faults).__name__}"
+                )
         self.body = body
         self.dt = dt
         self.integrator = integrator if integrator is not None else PaperNewmark()
@@ -210,6 +256,8 @@ class Scene:
         self.after_topology_change = list(after_topology_change)
         self.progress = progress
         self.progress_min_steps = progress_min_steps
+        self.checkpoints = checkpoints
+        self.faults = faults if faults is not None else FaultPolicy()
         if self.colliders and isinstance(self.integrator, PaperNewmark):
             self.integrator.collision_hook = self._collide
         if track_surface or self.colliders:
@@ -282,14 +330,7 @@ class Scene:
         if dt is None:
             dt = self.dt if self.dt is not None else self.integrator.suggested_dt(sys)
         self._time("time step estimate", t0)
-        t0 = time.perf_counter()
-        sys.t_next = sys.t + dt  # colliders evaluate moving obstacles at the step's end
-        info = self.integrator.step(sys, dt)
-        self._time("integrator", t0)
-        if self.colliders and not isinstance(self.integrator, PaperNewmark):
-            x, v = self._collide(sys, sys.positions, sys.arr(sys.v))
-            sys.arr(sys.u)[:] = np.asarray(x) - sys.kin.X
-            sys.arr(sys.v)[:] = v
+        info = self._advance(dt)
         if self.fracture is not None:
             t0 = time.perf_counter()
             tr = self.fracture(self)
@@ -301,8 +342,170 @@ class Scene:
             if every and sys.step_count % every == 0:
                 out(self)
         self._time("outputs", t0)
+        if self.checkpoints is not None:
+            t0 = time.perf_counter()
+            self.checkpoints(self)
+            self._time("checkpoints", t0)
         info.extra["topology_changes"] = changed
         return info
+
+    # ------------------------------------------------------------------ faults
+    def _try_step(self, dt: float) -> StepInfo:
+        """The integrator (collisions inside or after it) and the fault checks."""
+        sys = self.system
+        step, t = sys.step_count + 1, sys.t
+        t0 = time.perf_counter()
+        sys.t_next = sys.t + dt  # colliders evaluate moving obstacles at the step's end
+        try:
+            info = self.integrator.step(sys, dt)
+        except RuntimeError as e:  # Newton or linear solver: global tests, every rank
+            if isinstance(e, SimulationFault):
+                raise
+            _, cell = min_jacobian_cell(sys)
+            raise self._fault("solver", f"{e}; smallest det F", step, t, dt, cell) from e
+        finally:
+            self._time("integrator", t0)
+        if self.colliders and not isinstance(self.integrator, PaperNewmark):
+            x, v = self._collide(sys, sys.positions, sys.arr(sys.v))
+            sys.arr(sys.u)[:] = np.asarray(x) - sys.kin.X
+            sys.arr(sys.v)[:] = v
+        t0 = time.perf_counter()
+        u, v = sys.arr(sys.u), sys.arr(sys.v)
+        bad = ~(np.isfinite(u).all(axis=1) & np.isfinite(v).all(axis=1))
+        if sys.comm.allreduce(bool(bad.any()), op=MPI.LOR):
+            raise self._fault(
+                "nan",
+                "NaN or inf in the displacement or velocity",
+                step,
+                t,
+                dt,
+                cell_of_blocks(sys, bad),
+            )
+        limit = self.faults.jacobian_limit(sys)
+        if limit > -np.inf:
+            j, cell = min_jacobian_cell(sys)
+            if j < limit:
+                raise self._fault(
+                    "inversion",
+                    f"det F = {j:.6g} below min_jacobian = {limit:g}",
+                    step,
+                    t,
+                    dt,
+                    cell,
+                )
+        self._time("fault checks", t0)
+        return info
+
+    def _fault(self, kind, what, step, t, dt, cell) -> SimulationFault:
+        last = None if self.checkpoints is None else self.checkpoints.latest
+        where = f"cell {cell} (global parent cell id)" if cell >= 0 else "no cell"
+        return SimulationFault(
+            f"step {step} at t = {t:.9g} s (dt = {dt:.6g} s) failed: {what}, at {where}; "
+            f"last checkpoint: {last if last is not None else 'none'}",
+            kind=kind,
+            step=step,
+            t=t,
+            dt=dt,
+            cell=cell,
+            checkpoint=None if last is None else str(last),
+        )
+
+    def _snapshot(self) -> dict:
+        """What a step changes, to go back to the start of the step exactly."""
+        sys = self.system
+
+        def own(obj):
+            return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in vars(obj).items()}
+
+        snap = {
+            "u": sys.arr(sys.u).copy(),
+            "v": sys.arr(sys.v).copy(),
+            "plastic": sys.plastic,
+            "t": sys.t,
+            "step_count": sys.step_count,
+            "integrator": own(self.integrator),
+            "colliders": [own(c) for c in self.colliders],
+        }
+        hinges = getattr(sys, "hinges", None)
+        if hinges is not None:
+            snap["rest"] = hinges.rest.copy()
+        return snap
+
+    def _rollback(self, snap: dict) -> None:
+        sys = self.system
+        sys.arr(sys.u)[:] = snap["u"]
+        sys.arr(sys.v)[:] = snap["v"]
+        sys.plastic, sys.t, sys.step_count = snap["plastic"], snap["t"], snap["step_count"]
+        for obj, saved in [
+            (self.integrator, snap["integrator"]),
+            *zip(self.colliders, snap["colliders"]),
+        ]:
+            vars(obj).clear()
+            vars(obj).update(
+                {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in saved.items()}
+            )
+        if "rest" in snap:
+            sys.hinges.rest = snap["rest"].copy()
+        if sys.embedded is not None:
+            sys.embedded.update(sys.arr(sys.u), sys.arr(sys.v))
+
+    def _advance(self, dt: float) -> StepInfo:
+        """One integrator step with the fault checks; a failed step is retried with a
+        smaller one while the policy allows (the state goes back to the start of the
+        step first)."""
+        policy = self.faults
+        snap = self._snapshot() if policy.retries else None
+        tries = 0
+        while True:
+            try:
+                info = self._try_step(dt)
+                break
+            except SimulationFault:
+                if tries >= policy.retries:
+                    raise
+            self._rollback(snap)
+            dt *= policy.factor
+            tries += 1
+        info.extra["retries"] = tries
+        return info
+
+    # ------------------------------------------------------------------ restart
+    def checkpoint_components(self) -> dict:
+        """The components that take part in checkpoints (they have
+        ``checkpoint_state(scene)`` and ``restore_state(scene, state)``), by stable
+        name: ``fracture``, ``collider<i>`` (obstacles, then self-collision),
+        ``hook<i>`` (``after_topology_change``), ``output<i>``."""
+        named = [("fracture", self.fracture)]
+        named += [(f"collider{i}", c) for i, c in enumerate(self.colliders)]
+        named += [(f"hook{i}", h) for i, h in enumerate(self.after_topology_change)]
+        named += [(f"output{i}", o) for i, o in enumerate(self.outputs)]
+        return {
+            name: c
+            for name, c in named
+            if c is not None and hasattr(c, "checkpoint_state") and hasattr(c, "restore_state")
+        }
+
+    def checkpoint(self, path) -> Path:
+        """Write everything this scene needs to go on to ``path`` (collective; an
+        ``.npz`` file, see :mod:`vnode_dolfinx.dynamics.checkpoint`).
+
+        Returns:
+            The path written.
+        """
+        return write_checkpoint(self, path)
+
+    def restore(self, path) -> dict:
+        """Put this scene back into the state of the checkpoint at ``path``
+        (collective; a scene built by the same script, on any number of ranks).
+
+        Returns:
+            The checkpoint's meta header (``step``, ``t``, ``ranks``, ...).
+
+        Raises:
+            CheckpointError: on every rank, saying what is wrong with the file or
+                what differs from this scene; the scene is unchanged then.
+        """
+        return restore_checkpoint(self, path)
 
     def run(self, steps: int | None = None, t_end: float | None = None) -> RunReport:
         """Run ``steps`` steps, or until ``t_end`` (with a step limit of 10^7).

@@ -47,7 +47,7 @@ from . import forms as _forms
 from . import mass as _mass
 from .loads import BodyForce, Gravity, Grip, Traction, grip_components
 
-__all__ = ["Energy", "Mechanics", "check_dt"]
+__all__ = ["Energy", "Mechanics", "check_dt", "match_rows"]
 
 
 def check_dt(dt: float) -> float:
@@ -59,6 +59,26 @@ def check_dt(dt: float) -> float:
     if not (np.isfinite(val) and val > 0):
         raise ValueError(f"time step must be positive and finite, got {dt!r}")
     return val
+
+
+def match_rows(ids, wanted) -> npt.NDArray[np.int64]:
+    """For each row of ``wanted (m, q)``, the index of the equal row of ``ids (n, q)``
+    (int64 rows, no repeats), or -1 where there is none: ``(m,)``."""
+    ids = np.ascontiguousarray(ids, dtype=np.int64)
+    wanted = np.ascontiguousarray(wanted, dtype=np.int64)
+    q = ids.shape[1] if ids.ndim == 2 else 1
+    ids, wanted = ids.reshape(-1, q), wanted.reshape(-1, q)
+    dt = np.dtype([(f"f{i}", np.int64) for i in range(q)])
+    a = ids.view(dt).ravel()
+    b = wanted.view(dt).ravel()
+    order = np.argsort(a, kind="stable")
+    sa = a[order]
+    pos = np.minimum(np.searchsorted(sa, b), max(len(sa) - 1, 0))
+    out = np.full(len(b), -1, dtype=np.int64)
+    if len(sa):
+        hit = sa[pos] == b
+        out[hit] = order[pos[hit]]
+    return out
 
 
 @dataclass(frozen=True)
@@ -367,6 +387,85 @@ class Mechanics:
         stride = int(self.comm.allreduce(int(used.max()) + 1 if len(used) else 1, op=MPI.MAX))
         node = num.dof_to_sim(self.V)
         return num.node_parent_gid[node] * stride + rho[node]
+
+    # ------------------------------------------------------------ restart
+    def block_ids(self) -> npt.NDArray[np.int64]:
+        """``(num_local_blocks, 2)`` rank-independent name of each dof block's sim
+        node: ``(parent vertex global id, index among its vertex's nodes)`` (real node
+        first; see :class:`~vnode_dolfinx.bridge.numbering.Numbering`)."""
+        num = self.body.numbering
+        node = num.dof_to_sim(self.V)
+        return np.column_stack([num.node_parent_gid[node], num.node_index[node]]).astype(np.int64)
+
+    def cell_ids(self) -> npt.NDArray[np.int64]:
+        """``(num_local_cells, 2)`` rank-independent name of each dolfinx cell's
+        replica: ``(parent cell global id, corner mask of its material)`` (replicas of
+        one parent cell hold disjoint corners)."""
+        body = self.body
+        mat = body.topology.cell_material[body.cell_replica]
+        n = len(self.kin.dofs)
+        return np.column_stack([body.cell_parent_gid[:n], mat[:n]]).astype(np.int64)
+
+    def gather_rows(self, ids, values, n_owned: int, root: int = 0):
+        """Gather the first ``n_owned`` rows of ``ids (n, q)`` and ``values (n, ...)``
+        of every rank on ``root``, sorted by ``ids`` (collective).
+
+        Returns:
+            ``(ids, values)`` on ``root`` (rows in lexicographic order of the ids),
+            None on the other ranks.
+        """
+        ids = np.asarray(ids, dtype=np.int64)[:n_owned]
+        values = np.asarray(values)[:n_owned]
+        parts = self.comm.gather((ids, values), root=root)
+        if self.comm.rank != root:
+            return None
+        ids = np.concatenate([p[0] for p in parts]).reshape(-1, ids.shape[1])
+        values = np.concatenate([p[1] for p in parts]).reshape(-1, *values.shape[1:])
+        order = np.lexsort(ids.T[::-1])
+        return ids[order], values[order]
+
+    def gather_blocks(self, a, root: int = 0):
+        """``(ids, values)`` of the owned dof blocks of ``a (num_local_blocks, ...)``
+        on ``root`` in rank-independent order (:meth:`block_ids`; collective)."""
+        return self.gather_rows(self.block_ids(), a, self.n_owned, root)
+
+    def gather_cells(self, a, root: int = 0):
+        """``(ids, values)`` of the owned cells of ``a (num_local_cells, ...)`` on
+        ``root`` in rank-independent order (:meth:`cell_ids`; collective)."""
+        return self.gather_rows(self.cell_ids(), a, self.kin.num_owned_cells, root)
+
+    def scatter_rows(self, ids, values, local_ids, what: str) -> npt.NDArray:
+        """The rows of ``values`` whose ``ids (n, q)`` equal each row of
+        ``local_ids (m, q)``: ``(m, ...)`` (not collective).
+
+        Raises:
+            ValueError: naming the first ``what`` (e.g. ``"sim node"``) of this rank
+                that ``ids`` lacks (raise it on every rank with ``collective_errors``).
+        """
+        pos = match_rows(ids, local_ids)
+        if (pos < 0).any():
+            i = int(np.flatnonzero(pos < 0)[0])
+            raise ValueError(f"no value for the {what} {tuple(int(k) for k in local_ids[i])}")
+        return np.asarray(values)[pos]
+
+    def extra_state(self) -> dict:
+        """State a subclass keeps beyond ``u``, ``v`` and the plastic state, for
+        checkpoints: ``{name: (ids (n, q) int64, values (n, ...))}`` rows of this rank
+        (owned ones; each row named independently of the rank count). None here."""
+        return {}
+
+    def load_extra_state(self, state: dict) -> None:
+        """Put back what :meth:`extra_state` gave, as global ``{name: (ids, values)}``
+        (every rank gets all rows; collective)."""
+
+    def reset(self) -> None:
+        """Rebuild everything on the current ``body.mesh`` with a zero state (no map
+        from the previous mesh; collective): the first half of a restart, after
+        :meth:`~vnode_dolfinx.bridge.cutbody.CutBody.reset_state`."""
+        self._setup(None)
+        if self.embedded is not None:
+            self.embedded.rebuild(self.V)
+            self.embedded.update(self.arr(self.u), self.arr(self.v))
 
     # ------------------------------------------------------------ forces
     def internal_force(

@@ -75,6 +75,32 @@ class SceneFracture:
         self.every = int(every)
         self.events: list[FractureEvent] = []
 
+    def checkpoint_state(self, scene) -> dict:
+        """For checkpoints: the events so far and the initiation budgets spent (the
+        same on every rank)."""
+        fr = self.fracture
+        ev = np.array(
+            [(e.t, e.step, e.cut_cells, e.fragments, e.max_plastic_strain) for e in self.events],
+            dtype=np.float64,
+        ).reshape(-1, 5)
+        out = {"events": ev, "initiations_used": np.array(int(fr.initiations_used))}
+        if fr.region_used is not None:
+            out["region_used"] = np.asarray(fr.region_used, dtype=np.int64)
+            out["region_budget"] = np.asarray(fr.region_budget, dtype=np.int64)
+        return out
+
+    def restore_state(self, scene, state: dict) -> None:
+        """Put back what :meth:`checkpoint_state` gave."""
+        fr = self.fracture
+        self.events = [
+            FractureEvent(float(r[0]), int(r[1]), int(r[2]), int(r[3]), float(r[4]))
+            for r in state["events"]
+        ]
+        fr.initiations_used = int(state["initiations_used"])
+        if "region_used" in state:
+            fr.region_used = np.array(state["region_used"], dtype=np.int64)
+            fr.region_budget = np.array(state["region_budget"], dtype=np.int64)
+
     def parent_fields(self, scene):
         """``(sigma, F)`` per local parent cell ``(num_local_parent_cells, d, d)``
         (``F`` None unless the grain is mapped to world space). Not collective."""

@@ -598,6 +598,22 @@ class ShellMechanics(Mechanics):
         self.hinges.rest = rest
         return int(self.comm.allreduce(int(yielded.sum()), op=MPI.SUM))
 
+    def _hinge_ids(self) -> np.ndarray:
+        """``(num_hinges_here, 8)`` rank-independent name of each hinge: the
+        :meth:`block_ids` of its four blocks (edge, edge, flap, flap; collective)."""
+        owned = self.block_ids()[: self.n_owned].astype(np.float64)
+        return self._gather(owned).reshape(-1, 8).astype(np.int64)
+
+    def extra_state(self) -> dict:
+        """The hinges' rest angles (plastic with ``bending_yield``), by hinge."""
+        return {"hinge_rest": (self._hinge_ids(), self.hinges.rest)}
+
+    def load_extra_state(self, state: dict) -> None:
+        ids, rest = state["hinge_rest"]
+        here = self._hinge_ids()
+        with collective_errors(self.comm, (ValueError,)):
+            self.hinges.rest = np.array(self.scatter_rows(ids, rest, here, "hinge"), dtype=float)
+
     def on_topology_change(self, transfer) -> None:
         """Move the state to ``body.mesh`` after a cut (exact copy); hinges are
         rebuilt (none across the cut) and keep their plastic rest angles."""

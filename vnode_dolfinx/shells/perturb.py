@@ -265,6 +265,13 @@ class CrackPerturbation:
     def __call__(self, scene) -> None:
         self.apply(scene.system)
 
+    def checkpoint_state(self, scene) -> dict:
+        """For checkpoints: the ``(cell, mask)`` pairs seen last (global)."""
+        return {"seen": self._seen}
+
+    def restore_state(self, scene, state: dict) -> None:
+        self._seen = np.asarray(state["seen"], dtype=np.int64).reshape(-1, 2)
+
     def apply(self, sys) -> PerturbInfo:
         """Perturb the replicas of newly cut cells of ``sys`` (collective)."""
         gid, mask = cut_cells(sys.body)
