@@ -39,12 +39,7 @@ checkpoint is complete or absent and a killed write leaves the previous one inta
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import io
-import json
-import os
 import time
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,34 +50,29 @@ import numpy.typing as npt
 
 from vnode_dolfinx._mpi import collective_errors
 from vnode_dolfinx.core import CutError, CutState
+from vnode_dolfinx.core.checkpoint_file import (
+    FORMAT,
+    VERSION,
+    CheckpointError,
+    array_digest,
+    read_checkpoint_file,
+    write_checkpoint_file,
+)
 from vnode_dolfinx.physics.plasticity import PlasticState
 
 from .system import match_rows
 
 __all__ = [
-    "FORMAT",
-    "VERSION",
-    "CheckpointError",
     "FaultPolicy",
     "cell_of_blocks",
     "min_jacobian_cell",
     "PeriodicCheckpoints",
     "SimulationFault",
     "read_checkpoint",
+    "read_checkpoint_file",
     "restore_checkpoint",
-    "save_arrays",
     "write_checkpoint",
 ]
-
-#: Name of the file format, stored in every checkpoint.
-FORMAT = "vnode-dolfinx-checkpoint"
-#: Version of the format this module writes and reads.
-VERSION = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be written, read or restored; the message says why
-    (truncated, corrupted, other version, other mesh, other scene)."""
 
 
 class SimulationFault(RuntimeError):
@@ -155,94 +145,6 @@ class FaultPolicy:
         return -np.inf
 
 
-# ---------------------------------------------------------------------- the file
-def _digest(name: str, a: np.ndarray) -> str:
-    h = hashlib.sha256()
-    h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
-    h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
-
-
-def save_arrays(f, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` to the open binary file ``f`` as an ``.npz`` archive."""
-    np.savez(f, **arrays)
-
-
-def _write_file(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
-    """Rank 0: write atomically (temporary name in the same directory, fsync, rename)."""
-    meta = dict(meta)
-    meta["sha256"] = {k: _digest(k, v) for k, v in arrays.items()}
-    out = dict(arrays)
-    out["meta"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            save_arrays(f, out)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:  # pragma: no cover - directories that cannot be synced
-        pass
-
-
-def _read_file(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read and verify one checkpoint file (not collective)."""
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint {path}: no such file")
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError, EOFError) as e:
-        raise CheckpointError(
-            f"checkpoint {path} is truncated or incomplete (its zip directory cannot be "
-            f"read: {e}); was the write interrupted?"
-        ) from e
-    arrays = {}
-    with zf:
-        names = zf.namelist()
-        if "meta.npy" not in names:
-            raise CheckpointError(f"checkpoint {path}: not a {FORMAT} file (no meta member)")
-        for name in names:
-            try:
-                raw = zf.read(name)  # checks the member's CRC-32
-                a = np.load(io.BytesIO(raw), allow_pickle=False)
-            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-                raise CheckpointError(
-                    f"checkpoint {path} is corrupted: member {name} fails its checksum or "
-                    f"cannot be read ({e})"
-                ) from e
-            arrays[name[:-4] if name.endswith(".npy") else name] = a
-    try:
-        meta = json.loads(arrays.pop("meta").tobytes().decode())
-    except (ValueError, UnicodeDecodeError) as e:
-        raise CheckpointError(f"checkpoint {path} is corrupted: unreadable meta ({e})") from e
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(
-            f"checkpoint {path}: format {meta.get('format')!r}, expected {FORMAT!r}"
-        )
-    if meta.get("version") != VERSION:
-        raise CheckpointError(
-            f"checkpoint {path} has format version {meta.get('version')!r}; this "
-            f"vnode_dolfinx reads version {VERSION} only"
-        )
-    sums = meta.get("sha256", {})
-    if set(sums) != set(arrays):
-        raise CheckpointError(f"checkpoint {path} is corrupted: the list of arrays differs")
-    for k, a in arrays.items():
-        if _digest(k, a) != sums[k]:
-            raise CheckpointError(f"checkpoint {path} is corrupted: SHA-256 of {k} differs")
-    return meta, arrays
-
-
 def read_checkpoint(path, comm: MPI.Comm = MPI.COMM_SELF) -> tuple[dict, dict[str, np.ndarray]]:
     """Read and verify a checkpoint (collective on ``comm``: rank 0 reads, every rank
     gets the result).
@@ -258,7 +160,7 @@ def read_checkpoint(path, comm: MPI.Comm = MPI.COMM_SELF) -> tuple[dict, dict[st
     got = None
     with collective_errors(comm, (CheckpointError,)):
         if comm.rank == 0:
-            got = _read_file(path)
+            got = read_checkpoint_file(path)
     return comm.bcast(got, root=0)
 
 
@@ -316,6 +218,20 @@ def _body_arrays(body) -> dict | None:
     }
 
 
+def _value(v) -> str:
+    """A short, stable text of a parameter value (0-d arrays as numbers)."""
+    if isinstance(v, (bool, np.bool_)):
+        return repr(bool(v))
+    if np.ndim(v) == 0 and isinstance(v, (int, float, np.number, np.ndarray)):
+        return repr(float(v)) if np.asarray(v).dtype.kind == "f" else repr(int(v))
+    if isinstance(v, np.ndarray):
+        return f"array{v.shape} sha256 {array_digest('', v)[:12]}"
+    if dataclasses.is_dataclass(v):
+        fields = ", ".join(f"{f.name}={_value(getattr(v, f.name))}" for f in dataclasses.fields(v))
+        return f"{type(v).__name__}({fields})"
+    return type(v).__name__ if callable(v) else repr(v)
+
+
 def _describe(scene) -> dict:
     """What must agree between the scene that wrote a checkpoint and the one that
     restores it (JSON-able)."""
@@ -323,9 +239,10 @@ def _describe(scene) -> dict:
     mat = sys.material
     return {
         "system": type(sys).__name__,
-        "material": repr(mat) if dataclasses.is_dataclass(mat) else type(mat).__name__,
+        "material": _value(mat) if dataclasses.is_dataclass(mat) else type(mat).__name__,
         "mass_rule": sys.mass_rule,
-        "plasticity": repr(sys.plasticity),
+        "floor": float(sys.floor),
+        "plasticity": _value(sys.plasticity),
         "integrator": type(scene.integrator).__name__,
         "gdim": int(sys.gdim),
         "cuts": len(scene.cuts),
@@ -402,7 +319,7 @@ def write_checkpoint(scene, path) -> Path:
     with collective_errors(scene.body.comm, (CheckpointError,)):
         if scene.body.comm.rank == 0:
             try:
-                _write_file(path, arrays, meta)
+                write_checkpoint_file(path, arrays, meta)
             except OSError as e:
                 raise CheckpointError(f"checkpoint {path}: cannot be written ({e})") from e
     return path
