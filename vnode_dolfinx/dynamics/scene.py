@@ -370,17 +370,12 @@ class Scene:
             sys.arr(sys.u)[:] = np.asarray(x) - sys.kin.X
             sys.arr(sys.v)[:] = v
         t0 = time.perf_counter()
-        u, v = sys.arr(sys.u), sys.arr(sys.v)
-        bad = ~(np.isfinite(u).all(axis=1) & np.isfinite(v).all(axis=1))
-        if sys.comm.allreduce(bool(bad.any()), op=MPI.LOR):
-            raise self._fault(
-                "nan",
-                "NaN or inf in the displacement or velocity",
-                step,
-                t,
-                dt,
-                cell_of_blocks(sys, bad),
-            )
+        for name, f in (("displacement", sys.u), ("velocity", sys.v)):
+            bad = ~np.isfinite(sys.arr(f)).all(axis=1)  # the displacement first: its
+            if sys.comm.allreduce(bool(bad.any()), op=MPI.LOR):  # NaN spreads less
+                raise self._fault(
+                    "nan", f"NaN or inf in the {name}", step, t, dt, cell_of_blocks(sys, bad)
+                )
         limit = self.faults.jacobian_limit(sys)
         if limit > -np.inf:
             j, cell = min_jacobian_cell(sys)
