@@ -409,3 +409,44 @@ def test_restore_on_another_rank_count(shared_dir, assert_all):
         verdict = f"{comm.size} -> 1: {bad} differ" if bad else ""
     verdict = comm.bcast(verdict)
     assert_all(not verdict, verdict)
+
+
+def _falling_cut_block(comm):
+    """A cut 3 x 2 x 2 block falling onto the ground, with self-collision."""
+    from vnode_dolfinx.bridge.meshes import box_simplices
+    from vnode_dolfinx.collisions import Plane, RigidCollider, SelfCollider
+
+    x, cells = box_simplices((3, 2, 2), upper=(0.3, 0.2, 0.2))
+    x = x + np.array([0.0, 0.0, 0.002])
+    body = CutBody.from_arrays(
+        comm, x if comm.rank == 0 else None, cells if comm.rank == 0 else None
+    )
+    body.cut_plane((0.16, 0.1, 0.1), (1.0, 0.2, 0.1))
+    return Scene(
+        body,
+        NeoHookean(E=1e5, nu=0.3, density=1000.0),
+        PaperNewmark(),
+        dt=2e-3,
+        loads=[Gravity((0.0, 0.0, -9.81))],
+        obstacles=[RigidCollider(Plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0)))],
+        self_collision=SelfCollider(thickness=1e-3),
+    )
+
+
+def test_collision_state_restarts_bit_identically(shared_dir, assert_all):
+    comm = MPI.COMM_WORLD
+    path = shared_dir / "collisions.npz"
+    a = _falling_cut_block(comm)
+    a.run(steps=3)
+    a.checkpoint(path)
+    a.run(steps=3)
+    _, arrays = read_checkpoint(path, comm)
+    saved = arrays.get("component/collider1/saved")
+    assert_all(saved is not None and saved.shape[1] == 3, sorted(arrays)[:8])
+    b = _falling_cut_block(comm)
+    b.restore(path)
+    b.run(steps=3)
+    diff = _same(fingerprint(a), fingerprint(b))
+    assert_all(not diff, f"{diff} differ after the restart")
+    sa, sb = a.colliders[1].saved_surface[1], b.colliders[1].saved_surface[1]
+    assert_all(np.array_equal(sa, sb), "the saved collision-free surfaces differ")
