@@ -5,7 +5,7 @@ on the number of ranks (docs/reliability.md):
 
 - the parent mesh (vertex coordinates by global vertex id, cells by global cell id)
   and the cut state: the embedded node of every cut edge (named by its two global
-  vertex ids), the cut mask, void corners and octahedron centre of every cut cell.
+  vertex ids), the cut mask, void corners and octahedron centre of every cell.
   The simulation topology is a function of the cut state alone, so a restart builds
   the same mesh again (:meth:`~vnode_dolfinx.bridge.cutbody.CutBody.reset_state`);
 - every field on the simulation mesh: displacement and velocity per sim node, named
@@ -33,7 +33,12 @@ each with its zip CRC-32) written by rank 0 from arrays gathered there, plus a m
 refuse a checkpoint of another scene), the rank count it was written on and a SHA-256
 of every array. Rank 0 writes to a temporary name in the same directory, flushes and
 syncs it, then renames it over the target (``os.replace``, atomic on POSIX), so a
-checkpoint is complete or absent and a killed write leaves the previous one intact.
+checkpoint is complete or absent and a killed write leaves the previous one intact
+(the file layer is :mod:`vnode_dolfinx.core.checkpoint_file`).
+
+Faults: :class:`FaultPolicy` says what the scene checks after every step and whether a
+failed step is retried with a smaller one; :class:`SimulationFault` is what it raises
+(on every rank alike), naming the step, the time and the cell.
 """
 
 from __future__ import annotations
@@ -402,7 +407,11 @@ def restore_checkpoint(scene, path) -> dict:
 
     ``scene`` must be built by the same script (same mesh, material, integrator and
     components); the rank count may differ from the one the checkpoint was written on.
-    Nothing of the scene changes if the checkpoint is refused.
+    The file, the scene description and the mesh are all checked before anything
+    changes, so nothing of the scene changes when the checkpoint is refused for them;
+    state that does not fit the rebuilt mesh (a sim node or replica the file lacks:
+    only possible for a file of another script with the same description) is refused
+    after the body was rebuilt.
 
     Returns:
         The checkpoint's meta header.
