@@ -65,6 +65,11 @@ _NAMES: dict[str, str] = {
     "Gravity": "vnode_dolfinx.dynamics",
     "BodyForce": "vnode_dolfinx.dynamics",
     "FrameWriter": "vnode_dolfinx.bridge",
+    # restarts and faults
+    "PeriodicCheckpoints": "vnode_dolfinx.dynamics",
+    "FaultPolicy": "vnode_dolfinx.dynamics",
+    "SimulationFault": "vnode_dolfinx.dynamics",
+    "CheckpointError": "vnode_dolfinx.dynamics",
     # materials
     "LinearElastic": "vnode_dolfinx.physics",
     "Corotated": "vnode_dolfinx.physics",
