@@ -242,10 +242,10 @@ class PaperNewmark(Integrator):
         v_tilde = v
         if self.collision_hook is not None:
             out = self.collision_hook(sys, sys.kin.X + u_new, v.copy())
-            if out is not None:
-                x_c, v_tilde = out
-                u_new = np.asarray(x_c) - sys.kin.X
-                v_tilde = np.asarray(v_tilde)
+            if out is not None:  # ghosts as their owners, to the bit (the rest
+                x_c, v_tilde = out  # positions X of a ghost may differ in the last bit)
+                u_new = sys.owners_values(np.asarray(x_c) - sys.kin.X)
+                v_tilde = sys.owners_values(np.asarray(v_tilde))
             if sys.embedded is not None:
                 sys.embedded.update(u_new, v_tilde)
         yielded = sys.plastic_update(u_new)

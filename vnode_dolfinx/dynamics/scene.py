@@ -367,8 +367,8 @@ class Scene:
             self._time("integrator", t0)
         if self.colliders and not isinstance(self.integrator, PaperNewmark):
             x, v = self._collide(sys, sys.positions, sys.arr(sys.v))
-            sys.arr(sys.u)[:] = np.asarray(x) - sys.kin.X
-            sys.arr(sys.v)[:] = v
+            sys.arr(sys.u)[:] = sys.owners_values(np.asarray(x) - sys.kin.X)
+            sys.arr(sys.v)[:] = sys.owners_values(v)
         t0 = time.perf_counter()
         for name, f in (("displacement", sys.u), ("velocity", sys.v)):
             bad = ~np.isfinite(sys.arr(f)).all(axis=1)  # the displacement first: its

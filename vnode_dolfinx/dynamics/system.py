@@ -351,6 +351,17 @@ class Mechanics:
         """``(num_local_blocks, gdim)`` view of a P1 vector Function."""
         return f.x.array.reshape(-1, self.gdim)
 
+    def owners_values(self, a: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """``a (num_local_blocks, gdim)`` with every ghost row replaced by its owner's
+        (collective): the ghost consistency the state keeps, restored after a
+        component that computed ghost rows on its own (collisions)."""
+        if self.comm.size == 1:
+            return np.array(a, dtype=np.float64)
+        f = dolfinx.fem.Function(self.V)
+        f.x.array[:] = np.asarray(a, dtype=np.float64).ravel()
+        f.x.scatter_forward()
+        return self.arr(f).copy()
+
     @property
     def positions(self) -> npt.NDArray[np.float64]:
         """``(num_local_blocks, gdim)`` current positions ``X + u``."""
