@@ -2,7 +2,9 @@
 
 - a volume (2D slab) and a shell scene, with fracture: interrupted at step k and
   restored, each continues bit-identically (displacements, velocities, cut cells,
-  events) through fracture events after the restart;
+  events) through fracture events after the restart (under MPI: the same cuts and
+  events, fields to 1e-12, as two uninterrupted runs with MUMPS already differ in the
+  last bits there);
 - the integrators' histories (the explicit scheme's critical step, Newmark's
   acceleration) restart bit-identically;
 - truncated, bit-flipped, wrong-version, wrong-mesh and other-material files are each
@@ -168,6 +170,22 @@ def _same(a: dict, b: dict) -> list[str]:
     return bad
 
 
+def _agree(a: dict, b: dict) -> list[str]:
+    """``_same`` serially. Under MPI two uninterrupted runs of the same scene already
+    differ in the last bits here (the parallel direct solver, MUMPS, is not
+    reproducible run to run), so there: the same cuts and events, fields to 1e-12."""
+    if MPI.COMM_WORLD.size == 1:
+        return _same(a, b)
+    bad = [k for k in ("summary", "t", "step") if a[k] != b[k]]
+    if [e[1:4] for e in a["events"]] != [e[1:4] for e in b["events"]]:
+        bad.append("events")
+    if not np.array_equal(a["ids"], b["ids"]) or a["uv"].shape != b["uv"].shape:
+        bad.append("ids")
+    elif np.abs(a["uv"] - b["uv"]).max() > 1e-12 * np.abs(a["uv"]).max():
+        bad.append("uv")
+    return bad
+
+
 @pytest.mark.parametrize("kind", sorted(STEPS))
 def test_restart_continues_bit_identically_through_fracture(runs, kind, assert_all):
     path, at_k, end = runs[kind]
@@ -175,13 +193,16 @@ def test_restart_continues_bit_identically_through_fracture(runs, kind, assert_a
     scene = make_scene(MPI.COMM_WORLD, kind)
     meta = scene.restore(path)
     assert_all(meta["step"] == k and scene.system.step_count == k, str(meta))
-    assert_all(not _same(fingerprint(scene), at_k), f"restored state differs: {_same}")
+    diff = _same(fingerprint(scene), at_k)
+    assert_all(not diff, f"the restored state differs: {diff}")
     while scene.system.step_count < n:
         scene.step()
     got = fingerprint(scene)
     after = [e for e in got["events"] if e[1] > k]
     assert_all(len(after) >= 1, f"no fracture event after the restart: {got['events']}")
-    assert_all(not _same(got, end), f"{kind}: {_same(got, end)} differ from the uninterrupted run")
+    assert_all(
+        not _agree(got, end), f"{kind}: {_agree(got, end)} differ from the uninterrupted run"
+    )
 
 
 def _tiny_scene(comm, integrator, **options):
@@ -214,7 +235,7 @@ def test_integrator_history_restarts_bit_identically(make, shared_dir, assert_al
     b = _tiny_scene(comm, make())
     b.restore(path)
     b.run(steps=4)
-    diff = _same(fingerprint(a), fingerprint(b))
+    diff = _agree(fingerprint(a), fingerprint(b))
     assert_all(not diff, f"{diff} differ after the restart")
 
 
@@ -446,7 +467,7 @@ def test_collision_state_restarts_bit_identically(shared_dir, assert_all):
     b = _falling_cut_block(comm)
     b.restore(path)
     b.run(steps=3)
-    diff = _same(fingerprint(a), fingerprint(b))
+    diff = _same(fingerprint(a), fingerprint(b))  # explicit: no solver, bit for bit
     assert_all(not diff, f"{diff} differ after the restart")
     sa, sb = a.colliders[1].saved_surface[1], b.colliders[1].saved_surface[1]
     assert_all(np.array_equal(sa, sb), "the saved collision-free surfaces differ")
