@@ -361,20 +361,31 @@ def _check_mesh(path, arrays: dict, body) -> None:
     scale = max(float(np.abs(x).max()) if x.size else 1.0, 1e-300)
     dx = np.abs(x[lp.vertex_gid] - lp.parent.x).max(axis=1)
     bad = np.flatnonzero(dx > 1e-12 * scale)
-    if len(bad):
+    first = _first_everywhere(body.comm, lp.vertex_gid[bad], lp.parent.x[bad])
+    if first is not None:
+        g, here_x = first
         raise CheckpointError(
-            f"checkpoint {path} is of another mesh: vertex {int(lp.vertex_gid[bad[0]])} "
-            f"is at {x[lp.vertex_gid[bad[0]]].tolist()} there and "
-            f"{lp.parent.x[bad[0]].tolist()} here"
+            f"checkpoint {path} is of another mesh: vertex {g} is at {x[g].tolist()} "
+            f"there and {here_x.tolist()} here"
         )
     cells = arrays["parent/cells"][lp.cell_gid]
     here = lp.vertex_gid[lp.parent.cells]
     bad = np.flatnonzero((cells != here).any(axis=1))
-    if len(bad):
+    first = _first_everywhere(body.comm, lp.cell_gid[bad], here[bad])
+    if first is not None:
+        g, corners = first
         raise CheckpointError(
-            f"checkpoint {path} is of another mesh: cell {int(lp.cell_gid[bad[0]])} has "
-            f"vertices {cells[bad[0]].tolist()} there and {here[bad[0]].tolist()} here"
+            f"checkpoint {path} is of another mesh: cell {g} has vertices "
+            f"{arrays['parent/cells'][g].tolist()} there and {corners.tolist()} here"
         )
+
+
+def _first_everywhere(comm: MPI.Comm, gids, rows):
+    """The smallest global id in ``gids (m,)`` over all ranks with its row of ``rows``,
+    or None (collective), so a message does not depend on the rank count."""
+    mine = (int(gids.min()), rows[int(np.argmin(gids))]) if len(gids) else None
+    found = [f for f in comm.allgather(mine) if f is not None]
+    return min(found, key=lambda f: f[0]) if found else None
 
 
 def _local_cut_state(path, arrays: dict, body) -> CutState:
