@@ -97,7 +97,12 @@ def main(argv=None):
     out = output_dir(comm, args.out)
     body, y0, h = make_body(comm, args.n)
     fracture = SceneFracture(
-        Fracture(body.local.parent, (TENSILE_THRESHOLD, 1e12, 1e12), beta1=PROPAGATION_BIAS)
+        Fracture(
+            body.local.parent,
+            (TENSILE_THRESHOLD, 1e12, 1e12),
+            beta1=PROPAGATION_BIAS,
+            initiation_budget=0,  # the notch tears; no crack starts elsewhere
+        )
     )
     top = Grip(lambda X: X[:, 1] > HEIGHT - 1e-9, 0.0, velocity=(0.0, PULL_SPEED, 0.0))
     bottom = Grip(lambda X: X[:, 1] < 1e-9, 0.0, velocity=(0.0, -PULL_SPEED, 0.0))

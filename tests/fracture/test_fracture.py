@@ -81,7 +81,7 @@ def test_initiation_only_at_allowed_points_then_extension(bar):
     st0 = CutState.empty(bar)
     sigma = uniaxial(bar, 2.0)
     # no initiation allowed, no crack: nothing happens however high the stress
-    assert Fracture(bar, 1.0).step(st0, 100 * sigma) is st0
+    assert Fracture(bar, 1.0, initiation_budget=0).step(st0, 100 * sigma) is st0
     seed = np.array([[X0, 0.5, 0.5]])
     fr = Fracture(
         bar, (1.0, 10.0, 10.0), beta1=5.0, initiation_budget=1, seeds=seed, seed_radii=0.6 * H
@@ -112,7 +112,7 @@ def test_initiation_budget_and_region(bar):
 
 @pytest.mark.parametrize("angle", [0.0, 20.0])
 def test_notched_bar_mode_one_cracks_straight_through(bar, angle):
-    fr = Fracture(bar, (1.0, 10.0, 10.0), beta1=10.0)
+    fr = Fracture(bar, (1.0, 10.0, 10.0), beta1=10.0, initiation_budget=0)
     st, _ = run(fr, notched(bar), uniaxial(bar, 2.0, angle))
     cut = st.cut_cells
     dist = np.abs(centroids(bar)[cut, 0] - X0)
@@ -263,7 +263,7 @@ def test_triangles_and_shells_crack_through(shell):
     d = np.zeros(pm.gdim)
     d[:2] = np.cos(0.35), np.sin(0.35)
     sigma = np.tile(2.0 * np.outer(d, d), (pm.num_cells, 1, 1))
-    st, _ = run(Fracture(pm, (1.0, 10.0), beta1=10.0), st, sigma)
+    st, _ = run(Fracture(pm, (1.0, 10.0), beta1=10.0, initiation_budget=0), st, sigma)
     dist = np.abs(xv[st.cut_cells].mean(axis=1)[:, 0] - x0)
     assert dist.max() <= 1.5 * h
     assert build_topology(st).num_fragments == 2

@@ -38,7 +38,7 @@ def test_quasistatic_notched_bar_cracks_straight_through(comm, assert_all):
         Grip(lambda p: p[:, 0] < 1e-9, [0.0, 0.0, 0.0]),
         Grip(lambda p: p[:, 0] > L - 1e-9, [PULL, 0.0, 0.0]),
     ]
-    fr = Fracture(body.local.parent, (4.0e3, 1.0e6, 1.0e6), beta1=4.0e3)
+    fr = Fracture(body.local.parent, (4.0e3, 1.0e6, 1.0e6), beta1=4.0e3, initiation_budget=0)
     lp = body.local.parent
     for _ in range(30):
         res = solve_quasistatic(body, E, NU, grips)

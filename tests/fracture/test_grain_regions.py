@@ -183,7 +183,7 @@ def test_shell_normal_is_projected_onto_the_triangle(amplitude):
     a = np.deg2rad(72.0)
     d = np.cos(a) * tx + np.sin(a) * tn
     sigma = 2.0 * d[:, :, None] * d[:, None, :]
-    st = run(Fracture(pm, (1.0, 10.0), beta1=0.5, passes=0), st0, sigma)
+    st = run(Fracture(pm, (1.0, 10.0), beta1=0.5, passes=0, initiation_budget=0), st0, sigma)
     cut = st.cut_cells
     assert len(cut) == lay.sum()  # the whole layer, corner cuts only
     assert (np.abs(centroids(pm)[cut, 0] - x0) <= 1.5 * h).all()

@@ -55,7 +55,7 @@ def _scene(body, fracture, plasticity):
 
 def _tear(comm):
     body = _body(comm)
-    fr = SceneFracture(Fracture(body.local.parent, (1.2e5, 1e9), beta1=4.0e4))
+    fr = SceneFracture(Fracture(body.local.parent, (1.2e5, 1e9), beta1=4.0e4, initiation_budget=0))
     scene = _scene(body, fr, HenckyPlasticity(yield_strain=0.01, hardening=0.2))
     for _ in range(30):
         scene.step()

@@ -30,6 +30,7 @@ from ..core.tables import QUAD_SPLITS, CellTables
 __all__ = [
     "bit_edge_order",
     "face_adjacency",
+    "ordered_neighbours",
     "normals_from_points",
     "smooth_stress",
     "cut_normals",
@@ -144,25 +145,62 @@ def face_adjacency(parent: ParentMesh) -> sp.csr_matrix:
     return sp.csr_matrix((data, (np.r_[a, b], np.r_[b, a])), shape=(n, n))
 
 
+def ordered_neighbours(
+    parent: ParentMesh, key: npt.ArrayLike | None = None
+) -> npt.NDArray[np.int64]:
+    """Each cell and its face neighbours in ascending ``key`` order.
+
+    Args:
+        parent: the parent mesh.
+        key: ``(num_cells,)`` distinct sort keys (global cell ids); default the cell
+            ids (a :class:`~vnode_dolfinx.bridge.cutbody.LocalParent` numbers its
+            cells in global id order, so the default is the global order there too).
+
+    Returns:
+        ``(num_cells, width)`` parent cell ids, self included, ``width`` = most face
+        neighbours + 1; rows padded at the end with ``num_cells`` (no cell).
+    """
+    nc = parent.num_cells
+    A = (face_adjacency(parent) + sp.identity(nc, format="csr")).tocoo()
+    k = np.arange(nc) if key is None else np.asarray(key)
+    o = np.lexsort((k[A.col], A.row))
+    rows, cols = A.row[o], A.col[o]
+    cnt = np.bincount(rows, minlength=nc)
+    width = int(cnt.max()) if nc else 1
+    start = np.r_[0, np.cumsum(cnt)[:-1]]
+    pos = np.arange(len(rows)) - start[rows]
+    table = np.full((nc, width), nc, dtype=np.int64)
+    table[rows, pos] = cols
+    return table
+
+
 def smooth_stress(
     parent: ParentMesh,
     sigma: npt.ArrayLike,
     passes: int = 4,
     weight: npt.ArrayLike | None = None,
     exchange=None,
+    key: npt.ArrayLike | None = None,
 ) -> npt.NDArray[np.float64]:
     """Volume-weighted averaging of cell stresses over face neighbours.
 
     One pass: ``s_c <- (w_c s_c + sum_n w_n s_n) / (w_c + sum_n w_n)`` over the face
-    neighbours ``n`` of ``c``.
+    neighbours ``n`` of ``c``. Both sums run over ``c`` and its neighbours in
+    ascending ``key`` (global id) order (:func:`ordered_neighbours`), one term after
+    the other, so a cell's value is a fixed sequence of floating-point operations on
+    its neighbours' values: the same bits on every partition that gives it the same
+    inputs.
 
     Args:
         parent: the parent mesh.
         sigma: ``(num_cells, d, d)`` Cauchy stress per parent cell.
         passes: number of passes (0: no smoothing).
         weight: ``(num_cells,)`` weights, default the cell volumes.
-        exchange: optional callable applied to the array after every pass (the MPI
-            wrapper uses it to refresh ghost cells from their owners).
+        exchange: optional callable ``(num_cells, d * d) -> (num_cells, d * d)``
+            applied to the flattened array before every pass (the MPI wrapper uses it
+            to refresh the ghost cells next to owned cells from their owners).
+        key: ``(num_cells,)`` global cell ids fixing the summation order (default
+            the cell ids).
 
     Returns:
         ``(num_cells, d, d)`` smoothed stress.
@@ -174,14 +212,22 @@ def smooth_stress(
     if int(passes) != passes or passes < 0:
         raise _opt_error("passes", f"must be a non-negative integer, got {passes!r}")
     w = parent.volume if weight is None else np.asarray(weight, dtype=np.float64)
-    A = face_adjacency(parent) + sp.identity(nc, format="csr")
-    W = A @ sp.diags(w)
-    denom = np.asarray(W.sum(axis=1)).ravel()
     flat = s.reshape(nc, -1)
+    if passes == 0:
+        return flat.reshape(s.shape).copy()
+    nb = ordered_neighbours(parent, key)
+    wp = np.r_[w, 0.0]  # the padding entry weighs nothing: adding 0.0 changes no bit
+    denom = np.zeros(nc)
+    for j in range(nb.shape[1]):
+        denom += wp[nb[:, j]]
     for _ in range(int(passes)):
-        flat = (W @ flat) / denom[:, None]
         if exchange is not None:
             flat = exchange(flat)
+        fp = np.vstack([flat, np.zeros((1, flat.shape[1]))])
+        acc = np.zeros_like(flat)
+        for j in range(nb.shape[1]):
+            acc += wp[nb[:, j], None] * fp[nb[:, j]]
+        flat = acc / denom[:, None]
     return flat.reshape(s.shape)
 
 
@@ -343,29 +389,78 @@ def propagation_direction(
     return p
 
 
+def _cluster(val: npt.NDArray[np.float64], scale: npt.NDArray[np.float64], top: bool):
+    """``(m, d)`` eigenvalues (ascending) chained to the largest (``top``) or the
+    smallest one by gaps ``<= scale`` ``(m,)``."""
+    m, d = val.shape
+    member = np.zeros((m, d), dtype=bool)
+    if top:
+        member[:, -1] = True
+        for j in range(d - 2, -1, -1):
+            member[:, j] = member[:, j + 1] & (val[:, j + 1] - val[:, j] <= scale)
+    else:
+        member[:, 0] = True
+        for j in range(1, d):
+            member[:, j] = member[:, j - 1] & (val[:, j] - val[:, j - 1] <= scale)
+    return member
+
+
+def _tie_normal(vec: npt.NDArray[np.float64], member: npt.NDArray[np.bool_]):
+    """A normal in the span of the member eigenvectors that does not depend on how
+    round-off split them: the normalised projection of the first coordinate axis
+    among those whose projection is (within 1e-6) the longest."""
+    V = vec * member[:, None, :]
+    P = V @ np.swapaxes(V, 1, 2)  # (m, d, d) projector onto the cluster's eigenspace
+    ln = np.linalg.norm(P, axis=1)  # (m, d): length of P e_i
+    pick = np.argmax(ln >= ln.max(axis=1, keepdims=True) - 1e-6, axis=1)
+    n = P[np.arange(len(P)), :, pick]
+    return n / np.linalg.norm(n, axis=1)[:, None]
+
+
 def rankine(
     S: npt.NDArray[np.float64],
     tensile: npt.NDArray[np.float64],
     compressive: npt.NDArray[np.float64] | None,
+    tie_tolerance: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """The Rankine condition on biased tensors.
 
+    With ``tie_tolerance`` ``t > 0`` the decisions use the tie rule of
+    docs/fracture.md, so that round-off in ``S`` (``S`` assembled on another number
+    of ranks) does not change them: the compressive branch decides only when its
+    excess beats the tensile one by more than ``t T``; eigenvalues closer than
+    ``t T`` to the deciding one (chained) count as one repeated eigenvalue, whose
+    eigenspace gives the normal by a fixed rule (the projection of the first
+    coordinate axis with the longest projection), not the eigenvector round-off
+    happened to pick.
+
     Args:
         S: ``(m, d, d)`` symmetric tensors.
-        tensile: ``(m,)`` tensile thresholds for the cells' next cut.
+        tensile: ``(m,)`` tensile thresholds ``T`` for the cells' next cut.
         compressive: ``(m,)`` compressive thresholds (magnitudes), or None.
+        tie_tolerance: ``t``, relative to ``tensile`` (0: plain comparisons).
 
     Returns:
-        ``excess (m,)`` (positive: the cell breaks) and unit ``normal (m, d)``, the
-        eigenvector of the deciding eigenvalue.
+        ``excess (m,)`` (positive: above the threshold) and unit ``normal (m, d)``,
+        the eigenvector of the deciding eigenvalue.
     """
     Ssym = 0.5 * (S + np.swapaxes(S, 1, 2))
     val, vec = np.linalg.eigh(Ssym)
     te = val[:, -1] - tensile
-    normal = vec[:, :, -1].copy()
+    scale = tie_tolerance * np.asarray(tensile, dtype=np.float64)
     if compressive is None:
-        return te, normal
-    ce = -val[:, 0] - compressive
-    use_c = ce > te
-    normal[use_c] = vec[use_c, :, 0]
-    return np.maximum(te, ce), normal
+        use_c = np.zeros(len(te), dtype=bool)
+        ex = te
+    else:
+        ce = -val[:, 0] - compressive
+        use_c = ce > te + scale
+        ex = np.where(use_c, ce, te)
+    normal = np.where(use_c[:, None], vec[:, :, 0], vec[:, :, -1])
+    if tie_tolerance > 0 and len(te):
+        member = np.where(
+            use_c[:, None], _cluster(val, scale, top=False), _cluster(val, scale, top=True)
+        )
+        rep = member.sum(axis=1) > 1
+        if rep.any():
+            normal[rep] = _tie_normal(vec[rep], member[rep])
+    return ex, normal

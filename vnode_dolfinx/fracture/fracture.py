@@ -114,6 +114,9 @@ class Decisions:
         edge_existing: ``(p,)`` True where the edge already had a node in the state
             the decision was made on (``edge_lam`` is then that node: ranks that hold
             the cell but not the cell that made the node get it this way).
+        level: ``(m,)`` the excess over the threshold in units of
+            ``tie_tolerance * threshold``, rounded down (the initiation order: equal
+            levels are a tie, broken by global id); None where not computed.
     """
 
     cells: npt.NDArray[np.int64]
@@ -124,6 +127,7 @@ class Decisions:
     edge_lam: npt.NDArray[np.float64]
     edge_cell: npt.NDArray[np.int64]
     edge_existing: npt.NDArray[np.bool_]
+    level: npt.NDArray[np.float64] | None = None
 
     def subset(self, keep: npt.NDArray[np.bool_]) -> Decisions:
         """The decisions of the cells where ``keep`` ``(m,)`` is True."""
@@ -138,6 +142,7 @@ class Decisions:
             self.edge_lam[ke],
             self.edge_cell[ke],
             self.edge_existing[ke],
+            None if self.level is None else self.level[keep],
         )
 
 
@@ -176,8 +181,27 @@ class Fracture:
         min_quality: a candidate cut needs ``|n_cut . n| - penalty >= min_quality``.
         quad_penalty: subtracted from the quality of quad cuts.
         lam_clamp: new embedded nodes lie at fractions in ``[lam_clamp, 1 - lam_clamp]``.
-        initiation_budget: how many new cracks may start over the whole run
-            (None: unlimited among the allowed initiation points).
+        initiation_budget: how many new cracks may start over the whole run.
+            ``"auto"`` (default): no limit over the run, but at most
+            ``initiations_per_step`` (default 1) per step and none in a step where an
+            existing crack extends; so a loaded body cracks where it is most stressed
+            and grows that crack first, and an unloaded one stays whole. An
+            integer: that many over the run (0: no crack ever starts; only
+            cracks already in the state and prescored cells grow; warned). None:
+            unlimited (with no ``initiations_per_step``, every cell above the
+            threshold starts its own crack in the same step; warned).
+        initiations_per_step: at most this many new cracks per fracture step (None:
+            no cap; with ``initiation_budget="auto"`` the default is 1).
+        max_rings_per_step: how many times one step re-runs the test after adding
+            cuts, on the same smoothed stress, for the cells next to the new cuts
+            (crack extension only; 1: one ring of cells per step). The bound on crack
+            growth per step: at most this many rings of cells.
+        tie_tolerance: relative width of the tie rule (docs/fracture.md): a cell
+            breaks when its excess exceeds ``tie_tolerance * T``; excesses equal to
+            within that are ordered by global id; eigenvalues and cut qualities closer
+            than that are ties decided by fixed rules. Makes decisions robust to the
+            round-off by which stresses assembled on different numbers of ranks
+            differ (0: plain comparisons).
         initiation_cells: ``(num_cells,)`` bool region where cracks may start.
         seeds: ``(s, gdim)`` seed points; with ``seed_radii`` (scalar or ``(s,)``),
             cells whose centroid is within a radius may start a crack. Without
@@ -215,7 +239,10 @@ class Fracture:
         min_quality: float = 0.5,
         quad_penalty: float = 0.05,
         lam_clamp: float = 0.05,
-        initiation_budget: int | None = 0,
+        initiation_budget: int | str | None = "auto",
+        initiations_per_step: int | None = None,
+        max_rings_per_step: int = 1,
+        tie_tolerance: float = 1e-7,
         initiation_cells=None,
         seeds=None,
         seed_radii=None,
@@ -253,14 +280,44 @@ class Fracture:
         if not 0.0 < lam_clamp < 0.5:
             raise ValueError(f"lam_clamp: must lie in (0, 0.5), got {lam_clamp!r}")
         self.lam_clamp = float(lam_clamp)
-        if initiation_budget is not None and (
-            int(initiation_budget) != initiation_budget or initiation_budget < 0
+        auto = isinstance(initiation_budget, str) and initiation_budget == "auto"
+        if (
+            not auto
+            and initiation_budget is not None
+            and (
+                isinstance(initiation_budget, str)
+                or int(initiation_budget) != initiation_budget
+                or initiation_budget < 0
+            )
         ):
             raise ValueError(
-                "initiation_budget: must be a non-negative integer or None, "
+                "initiation_budget: must be 'auto', a non-negative integer or None, "
                 f"got {initiation_budget!r}"
             )
-        self.initiation_budget = None if initiation_budget is None else int(initiation_budget)
+        if initiations_per_step is not None and (
+            int(initiations_per_step) != initiations_per_step or initiations_per_step < 0
+        ):
+            raise ValueError(
+                "initiations_per_step: must be a non-negative integer or None, "
+                f"got {initiations_per_step!r}"
+            )
+        if int(max_rings_per_step) != max_rings_per_step or max_rings_per_step < 1:
+            raise ValueError(
+                f"max_rings_per_step: must be a positive integer, got {max_rings_per_step!r}"
+            )
+        if not (np.isfinite(tie_tolerance) and 0.0 <= tie_tolerance < 1e-2):
+            raise ValueError(f"tie_tolerance: must lie in [0, 0.01), got {tie_tolerance!r}")
+        self.initiation_budget = (
+            None if auto or initiation_budget is None else int(initiation_budget)
+        )
+        if auto and initiations_per_step is None:
+            initiations_per_step = 1
+        self.initiations_per_step = (
+            None if initiations_per_step is None else int(initiations_per_step)
+        )
+        self._auto_budget = auto
+        self.max_rings_per_step = int(max_rings_per_step)
+        self.tie_tolerance = float(tie_tolerance)
         self.initiations_used = 0
         self.no_crack = self._mask("no_crack", no_crack)
         cen = parent.x[parent.cells].mean(axis=1)
@@ -357,6 +414,20 @@ class Fracture:
                 "every uncut cell next to a crack, so a crack runs through even an "
                 "unloaded body"
             )
+        if self.initiation_budget == 0 or self.initiations_per_step == 0:
+            name = "initiation_budget" if self.initiation_budget == 0 else "initiations_per_step"
+            out.append(
+                f"{name}=0: no crack can start; only cracks already in the cut state"
+                + (" and the prescored cells" if self.prescored.any() else "")
+                + " can grow (initiation_budget='auto' lets a loaded body crack)"
+            )
+        elif self.initiation_budget is None and self.initiations_per_step is None:
+            out.append(
+                "initiation_budget=None without initiations_per_step: every cell above "
+                "the threshold starts its own crack in the same step (a uniformly loaded "
+                "body breaks everywhere at once); give initiations_per_step or use "
+                "initiation_budget='auto'"
+            )
         if self.grain is not None:
             gmax = np.linalg.eigvalsh(0.5 * (self.grain + np.swapaxes(self.grain, 1, 2)))[:, -1]
             breaks = self.beta2 * gmax >= first
@@ -409,6 +480,7 @@ class Fracture:
         sigma_s: npt.NDArray[np.float64],
         active: npt.NDArray[np.bool_] | None = None,
         deformation_gradient: npt.NDArray[np.float64] | None = None,
+        initiate: bool = True,
     ) -> Decisions:
         """Decisions of every breaking cell (before the initiation budget).
 
@@ -418,6 +490,7 @@ class Fracture:
             active: ``(num_cells,)`` cells to decide for (default all).
             deformation_gradient: ``(num_cells, d, d)`` per cell, for the grain in
                 world space (optional).
+            initiate: False: only cuts that extend a crack (later rings of a step).
         """
         parent = self.parent
         tab = parent.tables
@@ -426,7 +499,10 @@ class Fracture:
         ncut = np.minimum(_popcount(state.mask), self.max_cuts - 1)
         rows = np.arange(nc)
         comp = None if self.compressive is None else self.compressive[rows, ncut]
-        excess, normal = rankine(S, self.tensile[rows, ncut], comp)
+        thr = self.tensile[rows, ncut]
+        tol = self.tie_tolerance
+        excess, normal = rankine(S, thr, comp, tol)
+        qtol = 10.0 * tol  # qualities and edge fractions: geometric ties
         if parent.is_shell:  # project the normal onto the triangle's plane
             xv = parent.x[parent.cells]
             tn = np.cross(xv[:, 1] - xv[:, 0], xv[:, 2] - xv[:, 0])
@@ -435,7 +511,7 @@ class Fracture:
             ln = np.linalg.norm(normal, axis=1)
             normal = normal / np.where(ln > 0, ln, 1.0)[:, None]
         full = _popcount(state.mask) >= self.max_cuts
-        brk = (excess > 0) & ~self.no_crack & ~full
+        brk = (excess > tol * thr) & ~self.no_crack & ~full
         if active is not None:
             brk &= active
         cells = np.flatnonzero(brk)
@@ -472,15 +548,16 @@ class Fracture:
                 t = num / den
             t = np.nan_to_num(t, nan=-1.0)
             # the plane must really cross every edge that gets a new node
-            crosses = (hb | ((t >= 0) & (t <= 1))).all(axis=1)
+            crosses = (hb | ((t >= -qtol) & (t <= 1 + qtol))).all(axis=1)
             t = np.where(hb, lamL[:, E], np.clip(t, self.lam_clamp, 1 - self.lam_clamp))
             P = (1 - t[:, :, None]) * xa[:, E] + t[:, :, None] * xb[:, E]
             nb = normals_from_points(parent, cells, b, P)
             q = np.abs(np.einsum("md,md->m", nb, n)) - (self.quad_penalty if b >= tab.k else 0)
-            ok = valid & crosses & (q >= self.min_quality)
-            # extending candidates beat initiating ones; then the best quality
+            ok = valid & crosses & (q >= self.min_quality - qtol)
+            # extending candidates beat initiating ones; then the best quality (a
+            # later cut type must beat it by more than qtol: ties keep the lower bit)
             score = q + 10.0 * ext
-            better = ok & (score > np.where(best_ext, best_q + 10.0, best_q))
+            better = ok & (score > np.where(best_ext, best_q + 10.0, best_q) + qtol)
             best_q[better], best_bit[better], best_ext[better] = q[better], b, ext[better]
             lamfull = np.full((m, len(le)), np.nan)
             lamfull[:, E] = t
@@ -508,7 +585,7 @@ class Fracture:
             best_lam[pre] = t
         keep = best_bit >= 0
         init = ~best_ext
-        keep &= ~init | self.eligible[cells]
+        keep &= ~init | (self.eligible[cells] & initiate)
         cells, bits = cells[keep], (1 << best_bit[keep]).astype(np.int64)
         lamk, hk = best_lam[keep], has[keep]
         used = ~np.isnan(lamk)
@@ -516,6 +593,8 @@ class Fracture:
         cv = parent.cells[cells]
         flip = cv[r, le[j, 0]] > cv[r, le[j, 1]]
         lam_g = np.where(flip, 1 - lamk[r, j], lamk[r, j])
+        ratio = excess[cells] / thr[cells]
+        level = np.floor(ratio / tol) if tol > 0 else ratio
         return Decisions(
             cells=cells,
             bits=bits,
@@ -525,6 +604,7 @@ class Fracture:
             edge_lam=lam_g,
             edge_cell=cells[r],
             edge_existing=hk[r, j],
+            level=level,
         )
 
     def select_initiations(
@@ -533,11 +613,12 @@ class Fracture:
         key: npt.NDArray[np.int64],
         region: npt.NDArray[np.int64] | None = None,
     ) -> npt.NDArray[np.bool_]:
-        """Which initiation candidates get budget: the largest excess first, ties by
+        """Which initiation candidates get budget: the largest ``excess`` first (pass
+        :attr:`Decisions.level`, the excess quantised by the tie rule), ties by
         ``key``, while their region's budget (``region`` ``(m,)`` labels, with
-        ``initiation_regions``) and the global budget last; updates
-        :attr:`initiations_used` and :attr:`region_used`. Same inputs give the same
-        answer on every rank."""
+        ``initiation_regions``), the global budget and the per-step cap
+        (``initiations_per_step``) last; updates :attr:`initiations_used` and
+        :attr:`region_used`. Same inputs give the same answer on every rank."""
         m = len(excess)
         o = np.lexsort((key, -excess))
         ok = np.ones(m, dtype=bool)
@@ -553,8 +634,8 @@ class Fracture:
             left_r = self.region_budget - self.region_used
             ok = rank < left_r[lab]
         sel = o[ok]
-        if self.initiation_budget is not None:
-            left = max(self.initiation_budget - self.initiations_used, 0)
+        left = self.initiations_left()
+        if left is not None:
             sel = sel[:left]
         take = np.zeros(m, dtype=bool)
         take[sel] = True
@@ -562,6 +643,28 @@ class Fracture:
         if self.region_budget is not None and m:
             np.add.at(self.region_used, np.asarray(region, dtype=np.int64)[take], 1)
         return take
+
+    def initiations_left(self) -> int | None:
+        """How many cracks may start in this step (global budget left, capped by
+        ``initiations_per_step``); None: no limit."""
+        left = None
+        if self.initiation_budget is not None:
+            left = max(self.initiation_budget - self.initiations_used, 0)
+        if self.initiations_per_step is not None:
+            cap = self.initiations_per_step
+            left = cap if left is None else min(left, cap)
+        return left
+
+    def front(self, before: CutState, after: CutState) -> npt.NDArray[np.bool_]:
+        """``(num_cells,)`` cells whose test may change after ``before`` became
+        ``after`` on the same stress: cells with an edge that got a new node, and
+        face neighbours of newly cut cells (their propagation bias changed)."""
+        parent = self.parent
+        new_node = after.has_node & ~before.has_node
+        out = new_node[parent.cell_edges].any(axis=1)
+        newly = (after.mask != before.mask).astype(np.float64)
+        out |= (self._adj @ newly) > 0
+        return out
 
     @staticmethod
     def apply(
@@ -596,7 +699,8 @@ class Fracture:
         key: npt.ArrayLike | None = None,
         deformation_gradient: npt.ArrayLike | None = None,
     ) -> CutState:
-        """One fracture step.
+        """One fracture step: the test, then up to ``max_rings_per_step - 1`` more
+        rings of crack extension on the same smoothed stress.
 
         Args:
             state: the cut state (of :attr:`parent`).
@@ -615,11 +719,20 @@ class Fracture:
             raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
         F = self.check_deformation_gradient(deformation_gradient)
         kk = np.arange(nc) if key is None else np.asarray(key, dtype=np.int64)
-        dec = self.evaluate(
-            state, smooth_stress(self.parent, s, self.passes), deformation_gradient=F
-        )
-        dec = self._budget(dec, kk)
-        return self.apply(state, dec, kk)
+        ss = smooth_stress(self.parent, s, self.passes, key=kk)
+        new, active = state, None
+        cut_now = np.zeros(nc, dtype=bool)
+        for ring in range(self.max_rings_per_step):
+            dec = self.evaluate(new, ss, active=active, deformation_gradient=F, initiate=ring == 0)
+            if ring == 0:
+                dec = self._budget(dec, kk)
+            if len(dec.cells) == 0:
+                break
+            nxt = self.apply(new, dec, kk)
+            cut_now[dec.cells] = True
+            active = self.front(new, nxt) & ~cut_now
+            new = nxt
+        return new
 
     def _grow_regions(self, n: int) -> None:
         """A scalar region budget also covers labels that only other ranks' cells have."""
@@ -646,9 +759,11 @@ class Fracture:
         return F
 
     def _budget(self, dec: Decisions, key) -> Decisions:
+        if self._auto_budget and (~dec.initiation).any():  # a crack grows: no new one
+            return dec.subset(~dec.initiation)
         ini = np.flatnonzero(dec.initiation)
         reg = None if self.region is None else self.region[dec.cells[ini]]
-        take = self.select_initiations(dec.excess[ini], key[dec.cells[ini]], reg)
+        take = self.select_initiations(dec.level[ini], key[dec.cells[ini]], reg)
         keep = ~dec.initiation
         keep[ini[take]] = True
         return dec.subset(keep)
