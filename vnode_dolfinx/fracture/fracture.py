@@ -315,7 +315,7 @@ class Fracture:
         self.initiations_per_step = (
             None if initiations_per_step is None else int(initiations_per_step)
         )
-        self._auto_budget = auto
+        self.auto_budget = auto
         self.max_rings_per_step = int(max_rings_per_step)
         self.tie_tolerance = float(tie_tolerance)
         self.initiations_used = 0
@@ -759,7 +759,7 @@ class Fracture:
         return F
 
     def _budget(self, dec: Decisions, key) -> Decisions:
-        if self._auto_budget and (~dec.initiation).any():  # a crack grows: no new one
+        if self.auto_budget and (~dec.initiation).any():  # a crack grows: no new one
             return dec.subset(~dec.initiation)
         ini = np.flatnonzero(dec.initiation)
         reg = None if self.region is None else self.region[dec.cells[ini]]
