@@ -119,8 +119,6 @@ def cutting(comm, quick):
 
 def _sphere_scene(comm, n, with_fracture):
     import demo_shell_ductile as demo
-    from _shells import quantized_cauchy
-
     from vnode_dolfinx.dynamics import moving_grip
     from vnode_dolfinx.fracture import Fracture, SceneFracture
 
@@ -137,7 +135,6 @@ def _sphere_scene(comm, n, with_fracture):
                 beta1=demo.PROPAGATION_BIAS,
                 initiation_budget=demo.INITIATIONS,
             ),
-            stress=quantized_cauchy(1e-7 * demo.THRESHOLDS[0]),
         )
     cap = demo.GRIP_CAP * demo.RADIUS
     grips = [

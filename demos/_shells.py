@@ -38,7 +38,6 @@ __all__ = [
     "fragment_areas",
     "fracture_fingerprint",
     "gather_crack",
-    "quantized_cauchy",
     "render_shell",
     "render_state",
     "output_dir",
@@ -162,26 +161,6 @@ def sphere_membrane_stress(
     P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
     mm = m[:, :, None] * m[:, None, :]
     return (n_theta[:, None, None] * P + (n_phi - n_theta)[:, None, None] * mm) / thickness
-
-
-def quantized_cauchy(quantum: float):
-    """A ``SceneFracture`` stress: the shell's Cauchy stress rounded to ``quantum`` [Pa].
-
-    Dynamic fracture amplifies differences: two partitions compute the stress to
-    round-off (1e-14 relative) and a cell at its threshold may break on one and not on
-    the other, after which the runs part. Deciding on the stress rounded to a quantum
-    far above round-off and far below the thresholds (e.g. 1e-7 of the first
-    threshold) makes the decisions the same on any number of ranks, unless a value
-    falls within round-off of a rounding boundary *and* that changes a decision.
-
-    Returns:
-        ``scene -> (num_local_sim_cells, 3, 3)``.
-    """
-
-    def stress(scene):
-        return np.round(scene.system.cauchy_stress() / quantum) * quantum
-
-    return stress
 
 
 def explode(frame, centre: npt.ArrayLike, distance: float):

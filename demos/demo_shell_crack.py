@@ -71,7 +71,6 @@ from _shells import (
     explode,
     fracture_fingerprint,
     output_dir,
-    quantized_cauchy,
     render_shell,
     render_state,
     sphere_body,
@@ -219,7 +218,6 @@ def burst(args, comm):
             seeds=[seed],
             seed_radii=h,
         ),
-        stress=quantized_cauchy(1e-7 * BURST_THRESHOLDS[0]),
     )
 
     def pressure(t, X):  # (p / thickness) along the rest normal, per unit volume

@@ -24,8 +24,9 @@
 #   onto each triangle, propagation bias, and at most two initiation points; every
 #   new crack rebuilds the topology (virtual nodes) and the state moves exactly onto
 #   the new mesh;
-# - decisions are made on the stress rounded to 1e-7 of the threshold
-#   (`_shells.quantized_cauchy`), so 1 and 2 ranks give the same cracks.
+# - the library's fracture decisions do not depend on the partition (smoothing in
+#   global id order, tie rule `tie_tolerance`, docs/fracture.md), so 1 and 2 ranks
+#   give the same cracks without any rounding here.
 #
 # Outputs in `--out` (default `out_shell_ductile/`): `frame_NNNN.png` (deformed
 # shell, crack in red), `summary.json` (steps, fracture events, fragments,
@@ -49,7 +50,6 @@ from _cli import DemoParser
 from _shells import (
     fracture_fingerprint,
     output_dir,
-    quantized_cauchy,
     render_state,
     sphere_body,
     write_summary,
@@ -109,7 +109,6 @@ def main(argv=None, comm=MPI.COMM_WORLD):
         Fracture(
             body.local.parent, THRESHOLDS, beta1=PROPAGATION_BIAS, initiation_budget=INITIATIONS
         ),
-        stress=quantized_cauchy(1e-7 * THRESHOLDS[0]),
     )
     cap = GRIP_CAP * RADIUS
     grips = [
