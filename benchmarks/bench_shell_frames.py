@@ -119,6 +119,7 @@ def cutting(comm, quick):
 
 def _sphere_scene(comm, n, with_fracture):
     import demo_shell_ductile as demo
+
     from vnode_dolfinx.dynamics import moving_grip
     from vnode_dolfinx.fracture import Fracture, SceneFracture
 

@@ -115,8 +115,9 @@ class Decisions:
             the decision was made on (``edge_lam`` is then that node: ranks that hold
             the cell but not the cell that made the node get it this way).
         level: ``(m,)`` the excess over the threshold in units of
-            ``tie_tolerance * threshold``, rounded down (the initiation order: equal
-            levels are a tie, broken by global id); None where not computed.
+            ``tie_tolerance * threshold``, rounded to the nearest integer (the
+            initiation order: equal levels are a tie, broken by global id); None
+            where not computed.
     """
 
     cells: npt.NDArray[np.int64]
@@ -594,7 +595,7 @@ class Fracture:
         flip = cv[r, le[j, 0]] > cv[r, le[j, 1]]
         lam_g = np.where(flip, 1 - lamk[r, j], lamk[r, j])
         ratio = excess[cells] / thr[cells]
-        level = np.floor(ratio / tol) if tol > 0 else ratio
+        level = np.rint(ratio / tol) if tol > 0 else ratio
         return Decisions(
             cells=cells,
             bits=bits,
