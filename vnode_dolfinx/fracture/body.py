@@ -352,6 +352,8 @@ def fracture_body_step(
             raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
         F = fracture.check_deformation_gradient(deformation_gradient)
     plan = ghost_exchange(body)
+    if not comm.allreduce(fracture.may_break(s, loc.owned), op=MPI.LOR):
+        return None  # a quiet step: no cell can reach its threshold (exact bound)
     s = np.where(loc.owned[:, None, None], s, 0.0)  # ghost rows come from their owners
     ss = smooth_stress(loc.parent, s, fracture.passes, exchange=plan.refresh, key=loc.cell_gid)
     state = new = body.state

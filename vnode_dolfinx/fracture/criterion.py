@@ -19,6 +19,8 @@ the eigenvector of the deciding eigenvalue.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
@@ -174,6 +176,20 @@ def ordered_neighbours(
     return table
 
 
+_neighbour_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _cached_neighbours(parent: ParentMesh, key) -> npt.NDArray[np.int64]:
+    """:func:`ordered_neighbours`, kept per parent mesh for the last key seen."""
+    k = np.arange(parent.num_cells) if key is None else np.asarray(key)
+    hit = _neighbour_cache.get(parent)
+    if hit is not None and np.array_equal(hit[0], k):
+        return hit[1]
+    table = ordered_neighbours(parent, k)
+    _neighbour_cache[parent] = (k.copy(), table)
+    return table
+
+
 def smooth_stress(
     parent: ParentMesh,
     sigma: npt.ArrayLike,
@@ -215,7 +231,7 @@ def smooth_stress(
     flat = s.reshape(nc, -1)
     if passes == 0:
         return flat.reshape(s.shape).copy()
-    nb = ordered_neighbours(parent, key)
+    nb = _cached_neighbours(parent, key)
     wp = np.r_[w, 0.0]  # the padding entry weighs nothing: adding 0.0 changes no bit
     denom = np.zeros(nc)
     for j in range(nb.shape[1]):
@@ -376,8 +392,10 @@ def propagation_direction(
     Bm = A[:, cells].tocsr()
     outer = (nrm[:, :, None] * nrm[:, None, :]).reshape(len(cells), -1)
     M = (Bm @ outer).reshape(nc, d, d)
-    _, vec = np.linalg.eigh(M)
-    ref = vec[:, :, -1]  # (nc, d)
+    ref = np.zeros((nc, d))  # (nc, d); only cells with cut neighbours need it
+    near = np.flatnonzero(np.diff(Bm.indptr) > 0)
+    if len(near):
+        ref[near] = np.linalg.eigh(M[near])[1][:, :, -1]
     rows, cols = Bm.nonzero()
     sgn = np.sign(np.einsum("ij,ij->i", ref[rows], nrm[cols]))
     sgn[sgn == 0] = 1.0

@@ -499,10 +499,25 @@ class Fracture:
         S = self.biased(state, sigma_s, deformation_gradient)
         ncut = np.minimum(_popcount(state.mask), self.max_cuts - 1)
         rows = np.arange(nc)
-        comp = None if self.compressive is None else self.compressive[rows, ncut]
         thr = self.tensile[rows, ncut]
         tol = self.tie_tolerance
-        excess, normal = rankine(S, thr, comp, tol)
+        full = _popcount(state.mask) >= self.max_cuts
+        test = ~self.no_crack & ~full
+        if active is not None:
+            test &= active
+        # Gershgorin: lambda_max <= max_i (S_ii + sum_j!=i |S_ij|), lambda_min >= ...;
+        # cells whose bounds stay at or below the thresholds cannot break (exact)
+        Sd = np.einsum("nii->ni", S)
+        off = np.abs(S).sum(axis=2) - np.abs(Sd)
+        may = (Sd + off).max(axis=1) - thr > tol * thr
+        if self.compressive is not None:
+            may |= (off - Sd).max(axis=1) - self.compressive[rows, ncut] > 0
+        test &= may
+        idx = np.flatnonzero(test)  # only these cells need the eigen decomposition
+        comp = None if self.compressive is None else self.compressive[idx, ncut[idx]]
+        excess = np.full(nc, -np.inf)
+        normal = np.zeros((nc, parent.gdim))
+        excess[idx], normal[idx] = rankine(S[idx], thr[idx], comp, tol)
         qtol = 10.0 * tol  # qualities and edge fractions: geometric ties
         if parent.is_shell:  # project the normal onto the triangle's plane
             xv = parent.x[parent.cells]
@@ -511,10 +526,7 @@ class Fracture:
             normal = normal - np.einsum("ij,ij->i", normal, tn)[:, None] * tn
             ln = np.linalg.norm(normal, axis=1)
             normal = normal / np.where(ln > 0, ln, 1.0)[:, None]
-        full = _popcount(state.mask) >= self.max_cuts
-        brk = (excess > tol * thr) & ~self.no_crack & ~full
-        if active is not None:
-            brk &= active
+        brk = (excess > tol * thr) & test
         cells = np.flatnonzero(brk)
         m = len(cells)
         n = normal[cells]
@@ -645,6 +657,32 @@ class Fracture:
             np.add.at(self.region_used, np.asarray(region, dtype=np.int64)[take], 1)
         return take
 
+    def may_break(self, sigma_cells: npt.NDArray[np.float64], rows=None) -> bool:
+        """False when no cell can reach its threshold this step, by an exact bound.
+
+        Smoothing takes convex combinations of cell stresses, and the Gershgorin
+        bound ``g(s) = max_i sum_j |s_ij|`` on the spectral radius is convex, so every
+        smoothed stress has spectral radius at most ``max_c g(sigma_c)``; the biases
+        add at most ``|beta1|`` and ``|beta2| lambda_max(G)``. If that bound stays at
+        or below every threshold (``(1 + tie_tolerance) T``), nothing breaks. Not
+        collective: under MPI combine the ranks' answers with a logical or.
+
+        Args:
+            sigma_cells: ``(num_cells, d, d)`` Cauchy stress per parent cell.
+            rows: ``(r,)`` the rows to bound (default all; under MPI the owned ones).
+        """
+        s = sigma_cells if rows is None else sigma_cells[rows]
+        g = float(np.abs(s).sum(axis=2).max()) if len(s) else 0.0
+        bound = float(np.abs(self.beta0).max(initial=0.0)) * g
+        bound += float(np.abs(self.beta1).max(initial=0.0))
+        if self.grain is not None:
+            gl = np.abs(np.linalg.eigvalsh(0.5 * (self.grain + np.swapaxes(self.grain, 1, 2))))
+            bound += float(np.abs(self.beta2).max(initial=0.0) * gl.max(initial=0.0))
+        low = float(self.tensile.min(initial=np.inf)) * (1.0 + self.tie_tolerance)
+        if self.compressive is not None:
+            low = min(low, float(self.compressive.min(initial=np.inf)))
+        return bool(bound > low)
+
     def initiations_left(self) -> int | None:
         """How many cracks may start in this step (global budget left, capped by
         ``initiations_per_step``); None: no limit."""
@@ -720,6 +758,8 @@ class Fracture:
             raise ValueError(f"sigma_cells: must have shape ({nc}, {d}, {d}), got {s.shape}")
         F = self.check_deformation_gradient(deformation_gradient)
         kk = np.arange(nc) if key is None else np.asarray(key, dtype=np.int64)
+        if not self.may_break(s):
+            return state
         ss = smooth_stress(self.parent, s, self.passes, key=kk)
         new, active = state, None
         cut_now = np.zeros(nc, dtype=bool)

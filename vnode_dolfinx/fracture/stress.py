@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+import scipy.sparse as sp
 
 from .. import _compat
 from ..physics import lame_parameters
@@ -39,10 +40,9 @@ def replicas_to_parent(body, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
     par = body.topology.cell_parent[rep]
     w = body.topology.volume_fraction[rep]
     npc = body.local.parent.num_cells
-    acc = np.zeros((npc, flat.shape[1]))
-    ws = np.zeros(npc)
-    np.add.at(acc, par, w[:, None] * flat)
-    np.add.at(ws, par, w)
+    R = sp.csr_matrix((w, (par, np.arange(nloc))), shape=(npc, nloc))
+    acc = R @ flat
+    ws = np.bincount(par, weights=w, minlength=npc)
     return (acc / np.where(ws > 0, ws, 1.0)[:, None]).reshape((npc, *tail))
 
 
