@@ -238,7 +238,7 @@ def _user_scene(comm):
         pc="lu",
         fracture=fr,
     )
-    for _ in range(12):
+    for _ in range(8):  # it cracks at step 3 and is through at step 7
         scene.step()
     own = body.local.owned & (body.state.mask != 0)
     cut = np.concatenate(comm.allgather(body.local.cell_gid[own]))
