@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vnode_dolfinx.core import (
@@ -19,6 +19,7 @@ from vnode_dolfinx.core import (
     swept_blade,
 )
 from vnode_dolfinx.core.meshgen import box_tetrahedra, rectangle_triangles, sheet_triangles
+from vnode_dolfinx.study.fuzz import step_failures
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -186,13 +187,9 @@ def test_cutting_twice_changes_nothing_and_incremental_equals_all_at_once():
 
 
 def _check_maps(new, old):
-    assert np.all(new.node_old >= 0) and np.all(new.cell_old >= 0)
-    assert np.array_equal(old.node_parent[new.node_old], new.node_parent)
-    assert np.array_equal(old.cell_parent[new.cell_old], new.cell_parent)
-    # a new replica's material lies inside its old replica's material
-    assert not np.any(new.cell_material & ~old.cell_material[new.cell_old])
-    # corners agree: the old replica used the old node the new node inherits from
-    assert np.array_equal(new.node_old[new.cells], old.cells[new.cell_old])
+    # exact maps, a new replica's material inside its old one's, corners that agree
+    failures = step_failures(new, old)
+    assert not failures, failures
 
 
 @pytest.mark.parametrize("name", list(MESHES))
@@ -434,31 +431,12 @@ def _apply_op(state: CutState, op) -> tuple[CutState, bool]:
 
 
 def check_step(new, old, removed: bool) -> None:
-    """The guarantees of docs/cutting.md ("What is guaranteed") for one cut step."""
-    tab = new.parent.tables
-    vf = new.volume_fraction
-    assert np.all(vf > 0) and np.all(vf <= 1)
-    # per replica, by volume: an old replica's material is the sum of its new ones'
-    moved = np.bincount(new.cell_old, weights=new.material_volume, minlength=old.num_replicas)
-    scale = old.parent.volume[old.cell_parent]
-    if removed:
-        assert np.all(moved <= old.material_volume + 1e-12 * scale)
-    else:
-        np.testing.assert_array_less(np.abs(moved - old.material_volume), 1e-12 * scale + 1e-300)
-    # corner material is held by real nodes only; every fragment has one
-    corner = (new.cell_material[:, None] >> np.arange(tab.k)) & 1 == 1
-    assert new.node_is_real[new.cells[corner]].all()
+    """The guarantees of docs/cutting.md ("What is guaranteed") for one cut step: the
+    checks of the fuzz campaign (:func:`vnode_dolfinx.study.fuzz.step_failures`), and
+    where a fragment's Euler characteristic is odd, a reported pinch."""
     s = material_surface(new)
-    vn = s.vertex_node[s.vertex_node >= 0]
-    assert new.node_is_real[vn].all()
-    if new.num_replicas:
-        has_real = np.bincount(
-            new.fragment,
-            weights=new.node_is_real[new.cells].any(axis=1),
-            minlength=new.num_fragments,
-        )
-        assert np.all(has_real > 0)
-    assert s.is_closed()
+    failures = step_failures(new, old, removed, surface=s)
+    assert not failures, failures
     if new.parent.k == 4:
         # a closed orientable 2-manifold has an even Euler characteristic; where a
         # fragment's surface does not, the surface reports where it is pinched
@@ -485,27 +463,6 @@ def _run_sequence(name: str, ops) -> None:
 @pytest.mark.parametrize("name, examples", [("tet", 200), ("tri", 100)])
 def test_random_cut_sequences_conserve_every_replica(name, examples):
     @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-    @given(ops=sequences)
-    def run(ops):
-        _run_sequence(name, ops)
-
-    run()
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(1200)
-@pytest.mark.parametrize("chunk", range(10))
-@pytest.mark.parametrize("name, examples", [("tet", 300), ("tri", 150)])
-def test_many_random_cut_sequences_conserve_every_replica(name, examples, chunk):
-    """Several thousand sequences in all (10 chunks of different seeds)."""
-
-    @seed(1000 + chunk)
-    @settings(
-        max_examples=examples,
-        deadline=None,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow],
-    )
     @given(ops=sequences)
     def run(ops):
         _run_sequence(name, ops)

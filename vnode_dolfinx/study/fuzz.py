@@ -391,7 +391,9 @@ def step_failures(
     bad = diff > tol if removed else np.abs(diff) > tol
     if bad.any():
         r = int(np.flatnonzero(bad)[0])
-        _fail(out, "volume", f"old replica {r}: material {old.material_volume[r]!r} -> {moved[r]!r}")
+        _fail(
+            out, "volume", f"old replica {r}: material {old.material_volume[r]!r} -> {moved[r]!r}"
+        )
     if not new.state.void.any():
         per_cell = np.bincount(new.cell_parent, weights=vf, minlength=parent.num_cells)
         if np.abs(per_cell - 1.0).max() > VOLUME_RTOL * 10:
@@ -428,7 +430,9 @@ def step_failures(
             minlength=new.num_fragments,
         )
         if np.any(has_real == 0):
-            _fail(out, "real_nodes", f"fragment {int(np.flatnonzero(has_real == 0)[0])} no real node")
+            _fail(
+                out, "real_nodes", f"fragment {int(np.flatnonzero(has_real == 0)[0])} no real node"
+            )
     # --- the material surface
     s = material_surface(new) if surface is None else surface
     vn = s.vertex_node[s.vertex_node >= 0]
@@ -510,7 +514,7 @@ def run_sequence(kind: str, variant: int, ops: Sequence[tuple], index: int = -1)
             new = build_topology(new_state, previous=topo)
             surf = material_surface(new)
             fails = step_failures(new, topo, removed, surface=surf)
-        except Exception as e:  # noqa: BLE001 - a campaign records, never stops
+        except Exception as e:
             res.failures.setdefault("raised", f"step {i} ({op[0]}): {type(e).__name__}: {e}")
             return res
         if op[0] == "repeat" and not new_state.is_same(state):
@@ -736,7 +740,6 @@ def _reduce(comm, report: CampaignReport) -> CampaignReport:
             uniq.append(e)
     out.examples = uniq[:5]
     return out
-
 
 
 # ------------------------------------------------------------------ output

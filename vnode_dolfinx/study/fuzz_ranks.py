@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import dolfinx
-import numpy as np
 from mpi4py import MPI
+
+import numpy as np
+
+import dolfinx
 
 from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge.cutbody import CutBody
@@ -95,7 +97,7 @@ def rank_failures(comm: MPI.Comm, kind: str, variant: int, ops: Sequence[tuple])
         u, w, _, _ = _fields(body)
         try:
             tr = apply_to_body(body, o)
-        except Exception as e:  # noqa: BLE001 - raised on every rank alike
+        except Exception as e:
             return {"ranks": f"step {i} ({op[0]}): the CutBody raised {type(e).__name__}: {e}"}
         got, ref = body.summary(), topo.summary()
         if got != ref:
