@@ -77,7 +77,11 @@ class CutState:
     @classmethod
     def empty(cls, parent: ParentMesh, eps: float = DEFAULT_EPS) -> CutState:
         """The uncut state of ``parent``."""
-        if not (0.0 < eps < 0.5) or not np.isfinite(eps):
+        if (
+            isinstance(eps, (bool, np.bool_))
+            or not isinstance(eps, (int, float, np.integer, np.floating))
+            or not (0.0 < eps < 0.5)
+        ):
             raise CutError(f"eps must lie in (0, 0.5), got {eps!r}")
         return cls(
             parent=parent,

@@ -127,12 +127,19 @@ class ParentMesh:
         """
         if not (
             isinstance(degenerate_tol, (int, float, np.integer, np.floating))
+            and not isinstance(degenerate_tol, (bool, np.bool_))
             and np.isfinite(degenerate_tol)
             and degenerate_tol >= 0
         ):
             raise MeshError(f"degenerate_tol must be a finite number >= 0, got {degenerate_tol!r}")
-        x = np.array(x, dtype=np.float64, copy=True)
-        cells_in = np.asarray(cells)
+        try:
+            x_in = np.asarray(x)
+            cells_in = np.asarray(cells)
+        except (TypeError, ValueError) as e:
+            raise MeshError(f"x and cells must be arrays: {e}") from None
+        if x_in.dtype.kind not in "iuf":
+            raise MeshError(f"x must hold real coordinates, got dtype {x_in.dtype}")
+        x = np.array(x_in, dtype=np.float64, copy=True)
         if x.ndim != 2 or x.shape[1] not in (2, 3):
             raise MeshError(f"x must have shape (num_vertices, 2|3), got {x.shape}")
         if cells_in.ndim != 2 or cells_in.shape[1] not in (3, 4):
@@ -142,7 +149,7 @@ class ParentMesh:
         if cells_in.dtype == bool or cells_in.dtype.kind not in "iuf":
             raise MeshError(f"cells must hold integer vertex ids, got dtype {cells_in.dtype}")
         if not np.issubdtype(cells_in.dtype, np.integer):
-            if not np.all(np.equal(np.mod(cells_in, 1), 0)):
+            if not (np.isfinite(cells_in).all() and np.all(np.equal(np.mod(cells_in, 1), 0))):
                 raise MeshError("cells must hold integer vertex ids")
         cells_a = cells_in.astype(np.int64, copy=True)
         nv, gdim = x.shape

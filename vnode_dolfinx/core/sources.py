@@ -148,12 +148,15 @@ class Blade:
     faces: npt.NDArray[np.int64]
 
     def __post_init__(self):
-        v = np.asarray(self.vertices, dtype=np.float64)
-        f = np.asarray(self.faces, dtype=np.int64)
+        v = real_values(self.vertices, "blade vertices")
+        f = integer_ids(self.faces, "blade faces")
         if v.ndim != 2 or v.shape[1] not in (2, 3):
             raise CutError(f"blade vertices must have shape (n, 2|3), got {v.shape}")
         if f.ndim != 2 or f.shape[1] != v.shape[1]:
-            raise CutError(f"blade faces must have shape (m, {v.shape[1]}), got {f.shape}")
+            raise CutError(
+                f"blade faces must have shape (m, {v.shape[1]}) for blade vertices of "
+                f"shape {v.shape}, got {f.shape}"
+            )
         if not np.isfinite(v).all():
             raise CutError("blade vertices must be finite")
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
@@ -174,7 +177,9 @@ def swept_blade(edge_poses: npt.ArrayLike) -> Blade:
     Returns:
         The blade.
     """
-    p = np.asarray(edge_poses, dtype=np.float64)
+    p = real_values(edge_poses, "edge_poses")
+    if not np.isfinite(p).all():
+        raise CutError("edge_poses must be finite")
     if p.ndim == 2 and p.shape[1] == 2:
         n = len(p)
         if n < 2:
@@ -200,6 +205,14 @@ _VERTEX_TOL = 1e-9
 _HIT_TOL = 1e-12
 
 
+def _scalpel_edge(edge: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A scalpel pose as finite real numbers, else a CutError naming ``edge``."""
+    e = real_values(edge, "edge")
+    if not np.isfinite(e).all():
+        raise CutError(f"edge must be finite, got {e.tolist()}")
+    return e
+
+
 class Scalpel:
     """A scalpel whose cutting edge moves through a sequence of poses.
 
@@ -214,16 +227,16 @@ class Scalpel:
     """
 
     def __init__(self, edge: npt.ArrayLike):
-        e = np.asarray(edge, dtype=np.float64)
+        e = _scalpel_edge(edge)
         if e.shape not in ((2, 3), (2,)):
             raise CutError(f"a scalpel edge has shape (2, 3) (3D) or (2,) (2D), got {e.shape}")
         self.poses = [e]
 
     def move_to(self, edge: npt.ArrayLike) -> Blade:
         """Move the cutting edge to a new pose; returns the surface swept so far."""
-        e = np.asarray(edge, dtype=np.float64)
+        e = _scalpel_edge(edge)
         if e.shape != self.poses[0].shape:
-            raise CutError(f"pose has shape {e.shape}, expected {self.poses[0].shape}")
+            raise CutError(f"edge: pose has shape {e.shape}, expected {self.poses[0].shape}")
         self.poses.append(e)
         return swept_blade(np.stack(self.poses))
 
