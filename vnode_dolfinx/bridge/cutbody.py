@@ -507,15 +507,16 @@ class CutBody:
         Returns:
             True on every rank if the state changed on any rank.
         """
+        name = getattr(fn, "__name__", type(fn).__name__)  # e.g. a functools.partial
         compared = (args, kwargs) if compared is None else compared
-        self._same_on_all_ranks(fn.__name__, compared)
+        self._same_on_all_ranks(name, compared)
         with collective_errors(self.comm, (CutError,)):
             try:
                 new = fn(self.state, *args, **kwargs)
             except CutError:
                 raise
             except (ValueError, TypeError) as e:
-                raise CutError(f"{fn.__name__}: {e}") from e
+                raise CutError(f"{name}: {e}") from e
         if check is not None and (failure := check(new)) is not None:
             raise failure  # the check is collective: every rank raises it
         changed = not new.is_same(self.state)
@@ -669,6 +670,15 @@ class CutBody:
                         f"cut_cells: cell {int(gid[out][0])} out of range "
                         f"[0, {lp.num_global_cells})"
                     )
+                # checked before the cells are localised, so the first bad cell is
+                # named whichever rank holds it
+                bad = ~(np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1))
+                bad |= (nrm == 0).all(axis=1)
+                if bad.any():
+                    raise CutError(
+                        f"cut_cells: cell {int(gid[bad][0])}: plane point and normal must "
+                        "be finite and the normal non-zero"
+                    )
             except CutError:
                 raise
             except (ValueError, TypeError) as e:
@@ -770,7 +780,11 @@ class CutBody:
         Raises:
             CutError: on every rank, when the arguments differ between ranks or ``fn``
                 raises CutError or ValueError on any rank; the state is unchanged.
+            TypeError: on every rank, when ``fn`` is not callable.
         """
+        with collective_errors(self.comm, (TypeError,)):
+            if not callable(fn):
+                raise TypeError(f"apply_cut: fn must be a callable, got {type(fn).__name__}")
         return self._after(self._apply(fn, *args, **kwargs))
 
     def real_dofs(self, V, dofs, unrolled: bool = False):
