@@ -385,7 +385,6 @@ def core_cases(seed: int, state: CutState, n: int) -> list[Case]:
 def _body_specs(body, parent: ParentMesh):
     """As :func:`_core_specs`, for a CutBody (global numbering = ``parent``'s)."""
     lp = body.local
-    g = lp.parent.gdim
     nv, nc = lp.num_global_vertices, lp.num_global_cells
     p, n = _plane_args(parent)
     phi = np.linspace(-1.0, 1.0, nv)
