@@ -90,12 +90,16 @@ def test_a_short_campaign_has_no_failure(kind):
 
 def test_command_writes_table_csv_and_json(tmp_path, capsys, comm):
     out = tmp_path / f"fuzz{comm.rank}"
-    assert cli.main(["fuzz", "--n", "3", "--rank-every", "0", "--out", str(out)]) == 0
+    assert (
+        cli.main(["fuzz", "--n", "3", "--rank-every", "0", "--malformed", "40", "--out", str(out)])
+        == 0
+    )
     if comm.rank == 0:
         text = capsys.readouterr().out
         assert "surface_volume" in text and "0 failed" in text
         data = json.loads((out / "fuzz.json").read_text())
         assert data["failed_sequences"] == 0 and len(data["rows"]) == 3
+        assert data["malformed"]["calls"] == 120 == data["malformed"]["refused"]
         assert (out / "fuzz.csv").read_text().startswith("kind,sequences,cuts")
 
 
@@ -105,6 +109,7 @@ def test_command_writes_table_csv_and_json(tmp_path, capsys, comm):
         (["--kind", "cube"], "--kind: unknown kind(s) cube"),
         (["--n", "0"], "--n must be a positive number"),
         (["--rank-every", "-1"], "--rank-every must be >= 0"),
+        (["--malformed", "-1"], "--malformed must be >= 0"),
     ],
 )
 def test_bad_usage_exits_2(tmp_path, capsys, comm, argv, message):

@@ -38,6 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "ranks and compare with the serial core (50; 0: never)",
     )
     parser.add_argument(
+        "--malformed",
+        type=int,
+        default=1000,
+        help="random malformed-argument calls of the core per kind, each of which must "
+        "be refused (1000; 0: none)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=Path("out_fuzz"), help="directory for fuzz.csv and fuzz.json"
     )
 
@@ -52,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.n < 1:
         raise UsageError(f"--n must be a positive number of sequences, got {args.n}")
+    if args.malformed < 0:
+        raise UsageError(f"--malformed must be >= 0, got {args.malformed}")
     if args.rank_every < 0:
         raise UsageError(f"--rank-every must be >= 0, got {args.rank_every}")
     comm = module("mpi4py.MPI").COMM_WORLD
@@ -68,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         rank_every=args.rank_every if comm.size > 1 else 0,
         progress=progress,
     )
+    report.malformed = fuzz.run_malformed(args.malformed, seed=args.seed, kinds=kinds)
     fuzz.write_outputs(report, args.out, comm)
     if comm.rank == 0:
         print(fuzz.format_table(report))
@@ -81,4 +91,11 @@ def run(args: argparse.Namespace) -> int:
             f"(issue 15, counted, not failed); {report.seconds:.1f} s; written to "
             f"{args.out}/fuzz.csv and fuzz.json"
         )
-    return 0 if report.num_failed == 0 else 1
+        mal = report.malformed
+        print(
+            f"malformed arguments: {mal['calls']} calls, {mal['refused']} refused, "
+            f"{len(mal['failures'])} not refused as they should be"
+        )
+        for f in mal["failures"][:5]:
+            print(f"NOT REFUSED {f}")
+    return 0 if report.num_failed == 0 and not report.malformed["failures"] else 1

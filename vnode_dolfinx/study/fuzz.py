@@ -69,6 +69,7 @@ __all__ = [
     "g3",
     "rank_failures",
     "run_campaign",
+    "run_malformed",
     "run_sequence",
     "sequence_ops",
     "step_failures",
@@ -569,6 +570,7 @@ class CampaignReport:
         rank_failed: those that differed.
         ranks: the communicator size.
         seconds: wall time.
+        malformed: the figures of :func:`run_malformed` (empty if not run).
     """
 
     n: int
@@ -584,6 +586,7 @@ class CampaignReport:
     rank_failed: int = 0
     ranks: int = 1
     seconds: float = 0.0
+    malformed: dict = field(default_factory=dict)
 
     @property
     def num_failed(self) -> int:
@@ -623,6 +626,7 @@ class CampaignReport:
             "seconds": round(self.seconds, 2),
             "rows": self.rows(),
             "examples": [list(e) for e in self.examples],
+            "malformed": self.malformed,
         }
 
 
@@ -693,6 +697,33 @@ def run_campaign(
         report = _reduce(comm, report)
     report.seconds = time.perf_counter() - t0
     return report
+
+
+def run_malformed(n: int, seed: int = 0, kinds: Sequence[str] = KINDS) -> dict:
+    """``n`` random malformed calls of the core per kind
+    (:func:`vnode_dolfinx.study.fuzz_args.core_cases`, on a state cut by one plane).
+
+    Returns:
+        ``{"calls", "refused", "by_category": {category: calls}, "failures": [...]}``.
+    """
+    fa = module("vnode_dolfinx.study.fuzz_args")
+    calls, failures, by_cat = 0, [], {}
+    for kind in kinds:
+        parent = fuzz_mesh(kind)
+        g = parent.gdim
+        state = cut_plane(CutState.empty(parent), np.full(g, 0.5), np.r_[1.0, np.full(g - 1, 0.2)])
+        for case in fa.core_cases(seed, state, n):
+            calls += 1
+            by_cat[case.category] = by_cat.get(case.category, 0) + 1
+            f = fa.refusal_failure(case, state)
+            if f is not None:
+                failures.append(f"{kind}: {f}")
+    return {
+        "calls": calls,
+        "refused": calls - len(failures),
+        "by_category": dict(sorted(by_cat.items())),
+        "failures": failures,
+    }
 
 
 def _reduce(comm, report: CampaignReport) -> CampaignReport:
