@@ -101,6 +101,13 @@ def main(argv=None) -> dict:
             ok = finite(comm, sc)
             if not ok:
                 break
+        if k % 1000 == 0 and comm.rank == 0:
+            print(
+                f"[long_run] step {k} of {steps}, {len(fracture.events)} fracture events, "
+                f"{time.perf_counter() - t0:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
     seconds = time.perf_counter() - t0
     if end is None:  # stopped early on a NaN
         gc.collect()
