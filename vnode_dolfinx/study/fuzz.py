@@ -66,7 +66,6 @@ __all__ = [
     "body_arrays",
     "format_table",
     "fuzz_mesh",
-    "g3",
     "rank_failures",
     "run_campaign",
     "run_malformed",
@@ -315,14 +314,14 @@ def sequence_ops(kind: str, seed: int, index: int) -> tuple[int, list[tuple]]:
             start = None
             if prev and rng.random() < 0.5:  # branch off an earlier cut
                 o = prev[int(rng.integers(len(prev)))]
-                start = o[1] if o[0] == "plane" else np.asarray(o[1]).reshape(-1, g3(o))[0]
+                start = o[1] if o[0] == "plane" else np.asarray(o[1]).reshape(-1, _point_dim(o))[0]
             ops.append(_blade(rng, parent, start))
         else:
             ops.append(_cells_op(rng, parent))
     return variant, ops
 
 
-def g3(op: tuple) -> int:
+def _point_dim(op: tuple) -> int:
     """Coordinates per point of a blade operation's poses (2 or 3)."""
     return np.asarray(op[1]).shape[-1]
 
