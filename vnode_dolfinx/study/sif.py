@@ -616,6 +616,41 @@ def front_interaction_integral(
     return results
 
 
+def _circle_frame(body, centre, normal) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """The owned cells and the frame of a circular front.
+
+    Returns:
+        ``(cen, hc, c, nz, ea, eb)``: centroids ``(n_own, 3)`` and radii ``(n_own,)``
+        of the owned cells of ``body.mesh`` (dolfinx local numbering), the centre
+        ``c (3,)``, the unit normal ``nz (3,)`` and two in-plane unit axes ``ea, eb
+        (3,)`` (``ea x eb = nz``).
+    """
+    msh = body.mesh
+    n_own = msh.topology.index_map(3).size_local
+    gdm = _compat.geometry_dofmap(msh)[:n_own]
+    xc = msh.geometry.x[gdm][:, :, :3]
+    cen = xc.mean(axis=1)
+    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
+    c = np.asarray(centre, dtype=np.float64)
+    nz = np.asarray(normal, dtype=np.float64)
+    nz = nz / np.linalg.norm(nz)
+    ea = np.cross(nz, [1.0, 0.0, 0.0])
+    if np.linalg.norm(ea) < 1e-8:
+        ea = np.cross(nz, [0.0, 1.0, 0.0])
+    ea /= np.linalg.norm(ea)
+    eb = np.cross(nz, ea)
+    return cen, hc, c, nz, ea, eb
+
+
+def _cylindrical(x: Array, c: Array, nz: Array) -> tuple[Array, Array, Array]:
+    """Height ``z (...)`` above the plane through ``c`` with normal ``nz``, the
+    in-plane offset ``p (..., 3)`` and its length ``rho (...)`` of points ``x (..., 3)``."""
+    d = x - c
+    z = d @ nz
+    p = d - z[..., None] * nz
+    return z, p, np.linalg.norm(p, axis=-1)
+
+
 def circular_front_J(
     body,
     u: dolfinx.fem.Function,
@@ -664,28 +699,11 @@ def circular_front_J(
         ``K_I = sqrt(E' J)``, plane strain; ``K_II = nan``), equal on every rank.
     """
     comm = body.comm
-    msh = body.mesh
-    n_own = msh.topology.index_map(3).size_local
-    gdm = _compat.geometry_dofmap(msh)[:n_own]
-    xc = msh.geometry.x[gdm][:, :, :3]
-    cen = xc.mean(axis=1)
-    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
-    c = np.asarray(centre, dtype=np.float64)
-    nz = np.asarray(normal, dtype=np.float64)
-    nz = nz / np.linalg.norm(nz)
-    ea = np.cross(nz, [1.0, 0.0, 0.0])
-    if np.linalg.norm(ea) < 1e-8:
-        ea = np.cross(nz, [0.0, 1.0, 0.0])
-    ea /= np.linalg.norm(ea)
-    eb = np.cross(nz, ea)
+    cen, hc, c, nz, ea, eb = _circle_frame(body, centre, normal)
     Ep = effective_modulus(E, nu, False)
 
     def polar(x):
-        d = x - c
-        z = d @ nz
-        p = d - z[..., None] * nz
-        rho = np.linalg.norm(p, axis=-1)
-        return z, p, rho
+        return _cylindrical(x, c, nz)
 
     z, p, rho = polar(cen)
     near = np.flatnonzero(np.hypot(rho - a, z) <= radius + hc)
@@ -944,30 +962,13 @@ def circular_front_sif(
         ``u``, one such list per displacement.
     """
     comm = body.comm
-    msh = body.mesh
-    n_own = msh.topology.index_map(3).size_local
-    gdm = _compat.geometry_dofmap(msh)[:n_own]
-    xc = msh.geometry.x[gdm][:, :, :3]
-    cen = xc.mean(axis=1)
-    hc = np.linalg.norm(xc - cen[:, None, :], axis=2).max(axis=1)
-    c = np.asarray(centre, dtype=np.float64)
-    nz = np.asarray(normal, dtype=np.float64)
-    nz = nz / np.linalg.norm(nz)
-    ea = np.cross(nz, [1.0, 0.0, 0.0])
-    if np.linalg.norm(ea) < 1e-8:
-        ea = np.cross(nz, [0.0, 1.0, 0.0])
-    ea /= np.linalg.norm(ea)
-    eb = np.cross(nz, ea)
+    cen, hc, c, nz, ea, eb = _circle_frame(body, centre, normal)
     Ep = effective_modulus(E, nu, False)
     mu, lam = (float(p) for p in lame_parameters(E, nu, False))
     kap = kolosov(nu, False)
 
     def polar(x):
-        d = x - c
-        z = d @ nz
-        p = d - z[..., None] * nz
-        rho = np.linalg.norm(p, axis=-1)
-        return z, p, rho
+        return _cylindrical(x, c, nz)
 
     z, p, rho = polar(cen)
     near = np.flatnonzero(np.hypot(rho - a, z) <= radius + hc).astype(np.int32)
