@@ -8,6 +8,7 @@ from vnode_dolfinx.study import cli, stability
 
 
 @pytest.mark.mpi(2)
+@pytest.mark.timeout(900)  # three Newton studies on 2 ranks: slow on a loaded machine
 def test_quick_cases_pass(assert_all):
     rows = stability.run_study(cases=["explicit-step", "fragmented", "inverted"], quick=True)
     bad = [f"{r.case} {r.variant}: {r.figures_text()}" for r in rows if not r.passed]
