@@ -279,6 +279,23 @@ def equal_time_ratios(
     return out
 
 
+def reach_table(buf: io.StringIO, rows: Sequence[dict], tols: Sequence[float]) -> None:
+    """Write the markdown table of :func:`reach_times`: one row per curve, one column
+    per error in ``tols``."""
+    buf.write("| curve | " + " | ".join(f"{100 * t:g} %" for t in tols) + " |\n")
+    buf.write("|---|" + "---:|" * len(tols) + "\n")
+    reach = {t: reach_times(rows, t) for t in tols}
+    for label in reach[tols[0]]:
+        cells = []
+        for t in tols:
+            r = reach[t][label]
+            cells.append(
+                _fmt_t(r["first_point"])
+                + (f" ({r['interpolated']:.2f} s)" if r["interpolated"] is not None else "")
+            )
+        buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
+
+
 def _fmt_t(t) -> str:
     return "not reached" if t is None else f"{t:.2f} s"
 
@@ -312,18 +329,7 @@ def markdown(
         "first reaches the error (first ladder point; log-log interpolation in "
         "brackets):\n\n"
     )
-    buf.write("| curve | " + " | ".join(f"{100 * t:g} %" for t in tols) + " |\n")
-    buf.write("|---|" + "---:|" * len(tols) + "\n")
-    reach = {t: reach_times(rows, t) for t in tols}
-    for label in reach[tols[0]]:
-        cells = []
-        for t in tols:
-            r = reach[t][label]
-            cells.append(
-                _fmt_t(r["first_point"])
-                + (f" ({r['interpolated']:.2f} s)" if r["interpolated"] is not None else "")
-            )
-        buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
+    reach_table(buf, rows, tols)
     pairs = {}
     for ce, cc in _peers(rows):
         for r in rows:

@@ -30,7 +30,7 @@ import numpy as np
 
 from vnode_dolfinx._lazy import optional
 
-from .convergence import reach_times
+from .convergence import reach_table, reach_times
 from .dynamics_accuracy import (
     INTEGRATORS,
     CantileverCase,
@@ -212,21 +212,6 @@ def _fmt_t(t) -> str:
     return "not reached" if t is None else f"{t:.2f} s"
 
 
-def _reach_table(buf: io.StringIO, rows: Sequence[dict], tols=TOLS) -> None:
-    buf.write("| curve | " + " | ".join(f"{100 * t:g} %" for t in tols) + " |\n")
-    buf.write("|---|" + "---:|" * len(tols) + "\n")
-    reach = {t: reach_times(rows, t) for t in tols}
-    for label in reach[tols[0]]:
-        cells = []
-        for t in tols:
-            r = reach[t][label]
-            cells.append(
-                _fmt_t(r["first_point"])
-                + (f" ({r['interpolated']:.2f} s)" if r["interpolated"] is not None else "")
-            )
-        buf.write(f"| {label} | " + " | ".join(cells) + " |\n")
-
-
 def modal_markdown(rows: Sequence[dict], ref: dict, base: CantileverCase) -> str:
     """The markdown section of the modal ladder."""
     k = len(ref["frequencies"])
@@ -274,7 +259,7 @@ def modal_markdown(rows: Sequence[dict], ref: dict, base: CantileverCase) -> str
         "\nRun time at which each curve first reaches the error (max over the modes; "
         "first ladder point, log-log interpolation in brackets):\n\n"
     )
-    _reach_table(buf, rows)
+    reach_table(buf, rows)
     buf.write(
         "\nEmbedded over conforming at equal error: run time, and (independent of the "
         "machine's load) dofs:\n\n"
@@ -428,7 +413,7 @@ def pulse_markdown(rows: Sequence[dict], base: PulseCase) -> str:
         "\nRun time at which each curve first reaches the amplitude error (first ladder "
         "point; log-log interpolation in brackets):\n\n"
     )
-    _reach_table(buf, rows)
+    reach_table(buf, rows)
     buf.write(
         "\nAcceptance (second-order integrators: arrival within one step and amplitude "
         "within 2 %):\n\n"
