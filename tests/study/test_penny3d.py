@@ -105,10 +105,14 @@ def test_inclined_penny_modes_have_the_right_signs(inclined, method):
 @pytest.mark.mpi
 @pytest.mark.parametrize("method", ["embedded"])
 def test_penny_errors_same_on_any_number_of_ranks(comm, assert_all, method):
-    """COMM_WORLD errors == the serial ones each rank computes on COMM_SELF (1e-10)."""
+    """COMM_WORLD errors == the serial ones each rank computes on COMM_SELF (1e-10).
+
+    CG stops at rtol 1e-12 (rank differences measured 2e-12 on 2 and 3 ranks); at
+    1e-14 the residual reaches round-off (5e-14) and CG may report an indefinite
+    preconditioner (PETSc reason -8), which failed a CI run."""
     if comm.size == 1:
         pytest.skip("nothing to compare on one rank")
-    case = PennyCase(method=method, tilt=45.0, rtol=1e-14, **TINY)
+    case = PennyCase(method=method, tilt=45.0, rtol=1e-12, **TINY)
     par = run_penny(case, comm).errors()
     ser = run_penny(case, MPI.COMM_SELF).errors()
     for key, e in ser.items():
