@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from vnode_dolfinx.study import cli
+from vnode_dolfinx.study.convergence import richardson
 from vnode_dolfinx.study.dynamics_accuracy import (
     CantileverCase,
     PulseCase,
     check_cantilever,
     check_pulse,
     cracked_beam_frequencies,
-    richardson,
     run_modal,
     run_pulse,
 )

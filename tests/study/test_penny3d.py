@@ -123,17 +123,17 @@ def test_penny_errors_same_on_any_number_of_ranks(comm, assert_all, method):
 # ------------------------------------------------------- sharper 2D references
 def test_richardson_recovers_a_power_law():
     """K(n) = K_inf + C n^-p: exact for p in [0.5, 3]; first order otherwise."""
-    from vnode_dolfinx.study.references import richardson
+    from vnode_dolfinx.study.references import doubling_limit
 
     ns = [20, 40, 80, 160]
     for p in (0.7, 1.0, 2.0):
         K = [1.5 - 0.8 * n**-p for n in ns]
-        K_inf, q = richardson(ns, K)
+        K_inf, q = doubling_limit(ns, K)
         assert abs(K_inf - 1.5) < 1e-12 and abs(q - p) < 1e-9
-    K_inf, q = richardson(ns, [1.0, 1.2, 1.1, 1.15])  # not monotone: first order
+    K_inf, q = doubling_limit(ns, [1.0, 1.2, 1.1, 1.15])  # not monotone: first order
     assert q == 1.0 and abs(K_inf - 1.2) < 1e-12
     with pytest.raises(ValueError, match="double"):
-        richardson([10, 30, 90], [1, 2, 3])
+        doubling_limit([10, 30, 90], [1, 2, 3])
 
 
 def test_rescore_and_reference_cache(tmp_path):

@@ -38,6 +38,7 @@ __all__ = [
     "error_at",
     "make_case",
     "read_rows",
+    "richardson",
     "reach_times",
     "run_ladder",
     "write_report",
@@ -180,6 +181,69 @@ def run_ladder(
                     f"t={row['wall_time']:7.2f}s error={row['signed_error']:+.4f}"
                 )
     return rows
+
+
+def richardson(
+    hs: Sequence[float],
+    values: Sequence,
+    order: float | None = None,
+    *,
+    order_bounds: tuple[float, float] | None = None,
+    fallback_order: float = 2.0,
+) -> dict:
+    """Richardson extrapolation of ``values (m, k)`` on mesh sizes ``hs (m,)`` to
+    ``h = 0`` from the three finest (or two, with a given ``order``).
+
+    With three sizes the observed order ``p = log(|f_2 - f_1| / |f_1 - f_0|) /
+    log(h_2 / h_1)`` (``h_0 < h_1 < h_2``) is estimated per column; the extrapolation
+    is ``f_0 + (f_0 - f_1) / ((h_1 / h_0)^p - 1)``; its error is estimated by the
+    difference to the extrapolation with the order rounded to the nearest integer (at
+    least the distance of ``f_0`` to the extrapolated value times 1e-3).
+
+    Args:
+        hs: ``(m,)`` mesh sizes, any order.
+        values: ``(m,)`` or ``(m, k)`` values, row ``i`` on ``hs[i]``.
+        order: the convergence order, if known (then two sizes suffice).
+        order_bounds: ``(lo, hi)``: an estimated order outside these bounds, or one
+            from differences of opposite signs (a ladder that is not monotone), is
+            replaced by ``fallback_order``.
+        fallback_order: the order used where the estimate is not finite (or rejected
+            by ``order_bounds``).
+
+    Returns:
+        ``{"value": (k,), "order": (k,), "error_estimate": (k,) relative}``.
+
+    Raises:
+        ValueError: too few sizes, or ``values`` not matching ``hs``.
+    """
+    hs = np.asarray(hs, dtype=np.float64)
+    f = np.atleast_2d(np.asarray(values, dtype=np.float64).T).T
+    if len(hs) < 2 or (order is None and len(hs) < 3):
+        raise ValueError(
+            f"Richardson extrapolation needs 3 mesh sizes (2 with an order), got {len(hs)}"
+        )
+    if f.shape[0] != len(hs):
+        raise ValueError(f"{f.shape[0]} rows of values for {len(hs)} mesh sizes")
+    o = np.argsort(hs)
+    hs, f = hs[o], f[o]
+    r = hs[1] / hs[0]
+    if order is None:
+        d_fine, d_coarse = f[0] - f[1], f[1] - f[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = np.log(np.abs(d_coarse) / np.abs(d_fine)) / np.log(hs[2] / hs[1])
+        ok = np.isfinite(p)
+        if order_bounds is not None:
+            lo, hi = order_bounds
+            ok &= (d_fine * d_coarse > 0) & (p >= lo) & (p <= hi)
+        p = np.where(ok, p, float(fallback_order))
+    else:
+        p = np.full(f.shape[1], float(order))
+    val = f[0] + (f[0] - f[1]) / (r**p - 1.0)
+    pr = np.maximum(np.round(p), 1.0)
+    alt = f[0] + (f[0] - f[1]) / (r**pr - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.maximum(np.abs(val - alt), 1e-3 * np.abs(f[0] - val)) / np.abs(val)
+    return {"value": val, "order": p, "error_estimate": err}
 
 
 def reach_times(rows: Sequence[dict], tol: float) -> dict[str, dict]:

@@ -8,7 +8,7 @@ with a reference:
   through-crack (an edge crack across part of its depth), from the generalised
   eigenproblem ``K x = omega^2 M x`` on the body's assembled stiffness and lumped mass
   (:func:`modal_frequencies`; SLEPc shift-and-invert, MUMPS LU). References: the
-  conforming ladder Richardson extrapolated (:func:`richardson`) and an
+  conforming ladder Richardson extrapolated (:func:`.convergence.richardson`) and an
   Euler-Bernoulli beam with the crack as a rotational spring
   (:func:`cracked_beam_frequencies`).
 - :class:`PulseCase`: a compressive stress pulse in a bar with a full cut across it
@@ -73,7 +73,6 @@ __all__ = [
     "crack_compliance",
     "modal_frequencies",
     "pulse_body",
-    "richardson",
     "run_modal",
     "run_pulse",
     "sensor_cells",
@@ -307,41 +306,6 @@ def run_modal(case: CantileverCase, comm: MPI.Comm = MPI.COMM_WORLD) -> ModalRes
         wall_time=comm.allreduce(t3 - t0, op=MPI.MAX),
         timings=timings,
     )
-
-
-def richardson(hs: npt.ArrayLike, values: npt.ArrayLike, order: float | None = None) -> dict:
-    """Richardson extrapolation of ``values (m, k)`` on mesh sizes ``hs (m,)`` to
-    ``h = 0`` from the three finest (or two, with a given ``order``).
-
-    With three sizes the observed order ``p = log(|f_2 - f_1| / |f_1 - f_0|) /
-    log(h_1 / h_0)`` (``h_0 < h_1 < h_2``) is estimated per column; the extrapolation
-    ``f_0 + (f_0 - f_1) / ((h_1 / h_0)^p - 1)``; its error is estimated by the
-    difference to the extrapolation with the order rounded to the nearest integer
-    (at least the distance of ``f_0`` to the extrapolated value times 1e-3).
-
-    Returns:
-        ``{"value": (k,), "order": (k,), "error_estimate": (k,) relative}``.
-    """
-    hs = np.asarray(hs, dtype=np.float64)
-    f = np.atleast_2d(np.asarray(values, dtype=np.float64).T).T
-    o = np.argsort(hs)
-    hs, f = hs[o], f[o]
-    if len(hs) < 2 or (order is None and len(hs) < 3):
-        raise ValueError(
-            f"Richardson extrapolation needs 3 mesh sizes (2 with an order), got {len(hs)}"
-        )
-    r = hs[1] / hs[0]
-    if order is None:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            p = np.log(np.abs(f[2] - f[1]) / np.abs(f[1] - f[0])) / np.log(hs[2] / hs[1])
-        p = np.where(np.isfinite(p), p, 2.0)
-    else:
-        p = np.full(f.shape[1], float(order))
-    val = f[0] + (f[0] - f[1]) / (r**p - 1.0)
-    pr = np.maximum(np.round(p), 1.0)
-    alt = f[0] + (f[0] - f[1]) / (r**pr - 1.0)
-    err = np.maximum(np.abs(val - alt), 1e-3 * np.abs(f[0] - val)) / np.abs(val)
-    return {"value": val, "order": p, "error_estimate": err}
 
 
 # ---------------------------------------------------------------- cracked-beam formula

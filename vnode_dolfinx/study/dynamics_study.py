@@ -30,13 +30,12 @@ import numpy as np
 
 from vnode_dolfinx._lazy import optional
 
-from .convergence import reach_table, reach_times
+from .convergence import reach_table, reach_times, richardson
 from .dynamics_accuracy import (
     INTEGRATORS,
     CantileverCase,
     PulseCase,
     cracked_beam_frequencies,
-    richardson,
     run_modal,
     run_pulse,
 )

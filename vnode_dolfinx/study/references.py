@@ -25,46 +25,45 @@ from mpi4py import MPI
 
 import numpy as np
 
-from .convergence import make_case
+from .convergence import make_case, richardson
 from .plates import run_sif
 
 __all__ = [
     "load_reference",
     "rescore",
-    "richardson",
+    "doubling_limit",
     "sharp_reference",
     "write_references",
 ]
 
 
-def richardson(ns: Sequence[int], K: Sequence[float]) -> tuple[float, float]:
-    """Richardson extrapolation of the last three values of a ladder with ``n``
-    doubling.
+def doubling_limit(ns: Sequence[int], K: Sequence[float]) -> tuple[float, float]:
+    """The limit of a ladder with ``n`` doubling, by :func:`~.convergence.richardson`
+    on its last three values, the order estimated within ``[0.5, 3]`` (first order
+    outside that range or on a ladder that is not monotone).
 
     Args:
         ns: ``(m,)`` cells across the width (each twice the previous), ``m >= 3``.
         K: ``(m,)`` values.
 
     Returns:
-        ``(K_inf, p)``: the extrapolated value and the order used (estimated from the
-        three points, or 1 if that estimate lies outside ``[0.5, 3]``).
+        ``(K_inf, p)``: the extrapolated value and the order used.
 
     Raises:
         ValueError: fewer than three points, or ``n`` not doubling.
     """
     ns = np.asarray(ns, dtype=np.float64)
-    K = np.asarray(K, dtype=np.float64)
     if len(ns) < 3 or len(K) != len(ns):
         raise ValueError(f"Richardson needs three or more points, got {len(ns)}")
     if not np.allclose(ns[1:] / ns[:-1], 2.0):
         raise ValueError(f"n must double along the ladder, got {ns.tolist()}")
-    d1, d2 = K[-2] - K[-3], K[-1] - K[-2]
-    p = 1.0
-    if d1 != 0 and d2 != 0 and d1 * d2 > 0:
-        pe = float(np.log2(d1 / d2))
-        if 0.5 <= pe <= 3.0:
-            p = pe
-    return float(K[-1] + d2 / (2.0**p - 1.0)), p
+    r = richardson(
+        1.0 / ns[-3:],
+        np.asarray(K, dtype=np.float64)[-3:],
+        order_bounds=(0.5, 3.0),
+        fallback_order=1.0,
+    )
+    return float(r["value"][0]), float(r["order"][0])
 
 
 def sharp_reference(
@@ -108,8 +107,8 @@ def sharp_reference(
                     f"{name} {method}+tip graded {refine:g} n={n} K_I={Ks[-1]:.7f} "
                     f"t={r.wall_time:.1f}s"
                 )
-        K_inf, p = richardson(ns, Ks)
-        prev = richardson(ns[:-1], Ks[:-1])[0] if len(ns) >= 4 else np.nan
+        K_inf, p = doubling_limit(ns, Ks)
+        prev = doubling_limit(ns[:-1], Ks[:-1])[0] if len(ns) >= 4 else np.nan
         ladders[f"{method}+tip, structured, graded {refine:g}"] = {
             "n": [int(n) for n in ns],
             "K_I": Ks,
