@@ -496,14 +496,23 @@ class Mechanics:
         return self.arr(f).copy()
 
     def assemble_tangent(self) -> PETSc.Mat:
-        """Assemble the tangent at the last :meth:`internal_force` state into :attr:`K`."""
+        """Assemble the tangent at the last :meth:`internal_force` state into :attr:`K`.
+
+        A new matrix (first use on a mesh) is assembled twice: on more than one rank
+        the first assembly of a PETSc matrix sums off-process contributions in another
+        order than every later one (measured: a restored 2-rank run then differed from
+        the uninterrupted one by 3e-16 after one step), so that the result depends on
+        the state only, never on how long the matrix has existed.
+        """
         fp = _compat.fem_petsc()
-        if self._K is None:
+        fresh = self._K is None
+        if fresh:
             self._K = fp.create_matrix(self.forms.tangent_form)
         K = self._K
-        K.zeroEntries()
-        fp.assemble_matrix(K, self.forms.tangent_form, bcs=self.bcs)
-        K.assemble()
+        for _ in range(2 if fresh and self.comm.size > 1 else 1):
+            K.zeroEntries()
+            fp.assemble_matrix(K, self.forms.tangent_form, bcs=self.bcs)
+            K.assemble()
         return K
 
     @property
