@@ -199,6 +199,12 @@ class CellForms:
         self.P_fun.x.array.reshape(-1, d * d)[self._pd] = P.reshape(n, d * d)
         return F
 
+    def first_piola(self) -> npt.NDArray[np.float64]:
+        """``(num_local_cells, d, d)`` the stress ``P`` of the last :meth:`update`
+        (a copy of the DG0 coefficient; ``P_e(F Fp^-1) Fp^-T`` with plasticity)."""
+        n, d = len(self.kin.dofs), self.kin.d
+        return self.P_fun.x.array.reshape(-1, d * d)[self._pd].reshape(n, d, d)
+
     def strain_energy(self, F: npt.NDArray[np.float64], Fp=None) -> float:
         """This rank's strain energy ``sum w psi vol`` over owned cells [J]."""
         n = self.kin.num_owned_cells

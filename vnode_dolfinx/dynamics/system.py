@@ -250,6 +250,7 @@ class Mechanics:
                 self._tr_moving.append(ld)
         self._f = dolfinx.fem.Function(V)
         self._F = None
+        self._F_state = None
         self._destroy_solver()
         self._reset_operators()
         self._finish_setup()
@@ -486,6 +487,7 @@ class Mechanics:
         the tangent stiffness (:attr:`K`, grip rows and columns eliminated)."""
         Fp = self.plastic.Fp if self.plastic is not None else None
         self._F = self.forms.update(u, Fp, tangent=tangent)
+        self._F_state = (self.forms, np.array(u, copy=True), Fp)
         f = self._f
         f.x.array[:] = 0.0
         dolfinx.fem.assemble_vector(f.x.array, self.forms.residual_form)
@@ -589,10 +591,39 @@ class Mechanics:
             raise ValueError(
                 "cauchy_stress: needs a physics Material (a UFLMaterial has no NumPy stress)"
             )
-        F = self.deformation_gradient()
+        cached = self._cached_stress()
+        F = self.deformation_gradient() if cached is None else cached[0]
         if self.plastic is not None:
             F = F @ self.plastic.Fp_inverse()
-        return self.material.cauchy_stress(F, j_min=j_min)
+        if cached is None:
+            return self.material.cauchy_stress(F, j_min=j_min)
+        if not j_min > 0:
+            raise ValueError(f"j_min must be positive, got {j_min!r}")
+        P = cached[1]
+        if type(self.material).cauchy_stress is not _materials.Material.cauchy_stress:
+            return P  # small strain without plasticity: sigma = P
+        # P = P_e(Fe) Fp^-T, so P F^T = P_e(Fe) Fe^T: the material's sigma, without
+        # evaluating P again (without plasticity the same bits as the material's)
+        Fc = cached[0]
+        J = np.maximum(np.linalg.det(F), j_min)
+        return P @ np.swapaxes(Fc, 1, 2) / J[:, None, None]
+
+    def _cached_stress(self):
+        """``(F, P)`` ``(num_local_cells, d, d)`` of the last :meth:`internal_force`
+        when it was evaluated at the current ``u`` and plastic state on this mesh
+        (the step has just computed them), else None. Not collective."""
+        st = self._F_state
+        if st is None or self._F is None or st[0] is not self.forms:
+            return None
+        if not hasattr(self.forms, "first_piola"):
+            return None
+        Fp = self.plastic.Fp if self.plastic is not None else None
+        if st[2] is not Fp or not np.array_equal(st[1], self.arr(self.u)):
+            return None
+        small = type(self.material).cauchy_stress is not _materials.Material.cauchy_stress
+        if small and Fp is not None:
+            return None  # sigma = P_e(Fe) there, not P
+        return self._F, self.forms.first_piola()
 
     # ------------------------------------------------------------ plasticity
     def plastic_update(self, u: npt.NDArray[np.float64]) -> int:

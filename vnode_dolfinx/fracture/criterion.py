@@ -231,20 +231,47 @@ def smooth_stress(
     flat = s.reshape(nc, -1)
     if passes == 0:
         return flat.reshape(s.shape).copy()
-    nb = _cached_neighbours(parent, key)
-    wp = np.r_[w, 0.0]  # the padding entry weighs nothing: adding 0.0 changes no bit
-    denom = np.zeros(nc)
-    for j in range(nb.shape[1]):
-        denom += wp[nb[:, j]]
+    A, denom = _smoothing_operator(parent, key, w)
     for _ in range(int(passes)):
         if exchange is not None:
             flat = exchange(flat)
-        fp = np.vstack([flat, np.zeros((1, flat.shape[1]))])
-        acc = np.zeros_like(flat)
-        for j in range(nb.shape[1]):
-            acc += wp[nb[:, j], None] * fp[nb[:, j]]
-        flat = acc / denom[:, None]
+        flat = _ordered_matvec(A, np.ascontiguousarray(flat)) / denom[:, None]
     return flat.reshape(s.shape)
+
+
+_operator_cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _smoothing_operator(parent: ParentMesh, key, w: npt.NDArray[np.float64]):
+    """The weights of one smoothing pass as a CSR matrix whose rows list ``c`` and its
+    face neighbours in ascending ``key`` order (not re-sorted by column: the row sums
+    run in that order), and the ``(num_cells,)`` row sums, summed in the same order.
+    Kept per parent mesh for the last key and weights seen."""
+    nc = parent.num_cells
+    k = np.arange(nc) if key is None else np.asarray(key)
+    hit = _operator_cache.get(parent)
+    if hit is not None and np.array_equal(hit[0], k) and np.array_equal(hit[1], w):
+        return hit[2], hit[3]
+    nb = _cached_neighbours(parent, k)
+    real = nb < nc
+    cnt = real.sum(axis=1)
+    indptr = np.r_[0, np.cumsum(cnt)].astype(np.int64)
+    cols = nb[real]  # row-major: each row's neighbours stay in key order
+    data = np.asarray(w, dtype=np.float64)[cols]
+    A = sp.csr_matrix((data, cols, indptr), shape=(nc, nc))
+    denom = np.zeros(nc)
+    wp = np.r_[w, 0.0]  # the padding entry weighs nothing: adding 0.0 changes no bit
+    for j in range(nb.shape[1]):
+        denom += wp[nb[:, j]]
+    _operator_cache[parent] = (k.copy(), np.array(w, copy=True), A, denom)
+    return A, denom
+
+
+def _ordered_matvec(A: sp.csr_matrix, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """``A @ x`` for ``x (n, m)``: scipy's CSR kernel adds each row's terms one after
+    the other, from zero, in the stored order of ``A`` (it never re-sorts the indices
+    of a matrix built from ``(data, indices, indptr)``)."""
+    return np.asarray(A @ x)
 
 
 def bit_edge_order(tab: CellTables) -> list[npt.NDArray[np.int64]]:
