@@ -16,6 +16,7 @@ from vnode_dolfinx.dynamics import (
     PaperNewmark,
     QuasiStatic,
     element_critical_step,
+    element_eigenvalue,
     fixed_grip,
     lanczos_critical_step,
     moving_grip,
@@ -59,6 +60,32 @@ def test_critical_step_is_rank_independent_and_bounded(body2d, assert_all):
     # regression value (serial, 1 and 2 ranks, both stacks)
     assert_all(abs(dt - 0.004716870734923) < 1e-9, f"{dt!r}")
     assert_all(0.85 * dt < el <= dt, f"element bound {el} vs {dt}")
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_element_eigenvalue_is_that_of_the_assembled_element(d):
+    rng = np.random.default_rng(d)
+    n, k = 5, d + 1
+    A = rng.standard_normal((n, d * d, d * d))
+    C = A @ np.swapaxes(A, 1, 2)  # symmetric positive semi-definite tangents
+    X = rng.standard_normal((n, k, d))
+    Dm = np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
+    gN = np.empty((n, k, d))
+    gN[:, 1:] = np.linalg.inv(Dm)
+    gN[:, 0] = -gN[:, 1:].sum(axis=1)
+    B = np.einsum("im,caj->cijam", np.eye(d), gN).reshape(n, d * d, k * d)
+    Ke = np.swapaxes(B, 1, 2) @ C @ B
+    want = np.linalg.eigvalsh(Ke)[:, -1]
+    got = element_eigenvalue(C.reshape(n, d, d, d, d), gN)
+    assert np.allclose(got, want, rtol=1e-10), (got, want)
+
+
+def test_element_step_bounds_the_true_one_on_a_cut_deformed_body(body3d):
+    body3d.cut_plane((0.75 + 1e-3, 0.0, 0.0), (1.0, 0.2, 0.0))
+    sys = Mechanics(body3d, NeoHookean(E=1e6, nu=0.3, density=1000.0))
+    sys.arr(sys.u)[:] = 0.05 * np.sin(3.0 * sys.kin.X)  # a few per cent of strain
+    el, true = element_critical_step(sys), lanczos_critical_step(sys)
+    assert 0.3 * true < el <= true, (el, true)
 
 
 def _perturbed(sys, amp=1e-6):

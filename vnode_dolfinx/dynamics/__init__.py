@@ -21,6 +21,7 @@ from .integrators import (
     QuasiStatic,
     StepInfo,
     element_critical_step,
+    element_eigenvalue,
     lanczos_critical_step,
     start_vector,
 )
@@ -57,6 +58,7 @@ __all__ = [
     "UFLMaterial",
     "check_dt",
     "element_critical_step",
+    "element_eigenvalue",
     "fixed_grip",
     "lanczos_critical_step",
     "lumped_mass",

@@ -56,6 +56,7 @@ __all__ = [
     "QuasiStatic",
     "StepInfo",
     "element_critical_step",
+    "element_eigenvalue",
     "lanczos_critical_step",
     "start_vector",
 ]
@@ -646,16 +647,43 @@ def element_critical_step(sys: Mechanics, F: npt.NDArray[np.float64] | None = No
         if F is None:
             F = kin.F(sys.arr(sys.u))
         Fe = F if sys.plastic is None else F @ np.linalg.inv(sys.plastic.Fp)
-        C = sys.forms.small_strain_tangent(Fe)
-        eye = np.eye(d)
-        B = np.einsum("im,caj->cijam", eye, kin.grad_N).reshape(n, d * d, k * d)
-        Ke = np.einsum("cpa,cpq,cqb->cab", B, C, B, optimize=True)  # per unit volume
-        lam = np.linalg.eigvalsh(Ke)[:, -1] * k / sys.density
+        C = sys.forms.small_strain_tangent(Fe).reshape(n, d, d, d, d)
+        lam = element_eigenvalue(C, kin.grad_N) * k / sys.density
         s = sys.nominal / np.where(sys.mass > 0, sys.mass, np.inf)
         lam = lam * s[kin.dofs].max(axis=1)
         lam_max = float(lam.max())
     lam_max = sys.comm.allreduce(lam_max, op=MPI.MAX)
     return 2.0 / np.sqrt(lam_max) if lam_max > 0 else np.inf
+
+
+def element_eigenvalue(
+    C: npt.NDArray[np.float64], grad_N: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """``(n,)`` largest eigenvalue of each P1 element stiffness per unit volume,
+    ``K_e = B^T C B`` (``(k d, k d)``), without forming it.
+
+    ``B`` maps the nodal displacements to ``grad u`` (``B_{(ij),(a m)} = delta_im
+    dN_a/dX_j``), so ``B B^T = I (x) G`` with ``G = sum_a grad N_a grad N_a^T``
+    ``(d, d)``. With ``G = R R^T`` (Cholesky), the nonzero eigenvalues of
+    ``B^T C B`` are those of ``(I (x) R)^T C (I (x) R)``, a ``(d d, d d)`` matrix:
+    a 9x9 instead of a 12x12 eigenproblem per tetrahedron, and no ``B``.
+
+    Args:
+        C: ``(n, d, d, d, d)`` tangent ``dP_ij/dF_kl`` per cell.
+        grad_N: ``(n, k, d)`` shape-function gradients per cell.
+    """
+    n, d = C.shape[0], C.shape[1]
+    if n == 0:
+        return np.zeros(0)
+    G = np.einsum("caj,cal->cjl", grad_N, grad_N)
+    R = np.linalg.cholesky(G)
+    # M_(ij),(kl) = sum_pq R_pj C_ipkq R_ql, as two batched (d, d) products
+    T = np.ascontiguousarray(C).reshape(n, d * d * d, d) @ R  # (c, ipk, l)
+    T = np.swapaxes(T.reshape(n, d, d, d * d), 1, 2).reshape(n, d, d * d * d)  # (c, p, ikl)
+    U = np.swapaxes(R, 1, 2) @ T  # (c, j, ikl)
+    M = np.swapaxes(U.reshape(n, d, d, d * d), 1, 2).reshape(n, d * d, d * d)
+    M = 0.5 * (M + np.swapaxes(M, 1, 2))
+    return np.linalg.eigvalsh(M)[:, -1]
 
 
 def start_vector(sys: Mechanics) -> np.ndarray:
