@@ -74,10 +74,21 @@ def _extra_damping(sys) -> bool:
 
 
 def _matrix(sys, cK: float, cM: float, cC: float):
-    """``cK K + cM M (+ cC C_extra)``."""
+    """``cK K + cM M (+ cC C_extra)``; a volume system writes into the matrix it
+    keeps (same sparsity from one Newton iteration and step to the next, so the
+    solver keeps its symbolic set-up); release it with :func:`_release`."""
     if _extra_damping(sys):
         return sys.system_matrix(cK, cM, cC=cC)
+    if isinstance(sys, Mechanics) and type(sys).system_matrix is Mechanics.system_matrix:
+        return sys.system_matrix(cK, cM, reuse=True)
     return sys.system_matrix(cK, cM)
+
+
+def _release(sys, A) -> None:
+    """Destroy ``A`` unless the system keeps it."""
+    owns = getattr(sys, "owns_matrix", None)
+    if owns is None or not owns(A):
+        A.destroy()
 
 
 @dataclass
@@ -207,7 +218,7 @@ class PaperNewmark(Integrator):
             return rhs / (m * (1.0 + h * a))
         A = _matrix(sys, h * b, 1.0 + h * a, h)
         v, its = sys.solve(A, rhs)
-        A.destroy()
+        _release(sys, A)
         krylov.append(its)
         return v
 
@@ -429,7 +440,7 @@ class _Newton(Integrator):
                 )
             A = _matrix(sys, 1.0 + cv * be, ca + cv * al, cv)
             du, its = self._solve(sys, A, -R)
-            A.destroy()
+            _release(sys, A)
             krylov += its
             du[sys.held_dofs] = 0.0
             trial, R_t, rn_t, scale_t = self._line_search(sys, u_new, du, R, rn, t1, dt)

@@ -678,11 +678,32 @@ class Mechanics:
             )
         return self.arr(out).copy(), int(its)
 
-    def system_matrix(self, cK: float, cM: float) -> PETSc.Mat:
+    def system_matrix(self, cK: float, cM: float, *, reuse: bool = False) -> PETSc.Mat:
         """``cK K + cM M`` from the last assembled tangent (grip rows keep a positive
-        diagonal)."""
+        diagonal).
+
+        Args:
+            cK, cM: the coefficients.
+            reuse: write into one matrix kept by this system (same sparsity as ``K``,
+                until the next topology change) instead of a new one: the caller must
+                not destroy it. A KSP given the same matrix again sees an unchanged
+                nonzero pattern and keeps its symbolic set-up (MUMPS: the analysis
+                and ordering; only the numeric factorisation is redone).
+
+        Returns:
+            A new matrix (the caller destroys it), or with ``reuse`` the kept one.
+        """
         K = self._K
-        A = K.copy()
+        if reuse:
+            cache = getattr(self, "_A_cache", None)
+            if cache is not None and cache[0] is K:
+                A = K.copy(cache[1], PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            else:
+                self._drop_matrix_cache()
+                A = K.copy()
+                self._A_cache = (K, A)
+        else:
+            A = K.copy()
         A.scale(cK)
         dvec = A.createVecs()[0]
         dvec.array[:] = np.repeat(cM * self.mass[: self.n_owned], self.gdim)
@@ -690,7 +711,20 @@ class Mechanics:
         dvec.destroy()
         return A
 
+    def owns_matrix(self, A: PETSc.Mat) -> bool:
+        """True when ``A`` is the matrix :meth:`system_matrix` keeps (``reuse=True``;
+        not to be destroyed by the caller)."""
+        cache = getattr(self, "_A_cache", None)
+        return cache is not None and cache[1] is A
+
+    def _drop_matrix_cache(self) -> None:
+        cache = getattr(self, "_A_cache", None)
+        if cache is not None:
+            cache[1].destroy()
+        self._A_cache = None
+
     def _destroy_solver(self) -> None:
+        self._drop_matrix_cache()
         if getattr(self, "_ksp", None) is not None:
             self._ksp.destroy()
         self._ksp = None
