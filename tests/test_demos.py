@@ -153,6 +153,13 @@ CLAIMS = {
         and s["fracture_events"] > 0
         and s["fragments"] == 2
     ),
+    # figure 1 at scale (explicit): flows plastically, then tears in two
+    "demo_figure1": lambda s: (
+        s["plastic_strain_at_first_fracture"] > 0
+        and s["fracture_events"] > 0
+        and s["fragments"] == 2
+        and s["seconds_per_frame"] > 0
+    ),
     # a notched beam breaks in three-point bending, from the notch by the stress alone
     "demo_three_point_bending": lambda s: (
         s["first_crack_step"] > 1 and s["fragments"] == 2 and s["max_offset_in_elements"] <= 0.5
