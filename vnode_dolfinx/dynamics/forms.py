@@ -108,6 +108,7 @@ class Kinematics:
         gN[:, 0, :] = -self.Dm_inv.sum(axis=1)
         self.grad_N = gN
         self.num_owned_cells = msh.topology.index_map(msh.topology.dim).size_local
+        self._last = None  # (u, F) of the last call to F
 
     def F(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Deformation gradients ``I + grad u``.
@@ -116,10 +117,18 @@ class Kinematics:
             u: ``(num_local_blocks, d)`` displacement (owned and ghost blocks).
 
         Returns:
-            ``(num_local_cells, d, d)``.
+            ``(num_local_cells, d, d)`` (a new array). The last result is kept: a
+            step asks for ``F`` at the same ``u`` more than once (the return mapping,
+            then the forces), and a repeated ``u`` costs a comparison and a copy.
         """
+        u = np.asarray(u)
+        last = self._last
+        if last is not None and last[0].shape == u.shape and np.array_equal(last[0], u):
+            return last[1].copy()
         Du = np.swapaxes(u[self.dofs[:, 1:]] - u[self.dofs[:, :1]], 1, 2)
-        return np.eye(self.d) + Du @ self.Dm_inv
+        F = np.eye(self.d) + Du @ self.Dm_inv
+        self._last = (np.array(u, dtype=np.float64, copy=True), F)
+        return F.copy()
 
 
 def _dg0_dofs(f: dolfinx.fem.Function) -> npt.NDArray[np.int64]:
