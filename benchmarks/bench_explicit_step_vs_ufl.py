@@ -29,7 +29,6 @@ from _harness import emit, parse_args, timer
 import dolfinx.fem
 import ufl
 
-from vnode_dolfinx import _compat
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 from vnode_dolfinx.dynamics import Gravity, Mechanics, PaperNewmark
@@ -47,7 +46,7 @@ def ufl_residual(V, mu: float, lam: float):
     J = ufl.det(F)
     psi = 0.5 * mu * (ufl.tr(F.T * F) - d) - mu * ufl.ln(J) + 0.5 * lam * ufl.ln(J) ** 2
     P = ufl.diff(psi, F)
-    return _compat.form(ufl.inner(P, ufl.grad(v)) * ufl.dx), u
+    return dolfinx.fem.form(ufl.inner(P, ufl.grad(v)) * ufl.dx), u
 
 
 def best_of(comm, fn, repeat: int) -> float:
