@@ -17,9 +17,11 @@ ghost cell this rank holds.
 - ``fracture_bytes_per_rank``: value: bytes the worst rank sends per breaking test, at
   2 and 3 ranks (the larger ratio); baseline: that rank's ghost layer bytes; target
   ratio <= 4 (it grows with the partition boundary, not the mesh).
-- ``fracture_step_share``: value: one full fracture test (near the threshold, nothing
-  breaks) on 2 ranks [s];
-  baseline: one explicit step on 2 ranks [s]; target <= 0.25.
+- ``fracture_test_vs_elastic_step``: value: one full fracture test (near the
+  threshold, nothing breaks) on 2 ranks [s]; baseline: one explicit step of the
+  elastic (no plasticity) box on 2 ranks [s]; target <= 0.25. The share in the
+  figure-1 scene, with plasticity, is ``fracture_step_share``
+  (``bench_fracture_step_share.py``).
 
 The script re-runs itself under ``mpirun -n 2`` and ``-n 3``.
 
@@ -149,7 +151,7 @@ def main() -> None:
         "ranks, the larger ratio); baseline: its ghost layer, one 3x3 float64 per ghost cell",
     )
     emit(
-        "fracture_step_share",
+        "fracture_test_vs_elastic_step",
         value=two["test_s"],
         baseline=two["step_s"],
         target=0.25,
