@@ -2,10 +2,9 @@
 
 - a volume (2D slab) and a shell scene, with fracture: interrupted at step k and
   restored, each continues bit-identically (displacements, velocities, cut cells,
-  events) through fracture events after the restart, on 1 and 2 ranks (the scenes
-  solve with CG + GAMG: MUMPS on two ranks is not reproducible run to run); on 3
-  ranks PETSc's matrix assembly itself is not (two uninterrupted runs differ by
-  1e-15), so there the same cuts and events, fields to 1e-12;
+  events) through fracture events after the restart; under MPI the same cuts and
+  events, fields to 1e-12 (docs/reliability.md: the parallel linear algebra is not
+  reproducible to the bit run to run);
 - the integrators' histories (the explicit scheme's critical step, Newmark's
   acceleration) restart bit-identically;
 - truncated, bit-flipped, wrong-version, wrong-mesh and other-material files are each
@@ -179,11 +178,11 @@ def _same(a: dict, b: dict) -> list[str]:
 
 
 def _agree(a: dict, b: dict) -> list[str]:
-    """``_same`` on 1 and 2 ranks. On 3 or more, PETSc sums the off-process entries of
-    a matrix from two or more ranks in the order the messages arrive, so two
-    uninterrupted runs already differ in the last bits: there, the same cuts and
-    events, fields to 1e-12."""
-    if MPI.COMM_WORLD.size <= 2:
+    """``_same`` serially. Under MPI two runs of the same scene may differ in the last
+    bits (MUMPS on 2 ranks; PETSc's assembly order of off-process entries on 3; an
+    intermittent difference on 2 ranks with CG + GAMG, docs/reliability.md), so there:
+    the same cuts and events, fields to 1e-12."""
+    if MPI.COMM_WORLD.size == 1:
         return _same(a, b)
     bad = [k for k in ("summary", "t", "step") if a[k] != b[k]]
     if [e[1:4] for e in a["events"]] != [e[1:4] for e in b["events"]]:
