@@ -152,12 +152,120 @@ def lame_parameters(
 # --------------------------------------------------------------------------- the SVD
 
 
+# Cells per block of the vectorized kernels: the working set of one block (a few dozen
+# (block,) float64 arrays) stays in cache, which makes every NumPy pass about twice as
+# fast as on whole 384K-cell arrays.
+_BLOCK = 16384
+
+# The fast SVD handles cells with ``det F > 0`` and ``sigma_min >= _WELL_CONDITIONED *
+# sigma_max``; there ``U = F V diag(1/sigma)`` is orthogonal to ``eps / 1e-2``. Other cells
+# (inverted, degenerate, or not converged) take LAPACK's SVD.
+_WELL_CONDITIONED = 1e-2
+_JACOBI_SWEEPS = 8
+
+
+def _reference_signed_svd(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`signed_svd` through LAPACK's batched SVD (any ``F``, validated)."""
+    U, sigma, Vh = np.linalg.svd(F)
+    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
+    for R in (U, V):
+        flip = np.linalg.det(R) < 0.0
+        R[flip, :, -1] *= -1.0
+        sigma[flip, -1] *= -1.0
+    return U, sigma, V
+
+
+def _soa_det(f: list[list[FloatArray]]) -> FloatArray:
+    """Determinant of ``F`` given as its ``d x d`` component arrays ``f[i][j]``, ``(n,)``."""
+    if len(f) == 2:
+        return f[0][0] * f[1][1] - f[0][1] * f[1][0]
+    return (
+        f[0][0] * (f[1][1] * f[2][2] - f[1][2] * f[2][1])
+        - f[0][1] * (f[1][0] * f[2][2] - f[1][2] * f[2][0])
+        + f[0][2] * (f[1][0] * f[2][1] - f[1][1] * f[2][0])
+    )
+
+
+def _jacobi_svd_block(
+    F: FloatArray, U: FloatArray, sigma: FloatArray, V: FloatArray
+) -> npt.NDArray[np.bool_]:
+    """Signed SVD of one block by cyclic Jacobi on ``F^T F``, structure of arrays.
+
+    Works on the ``d*d`` component arrays of ``F`` (shape ``(n,)`` each): Jacobi
+    rotations diagonalize ``C = F^T F = V diag(sigma^2) V^T`` (a product of proper
+    rotations, so ``det V = 1``), a sorting network orders ``sigma`` by decreasing size
+    (negating the swapped column of both ``U`` and ``V`` keeps them proper), and
+    ``U = F V diag(1/sigma)``.
+
+    Args:
+        F: Deformation gradients of the block, ``(n, d, d)``.
+        U, sigma, V: Output rows for the block, ``(n, d, d)``, ``(n, d)``, ``(n, d, d)``;
+            written for every cell, valid where the returned mask is True.
+
+    Returns:
+        ``(n,)`` mask of the cells whose result is valid: ``det F > 0``,
+        ``sigma_min >= _WELL_CONDITIONED * sigma_max`` and Jacobi converged.
+    """
+    n, d = F.shape[0], F.shape[1]
+    f = [[np.ascontiguousarray(F[:, i, j]) for j in range(d)] for i in range(d)]
+    a = {}
+    for p in range(d):
+        for q in range(p, d):
+            a[p, q] = sum(f[k][p] * f[k][q] for k in range(d))
+    zero = np.zeros(n)
+    v = [[np.ones(n) if i == j else zero for j in range(d)] for i in range(d)]
+    pairs = _pairs(d)
+    scale = sum(a[p, p] for p in range(d))
+    tiny = 1e-18 * scale
+    for _ in range(_JACOBI_SWEEPS):
+        if np.all(sum(a[pq] ** 2 for pq in pairs) <= (1e-16 * scale) ** 2):
+            break
+        for p, q in pairs:
+            apq = a[p, q]
+            rotate = np.abs(apq) > tiny
+            theta = (a[q, q] - a[p, p]) / (2.0 * np.where(rotate, apq, 1.0))
+            t = np.copysign(1.0, theta) / (np.abs(theta) + np.hypot(theta, 1.0))
+            t = np.where(rotate, t, 0.0)
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            a[p, p] = a[p, p] - t * apq
+            a[q, q] = a[q, q] + t * apq
+            a[p, q] = zero
+            for r in range(d):
+                if r != p and r != q:
+                    rp, rq = (min(r, p), max(r, p)), (min(r, q), max(r, q))
+                    a[rp], a[rq] = c * a[rp] - s * a[rq], s * a[rp] + c * a[rq]
+            for row in v:
+                row[p], row[q] = c * row[p] - s * row[q], s * row[p] + c * row[q]
+    converged = sum(a[pq] ** 2 for pq in pairs) <= (1e-14 * scale) ** 2
+    sig = [np.sqrt(np.maximum(a[p, p], 0.0)) for p in range(d)]
+    # Sorting network (decreasing); a swap negates the new column b of V.
+    for p, q in [(0, 1), (1, 2), (0, 1)] if d == 3 else [(0, 1)]:
+        swap = sig[p] < sig[q]
+        sig[p], sig[q] = np.where(swap, sig[q], sig[p]), np.where(swap, sig[p], sig[q])
+        for row in v:
+            row[p], row[q] = np.where(swap, row[q], row[p]), np.where(swap, -row[p], row[q])
+    ok = (_soa_det(f) > 0.0) & (sig[-1] >= _WELL_CONDITIONED * sig[0]) & converged
+    for b in range(d):
+        inv = 1.0 / np.where(ok, sig[b], 1.0)
+        sigma[:, b] = sig[b]
+        for i in range(d):
+            V[:, i, b] = v[i][b]
+            U[:, i, b] = sum(f[i][k] * v[k][b] for k in range(d)) * inv
+    return ok
+
+
 def signed_svd(F: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Rotation-variant SVD ``F = U diag(sigma) V^T`` of Irving et al. 2004.
 
     ``U`` and ``V`` are proper rotations (determinant +1). If ``det F < 0`` the sign is
     carried by the last (smallest in magnitude) singular value, so an inverted cell has
     exactly one negative ``sigma``. ``|sigma|`` is sorted in decreasing order.
+
+    Cells with ``det F > 0`` and ``sigma_min >= 1e-2 sigma_max`` go through a
+    vectorized Jacobi eigensolver of ``F^T F`` (structure of arrays, blocks of cells);
+    the others (inverted, nearly degenerate) through LAPACK's batched SVD. Both agree
+    to round-off wherever the singular vectors are determined.
 
     Args:
         F: Deformation gradients, shape ``(num_cells, d, d)``.
@@ -170,12 +278,15 @@ def signed_svd(F: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         ValueError: See :func:`check_deformation_gradient`.
     """
     F = check_deformation_gradient(F)
-    U, sigma, Vh = np.linalg.svd(F)
-    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
-    for R in (U, V):
-        flip = np.linalg.det(R) < 0.0
-        R[flip, :, -1] *= -1.0
-        sigma[flip, -1] *= -1.0
+    n, d = F.shape[0], F.shape[1]
+    U, V, sigma = np.empty_like(F), np.empty_like(F), np.empty((n, d))
+    ok = np.empty(n, dtype=bool)
+    for start in range(0, n, _BLOCK):
+        b = slice(start, start + _BLOCK)
+        ok[b] = _jacobi_svd_block(F[b], U[b], sigma[b], V[b])
+    slow = np.flatnonzero(~ok)
+    if slow.size:
+        U[slow], sigma[slow], V[slow] = _reference_signed_svd(F[slow])
     return U, sigma, V
 
 
@@ -200,9 +311,22 @@ def _pairs(d: int) -> list[tuple[int, int]]:
 
 
 def _project_psd(H: FloatArray) -> FloatArray:
-    """Clamp the eigenvalues of symmetric ``(n, d, d)`` blocks at zero."""
-    w, Q = np.linalg.eigh(H)
-    return (Q * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(Q, 1, 2)
+    """Clamp the eigenvalues of symmetric ``(n, d, d)`` blocks at zero.
+
+    Blocks that are positive definite (all leading principal minors positive, Sylvester)
+    are returned unchanged; only the others go through ``eigh``.
+    """
+    d = H.shape[1]
+    minor = H[:, 0, 0] > 0.0
+    minor &= H[:, 0, 0] * H[:, 1, 1] - H[:, 0, 1] * H[:, 1, 0] > 0.0
+    if d == 3:
+        minor &= _soa_det([[H[:, i, j] for j in range(3)] for i in range(3)]) > 0.0
+    out = H.copy()
+    rest = np.flatnonzero(~minor)
+    if rest.size:
+        w, Q = np.linalg.eigh(H[rest])
+        out[rest] = (Q * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(Q, 1, 2)
+    return out
 
 
 def _rotate_tangent(
@@ -212,23 +336,29 @@ def _rotate_tangent(
 
     In the frame of the SVD the only nonzero entries of ``dP_hat/dF_hat`` are
     ``[i,i,k,k] = H_ik``, ``[i,j,i,j] = (A_ij + B_ij)/2`` and ``[i,j,j,i] =
-    (A_ij - B_ij)/2`` (``i != j``); then ``dP = U (T : (U^T dF V)) V^T``.
+    (A_ij - B_ij)/2`` (``i != j``); then ``dP = U (T : (U^T dF V)) V^T``. With the
+    frame basis ``m_ab = u_a v_b^T`` (flattened to ``d*d``), each pair block is
+    ``A/2 p p^T + B/2 q q^T`` with ``p, q = m_ij +- m_ji``, so
+    ``dP/dF = Z^T D Z`` with the rows ``Z = [m_ii; p_ij; q_ij]`` and ``D =
+    blockdiag(H, A/2, B/2)``: one batched ``(d*d) x (d*d)`` product per cell.
     """
     n, d = H.shape[0], H.shape[1]
-    T = np.zeros((n, d, d, d, d))
+    I, J = np.array(_pairs(d)).T
     ii = np.arange(d)
-    T[:, ii[:, None], ii[:, None], ii[None, :], ii[None, :]] = H
-    for p, (i, j) in enumerate(_pairs(d)):
-        a = 0.5 * (A[:, p] + B[:, p])
-        b = 0.5 * (A[:, p] - B[:, p])
-        T[:, i, j, i, j] = a
-        T[:, j, i, j, i] = a
-        T[:, i, j, j, i] = b
-        T[:, j, i, i, j] = b
-    # M[c, (i,j), (a,b)] = U[c,a,i] V[c,b,j]: the basis u_i v_j^T of the SVD frame.
-    M = np.einsum("nai,nbj->nijab", U, V).reshape(n, d * d, d * d)
-    C = np.swapaxes(M, 1, 2) @ T.reshape(n, d * d, d * d) @ M
-    return C.reshape(n, d, d, d, d)
+    # M[c, a, b, (i, j)] = U[c, i, a] V[c, j, b].
+    M = np.swapaxes(U, 1, 2)[:, :, None, :, None] * np.swapaxes(V, 1, 2)[:, None, :, None, :]
+    M = M.reshape(n, d, d, d * d)
+    Mij, Mji = M[:, I, J], M[:, J, I]
+    Z = np.concatenate([M[:, ii, ii], Mij + Mji, Mij - Mji], axis=1)
+    DZ = np.concatenate(
+        [
+            H @ Z[:, :d],
+            0.5 * A[:, :, None] * Z[:, d : d + len(I)],
+            0.5 * B[:, :, None] * Z[:, d + len(I) :],
+        ],
+        axis=1,
+    )
+    return (np.swapaxes(Z, 1, 2) @ DZ).reshape(n, d, d, d, d)
 
 
 # --------------------------------------------------------------------------- materials
@@ -537,14 +667,20 @@ class DiagonalizedMaterial(Material):
         self, F: npt.ArrayLike, enforce_definiteness: bool | None = None
     ) -> tuple[FloatArray, FloatArray]:
         U, sigma, V = signed_svd(F)
-        mu, lam = self.cellwise_lame(*sigma.shape)
+        n, d = sigma.shape
+        mu, lam = self.cellwise_lame(n, d)
         P = (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
-        H = self.hessian_hat(sigma, mu, lam)
-        A, B = self.pair_terms(sigma, mu, lam)
-        if self._definite(enforce_definiteness):
-            # Each 2x2 block [[a, b], [b, a]] on (F_ij, F_ji) has eigenvalues a+b = A, a-b = B.
-            H, A, B = _project_psd(H), np.maximum(A, 0.0), np.maximum(B, 0.0)
-        return P, _rotate_tangent(U, V, H, A, B)
+        definite = self._definite(enforce_definiteness)
+        C = np.empty((n, d, d, d, d))
+        for start in range(0, n, _BLOCK):
+            b = slice(start, start + _BLOCK)
+            H = self.hessian_hat(sigma[b], mu[b], lam[b])
+            A, B = self.pair_terms(sigma[b], mu[b], lam[b])
+            if definite:
+                # Each 2x2 block [[a, b], [b, a]] on (F_ij, F_ji) has eigenvalues a+b = A, a-b = B.
+                H, A, B = _project_psd(H), np.maximum(A, 0.0), np.maximum(B, 0.0)
+            C[b] = _rotate_tangent(U[b], V[b], H, A, B)
+        return P, C
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
