@@ -28,8 +28,7 @@ from _harness import emit, parse_args
 import dolfinx
 import ufl
 
-from vnode_dolfinx import _compat
-from vnode_dolfinx.bridge import meshes
+from vnode_dolfinx.bridge import meshes, spaces
 from vnode_dolfinx.physics import (
     Corotated,
     FixedCorotated,
@@ -82,14 +81,14 @@ def main() -> None:
     num_cells = msh.topology.index_map(3).size_local
 
     # The baseline: compiled UFL neo-Hookean residual, F and P included.
-    V = _compat.vector_function_space(msh, "Lagrange", 1)
+    V = spaces.function_space(msh, "Lagrange", 1, shape=(3,))
     u, v = dolfinx.fem.Function(V), ufl.TestFunction(V)
     u.interpolate(lambda p: np.stack([0.1 * np.sin(p[1]), 0.05 * p[0] * p[2], 0.1 * p[2]]))
     mu_c, lam_c = 3.8e5, 5.7e5
     F = ufl.Identity(3) + ufl.grad(u)
     Finv_T = ufl.inv(F).T
     P_ufl = mu_c * (F - Finv_T) + lam_c * ufl.ln(ufl.det(F)) * Finv_T
-    residual = _compat.form(ufl.inner(P_ufl, ufl.grad(v)) * ufl.dx)
+    residual = dolfinx.fem.form(ufl.inner(P_ufl, ufl.grad(v)) * ufl.dx)
     b = dolfinx.fem.assemble_vector(residual)  # warm-up (JIT done above)
     t_ufl = best_of(lambda: dolfinx.fem.assemble_vector(residual), repeats)
     del b

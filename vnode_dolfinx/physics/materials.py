@@ -46,6 +46,8 @@ import dataclasses
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.physics import kernels
+
 __all__ = [
     "Corotated",
     "DiagonalizedMaterial",
@@ -279,11 +281,15 @@ def signed_svd(F: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """
     F = check_deformation_gradient(F)
     n, d = F.shape[0], F.shape[1]
-    U, V, sigma = np.empty_like(F), np.empty_like(F), np.empty((n, d))
-    ok = np.empty(n, dtype=bool)
-    for start in range(0, n, _BLOCK):
-        b = slice(start, start + _BLOCK)
-        ok[b] = _jacobi_svd_block(F[b], U[b], sigma[b], V[b])
+    compiled = kernels.signed_svd_compiled(F)
+    if compiled is not None:
+        U, sigma, V, ok = compiled
+    else:
+        U, V, sigma = np.empty_like(F), np.empty_like(F), np.empty((n, d))
+        ok = np.empty(n, dtype=bool)
+        for start in range(0, n, _BLOCK):
+            b = slice(start, start + _BLOCK)
+            ok[b] = _jacobi_svd_block(F[b], U[b], sigma[b], V[b])
     slow = np.flatnonzero(~ok)
     if slow.size:
         U[slow], sigma[slow], V[slow] = _reference_signed_svd(F[slow])
@@ -658,7 +664,43 @@ class DiagonalizedMaterial(Material):
         mu, lam = self.cellwise_lame(*sigma.shape)
         return self.psi_hat(sigma, mu, lam)
 
+    def _compiled(
+        self, F: FloatArray, tangent: bool, definite: bool
+    ) -> tuple[FloatArray, FloatArray | None, npt.NDArray[np.int64]] | None:
+        """The compiled kernel's ``(P, dPdF, rows it did not handle)``, or ``None``."""
+        model = _KERNEL_MODELS.get(type(self))
+        if model is None or F.shape[0] == 0:
+            return None
+        mu, lam = self.cellwise_lame(F.shape[0], F.shape[1])
+        c = getattr(self, "extrapolation_threshold", 1.0)
+        out = kernels.diagonal_stress(model, F, mu, lam, c, self.pair_tolerance, tangent, definite)
+        if out is None:
+            return None
+        P, C, ok = out
+        return P, C, np.flatnonzero(~ok)
+
     def P(self, F: npt.ArrayLike) -> FloatArray:
+        F = check_deformation_gradient(F)
+        out = self._compiled(F, tangent=False, definite=False)
+        if out is None:
+            return self._P_numpy(F)
+        P, _, rest = out
+        if rest.size:
+            P[rest] = self._on_rows(rest, "_P_numpy", F)
+        return P
+
+    def _on_rows(self, rows: npt.NDArray[np.int64], method: str, F: FloatArray, *args):
+        """``method`` of this material restricted to the cells ``rows`` (cellwise E, nu)."""
+        sub = self
+        if np.ndim(self.E) or np.ndim(self.nu) or np.ndim(self.density):
+            pick = {
+                k: (v[rows] if np.ndim(v) else v)
+                for k, v in (("E", self.E), ("nu", self.nu), ("density", self.density))
+            }
+            sub = dataclasses.replace(self, **pick)
+        return getattr(sub, method)(F[rows], *args)
+
+    def _P_numpy(self, F: FloatArray) -> FloatArray:
         U, sigma, V = signed_svd(F)
         mu, lam = self.cellwise_lame(*sigma.shape)
         return (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
@@ -666,11 +708,23 @@ class DiagonalizedMaterial(Material):
     def stress_and_tangent(
         self, F: npt.ArrayLike, enforce_definiteness: bool | None = None
     ) -> tuple[FloatArray, FloatArray]:
+        F = check_deformation_gradient(F)
+        definite = self._definite(enforce_definiteness)
+        out = self._compiled(F, tangent=True, definite=definite)
+        if out is None:
+            return self._stress_and_tangent_numpy(F, definite)
+        P, C, rest = out
+        if rest.size:
+            P[rest], C[rest] = self._on_rows(rest, "_stress_and_tangent_numpy", F, definite)
+        return P, C
+
+    def _stress_and_tangent_numpy(
+        self, F: FloatArray, definite: bool
+    ) -> tuple[FloatArray, FloatArray]:
         U, sigma, V = signed_svd(F)
         n, d = sigma.shape
         mu, lam = self.cellwise_lame(n, d)
         P = (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
-        definite = self._definite(enforce_definiteness)
         C = np.empty((n, d, d, d, d))
         for start in range(0, n, _BLOCK):
             b = slice(start, start + _BLOCK)
@@ -848,6 +902,14 @@ class NeoHookean(DiagonalizedMaterial):
             # (l'_i + l'_j)/(s_i + s_j) = (c_i + c_j)/(c_i c_j (s_i + s_j)).
             B.append(mu + k * (ci + cj) / (ci * cj * self._sum_floor(si + sj)))
         return np.stack(A, axis=1), np.stack(B, axis=1)
+
+
+# The models with a compiled kernel (exact classes: a subclass may change the model).
+_KERNEL_MODELS = {
+    Corotated: kernels.COROTATED,
+    FixedCorotated: kernels.FIXED_COROTATED,
+    NeoHookean: kernels.NEO_HOOKEAN,
+}
 
 
 # --------------------------------------------------------------------------- damping
