@@ -561,7 +561,13 @@ class LinearElastic(Material):
         I = np.eye(d)
         c_mu = np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I)
         c_lam = np.einsum("ij,kl->ijkl", I, I)
-        C = mu[:, None, None, None, None] * c_mu + lam[:, None, None, None, None] * c_lam
+        if np.ndim(self.E) == 0 and np.ndim(self.nu) == 0:
+            # Uniform moduli: one constant tensor, copied into every cell (one pass).
+            C = np.empty((n, d, d, d, d))
+            C[...] = mu[0] * c_mu + lam[0] * c_lam if n else 0.0
+        else:
+            C = np.multiply.outer(mu, c_mu)
+            C += np.multiply.outer(lam, c_lam)
         return self.P(F), C
 
     def cauchy_stress(self, F: npt.ArrayLike, j_min: float = 1e-6) -> FloatArray:

@@ -57,6 +57,39 @@ def _first_bad(mask: npt.NDArray[np.bool_]) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
+def _det(A: FloatArray) -> FloatArray:
+    """Determinants of ``(n, d, d)`` blocks, ``(n,)`` (closed form, d = 2 or 3)."""
+    if A.shape[1] == 2:
+        return A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    return (
+        A[:, 0, 0] * (A[:, 1, 1] * A[:, 2, 2] - A[:, 1, 2] * A[:, 2, 1])
+        - A[:, 0, 1] * (A[:, 1, 0] * A[:, 2, 2] - A[:, 1, 2] * A[:, 2, 0])
+        + A[:, 0, 2] * (A[:, 1, 0] * A[:, 2, 1] - A[:, 1, 1] * A[:, 2, 0])
+    )
+
+
+def _inverse(A: FloatArray) -> FloatArray:
+    """Inverses of invertible ``(n, d, d)`` blocks by the adjugate (d = 2 or 3).
+
+    Used for plastic parts (``det Fp > 0``, well conditioned by construction); several
+    times faster than LAPACK's batched inverse on 3x3 blocks.
+    """
+    n, d = A.shape[0], A.shape[1]
+    out = np.empty((n, d, d))
+    if d == 2:
+        out[:, 0, 0], out[:, 1, 1] = A[:, 1, 1], A[:, 0, 0]
+        out[:, 0, 1], out[:, 1, 0] = -A[:, 0, 1], -A[:, 1, 0]
+    else:
+        for i in range(3):
+            for j in range(3):
+                # adj(A)[i, j] = cofactor(A)[j, i]
+                r0, r1 = (j + 1) % 3, (j + 2) % 3
+                c0, c1 = (i + 1) % 3, (i + 2) % 3
+                out[:, i, j] = A[:, r0, c0] * A[:, r1, c1] - A[:, r0, c1] * A[:, r1, c0]
+    out /= _det(A)[:, None, None]
+    return out
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class PlasticState:
     """Per-cell plastic state.
@@ -84,7 +117,7 @@ class PlasticState:
         if bad.any():
             i = _first_bad(bad)
             raise ValueError(f"plastic_strain must be finite and >= 0; cell {i} has {alpha[i]!r}")
-        bad = ~(np.linalg.det(Fp) > 0)
+        bad = ~(_det(Fp) > 0)
         if bad.any():
             raise ValueError(f"Fp must have a positive determinant; cell {_first_bad(bad)} has not")
         object.__setattr__(self, "Fp", Fp)
@@ -141,7 +174,7 @@ class PlasticState:
 
     def Fp_inverse(self) -> FloatArray:
         """``Fp^{-1}``, shape ``(num_cells, d, d)``."""
-        return np.linalg.inv(self.Fp)
+        return _inverse(self.Fp)
 
     def _check_against(self, F: FloatArray) -> None:
         if F.shape != self.Fp.shape:
@@ -170,7 +203,7 @@ def _equivalent(dev: FloatArray) -> FloatArray:
 
 def _isochoric(Fp: FloatArray) -> FloatArray:
     d = Fp.shape[1]
-    return Fp * (np.linalg.det(Fp) ** (-1.0 / d))[:, None, None]
+    return Fp * (_det(Fp) ** (-1.0 / d))[:, None, None]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,7 +300,7 @@ class HenckyPlasticity:
         state._check_against(F)
         Fp = state.Fp
         alpha = state.plastic_strain
-        Fe_trial = F @ np.linalg.inv(Fp)
+        Fe_trial = F @ _inverse(Fp)
         U, s, V = signed_svd(Fe_trial)
 
         ok = s[:, -1] > self.min_stretch
@@ -288,7 +321,7 @@ class HenckyPlasticity:
 
         if self.plastic_strain_limit is not None:
             Fp_new, clamped = self._clamp(Fp_new)
-            Fe = np.where(clamped[:, None, None], F @ np.linalg.inv(Fp_new), Fe)
+            Fe = np.where(clamped[:, None, None], F @ _inverse(Fp_new), Fe)
 
         new_state = PlasticState(Fp=Fp_new, plastic_strain=alpha + d_alpha)
         return PlasticUpdate(state=new_state, Fe=Fe, yielded=yielded)
@@ -315,7 +348,7 @@ def _split(F: npt.ArrayLike, Fp: npt.ArrayLike) -> tuple[FloatArray, FloatArray]
     Fp = check_deformation_gradient(Fp, name="Fp")
     if F.shape != Fp.shape:
         raise ValueError(f"F has shape {F.shape} but Fp has {Fp.shape}")
-    G = np.linalg.inv(Fp)
+    G = _inverse(Fp)
     return F @ G, G
 
 
@@ -374,5 +407,8 @@ def tangent_with_plasticity(
     Fe, G = _split(F, Fp)
     Pe, Ce = material.stress_and_tangent(Fe, enforce_definiteness)
     P = Pe @ np.swapaxes(G, 1, 2)
-    C = np.einsum("nbm,namcq,neq->nabce", G, Ce, G, optimize=True)
+    n, d = G.shape[0], G.shape[1]
+    # X[n, a, m, c, e] = sum_q Ce[n, a, m, c, q] G[n, e, q], then C = G_bm X[a, m, (c e)].
+    X = (Ce.reshape(n, d * d * d, d) @ np.swapaxes(G, 1, 2)).reshape(n, d, d, d * d)
+    C = (G[:, None] @ X).reshape(n, d, d, d, d)
     return P, C
