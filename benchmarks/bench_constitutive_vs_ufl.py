@@ -2,7 +2,7 @@
 
 value: the worst, over every material the package offers (LinearElastic, Corotated,
 FixedCorotated, NeoHookean, and NeoHookean through HenckyPlasticity's return mapping
-plus the stress at fixed ``Fp``), of the wall time of ``P(F)`` and of
+plus the stress and tangent at fixed ``Fp``), of the wall time of ``P(F)`` and of
 ``stress_and_tangent(F)`` (with and without the definiteness projection) on every cell
 of a Kuhn box mesh; baseline: the wall time of dolfinx's compiled assembly of the UFL
 neo-Hookean residual ``inner(P(I + grad u), grad v) dx`` on the same mesh (forms
@@ -37,6 +37,7 @@ from vnode_dolfinx.physics import (
     NeoHookean,
     PlasticState,
     stress_with_plasticity,
+    tangent_with_plasticity,
 )
 
 
@@ -117,6 +118,9 @@ def main() -> None:
     nh = materials["NeoHookean"]
     ratios["NeoHookean.stress_with_plasticity"] = (
         best_of(lambda: stress_with_plasticity(nh, F, Fp), repeats) / t_ufl
+    )
+    ratios["NeoHookean.tangent_with_plasticity(definite=True)"] = (
+        best_of(lambda: tangent_with_plasticity(nh, F, Fp, True), repeats) / t_ufl
     )
 
     worst = max(ratios, key=ratios.get)

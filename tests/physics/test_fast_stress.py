@@ -14,7 +14,7 @@ import zlib
 import numpy as np
 import pytest
 
-from vnode_dolfinx.physics import kernels
+from vnode_dolfinx.physics import kernels, tangent_with_plasticity
 from vnode_dolfinx.physics.materials import (
     Corotated,
     FixedCorotated,
@@ -173,3 +173,16 @@ def test_blocks_and_empty_input(compiled) -> None:
     assert relative_error(P[::97], P_ref) < 1e-12 and relative_error(C[::97], C_ref) < 1e-11
     P0, C0 = material.stress_and_tangent(np.zeros((0, 3, 3)), True)
     assert P0.shape == (0, 3, 3) and C0.shape == (0, 3, 3, 3, 3)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_tangent_with_plasticity_matches_einsum(compiled, d: int) -> None:
+    F = sample_F("mixed", 60, d)
+    Fp = np.eye(d) + 0.1 * sample_F("generic", 60, d)
+    Fp *= (np.linalg.det(Fp) ** (-1.0 / d))[:, None, None]
+    material = NeoHookean(1.0, 0.3)
+    P, C = tangent_with_plasticity(material, F, Fp, True)
+    G = np.linalg.inv(Fp)
+    P_ref, C_ref = reference(material, F @ G, definite=True)
+    assert relative_error(P, P_ref @ np.swapaxes(G, 1, 2)) < 1e-12
+    assert relative_error(C, np.einsum("nbm,namcq,neq->nabce", G, C_ref, G)) < 1e-11

@@ -46,6 +46,7 @@ __all__ = [
     "FIXED_COROTATED",
     "NEO_HOOKEAN",
     "available",
+    "congruence",
     "diagonal_stress",
     "signed_svd_compiled",
     "use_compiled",
@@ -61,6 +62,7 @@ int vn_svd(int d, long n, const double *F, double *U, double *s, double *V,
 int vn_stress(int model, int d, long n, const double *F, const double *mu,
               const double *lam, double c, double pair_tol, int tangent, int definite,
               double *P, double *C, unsigned char *ok);
+int vn_congruence(int d, long n, const double *G, const double *Ce, double *C);
 """
 
 _SOURCE = r"""
@@ -290,6 +292,34 @@ static void project_psd(int d, double H[3][3])
         }
 }
 
+/* C[ab,ce] = sum_{m,q} G[b,m] Ce[am,cq] G[e,q] per cell (the tangent at fixed Fp). */
+int vn_congruence(int d, long n, const double *G, const double *Ce, double *C)
+{
+    const int dd = d * d, d4 = dd * dd;
+    for (long cell = 0; cell < n; ++cell) {
+        const double *g = G + cell * dd, *ce = Ce + cell * d4;
+        double *out = C + cell * d4, X[81];
+        /* X[a,m,c,e] = sum_q Ce[a,m,c,q] G[e,q] */
+        for (int amc = 0; amc < dd * d; ++amc)
+            for (int e = 0; e < d; ++e) {
+                double acc = 0.0;
+                for (int q = 0; q < d; ++q)
+                    acc += ce[amc * d + q] * g[e * d + q];
+                X[amc * d + e] = acc;
+            }
+        /* out[a,b,c,e] = sum_m G[b,m] X[a,m,c,e] */
+        for (int a = 0; a < d; ++a)
+            for (int b = 0; b < d; ++b)
+                for (int ce2 = 0; ce2 < dd; ++ce2) {
+                    double acc = 0.0;
+                    for (int m = 0; m < d; ++m)
+                        acc += g[b * d + m] * X[(a * d + m) * dd + ce2];
+                    out[(a * d + b) * dd + ce2] = acc;
+                }
+    }
+    return 0;
+}
+
 int vn_stress(int model, int d, long n, const double *F, const double *mu, const double *lam,
               double c, double tol, int tangent, int definite, double *P, double *C,
               unsigned char *ok)
@@ -512,3 +542,24 @@ def diagonal_stress(
         _ptr(ffi, ok, "unsigned char *"),
     )
     return P, (C if tangent else None), ok.view(bool)
+
+
+def congruence(G: FloatArray, Ce: FloatArray) -> FloatArray | None:
+    """``C_abce = sum_mq G_bm Ce_amcq G_eq`` per cell (the tangent at fixed ``Fp``).
+
+    Args:
+        G: ``Fp^{-1}``, C-contiguous float64, ``(n, d, d)``.
+        Ce: Elastic tangent, C-contiguous float64, ``(n, d, d, d, d)``.
+
+    Returns:
+        ``(n, d, d, d, d)``; ``None`` when the kernels are not available.
+    """
+    lib = _library()
+    if lib is None:
+        return None
+    ffi, lib = lib
+    n, d = G.shape[0], G.shape[1]
+    C = np.empty((n, d, d, d, d))
+    dp = "double *"
+    lib.vn_congruence(d, n, _ptr(ffi, G, dp), _ptr(ffi, Ce, dp), _ptr(ffi, C, dp))
+    return C

@@ -34,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from vnode_dolfinx.physics import kernels
 from vnode_dolfinx.physics.materials import (
     Material,
     check_deformation_gradient,
@@ -407,6 +408,9 @@ def tangent_with_plasticity(
     Fe, G = _split(F, Fp)
     Pe, Ce = material.stress_and_tangent(Fe, enforce_definiteness)
     P = Pe @ np.swapaxes(G, 1, 2)
+    C = kernels.congruence(np.ascontiguousarray(G), np.ascontiguousarray(Ce))
+    if C is not None:
+        return P, C
     n, d = G.shape[0], G.shape[1]
     # X[n, a, m, c, e] = sum_q Ce[n, a, m, c, q] G[n, e, q], then C = G_bm X[a, m, (c e)].
     X = (Ce.reshape(n, d * d * d, d) @ np.swapaxes(G, 1, 2)).reshape(n, d, d, d * d)
