@@ -320,6 +320,49 @@ int vn_congruence(int d, long n, const double *G, const double *Ce, double *C)
     return 0;
 }
 
+/* Neo-Hookean without the SVD where every singular value is >= c, so that the
+   invertible model is the classical one: P = mu (F - F^-T) + lam log J F^-T and
+   dP_ij/dF_kl = mu d_ik d_jl + (mu - lam log J) G_il G_kj + lam G_ij G_kl, G = F^-T.
+   The test sigma_min >= det F / |cof F|_F >= c (as sigma_1 sigma_2 <= |cof F|) is
+   conservative. Returns 0 (nothing written) when it fails. */
+static int neo_hookean_classical(int d, const double *F, double mu, double lam, double c,
+                                 int tangent, double *P, double *C)
+{
+    double G[9]; /* cof(F) = det(F) F^-T */
+    if (d == 2) {
+        G[0] = F[3], G[1] = -F[2], G[2] = -F[1], G[3] = F[0];
+    } else {
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) {
+                const int r0 = (i + 1) % 3, r1 = (i + 2) % 3, c0 = (j + 1) % 3, c1 = (j + 2) % 3;
+                G[i * 3 + j] = F[r0 * 3 + c0] * F[r1 * 3 + c1] - F[r0 * 3 + c1] * F[r1 * 3 + c0];
+            }
+    }
+    const int dd = d * d;
+    const double J = det(d, F);
+    double cof2 = 0.0;
+    for (int k = 0; k < dd; ++k)
+        cof2 += G[k] * G[k];
+    /* 2D: sigma_min = J / sigma_max and sigma_max <= |F|_F = |cof F|_F. */
+    if (!(J > 0.0 && J * J >= c * c * cof2))
+        return 0;
+    for (int k = 0; k < dd; ++k)
+        G[k] /= J;
+    const double logJ = log(J), k1 = lam * logJ - mu;
+    for (int k = 0; k < dd; ++k)
+        P[k] = mu * F[k] + k1 * G[k];
+    if (!tangent)
+        return 1;
+    for (int i = 0; i < d; ++i)
+        for (int j = 0; j < d; ++j)
+            for (int k = 0; k < d; ++k)
+                for (int l = 0; l < d; ++l)
+                    C[((i * d + j) * d + k) * d + l] = (i == k && j == l ? mu : 0.0)
+                                                       - k1 * G[i * d + l] * G[k * d + j]
+                                                       + lam * G[i * d + j] * G[k * d + l];
+    return 1;
+}
+
 int vn_stress(int model, int d, long n, const double *F, const double *mu, const double *lam,
               double c, double tol, int tangent, int definite, double *P, double *C,
               unsigned char *ok)
@@ -327,6 +370,12 @@ int vn_stress(int model, int d, long n, const double *F, const double *mu, const
     const int dd = d * d, np = d == 3 ? 3 : 1;
     for (long cell = 0; cell < n; ++cell) {
         double U[3][3], V[3][3], s[3], g[3], H[3][3], A[3], B[3];
+        if (model == 3 && !(tangent && definite)
+            && neo_hookean_classical(d, F + cell * dd, mu[cell], lam[cell], c, tangent,
+                                     P + cell * dd, C + cell * dd * dd)) {
+            ok[cell] = 1;
+            continue;
+        }
         ok[cell] = (unsigned char)svd(d, F + cell * dd, U, s, V);
         if (!ok[cell])
             continue;
