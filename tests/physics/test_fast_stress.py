@@ -46,7 +46,7 @@ def sample_F(kind: str, n: int, d: int) -> np.ndarray:
     """``(n, d, d)`` deformation gradients of one kind (``mixed``: all kinds)."""
     rng = np.random.default_rng(zlib.crc32(f"{kind}{n}{d}".encode()))
     if kind == "mixed":
-        return np.concatenate([sample_F(k, n // 6 + 1, d) for k in KINDS[:-1]])[:n]
+        return np.concatenate([sample_F(k, n // 7 + 1, d) for k in KINDS[:-1]])[:n]
     if kind == "generic":
         s = rng.uniform(0.4, 1.8, (n, d))
     elif kind == "rotation":
@@ -119,11 +119,10 @@ def compiled(request):
     kernels.use_compiled(previous)
 
 
-@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("d", [2, 3])
 @pytest.mark.parametrize("model", ISOTROPIC)
-def test_fast_paths_match_reference(compiled, model, d: int, kind: str) -> None:
-    F = sample_F(kind, 60, d)
+def test_fast_paths_match_reference(compiled, model, d: int) -> None:
+    F = sample_F("mixed", 140, d)  # 20 cells of every kind
     # Cellwise moduli exercise the recomputation of the cells the fast path leaves.
     E = np.linspace(1.0, 3.0, F.shape[0])
     material = model(E=E, nu=0.3)
@@ -138,10 +137,9 @@ def test_fast_paths_match_reference(compiled, model, d: int, kind: str) -> None:
         assert relative_error(material.dPdF(F, definite), C_ref) < 1e-11
 
 
-@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("d", [2, 3])
-def test_fast_svd_matches_lapack(compiled, d: int, kind: str) -> None:
-    F = sample_F(kind, 60, d)
+def test_fast_svd_matches_lapack(compiled, d: int) -> None:
+    F = sample_F("mixed", 140, d)
     U, s, V = signed_svd(F)
     _, s_ref, _ = reference_svd(F)
     scale = np.abs(s_ref[:, :1])
