@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -57,3 +58,23 @@ def test_harness_emit(tmp_path, monkeypatch, comm):
         assert json.loads((tmp_path / "unit_test_bench.json").read_text())["value"] == 2.0
     with pytest.raises(ValueError):
         _harness.emit("x", 1.0, 1.0, 1.0, better="sideways")
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
+def test_constitutive_vs_ufl_quick(tmp_path):
+    """The quick benchmark runs and records a ratio for every material and quantity."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_constitutive_vs_ufl.py"), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "VNODE_BENCH_OUT": str(tmp_path)},
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    rec = json.loads((tmp_path / "constitutive_vs_ufl.json").read_text())
+    ratios = rec["params"]["ratios"]
+    for name in ("LinearElastic", "Corotated", "FixedCorotated", "NeoHookean"):
+        assert f"{name}.P" in ratios and f"{name}.stress_and_tangent(definite=True)" in ratios
+    assert "HenckyPlasticity.return_mapping" in ratios
+    assert rec["ratio"] == pytest.approx(max(ratios.values()), rel=1e-2)
+    assert rec["params"]["inverted_cells"] > 0 and rec["target"] == 2.0
