@@ -184,3 +184,16 @@ def test_tangent_with_plasticity_matches_einsum(compiled, d: int) -> None:
     P_ref, C_ref = reference(material, F @ G, definite=True)
     assert relative_error(P, P_ref @ np.swapaxes(G, 1, 2)) < 1e-12
     assert relative_error(C, np.einsum("nbm,namcq,neq->nabce", G, C_ref, G)) < 1e-11
+
+
+def test_each_cell_is_independent_of_the_others(compiled) -> None:
+    """A cell's result does not depend on which cells share its call (or its rank)."""
+    F = sample_F("mixed", 700, 3)
+    material = FixedCorotated(1.0, 0.3)
+    whole, part = signed_svd(F), signed_svd(F[100:300])
+    assert all(np.array_equal(x[100:300], y) for x, y in zip(whole, part))
+    whole, part = (
+        material.stress_and_tangent(F, True),
+        material.stress_and_tangent(F[100:300], True),
+    )
+    assert all(np.array_equal(x[100:300], y) for x, y in zip(whole, part))

@@ -220,11 +220,14 @@ def _jacobi_svd_block(
     scale = sum(a[p, p] for p in range(d))
     tiny = 1e-18 * scale
     for _ in range(_JACOBI_SWEEPS):
-        if np.all(sum(a[pq] ** 2 for pq in pairs) <= (1e-16 * scale) ** 2):
+        # A converged cell is left alone, so each cell's result is independent of the
+        # other cells of its block (and so of the partition).
+        active = sum(a[pq] ** 2 for pq in pairs) > (1e-15 * scale) ** 2
+        if not active.any():
             break
         for p, q in pairs:
             apq = a[p, q]
-            rotate = np.abs(apq) > tiny
+            rotate = (np.abs(apq) > tiny) & active
             theta = (a[q, q] - a[p, p]) / (2.0 * np.where(rotate, apq, 1.0))
             t = np.copysign(1.0, theta) / (np.abs(theta) + np.hypot(theta, 1.0))
             t = np.where(rotate, t, 0.0)
