@@ -188,12 +188,13 @@ def test_tangent_with_plasticity_matches_einsum(compiled, d: int) -> None:
 
 def test_each_cell_is_independent_of_the_others(compiled) -> None:
     """A cell's result does not depend on which cells share its call (or its rank)."""
-    F = sample_F("mixed", 700, 3)
+    # Nearly converged cells (rotations: F^T F = I to round-off) next to cells that
+    # need several Jacobi sweeps.
+    near = sample_F("rotation", 200, 3)
+    F = np.concatenate([sample_F("generic", 300, 3), near, sample_F("mixed", 200, 3)])
     material = FixedCorotated(1.0, 0.3)
-    whole, part = signed_svd(F), signed_svd(F[100:300])
-    assert all(np.array_equal(x[100:300], y) for x, y in zip(whole, part))
-    whole, part = (
-        material.stress_and_tangent(F, True),
-        material.stress_and_tangent(F[100:300], True),
-    )
-    assert all(np.array_equal(x[100:300], y) for x, y in zip(whole, part))
+    whole, part = signed_svd(F), signed_svd(near)
+    assert all(np.array_equal(x[300:500], y) for x, y in zip(whole, part))
+    whole = material.stress_and_tangent(F, True)
+    part = material.stress_and_tangent(near, True)
+    assert all(np.array_equal(x[300:500], y) for x, y in zip(whole, part))
