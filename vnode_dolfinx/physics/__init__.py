@@ -1,10 +1,11 @@
-"""Physics: constitutive models and plasticity (pure NumPy, no dolfinx import).
+"""Physics: constitutive models and plasticity (NumPy and cffi kernels, no dolfinx import).
 
 - :mod:`vnode_dolfinx.physics.materials`: linear, corotated and neo-Hookean models in
   the invertible diagonalized form of Irving, Teran and Fedkiw 2004, with ``P`` and
   ``dP/dF`` per cell; Rayleigh damping (the membrane kinematics of triangles in 3D
   is :mod:`vnode_dolfinx.shells.membrane`).
 - :mod:`vnode_dolfinx.physics.plasticity`: multiplicative plasticity ``F = Fe Fp``.
+- :mod:`vnode_dolfinx.physics.kernels`: the compiled per-cell kernels behind both.
 
 See docs/materials.md.
 """

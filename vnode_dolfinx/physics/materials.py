@@ -1,4 +1,4 @@
-"""Invertible hyperelastic materials, vectorized over cells (pure NumPy).
+"""Invertible hyperelastic materials, vectorized over cells (NumPy and compiled kernels).
 
 Linear simplices have a constant deformation gradient ``F`` per cell, so every
 function here takes a stack ``F`` of shape ``(num_cells, d, d)`` (``d`` = 2 or 3) and
@@ -32,6 +32,13 @@ rotations of the SVD are not determined and ``P`` itself is discontinuous); ther
 denominator is clamped at ``pair_tolerance``. With ``enforce_definiteness`` the
 diagonal-space blocks are projected to positive semi-definite (Teran et al. 2005,
 section 5), which keeps implicit Newton solves well posed.
+
+Speed: well-conditioned cells of the three isotropic models are evaluated by the C
+kernels of :mod:`vnode_dolfinx.physics.kernels` (Jacobi SVD, or neo-Hookean's classical
+closed form where it coincides with the invertible model); the other cells, and every
+cell when the kernels are unavailable, take the NumPy path (a blocked
+structure-of-arrays Jacobi SVD, LAPACK's SVD for inverted or degenerate cells). All
+paths agree to round-off (docs/materials.md, "Stress at compiled speed").
 
 Cells are always the rows of the arrays passed in (whatever numbering the caller
 uses, typically dolfinx local cells on this rank); errors name the first offending row.

@@ -1,4 +1,4 @@
-"""Multiplicative plasticity ``F = Fe Fp``, vectorized over cells (pure NumPy).
+"""Multiplicative plasticity ``F = Fe Fp``, vectorized over cells (NumPy).
 
 Irving, Teran and Fedkiw 2004 (section 6) store a plastic deformation ``Fp`` per cell,
 compute the elastic part ``Fe = F Fp^{-1}``, and when ``Fe`` leaves the elastic range
