@@ -363,6 +363,76 @@ static int neo_hookean_classical(int d, const double *F, double mu, double lam, 
     return 1;
 }
 
+/* cof(X) (so X^-T = cof(X) / det X), row major; returns det X. */
+static double cofactor(int d, const double *X, double *G)
+{
+    if (d == 2) {
+        G[0] = X[3], G[1] = -X[2], G[2] = -X[1], G[3] = X[0];
+        return X[0] * X[3] - X[1] * X[2];
+    }
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            const int r0 = (i + 1) % 3, r1 = (i + 2) % 3, c0 = (j + 1) % 3, c1 = (j + 2) % 3;
+            G[i * 3 + j] = X[r0 * 3 + c0] * X[r1 * 3 + c1] - X[r0 * 3 + c1] * X[r1 * 3 + c0];
+        }
+    return X[0] * G[0] + X[1] * G[1] + X[2] * G[2];
+}
+
+/* P of the corotated models without the SVD: the rotation R of the polar decomposition
+   F = R S by Higham's scaled Newton iteration X <- (g X + X^-T / g) / 2, then
+   Corotated: P = 2 mu (F - R) + lam (tr(R^T F) - d) R;
+   FixedCorotated: P = 2 mu (F - R) + lam (J - 1) cof F.
+   Only for det F > 0 and s_min / s_max >= det / (|cof F| |F|) >= 1e-2, where this
+   equals the diagonalized form. Returns 0 (nothing written) otherwise. */
+static int corotated_polar(int model, int d, const double *F, double mu, double lam, double *P)
+{
+    const int dd = d * d;
+    double X[9], G[9], cof[9];
+    const double J = cofactor(d, F, cof);
+    double nf = 0.0, nc = 0.0;
+    for (int k = 0; k < dd; ++k) {
+        X[k] = F[k];
+        nf += F[k] * F[k];
+        nc += cof[k] * cof[k];
+    }
+    if (!(J > 0.0 && J * J >= 1e-4 * nf * nc))
+        return 0;
+    int converged = 0;
+    for (int it = 0; it < 30 && !converged; ++it) {
+        const double det = cofactor(d, X, G);
+        double nx = 0.0, ni = 0.0;
+        for (int k = 0; k < dd; ++k) {
+            G[k] /= det; /* X^-T */
+            nx += X[k] * X[k];
+            ni += G[k] * G[k];
+        }
+        const double g = sqrt(sqrt(ni / nx));
+        double change = 0.0;
+        for (int k = 0; k < dd; ++k) {
+            const double x = 0.5 * (g * X[k] + G[k] / g);
+            change += (x - X[k]) * (x - X[k]);
+            X[k] = x;
+        }
+        converged = change <= 1e-30 * d; /* quadratic: the next step would be ~1e-30 */
+    }
+    if (!converged)
+        return 0;
+    double k2;
+    if (model == 1) {
+        double tr = 0.0;
+        for (int k = 0; k < dd; ++k)
+            tr += X[k] * F[k];
+        k2 = lam * (tr - d);
+        for (int k = 0; k < dd; ++k)
+            P[k] = 2.0 * mu * (F[k] - X[k]) + k2 * X[k];
+    } else {
+        k2 = lam * (J - 1.0);
+        for (int k = 0; k < dd; ++k)
+            P[k] = 2.0 * mu * (F[k] - X[k]) + k2 * cof[k];
+    }
+    return 1;
+}
+
 int vn_stress(int model, int d, long n, const double *F, const double *mu, const double *lam,
               double c, double tol, int tangent, int definite, double *P, double *C,
               unsigned char *ok)
@@ -373,6 +443,11 @@ int vn_stress(int model, int d, long n, const double *F, const double *mu, const
         if (model == 3 && !(tangent && definite)
             && neo_hookean_classical(d, F + cell * dd, mu[cell], lam[cell], c, tangent,
                                      P + cell * dd, C + cell * dd * dd)) {
+            ok[cell] = 1;
+            continue;
+        }
+        if ((model == 1 || model == 2) && !tangent
+            && corotated_polar(model, d, F + cell * dd, mu[cell], lam[cell], P + cell * dd)) {
             ok[cell] = 1;
             continue;
         }
