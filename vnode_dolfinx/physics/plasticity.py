@@ -315,10 +315,15 @@ class HenckyPlasticity:
         d_alpha = np.where(yielded, f / (1.0 + self.hardening), 0.0)
         scale = np.where(yielded, (eq - d_alpha) / np.where(yielded, eq, 1.0), 1.0)
         e_new = mean + dev * scale[:, None]
-        Vt = np.swapaxes(V, 1, 2)
-        increment = (V * np.exp(e - e_new)[:, None, :]) @ Vt  # V diag(s / s_new) V^T
-        Fp_new = np.where(yielded[:, None, None], _isochoric(increment @ Fp), Fp)
-        Fe = np.where(yielded[:, None, None], (U * np.exp(e_new)[:, None, :]) @ Vt, Fe_trial)
+        # The update touches the yielded cells only.
+        y = np.flatnonzero(yielded)
+        Fp_new, Fe = Fp.copy(), Fe_trial
+        if y.size:
+            Vy = V[y]
+            Vt = np.swapaxes(Vy, 1, 2)
+            increment = (Vy * np.exp(e[y] - e_new[y])[:, None, :]) @ Vt  # V diag(s/s_new) V^T
+            Fp_new[y] = _isochoric(increment @ Fp[y])
+            Fe[y] = (U[y] * np.exp(e_new[y])[:, None, :]) @ Vt
 
         if self.plastic_strain_limit is not None:
             Fp_new, clamped = self._clamp(Fp_new)
