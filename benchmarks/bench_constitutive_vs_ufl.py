@@ -8,6 +8,8 @@ of a Kuhn box mesh; baseline: the wall time of dolfinx's compiled assembly of th
 neo-Hookean residual ``inner(P(I + grad u), grad v) dx`` on the same mesh (forms
 compiled beforehand, JIT excluded), in the same run. ``F`` comes from a smooth random
 deformation with a few inverted cells. Every per-material ratio is in ``params``.
+Times are CPU times of this process (best of three), so the ratio does not depend on
+what else the machine runs.
 Paper scale: 384 K tetrahedra (``--quick``: 20 K).
 """
 
@@ -42,12 +44,17 @@ from vnode_dolfinx.physics import (
 
 
 def best_of(fn, repeats: int) -> float:
-    """Smallest wall time of ``repeats`` calls of ``fn`` [s]."""
+    """Smallest CPU time of this process over ``repeats`` calls of ``fn`` [s].
+
+    CPU time, not wall time: on a machine shared with other jobs the wall time of each
+    side depends on the load at that moment, the CPU time much less. Both sides are
+    single-threaded (the batched LAPACK calls and dolfinx's assembly alike).
+    """
     best = np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
