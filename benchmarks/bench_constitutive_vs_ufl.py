@@ -123,10 +123,10 @@ def main() -> None:
     )
     Fp = plastic.return_mapping(F, state).state.Fp
     nh = materials["NeoHookean"]
-    ratios["NeoHookean.stress_with_plasticity"] = (
+    ratios["stress_with_plasticity(NeoHookean)"] = (
         best_of(lambda: stress_with_plasticity(nh, F, Fp), repeats) / t_ufl
     )
-    ratios["NeoHookean.tangent_with_plasticity(definite=True)"] = (
+    ratios["tangent_with_plasticity(NeoHookean, definite=True)"] = (
         best_of(lambda: tangent_with_plasticity(nh, F, Fp, True), repeats) / t_ufl
     )
 
