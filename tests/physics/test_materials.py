@@ -150,7 +150,8 @@ def test_tangent_is_derivative_of_stress(model, d: int, kind: str) -> None:
     m = model(2.0, 0.35)
     F = from_sigma(rng, sample_sigma(rng, kind, 40, d))
     P, C = m.stress_and_tangent(F)
-    assert np.allclose(P, m.P(F), rtol=0, atol=1e-14)
+    # P() may take another fast path than stress_and_tangent (polar vs SVD): round-off.
+    assert np.allclose(P, m.P(F), rtol=0, atol=1e-13 * max(1.0, np.abs(P).max()))
     scale = max(np.abs(C).max(), m.mu)
     assert np.abs(C - fd_tangent(m, F)).max() <= 1e-5 * scale
     # Hyperelastic: major symmetry, C as a (d*d, d*d) matrix is symmetric.
