@@ -9,6 +9,9 @@ and without the definiteness projection, with the compiled kernels on and off.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import zlib
 
 import numpy as np
@@ -198,3 +201,27 @@ def test_each_cell_is_independent_of_the_others(compiled) -> None:
     whole = material.stress_and_tangent(F, True)
     part = material.stress_and_tangent(near, True)
     assert all(np.array_equal(x[300:500], y) for x, y in zip(whole, part))
+
+
+def test_failed_build_falls_back_to_numpy(tmp_path) -> None:
+    """If the kernels cannot be built, one warning, and the NumPy path gives the result."""
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    code = (
+        "import warnings, numpy as np\n"
+        "from vnode_dolfinx.physics import NeoHookean, kernels\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    P = NeoHookean(1.0, 0.3).P(np.diag([1.2, 1.0, 0.9])[None])\n"
+        "assert not kernels.available()\n"
+        "assert [str(w.message).startswith('compiled stress kernels unavailable')"
+        " for w in caught] == [True], caught\n"
+        "print(repr(float(P[0, 0, 0])))\n"
+    )
+    env = {**os.environ, "VNODE_CACHE_DIR": str(blocker / "cache")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    P_ref, _ = reference(NeoHookean(1.0, 0.3), np.diag([1.2, 1.0, 0.9])[None], False)
+    assert float(out.stdout.split()[-1]) == pytest.approx(P_ref[0, 0, 0], rel=1e-13)
