@@ -1,4 +1,4 @@
-"""Invertible hyperelastic materials, vectorized over cells (pure NumPy).
+"""Invertible hyperelastic materials, vectorized over cells (NumPy and compiled kernels).
 
 Linear simplices have a constant deformation gradient ``F`` per cell, so every
 function here takes a stack ``F`` of shape ``(num_cells, d, d)`` (``d`` = 2 or 3) and
@@ -33,6 +33,13 @@ denominator is clamped at ``pair_tolerance``. With ``enforce_definiteness`` the
 diagonal-space blocks are projected to positive semi-definite (Teran et al. 2005,
 section 5), which keeps implicit Newton solves well posed.
 
+Speed: well-conditioned cells of the three isotropic models are evaluated by the C
+kernels of :mod:`vnode_dolfinx.physics.kernels` (Jacobi SVD, or neo-Hookean's classical
+closed form where it coincides with the invertible model); the other cells, and every
+cell when the kernels are unavailable, take the NumPy path (a blocked
+structure-of-arrays Jacobi SVD, LAPACK's SVD for inverted or degenerate cells). All
+paths agree to round-off (docs/materials.md, "Stress at compiled speed").
+
 Cells are always the rows of the arrays passed in (whatever numbering the caller
 uses, typically dolfinx local cells on this rank); errors name the first offending row.
 Nothing here communicates, so every rank raises for its own bad cells only.
@@ -45,6 +52,8 @@ import dataclasses
 
 import numpy as np
 import numpy.typing as npt
+
+from vnode_dolfinx.physics import kernels
 
 __all__ = [
     "Corotated",
@@ -152,12 +161,123 @@ def lame_parameters(
 # --------------------------------------------------------------------------- the SVD
 
 
+# Cells per block of the vectorized kernels: the working set of one block (a few dozen
+# (block,) float64 arrays) stays in cache, which makes every NumPy pass about twice as
+# fast as on whole 384K-cell arrays.
+_BLOCK = 16384
+
+# The fast SVD handles cells with ``det F > 0`` and ``sigma_min >= _WELL_CONDITIONED *
+# sigma_max``; there ``U = F V diag(1/sigma)`` is orthogonal to ``eps / 1e-2``. Other cells
+# (inverted, degenerate, or not converged) take LAPACK's SVD.
+_WELL_CONDITIONED = 1e-2
+_JACOBI_SWEEPS = 8
+
+
+def _reference_signed_svd(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`signed_svd` through LAPACK's batched SVD (any ``F``, validated)."""
+    U, sigma, Vh = np.linalg.svd(F)
+    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
+    for R in (U, V):
+        flip = np.linalg.det(R) < 0.0
+        R[flip, :, -1] *= -1.0
+        sigma[flip, -1] *= -1.0
+    return U, sigma, V
+
+
+def _soa_det(f: list[list[FloatArray]]) -> FloatArray:
+    """Determinant of ``F`` given as its ``d x d`` component arrays ``f[i][j]``, ``(n,)``."""
+    if len(f) == 2:
+        return f[0][0] * f[1][1] - f[0][1] * f[1][0]
+    return (
+        f[0][0] * (f[1][1] * f[2][2] - f[1][2] * f[2][1])
+        - f[0][1] * (f[1][0] * f[2][2] - f[1][2] * f[2][0])
+        + f[0][2] * (f[1][0] * f[2][1] - f[1][1] * f[2][0])
+    )
+
+
+def _jacobi_svd_block(
+    F: FloatArray, U: FloatArray, sigma: FloatArray, V: FloatArray
+) -> npt.NDArray[np.bool_]:
+    """Signed SVD of one block by cyclic Jacobi on ``F^T F``, structure of arrays.
+
+    Works on the ``d*d`` component arrays of ``F`` (shape ``(n,)`` each): Jacobi
+    rotations diagonalize ``C = F^T F = V diag(sigma^2) V^T`` (a product of proper
+    rotations, so ``det V = 1``), a sorting network orders ``sigma`` by decreasing size
+    (negating the swapped column of both ``U`` and ``V`` keeps them proper), and
+    ``U = F V diag(1/sigma)``.
+
+    Args:
+        F: Deformation gradients of the block, ``(n, d, d)``.
+        U, sigma, V: Output rows for the block, ``(n, d, d)``, ``(n, d)``, ``(n, d, d)``;
+            written for every cell, valid where the returned mask is True.
+
+    Returns:
+        ``(n,)`` mask of the cells whose result is valid: ``det F > 0``,
+        ``sigma_min >= _WELL_CONDITIONED * sigma_max`` and Jacobi converged.
+    """
+    n, d = F.shape[0], F.shape[1]
+    f = [[np.ascontiguousarray(F[:, i, j]) for j in range(d)] for i in range(d)]
+    a = {}
+    for p in range(d):
+        for q in range(p, d):
+            a[p, q] = sum(f[k][p] * f[k][q] for k in range(d))
+    zero = np.zeros(n)
+    v = [[np.ones(n) if i == j else zero for j in range(d)] for i in range(d)]
+    pairs = _pairs(d)
+    scale = sum(a[p, p] for p in range(d))
+    tiny = 1e-18 * scale
+    for _ in range(_JACOBI_SWEEPS):
+        # A converged cell is left alone, so each cell's result is independent of the
+        # other cells of its block (and so of the partition).
+        active = sum(a[pq] ** 2 for pq in pairs) > (1e-15 * scale) ** 2
+        if not active.any():
+            break
+        for p, q in pairs:
+            apq = a[p, q]
+            rotate = (np.abs(apq) > tiny) & active
+            theta = (a[q, q] - a[p, p]) / (2.0 * np.where(rotate, apq, 1.0))
+            t = np.copysign(1.0, theta) / (np.abs(theta) + np.hypot(theta, 1.0))
+            t = np.where(rotate, t, 0.0)
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            a[p, p] = a[p, p] - t * apq
+            a[q, q] = a[q, q] + t * apq
+            a[p, q] = zero
+            for r in range(d):
+                if r != p and r != q:
+                    rp, rq = (min(r, p), max(r, p)), (min(r, q), max(r, q))
+                    a[rp], a[rq] = c * a[rp] - s * a[rq], s * a[rp] + c * a[rq]
+            for row in v:
+                row[p], row[q] = c * row[p] - s * row[q], s * row[p] + c * row[q]
+    converged = sum(a[pq] ** 2 for pq in pairs) <= (1e-14 * scale) ** 2
+    sig = [np.sqrt(np.maximum(a[p, p], 0.0)) for p in range(d)]
+    # Sorting network (decreasing); a swap negates the new column b of V.
+    for p, q in [(0, 1), (1, 2), (0, 1)] if d == 3 else [(0, 1)]:
+        swap = sig[p] < sig[q]
+        sig[p], sig[q] = np.where(swap, sig[q], sig[p]), np.where(swap, sig[p], sig[q])
+        for row in v:
+            row[p], row[q] = np.where(swap, row[q], row[p]), np.where(swap, -row[p], row[q])
+    ok = (_soa_det(f) > 0.0) & (sig[-1] >= _WELL_CONDITIONED * sig[0]) & converged
+    for b in range(d):
+        inv = 1.0 / np.where(ok, sig[b], 1.0)
+        sigma[:, b] = sig[b]
+        for i in range(d):
+            V[:, i, b] = v[i][b]
+            U[:, i, b] = sum(f[i][k] * v[k][b] for k in range(d)) * inv
+    return ok
+
+
 def signed_svd(F: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Rotation-variant SVD ``F = U diag(sigma) V^T`` of Irving et al. 2004.
 
     ``U`` and ``V`` are proper rotations (determinant +1). If ``det F < 0`` the sign is
     carried by the last (smallest in magnitude) singular value, so an inverted cell has
     exactly one negative ``sigma``. ``|sigma|`` is sorted in decreasing order.
+
+    Cells with ``det F > 0`` and ``sigma_min >= 1e-2 sigma_max`` go through a
+    vectorized Jacobi eigensolver of ``F^T F`` (structure of arrays, blocks of cells);
+    the others (inverted, nearly degenerate) through LAPACK's batched SVD. Both agree
+    to round-off wherever the singular vectors are determined.
 
     Args:
         F: Deformation gradients, shape ``(num_cells, d, d)``.
@@ -170,12 +290,19 @@ def signed_svd(F: npt.ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         ValueError: See :func:`check_deformation_gradient`.
     """
     F = check_deformation_gradient(F)
-    U, sigma, Vh = np.linalg.svd(F)
-    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
-    for R in (U, V):
-        flip = np.linalg.det(R) < 0.0
-        R[flip, :, -1] *= -1.0
-        sigma[flip, -1] *= -1.0
+    n, d = F.shape[0], F.shape[1]
+    compiled = kernels.signed_svd_compiled(F)
+    if compiled is not None:
+        U, sigma, V, ok = compiled
+    else:
+        U, V, sigma = np.empty_like(F), np.empty_like(F), np.empty((n, d))
+        ok = np.empty(n, dtype=bool)
+        for start in range(0, n, _BLOCK):
+            b = slice(start, start + _BLOCK)
+            ok[b] = _jacobi_svd_block(F[b], U[b], sigma[b], V[b])
+    slow = np.flatnonzero(~ok)
+    if slow.size:
+        U[slow], sigma[slow], V[slow] = _reference_signed_svd(F[slow])
     return U, sigma, V
 
 
@@ -200,9 +327,22 @@ def _pairs(d: int) -> list[tuple[int, int]]:
 
 
 def _project_psd(H: FloatArray) -> FloatArray:
-    """Clamp the eigenvalues of symmetric ``(n, d, d)`` blocks at zero."""
-    w, Q = np.linalg.eigh(H)
-    return (Q * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(Q, 1, 2)
+    """Clamp the eigenvalues of symmetric ``(n, d, d)`` blocks at zero.
+
+    Blocks that are positive definite (all leading principal minors positive, Sylvester)
+    are returned unchanged; only the others go through ``eigh``.
+    """
+    d = H.shape[1]
+    minor = H[:, 0, 0] > 0.0
+    minor &= H[:, 0, 0] * H[:, 1, 1] - H[:, 0, 1] * H[:, 1, 0] > 0.0
+    if d == 3:
+        minor &= _soa_det([[H[:, i, j] for j in range(3)] for i in range(3)]) > 0.0
+    out = H.copy()
+    rest = np.flatnonzero(~minor)
+    if rest.size:
+        w, Q = np.linalg.eigh(H[rest])
+        out[rest] = (Q * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(Q, 1, 2)
+    return out
 
 
 def _rotate_tangent(
@@ -212,23 +352,29 @@ def _rotate_tangent(
 
     In the frame of the SVD the only nonzero entries of ``dP_hat/dF_hat`` are
     ``[i,i,k,k] = H_ik``, ``[i,j,i,j] = (A_ij + B_ij)/2`` and ``[i,j,j,i] =
-    (A_ij - B_ij)/2`` (``i != j``); then ``dP = U (T : (U^T dF V)) V^T``.
+    (A_ij - B_ij)/2`` (``i != j``); then ``dP = U (T : (U^T dF V)) V^T``. With the
+    frame basis ``m_ab = u_a v_b^T`` (flattened to ``d*d``), each pair block is
+    ``A/2 p p^T + B/2 q q^T`` with ``p, q = m_ij +- m_ji``, so
+    ``dP/dF = Z^T D Z`` with the rows ``Z = [m_ii; p_ij; q_ij]`` and ``D =
+    blockdiag(H, A/2, B/2)``: one batched ``(d*d) x (d*d)`` product per cell.
     """
     n, d = H.shape[0], H.shape[1]
-    T = np.zeros((n, d, d, d, d))
+    I, J = np.array(_pairs(d)).T
     ii = np.arange(d)
-    T[:, ii[:, None], ii[:, None], ii[None, :], ii[None, :]] = H
-    for p, (i, j) in enumerate(_pairs(d)):
-        a = 0.5 * (A[:, p] + B[:, p])
-        b = 0.5 * (A[:, p] - B[:, p])
-        T[:, i, j, i, j] = a
-        T[:, j, i, j, i] = a
-        T[:, i, j, j, i] = b
-        T[:, j, i, i, j] = b
-    # M[c, (i,j), (a,b)] = U[c,a,i] V[c,b,j]: the basis u_i v_j^T of the SVD frame.
-    M = np.einsum("nai,nbj->nijab", U, V).reshape(n, d * d, d * d)
-    C = np.swapaxes(M, 1, 2) @ T.reshape(n, d * d, d * d) @ M
-    return C.reshape(n, d, d, d, d)
+    # M[c, a, b, (i, j)] = U[c, i, a] V[c, j, b].
+    M = np.swapaxes(U, 1, 2)[:, :, None, :, None] * np.swapaxes(V, 1, 2)[:, None, :, None, :]
+    M = M.reshape(n, d, d, d * d)
+    Mij, Mji = M[:, I, J], M[:, J, I]
+    Z = np.concatenate([M[:, ii, ii], Mij + Mji, Mij - Mji], axis=1)
+    DZ = np.concatenate(
+        [
+            H @ Z[:, :d],
+            0.5 * A[:, :, None] * Z[:, d : d + len(I)],
+            0.5 * B[:, :, None] * Z[:, d + len(I) :],
+        ],
+        axis=1,
+    )
+    return (np.swapaxes(Z, 1, 2) @ DZ).reshape(n, d, d, d, d)
 
 
 # --------------------------------------------------------------------------- materials
@@ -425,7 +571,13 @@ class LinearElastic(Material):
         I = np.eye(d)
         c_mu = np.einsum("ik,jl->ijkl", I, I) + np.einsum("il,jk->ijkl", I, I)
         c_lam = np.einsum("ij,kl->ijkl", I, I)
-        C = mu[:, None, None, None, None] * c_mu + lam[:, None, None, None, None] * c_lam
+        if np.ndim(self.E) == 0 and np.ndim(self.nu) == 0:
+            # Uniform moduli: one constant tensor, copied into every cell (one pass).
+            C = np.empty((n, d, d, d, d))
+            C[...] = mu[0] * c_mu + lam[0] * c_lam if n else 0.0
+        else:
+            C = np.multiply.outer(mu, c_mu)
+            C += np.multiply.outer(lam, c_lam)
         return self.P(F), C
 
     def cauchy_stress(self, F: npt.ArrayLike, j_min: float = 1e-6) -> FloatArray:
@@ -528,7 +680,43 @@ class DiagonalizedMaterial(Material):
         mu, lam = self.cellwise_lame(*sigma.shape)
         return self.psi_hat(sigma, mu, lam)
 
+    def _compiled(
+        self, F: FloatArray, tangent: bool, definite: bool
+    ) -> tuple[FloatArray, FloatArray | None, npt.NDArray[np.int64]] | None:
+        """The compiled kernel's ``(P, dPdF, rows it did not handle)``, or ``None``."""
+        model = _KERNEL_MODELS.get(type(self))
+        if model is None or F.shape[0] == 0:
+            return None
+        mu, lam = self.cellwise_lame(F.shape[0], F.shape[1])
+        c = getattr(self, "extrapolation_threshold", 1.0)
+        out = kernels.diagonal_stress(model, F, mu, lam, c, self.pair_tolerance, tangent, definite)
+        if out is None:
+            return None
+        P, C, ok = out
+        return P, C, np.flatnonzero(~ok)
+
     def P(self, F: npt.ArrayLike) -> FloatArray:
+        F = check_deformation_gradient(F)
+        out = self._compiled(F, tangent=False, definite=False)
+        if out is None:
+            return self._P_numpy(F)
+        P, _, rest = out
+        if rest.size:
+            P[rest] = self._on_rows(rest, "_P_numpy", F)
+        return P
+
+    def _on_rows(self, rows: npt.NDArray[np.int64], method: str, F: FloatArray, *args):
+        """``method`` of this material restricted to the cells ``rows`` (cellwise E, nu)."""
+        sub = self
+        if np.ndim(self.E) or np.ndim(self.nu) or np.ndim(self.density):
+            pick = {
+                k: (v[rows] if np.ndim(v) else v)
+                for k, v in (("E", self.E), ("nu", self.nu), ("density", self.density))
+            }
+            sub = dataclasses.replace(self, **pick)
+        return getattr(sub, method)(F[rows], *args)
+
+    def _P_numpy(self, F: FloatArray) -> FloatArray:
         U, sigma, V = signed_svd(F)
         mu, lam = self.cellwise_lame(*sigma.shape)
         return (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
@@ -536,15 +724,33 @@ class DiagonalizedMaterial(Material):
     def stress_and_tangent(
         self, F: npt.ArrayLike, enforce_definiteness: bool | None = None
     ) -> tuple[FloatArray, FloatArray]:
+        F = check_deformation_gradient(F)
+        definite = self._definite(enforce_definiteness)
+        out = self._compiled(F, tangent=True, definite=definite)
+        if out is None:
+            return self._stress_and_tangent_numpy(F, definite)
+        P, C, rest = out
+        if rest.size:
+            P[rest], C[rest] = self._on_rows(rest, "_stress_and_tangent_numpy", F, definite)
+        return P, C
+
+    def _stress_and_tangent_numpy(
+        self, F: FloatArray, definite: bool
+    ) -> tuple[FloatArray, FloatArray]:
         U, sigma, V = signed_svd(F)
-        mu, lam = self.cellwise_lame(*sigma.shape)
+        n, d = sigma.shape
+        mu, lam = self.cellwise_lame(n, d)
         P = (U * self.P_hat(sigma, mu, lam)[:, None, :]) @ np.swapaxes(V, 1, 2)
-        H = self.hessian_hat(sigma, mu, lam)
-        A, B = self.pair_terms(sigma, mu, lam)
-        if self._definite(enforce_definiteness):
-            # Each 2x2 block [[a, b], [b, a]] on (F_ij, F_ji) has eigenvalues a+b = A, a-b = B.
-            H, A, B = _project_psd(H), np.maximum(A, 0.0), np.maximum(B, 0.0)
-        return P, _rotate_tangent(U, V, H, A, B)
+        C = np.empty((n, d, d, d, d))
+        for start in range(0, n, _BLOCK):
+            b = slice(start, start + _BLOCK)
+            H = self.hessian_hat(sigma[b], mu[b], lam[b])
+            A, B = self.pair_terms(sigma[b], mu[b], lam[b])
+            if definite:
+                # Each 2x2 block [[a, b], [b, a]] on (F_ij, F_ji) has eigenvalues a+b = A, a-b = B.
+                H, A, B = _project_psd(H), np.maximum(A, 0.0), np.maximum(B, 0.0)
+            C[b] = _rotate_tangent(U[b], V[b], H, A, B)
+        return P, C
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -712,6 +918,14 @@ class NeoHookean(DiagonalizedMaterial):
             # (l'_i + l'_j)/(s_i + s_j) = (c_i + c_j)/(c_i c_j (s_i + s_j)).
             B.append(mu + k * (ci + cj) / (ci * cj * self._sum_floor(si + sj)))
         return np.stack(A, axis=1), np.stack(B, axis=1)
+
+
+# The models with a compiled kernel (exact classes: a subclass may change the model).
+_KERNEL_MODELS = {
+    Corotated: kernels.COROTATED,
+    FixedCorotated: kernels.FIXED_COROTATED,
+    NeoHookean: kernels.NEO_HOOKEAN,
+}
 
 
 # --------------------------------------------------------------------------- damping
