@@ -37,6 +37,7 @@ from .selfcollision import closest_point_triangle, edge_edge_contacts, vertex_fa
 __all__ = [
     "SeparateInfo",
     "UntangleInfo",
+    "cone_directions",
     "facing_pairs",
     "interfering_faces",
     "perturb",
@@ -164,6 +165,73 @@ def vertex_normals(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.flo
     return vn
 
 
+#: A vertex retreats only where some direction enters every incident face by at least
+#: this (``-d . n_f``, unit normals): below it the star has no interior direction.
+CONE_MIN = 1e-2
+
+
+def cone_directions(
+    faces: npt.ArrayLike, x: npt.ArrayLike, iterations: int = 64
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Directions into the solid at each vertex: against every incident face at once.
+
+    For vertex ``v`` with incident unit face normals ``n_f``, ``d = -c / |c|`` with ``c``
+    the point of the convex hull of the ``n_f`` nearest the origin (``iterations``
+    Frank-Wolfe steps with exact line search from the mean normal, vectorised over the
+    vertices). At the exact nearest point, ``c . n_f >= |c|^2`` for every ``f``, so
+    ``d . n_f <= -|c|``: a displacement along ``d`` moves every incident face
+    backwards, whatever their areas and angles (an area-weighted vertex normal does not:
+    at an acute crack-outer-face wedge it leans out of a small face). The returned
+    ``value`` is ``min_f (-d . n_f)`` of the ``d`` found; ``value <= 0`` where no
+    direction enters every face (a crack front, whose star holds both sides of the
+    crack, or a saddle).
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        iterations: Frank-Wolfe steps.
+
+    Returns:
+        ``(d, value)``: unit directions ``(num_vertices, 3)`` and ``(num_vertices,)``
+        (zero direction and ``-inf`` value where unused).
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    nv = len(x)
+    d = np.zeros_like(x)
+    value = np.full(nv, -np.inf)
+    if not len(f):
+        return d, value
+    n = _unit_normals(f, x)
+    vert = f.ravel()
+    fid = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(vert, kind="stable")
+    vert, fid = vert[order], fid[order]
+    cnt = np.bincount(vert, minlength=nv)
+    slot = np.arange(len(vert)) - np.concatenate(([0], np.cumsum(cnt)[:-1]))[vert]
+    used = np.flatnonzero(cnt)
+    row = np.full(nv, -1, dtype=np.int64)
+    row[used] = np.arange(len(used))
+    normals = np.zeros((len(used), int(cnt.max()), 3))
+    has = np.zeros(normals.shape[:2], dtype=bool)
+    normals[row[vert], slot] = n[fid]
+    has[row[vert], slot] = True
+    c = normals.sum(axis=1) / cnt[used, None]
+    ar = np.arange(len(used))
+    for _ in range(int(iterations)):
+        g = np.where(has, np.einsum("vkd,vd->vk", normals, c), np.inf)
+        step = normals[ar, g.argmin(axis=1)] - c
+        den = np.einsum("vd,vd->v", step, step)
+        t = -np.einsum("vd,vd->v", c, step) / np.where(den > 0.0, den, 1.0)
+        c = c + np.clip(np.where(den > 0.0, t, 0.0), 0.0, 1.0)[:, None] * step
+    cn = np.linalg.norm(c, axis=1)
+    du = -c / np.where(cn > 0.0, cn, 1.0)[:, None]
+    val = np.where(has, -np.einsum("vkd,vd->vk", normals, du), np.inf).min(axis=1)
+    val[cn == 0.0] = -np.inf
+    d[used], value[used] = du, val
+    return d, value
+
+
 def perturb(
     faces: npt.ArrayLike,
     x: npt.ArrayLike,
@@ -209,8 +277,10 @@ def retreat_directions(
     any other vertex retreats against the area-weighted normal of its *masked* faces
     (those that intersect: the crack faces at a crack's rim, not the outer faces
     there), or of all its faces where that sum vanishes (into a closed surface's
-    volume: the two coincident sides of a crack part along the crack's normal). Zero
-    where unused or degenerate.
+    volume: the two coincident sides of a crack part along the crack's normal). Without
+    a mask, a closed-surface vertex retreats along :func:`cone_directions`, into every
+    one of its faces at once, and stays where no direction enters them all by
+    ``CONE_MIN`` (crack fronts, saddles). Zero where unused or degenerate.
 
     Args:
         faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
@@ -219,7 +289,11 @@ def retreat_directions(
     """
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     x = np.asarray(x, dtype=np.float64)
-    out = -vertex_normals(f, x)
+    if mask is None:
+        out, value = cone_directions(f, x)
+        out[~(value > CONE_MIN)] = 0.0
+    else:
+        out = -vertex_normals(f, x)
     if mask is not None:
         sel = np.asarray(mask, dtype=bool)
         own = -vertex_normals(f[sel], x)
@@ -297,8 +371,8 @@ def separate(
     normals ``n_f . n_g < -0.5``: the two sides of a crack), so a vertex on a crack's
     rim retreats along the crack's normal, and a vertex shared by both faces of a
     facing pair (a crack front) stays put; by default (the measured better choice on
-    acute cuts, see docs/collisions.md) closed-surface vertices retreat against their
-    vertex normals. It stops when the exact test finds
+    acute cuts, see docs/collisions.md) closed-surface vertices retreat along
+    :func:`cone_directions` (into every incident face at once; crack fronts stay). It stops when the exact test finds
     no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
     or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
