@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial import cKDTree
 
 from vnode_dolfinx._mpi import collective_errors
 
@@ -54,7 +55,7 @@ from .selfcollision import SelfCollisionInfo, resolve
 from .surface_map import SurfaceMap
 from .untangle import facing_pairs, interfering_faces, separate, untangle_displacements
 
-__all__ = ["CCD_TOLERANCE", "SelfCollider", "SelfStats"]
+__all__ = ["CCD_TOLERANCE", "SelfCollider", "SelfStats", "carry_drift"]
 
 #: CCD tolerance of :func:`.selfcollision.resolve` relative to the surface's size.
 CCD_TOLERANCE = 1e-6
@@ -94,6 +95,41 @@ class SelfStats:
     drift: float = 0.0
     seconds: float = 0.0
     history: list = field(default_factory=list)
+
+
+def carry_drift(
+    x_sync: npt.NDArray[np.float64],
+    prev: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None,
+) -> npt.NDArray[np.float64]:
+    """Start positions of a new surface: the synced ones, plus the drift of the old saved
+    surface at the vertices the new surface keeps.
+
+    The saved surface is collision free, the synced one ``W x`` is not (the drift the
+    paper accepts). A fracture event keeps positions, so a vertex of the new surface
+    whose synced position equals (to ``1e-10`` of the surface's size) that of a vertex
+    of the old one *is* that vertex: it takes the old saved position; a vertex of a new
+    crack face (inside the old material) keeps ``W x``. Without this the new surface
+    starts from ``W x`` and brings back every intersection the collision loop had
+    resolved (measured: the block drop's event at step 45 started with 12 crossing
+    pairs, up to ``1e-3`` m deep, away from its new faces).
+
+    Args:
+        x_sync: ``(num_vertices, 3)`` synced positions of the new surface.
+        prev: ``(saved, synced)``, each ``(num_old_vertices, 3)``, of the old surface
+            after its last call; None: none.
+
+    Returns:
+        ``(num_vertices, 3)`` start positions.
+    """
+    if prev is None or not len(prev[0]) or not len(x_sync):
+        return x_sync
+    saved, synced = prev
+    size = float(np.linalg.norm(np.ptp(synced, axis=0)))
+    dist, near = cKDTree(synced).query(x_sync)
+    same = dist <= 1e-10 * max(size, 1e-300)
+    out = x_sync.copy()
+    out[same] += saved[near[same]] - synced[near[same]]
+    return out
 
 
 class SelfCollider:
@@ -185,6 +221,9 @@ class SelfCollider:
         self._saved: npt.NDArray[np.float64] | None = None
         self._ignore: npt.NDArray[np.bool_] | None = None
         self._margin = 0.0
+        # the last call's saved surface and synced surface W x (global numbering): a new
+        # surface takes over the drift between them where its vertices are the old ones
+        self._prev: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None
 
     # ------------------------------------------------------------ state
     def surface_map(self, sys) -> SurfaceMap:
@@ -220,16 +259,20 @@ class SelfCollider:
 
     def checkpoint_state(self, scene) -> dict:
         """For checkpoints: the saved collision-free surface (global numbering, the
-        same on every rank), its ignored faces and margin; empty before the first
-        call on the current surface."""
+        same on every rank), its ignored faces and margin, and the last call's saved and
+        synced surfaces (:func:`carry_drift`); empty before the first call on the
+        current surface."""
         if self._saved is None:
             return {}
-        return {
+        out = {
             "faces": self._faces,
             "saved": self._saved,
             "ignore": self._ignore,
             "margin": np.array(self._margin),
         }
+        if self._prev is not None:
+            out["prev_saved"], out["prev_synced"] = self._prev
+        return out
 
     def restore_state(self, scene, state: dict) -> None:
         """Put back :meth:`checkpoint_state` on the restored system (collective)."""
@@ -244,6 +287,11 @@ class SelfCollider:
         self._saved = np.asarray(state["saved"], dtype=np.float64)
         self._ignore = np.asarray(state["ignore"], dtype=bool)
         self._margin = float(state["margin"])
+        if "prev_saved" in state:
+            self._prev = (
+                np.asarray(state["prev_saved"], dtype=np.float64),
+                np.asarray(state["prev_synced"], dtype=np.float64),
+            )
 
     def _start(self, faces, x_start) -> int:
         """Save the state of a new surface: the faces in intersecting pairs (the
@@ -322,7 +370,7 @@ class SelfCollider:
         shift = 0.0  # the crack offset of a new surface, on the target too
         if self._saved is None:
             st.rebuilt = True
-            x_start = self._global_values(smap, sys.positions, ng)
+            x_start = carry_drift(self._global_values(smap, sys.positions, ng), self._prev)
             st.offset_faces = self._start(faces, x_start)
             shift = self._saved - x_start
             x1 = x1 + shift
@@ -380,6 +428,7 @@ class SelfCollider:
             dp += smap.to_parents(smap.scatter(resid), "average")
             resid = x_new - self._global_values(smap, x + dp, ng)
         st.drift = float(np.abs(resid).max()) if len(resid) else 0.0
+        self._prev = (x_new, x_new - resid)
         if self.check:
             st.intersections = len(surface_self_intersections(faces, x_new))
         x_out = x + dp
