@@ -11,8 +11,10 @@ It records, per step: the intersecting pairs of the saved surface, ignored faces
 step length, cut cells, faces parted at a new surface, seconds of the step and of the
 collider. The value is the mean seconds per step of this scene; the baseline the same
 block and drop without fracture and self-collision (ground contact only); also the
-share of the collider in each step, the most intersections at any step and the
-smallest step over the uncut CFL step. ``--steps`` (default: until ``t = 2 s``).
+share of the collider in each step, the most intersections at any step (and the
+intersections of every step), the share of every stage of the scene
+(``Scene.timings``) and the smallest step over the uncut CFL step. ``--steps``
+(default: until ``t = 2 s``).
 
     .venv/bin/python benchmarks/bench_shatter.py [--quick] [--threshold 2e3] [--steps N]
 """
@@ -93,6 +95,12 @@ def run(scene, collider, steps: int, t_end: float):
     return rows, dt0
 
 
+def stage_share(timings: dict) -> dict:
+    """Share of each stage of ``Scene.timings`` in their total (this rank)."""
+    total = sum(timings.values()) or 1.0
+    return {k: v / total for k, v in sorted(timings.items())}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="30 steps (through the first cuts)")
@@ -124,6 +132,9 @@ def main() -> None:
         "min_dt_over_uncut_dt": min(r["dt"] for r in rows) / dt0,
         "collider_share_mean": float(np.mean(share)),
         "collider_share_max": float(np.max(share)),
+        "intersections_per_step": [int(r["intersections"]) for r in rows],
+        "stage_share": stage_share(scene.timings),
+        "ranks": comm.size,
     }
     name = f"shatter_{args.threshold:g}"
     emit(

@@ -372,7 +372,8 @@ def separate(
     rim retreats along the crack's normal, and a vertex shared by both faces of a
     facing pair (a crack front) stays put; by default (the measured better choice on
     acute cuts, see docs/collisions.md) closed-surface vertices retreat along
-    :func:`cone_directions` (into every incident face at once; crack fronts stay). It stops when the exact test finds
+    :func:`cone_directions` (into every incident face at once; crack fronts stay). It
+    stops when the exact test finds
     no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
     or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
