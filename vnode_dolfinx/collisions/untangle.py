@@ -42,6 +42,7 @@ __all__ = [
     "interfering_faces",
     "perturb",
     "retreat_directions",
+    "ring_directions",
     "separate",
     "untangle",
     "untangle_displacements",
@@ -263,8 +264,33 @@ def perturb(
     return out, not len(surface_self_intersections(f, out))
 
 
+def ring_directions(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit directions ``(num_vertices, 3)`` from each vertex towards its one ring: the
+    normalised sum of the unit vectors along its edges (zero where unused).
+
+    At a knife edge (a crack front: the star holds both sides of the crack, no
+    direction enters all its faces) this points into the thin wedge of material
+    behind the front, so two fronts that meet at one point from opposite sides part.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    out = np.zeros_like(x)
+    if not len(f):
+        return out
+    e = np.concatenate((f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]))
+    e = np.unique(np.concatenate((e, e[:, ::-1])), axis=0)
+    u = x[e[:, 1]] - x[e[:, 0]]
+    un = np.linalg.norm(u, axis=1)
+    np.add.at(out, e[:, 0], u / np.where(un > 0, un, 1.0)[:, None])
+    n = np.linalg.norm(out, axis=1)
+    return out / np.where(n > 0, n, 1.0)[:, None]
+
+
 def retreat_directions(
-    faces: npt.ArrayLike, x: npt.ArrayLike, mask: npt.ArrayLike | None = None
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    mask: npt.ArrayLike | None = None,
+    fronts: bool = False,
 ) -> npt.NDArray[np.float64]:
     """Unit directions ``(num_vertices, 3)`` into each vertex's own material.
 
@@ -280,18 +306,22 @@ def retreat_directions(
     volume: the two coincident sides of a crack part along the crack's normal). Without
     a mask, a closed-surface vertex retreats along :func:`cone_directions`, into every
     one of its faces at once, and stays where no direction enters them all by
-    ``CONE_MIN`` (crack fronts, saddles). Zero where unused or degenerate.
+    ``CONE_MIN`` (crack fronts, saddles), or with ``fronts`` moves towards its one
+    ring (:func:`ring_directions`). Zero where unused or degenerate.
 
     Args:
         faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
         x: Vertex positions, shape ``(num_vertices, 3)``.
         mask: Faces whose normals count, bool ``(num_faces,)``; default all.
+        fronts: without a mask, vertices without a cone move towards their one ring
+            instead of staying.
     """
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     x = np.asarray(x, dtype=np.float64)
     if mask is None:
         out, value = cone_directions(f, x)
-        out[~(value > CONE_MIN)] = 0.0
+        stay = ~(value > CONE_MIN)
+        out[stay] = ring_directions(f, x)[stay] if fronts else 0.0
     else:
         out = -vertex_normals(f, x)
     if mask is not None:
@@ -428,7 +458,11 @@ def separate(
         crack[fp.ravel()] = True
         both = (f[fp[:, 0]][:, :, None] == f[fp[:, 1]][:, None, :]).any(axis=2)
         pinned[f[fp[:, 0]][both]] = True
-        direction = retreat_directions(f, a, crack if crack_normals else None)
+        # the first round keeps crack fronts in place; later ones move the fronts of
+        # faces still intersecting towards their one ring (two fronts meeting at a point)
+        direction = retreat_directions(
+            f, a, crack if crack_normals else None, fronts=rounds > 1 and not crack_normals
+        )
         if crack_normals:
             direction[pinned] = 0.0
         verts = np.unique(f[flag])
