@@ -9,7 +9,9 @@ Two regressions of the block drop with fracture and self-collision:
   face at once and one round of retreat parts the crack;
 - a fracture event rebuilds the saved surface from ``W x``, which is not collision
   free (the drift): :func:`.self_scene.carry_drift` starts the kept vertices from the
-  old saved surface instead.
+  old saved surface instead;
+- impact zones that run out of passes leave the surface at its collision-free start
+  (``SelfCollisionInfo.frozen``) instead of returning colliding trajectories.
 """
 
 from __future__ import annotations
@@ -17,9 +19,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vnode_dolfinx.collisions.continuous import surface_ccd
 from vnode_dolfinx.collisions.intersect import surface_self_intersections
 from vnode_dolfinx.collisions.self_scene import carry_drift
+from vnode_dolfinx.collisions.selfcollision import resolve
 from vnode_dolfinx.collisions.untangle import cone_directions, separate
+from vnode_dolfinx.core.meshgen import sheet_triangles
 
 
 def half_diamond(n: int, h: float, up: bool):
@@ -83,3 +88,21 @@ def test_carry_drift_keeps_old_vertices_saved_positions():
     out = carry_drift(new, (saved, synced))
     assert np.array_equal(out[:-1], saved[::-1]) and np.array_equal(out[-1], new[-1])
     assert carry_drift(new, None) is new
+
+
+@pytest.mark.parametrize("zone_passes, frozen", [(0, True), (200, False)])
+def test_resolve_freezes_when_impact_zones_run_out(zone_passes, frozen):
+    xa, fa = sheet_triangles(4, (1.0, 1.0), 0.0)
+    xb, fb = sheet_triangles(4, (1.0, 1.0), 0.1)
+    xb[:, :2] += [0.031, 0.057]
+    x0, faces = np.vstack((xa, xb)), np.vstack((fa, fb + len(xa)))
+    x1 = x0.copy()
+    x1[len(xa) :, 2] -= 0.3  # the upper sheet falls through the lower one
+    x_new, v_new, info = resolve(
+        faces, x0, x1, np.ones(len(x0)), 0.01, max_impulse_passes=0, max_zone_passes=zone_passes
+    )
+    assert info.frozen == frozen and info.collision_free
+    assert np.array_equal(x_new, x0) == frozen and not np.any(v_new) == frozen
+    res = surface_ccd(faces, x0, x_new)
+    assert len(res.vf) + len(res.ee) == 0
+    assert len(surface_self_intersections(faces, x_new)) == 0

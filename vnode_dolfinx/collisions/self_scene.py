@@ -314,9 +314,10 @@ class SelfCollider:
                 faces, x_start, offset, cap, self.separate_rounds, self._margin
             )
             self.separate_info = sep
-            # what is still intersecting, or nearer than a tenth of the offset (CCD
-            # would be conservative there), is ignored until it separates
-            self._ignore = interfering_faces(faces, saved, 0.1 * offset)
+            # what is still intersecting is ignored until it separates; near pairs
+            # stay in the loop (CCD is conservative: at worst it reports a near miss,
+            # which an impulse or an impact zone resolves; ignoring them let them cross)
+            self._ignore = interfering_faces(faces, saved)
             self._saved = saved
             return int(moved.sum())
         self._ignore = interfering_faces(faces, x_start, self._margin)
@@ -443,6 +444,7 @@ class SelfCollider:
                 "ccd_pairs": info.ccd_pairs,
                 "zones": info.zones,
                 "collision_free": info.collision_free,
+                "frozen": info.frozen,
                 "ignored": st.ignored,
                 "ignored_start": st.ignored_start,
                 "rebuilt": st.rebuilt,

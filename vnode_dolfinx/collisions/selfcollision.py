@@ -19,7 +19,9 @@ whose trajectories are collision free, in three stages:
    and angular momentum, ``x1 = x0 + dt v``. Its trajectory is an invertible affine map
    of the zone at ``x0`` whose singular values are ``>= 1`` (``I + s [w]x``), so a zone
    never collides with itself and distances inside it never shrink: the loop ends, at
-   the latest when one zone holds every colliding vertex.
+   the latest when one zone holds every colliding vertex. Should ``max_zone_passes``
+   run out first, the whole surface stays at ``x0`` (``info.frozen``): collision free
+   because ``x0`` is, at the price of the step's motion (not momentum conserving).
 
 Every impulse acts on the four points of a pair with weights ``w`` summing to zero
 (``1, -b0, -b1, -b2`` or ``1 - s, s, -(1 - t), -t``), so linear momentum is conserved
@@ -86,7 +88,10 @@ class SelfCollisionInfo(NamedTuple):
         zones: Number of rigid impact zones at the end.
         zone_vertices: Vertices in impact zones.
         zone_passes: Impact zone passes run.
-        collision_free: The returned trajectories are collision free (CCD found none).
+        collision_free: The returned trajectories are collision free (CCD found none,
+            or the surface was frozen).
+        frozen: the impact zones ran out of passes, so the surface stays at ``x0``
+            (velocities zero): collision free because ``x0`` is (the fail-safe).
     """
 
     proximity: int
@@ -96,6 +101,7 @@ class SelfCollisionInfo(NamedTuple):
     zone_vertices: int
     zone_passes: int
     collision_free: bool
+    frozen: bool = False
 
 
 def _dot(a, b):
@@ -650,10 +656,15 @@ def resolve(
         v = rigid_zone_velocities(a, v, m_safe, zone)
         res = _ccd(fa, a, a + dt * v, tol, max_checks)
     free = not (len(res.vf) + len(res.ee))
+    frozen = not free  # the fail-safe's fail-safe: nothing moves, x0 is collision free
+    if frozen:
+        v = np.zeros_like(v)
     in_zone = zone >= 0
     nz = int(np.unique(zone[in_zone]).size)
     x_new = a + dt * v
-    info = SelfCollisionInfo(n_prox, passes, pairs, nz, int(in_zone.sum()), zpasses, free)
+    info = SelfCollisionInfo(
+        n_prox, passes, pairs, nz, int(in_zone.sum()), zpasses, free or frozen, frozen
+    )
     return x_new, v, info
 
 
