@@ -179,6 +179,13 @@ CLAIMS = {
         _collision_free(s) and s["steps_with_repulsions"] > 0 and s["crack_offset_faces"] > 0
     ),
     "demo_fracture_pile": lambda s: _collision_free(s) and s["fragments"] >= 2,
+    # stress-driven fracture and self-collision: 0 intersecting pairs at every step
+    "demo_shatter": lambda s: (
+        _collision_free(s)
+        and s["max_intersections_any_step"] == 0
+        and s["cut_cells"] >= 10
+        and s["fragments"] >= 2
+    ),
     # one initiation point cracks the shell
     "demo_shell_crack": lambda s: s["cut_cells"] > 0 and s["fracture_events"] > 0,
     "demo_shell_ductile": lambda s: s["cut_cells"] > 0 and s["fracture_events"] > 0,
