@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .broadphase import aabb_overlaps, candidates, check_faces, check_positions, swept_aabbs
-from .intersect import surface_self_intersections
+from .intersect import surface_self_intersections, triangle_pairs_intersect
 from .selfcollision import closest_point_triangle, edge_edge_contacts, vertex_face_contacts
 
 __all__ = [
@@ -405,10 +405,16 @@ def separate(
     :func:`cone_directions` (into every incident face at once; crack fronts stay). It
     stops when the exact test finds
     no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
-    or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
+    or after ``max_rounds``. After the first round, the crack-front vertices (no
+    cone, left in place) of faces still intersecting are moved one at a time to the
+    best of a few trial positions (towards or away from their one ring, along or
+    against a face normal, into either side's cone; kept only when the local exact test
+    finds fewer pairs). Pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
     pushed out of the other face's side). The two coincident sides of a fresh crack part by about
-    twice the amount; a surface free of intersections and of pairs closer than
+    twice the amount. The result is the state, after any round, with the fewest
+    intersecting pairs (later rounds and pushes can make more); a surface free of
+    intersections and of pairs closer than
     ``margin`` is returned unchanged.
     Cost: one exact test per round plus the flagged faces.
 
@@ -443,12 +449,12 @@ def separate(
     flag[pairs.ravel()] = True
     if not flag.any():
         return out, moved, SeparateInfo(0, 0, 0.0, 0, 0)
-    shift = np.zeros(len(a))
     crack = np.zeros(len(f), dtype=bool)
     pinned = np.zeros(len(a), dtype=bool)
     n = _unit_normals(f, a)
     rounds = 0
     step = float(amount)
+    best = None  # after the first round: the start may hold near pairs to part
     while flag.any() and rounds < int(max_rounds):
         rounds += 1
         moved |= flag
@@ -458,18 +464,19 @@ def separate(
         crack[fp.ravel()] = True
         both = (f[fp[:, 0]][:, :, None] == f[fp[:, 1]][:, None, :]).any(axis=2)
         pinned[f[fp[:, 0]][both]] = True
-        # the first round keeps crack fronts in place; later ones move the fronts of
-        # faces still intersecting towards their one ring (two fronts meeting at a point)
-        direction = retreat_directions(
-            f, a, crack if crack_normals else None, fronts=rounds > 1 and not crack_normals
-        )
+        direction = retreat_directions(f, a, crack if crack_normals else None)
         if crack_normals:
             direction[pinned] = 0.0
         verts = np.unique(f[flag])
         out[verts] += min(step, max_amount) * direction[verts]
-        shift[verts] += min(step, max_amount)
         step *= 2.0
         pairs = surface_self_intersections(f, out)
+        if len(pairs) and rounds == 1 and not crack_normals:
+            # crack fronts left in place that still touch: move them one at a time
+            out, pairs = _front_search(f, a, out, pairs, amount)
+            moved[pairs.ravel()] = True
+        if best is None or len(pairs) < len(best[1]):
+            best = (out.copy(), pairs)
         flag = np.zeros(len(f), dtype=bool)
         flag[pairs.ravel()] = True
     push = 0
@@ -478,11 +485,87 @@ def separate(
         moved[pairs.ravel()] = True
         dx = untangle_displacements(f, out, pairs, max_amount)
         out += dx
-        shift += np.linalg.norm(dx, axis=1)
         pairs = surface_self_intersections(f, out)
+        if len(pairs) < len(best[1]):
+            best = (out.copy(), pairs)
     rounds += push
+    # the state with the fewest intersecting pairs seen (more rounds can make more)
+    out, pairs = best
+    shift = np.linalg.norm(out - a, axis=1)
     info = SeparateInfo(rounds, int(moved.sum()), float(shift.max()), before, len(pairs))
     return out, moved, info
+
+
+def _local_pairs(f, x, star, lo, hi):
+    """Intersecting pairs ``(k, 2)`` of the faces ``star`` with any face (exact)."""
+    tri = x[f[star]]
+    slo, shi = tri.min(axis=(0, 1)), tri.max(axis=(0, 1))
+    near = np.flatnonzero(((lo <= shi) & (hi >= slo)).all(axis=1))
+    pr = np.stack(np.meshgrid(star, near, indexing="ij"), axis=-1).reshape(-1, 2)
+    pr = pr[pr[:, 0] != pr[:, 1]]
+    pr = np.sort(pr, axis=1)
+    return pr[triangle_pairs_intersect(f, x, pr)]
+
+
+def _front_search(f, a, x, pairs, amount, sweeps=3):
+    """Move, one at a time, the vertices without a cone (crack fronts) of faces still in
+    intersecting ``pairs``, each to the best of a few trial positions.
+
+    Trials for vertex ``v``, each by ``amount`` and ``2 amount``: towards and away from
+    its one ring, along and against the normal ``m`` of its first face, and into the
+    cone of its faces on either side of ``m`` (a crack front's star holds both sides of
+    the crack: into one side's material). A trial is kept when it lowers the number of
+    intersecting pairs of the faces of ``v`` (exact, against the faces whose boxes
+    overlap theirs); never more pairs than before. Vertices in ascending order, so the
+    result does not depend on anything but the surface. Cost: the vertices of the
+    remaining pairs times 12 local exact tests.
+
+    Returns:
+        ``(x, pairs)``: new positions and the intersecting pairs of the whole surface.
+    """
+    n = _unit_normals(f, a)
+    _, value = cone_directions(f, a)
+    ring = ring_directions(f, a)
+    inc = _incidence(f, len(a)).tocsr()
+    x = x.copy()
+    for _ in range(int(sweeps)):
+        verts = np.unique(f[np.unique(pairs.ravel())])
+        verts = verts[~(value[verts] > CONE_MIN)]
+        if not verts.size:
+            break
+        changed = False
+        for v in verts:
+            star = inc.indices[inc.indptr[v] : inc.indptr[v + 1]]
+            m = n[star[0]]
+            trials = [ring[v], -ring[v], m, -m]
+            for sgn in (1.0, -1.0):
+                side = star[sgn * (n[star] @ m) > 0.0]
+                if side.size:
+                    d, val = cone_directions(f[side], a)
+                    trials.append(d[v])
+            # boxes of the other faces; inflated by the trial moves (2 amount)
+            tri = x[f]
+            lo, hi = tri.min(axis=1) - 2.0 * amount, tri.max(axis=1) + 2.0 * amount
+            best = len(_local_pairs(f, x, star, lo, hi))
+            pick = None
+            for d in trials:
+                if not np.any(d):
+                    continue
+                for s in (amount, 2.0 * amount):
+                    xt = x[v] + s * d
+                    old = x[v].copy()
+                    x[v] = xt
+                    k = len(_local_pairs(f, x, star, lo, hi))
+                    x[v] = old
+                    if k < best:
+                        best, pick = k, xt
+            if pick is not None:
+                x[v] = pick
+                changed = True
+        pairs = surface_self_intersections(f, x)
+        if not changed or not len(pairs):
+            break
+    return x, pairs
 
 
 def untangle_displacements(
