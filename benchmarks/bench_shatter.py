@@ -96,9 +96,14 @@ def run(scene, collider, steps: int, t_end: float):
 
 
 def stage_share(timings: dict) -> dict:
-    """Share of each stage of ``Scene.timings`` in their total (this rank)."""
-    total = sum(timings.values()) or 1.0
-    return {k: v / total for k, v in sorted(timings.items())}
+    """Share of each stage of ``Scene.timings`` in the step time (this rank): the
+    ``"collisions"`` stage runs inside ``"integrator"`` (the paper's Newmark calls the
+    colliders), so it is left out of the total and ``"integrator"`` is given without it."""
+    t = dict(timings)
+    if "collisions" in t and "integrator" in t:
+        t["integrator"] -= t["collisions"]
+    total = sum(t.values()) or 1.0
+    return {k: v / total for k, v in sorted(t.items())}
 
 
 def main() -> None:
