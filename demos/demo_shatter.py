@@ -106,7 +106,7 @@ def main(argv=None, comm=None):
         progress=False,
     )
     volume = VolumeWriter(out, comm)
-    bounds = np.array([[-0.1, -0.3, 0.0], [size[0] + 0.1, size[1] + 0.5, 0.35]])
+    bounds = np.array([[-0.05, -0.1, 0.0], [size[0] + 0.05, size[1] + 0.3, size[2] + 0.02]])
     dt0 = scene.integrator.suggested_dt(scene.system)
     frames, dts = [], []
     for k in range(1, args.steps + 1):
