@@ -290,7 +290,6 @@ def retreat_directions(
     faces: npt.ArrayLike,
     x: npt.ArrayLike,
     mask: npt.ArrayLike | None = None,
-    fronts: bool = False,
 ) -> npt.NDArray[np.float64]:
     """Unit directions ``(num_vertices, 3)`` into each vertex's own material.
 
@@ -306,22 +305,18 @@ def retreat_directions(
     volume: the two coincident sides of a crack part along the crack's normal). Without
     a mask, a closed-surface vertex retreats along :func:`cone_directions`, into every
     one of its faces at once, and stays where no direction enters them all by
-    ``CONE_MIN`` (crack fronts, saddles), or with ``fronts`` moves towards its one
-    ring (:func:`ring_directions`). Zero where unused or degenerate.
+    ``CONE_MIN`` (crack fronts, saddles). Zero where unused or degenerate.
 
     Args:
         faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
         x: Vertex positions, shape ``(num_vertices, 3)``.
         mask: Faces whose normals count, bool ``(num_faces,)``; default all.
-        fronts: without a mask, vertices without a cone move towards their one ring
-            instead of staying.
     """
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     x = np.asarray(x, dtype=np.float64)
     if mask is None:
         out, value = cone_directions(f, x)
-        stay = ~(value > CONE_MIN)
-        out[stay] = ring_directions(f, x)[stay] if fronts else 0.0
+        out[~(value > CONE_MIN)] = 0.0
     else:
         out = -vertex_normals(f, x)
     if mask is not None:
