@@ -31,16 +31,18 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .broadphase import aabb_overlaps, candidates, check_faces, check_positions, swept_aabbs
-from .intersect import surface_self_intersections
+from .intersect import surface_self_intersections, triangle_pairs_intersect
 from .selfcollision import closest_point_triangle, edge_edge_contacts, vertex_face_contacts
 
 __all__ = [
     "SeparateInfo",
     "UntangleInfo",
+    "cone_directions",
     "facing_pairs",
     "interfering_faces",
     "perturb",
     "retreat_directions",
+    "ring_directions",
     "separate",
     "untangle",
     "untangle_displacements",
@@ -164,6 +166,73 @@ def vertex_normals(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.flo
     return vn
 
 
+#: A vertex retreats only where some direction enters every incident face by at least
+#: this (``-d . n_f``, unit normals): below it the star has no interior direction.
+CONE_MIN = 1e-2
+
+
+def cone_directions(
+    faces: npt.ArrayLike, x: npt.ArrayLike, iterations: int = 64
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Directions into the solid at each vertex: against every incident face at once.
+
+    For vertex ``v`` with incident unit face normals ``n_f``, ``d = -c / |c|`` with ``c``
+    the point of the convex hull of the ``n_f`` nearest the origin (``iterations``
+    Frank-Wolfe steps with exact line search from the mean normal, vectorised over the
+    vertices). At the exact nearest point, ``c . n_f >= |c|^2`` for every ``f``, so
+    ``d . n_f <= -|c|``: a displacement along ``d`` moves every incident face
+    backwards, whatever their areas and angles (an area-weighted vertex normal does not:
+    at an acute crack-outer-face wedge it leans out of a small face). The returned
+    ``value`` is ``min_f (-d . n_f)`` of the ``d`` found; ``value <= 0`` where no
+    direction enters every face (a crack front, whose star holds both sides of the
+    crack, or a saddle).
+
+    Args:
+        faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
+        x: Vertex positions, shape ``(num_vertices, 3)``.
+        iterations: Frank-Wolfe steps.
+
+    Returns:
+        ``(d, value)``: unit directions ``(num_vertices, 3)`` and ``(num_vertices,)``
+        (zero direction and ``-inf`` value where unused).
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    nv = len(x)
+    d = np.zeros_like(x)
+    value = np.full(nv, -np.inf)
+    if not len(f):
+        return d, value
+    n = _unit_normals(f, x)
+    vert = f.ravel()
+    fid = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(vert, kind="stable")
+    vert, fid = vert[order], fid[order]
+    cnt = np.bincount(vert, minlength=nv)
+    slot = np.arange(len(vert)) - np.concatenate(([0], np.cumsum(cnt)[:-1]))[vert]
+    used = np.flatnonzero(cnt)
+    row = np.full(nv, -1, dtype=np.int64)
+    row[used] = np.arange(len(used))
+    normals = np.zeros((len(used), int(cnt.max()), 3))
+    has = np.zeros(normals.shape[:2], dtype=bool)
+    normals[row[vert], slot] = n[fid]
+    has[row[vert], slot] = True
+    c = normals.sum(axis=1) / cnt[used, None]
+    ar = np.arange(len(used))
+    for _ in range(int(iterations)):
+        g = np.where(has, np.einsum("vkd,vd->vk", normals, c), np.inf)
+        step = normals[ar, g.argmin(axis=1)] - c
+        den = np.einsum("vd,vd->v", step, step)
+        t = -np.einsum("vd,vd->v", c, step) / np.where(den > 0.0, den, 1.0)
+        c = c + np.clip(np.where(den > 0.0, t, 0.0), 0.0, 1.0)[:, None] * step
+    cn = np.linalg.norm(c, axis=1)
+    du = -c / np.where(cn > 0.0, cn, 1.0)[:, None]
+    val = np.where(has, -np.einsum("vkd,vd->vk", normals, du), np.inf).min(axis=1)
+    val[cn == 0.0] = -np.inf
+    d[used], value[used] = du, val
+    return d, value
+
+
 def perturb(
     faces: npt.ArrayLike,
     x: npt.ArrayLike,
@@ -195,8 +264,32 @@ def perturb(
     return out, not len(surface_self_intersections(f, out))
 
 
+def ring_directions(faces: npt.ArrayLike, x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit directions ``(num_vertices, 3)`` from each vertex towards its one ring: the
+    normalised sum of the unit vectors along its edges (zero where unused).
+
+    At a knife edge (a crack front: the star holds both sides of the crack, no
+    direction enters all its faces) this points into the thin wedge of material
+    behind the front, so two fronts that meet at one point from opposite sides part.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    x = np.asarray(x, dtype=np.float64)
+    out = np.zeros_like(x)
+    if not len(f):
+        return out
+    e = np.concatenate((f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]))
+    e = np.unique(np.concatenate((e, e[:, ::-1])), axis=0)
+    u = x[e[:, 1]] - x[e[:, 0]]
+    un = np.linalg.norm(u, axis=1)
+    np.add.at(out, e[:, 0], u / np.where(un > 0, un, 1.0)[:, None])
+    n = np.linalg.norm(out, axis=1)
+    return out / np.where(n > 0, n, 1.0)[:, None]
+
+
 def retreat_directions(
-    faces: npt.ArrayLike, x: npt.ArrayLike, mask: npt.ArrayLike | None = None
+    faces: npt.ArrayLike,
+    x: npt.ArrayLike,
+    mask: npt.ArrayLike | None = None,
 ) -> npt.NDArray[np.float64]:
     """Unit directions ``(num_vertices, 3)`` into each vertex's own material.
 
@@ -209,8 +302,10 @@ def retreat_directions(
     any other vertex retreats against the area-weighted normal of its *masked* faces
     (those that intersect: the crack faces at a crack's rim, not the outer faces
     there), or of all its faces where that sum vanishes (into a closed surface's
-    volume: the two coincident sides of a crack part along the crack's normal). Zero
-    where unused or degenerate.
+    volume: the two coincident sides of a crack part along the crack's normal). Without
+    a mask, a closed-surface vertex retreats along :func:`cone_directions`, into every
+    one of its faces at once, and stays where no direction enters them all by
+    ``CONE_MIN`` (crack fronts, saddles). Zero where unused or degenerate.
 
     Args:
         faces: Outward-oriented triangles, shape ``(num_faces, 3)``.
@@ -219,7 +314,11 @@ def retreat_directions(
     """
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     x = np.asarray(x, dtype=np.float64)
-    out = -vertex_normals(f, x)
+    if mask is None:
+        out, value = cone_directions(f, x)
+        out[~(value > CONE_MIN)] = 0.0
+    else:
+        out = -vertex_normals(f, x)
     if mask is not None:
         sel = np.asarray(mask, dtype=bool)
         own = -vertex_normals(f[sel], x)
@@ -297,13 +396,20 @@ def separate(
     normals ``n_f . n_g < -0.5``: the two sides of a crack), so a vertex on a crack's
     rim retreats along the crack's normal, and a vertex shared by both faces of a
     facing pair (a crack front) stays put; by default (the measured better choice on
-    acute cuts, see docs/collisions.md) closed-surface vertices retreat against their
-    vertex normals. It stops when the exact test finds
+    acute cuts, see docs/collisions.md) closed-surface vertices retreat along
+    :func:`cone_directions` (into every incident face at once; crack fronts stay). It
+    stops when the exact test finds
     no pair (the result is intersection free exactly when ``info.pairs_after == 0``)
-    or after ``max_rounds``; pairs the retreats leave get up to ``max_rounds`` passes
+    or after ``max_rounds``. After the first round, the crack-front vertices (no
+    cone, left in place) of faces still intersecting are moved one at a time to the
+    best of a few trial positions (towards or away from their one ring, along or
+    against a face normal, into either side's cone; kept only when the local exact test
+    finds fewer pairs). Pairs the retreats leave get up to ``max_rounds`` passes
     of :func:`untangle_displacements` (thickness ``max_amount``: each face's vertices
     pushed out of the other face's side). The two coincident sides of a fresh crack part by about
-    twice the amount; a surface free of intersections and of pairs closer than
+    twice the amount. The result is the state, after any round, with the fewest
+    intersecting pairs (later rounds and pushes can make more); a surface free of
+    intersections and of pairs closer than
     ``margin`` is returned unchanged.
     Cost: one exact test per round plus the flagged faces.
 
@@ -338,12 +444,12 @@ def separate(
     flag[pairs.ravel()] = True
     if not flag.any():
         return out, moved, SeparateInfo(0, 0, 0.0, 0, 0)
-    shift = np.zeros(len(a))
     crack = np.zeros(len(f), dtype=bool)
     pinned = np.zeros(len(a), dtype=bool)
     n = _unit_normals(f, a)
     rounds = 0
     step = float(amount)
+    best = None  # after the first round: the start may hold near pairs to part
     while flag.any() and rounds < int(max_rounds):
         rounds += 1
         moved |= flag
@@ -358,9 +464,14 @@ def separate(
             direction[pinned] = 0.0
         verts = np.unique(f[flag])
         out[verts] += min(step, max_amount) * direction[verts]
-        shift[verts] += min(step, max_amount)
         step *= 2.0
         pairs = surface_self_intersections(f, out)
+        if len(pairs) and rounds == 1 and not crack_normals:
+            # crack fronts left in place that still touch: move them one at a time
+            out, pairs = _front_search(f, a, out, pairs, amount)
+            moved[pairs.ravel()] = True
+        if best is None or len(pairs) < len(best[1]):
+            best = (out.copy(), pairs)
         flag = np.zeros(len(f), dtype=bool)
         flag[pairs.ravel()] = True
     push = 0
@@ -369,11 +480,87 @@ def separate(
         moved[pairs.ravel()] = True
         dx = untangle_displacements(f, out, pairs, max_amount)
         out += dx
-        shift += np.linalg.norm(dx, axis=1)
         pairs = surface_self_intersections(f, out)
+        if len(pairs) < len(best[1]):
+            best = (out.copy(), pairs)
     rounds += push
+    # the state with the fewest intersecting pairs seen (more rounds can make more)
+    out, pairs = best
+    shift = np.linalg.norm(out - a, axis=1)
     info = SeparateInfo(rounds, int(moved.sum()), float(shift.max()), before, len(pairs))
     return out, moved, info
+
+
+def _local_pairs(f, x, star, lo, hi):
+    """Intersecting pairs ``(k, 2)`` of the faces ``star`` with any face (exact)."""
+    tri = x[f[star]]
+    slo, shi = tri.min(axis=(0, 1)), tri.max(axis=(0, 1))
+    near = np.flatnonzero(((lo <= shi) & (hi >= slo)).all(axis=1))
+    pr = np.stack(np.meshgrid(star, near, indexing="ij"), axis=-1).reshape(-1, 2)
+    pr = pr[pr[:, 0] != pr[:, 1]]
+    pr = np.sort(pr, axis=1)
+    return pr[triangle_pairs_intersect(f, x, pr)]
+
+
+def _front_search(f, a, x, pairs, amount, sweeps=3):
+    """Move, one at a time, the vertices without a cone (crack fronts) of faces still in
+    intersecting ``pairs``, each to the best of a few trial positions.
+
+    Trials for vertex ``v``, each by ``amount`` and ``2 amount``: towards and away from
+    its one ring, along and against the normal ``m`` of its first face, and into the
+    cone of its faces on either side of ``m`` (a crack front's star holds both sides of
+    the crack: into one side's material). A trial is kept when it lowers the number of
+    intersecting pairs of the faces of ``v`` (exact, against the faces whose boxes
+    overlap theirs); never more pairs than before. Vertices in ascending order, so the
+    result does not depend on anything but the surface. Cost: the vertices of the
+    remaining pairs times 12 local exact tests.
+
+    Returns:
+        ``(x, pairs)``: new positions and the intersecting pairs of the whole surface.
+    """
+    n = _unit_normals(f, a)
+    _, value = cone_directions(f, a)
+    ring = ring_directions(f, a)
+    inc = _incidence(f, len(a)).tocsr()
+    x = x.copy()
+    for _ in range(int(sweeps)):
+        verts = np.unique(f[np.unique(pairs.ravel())])
+        verts = verts[~(value[verts] > CONE_MIN)]
+        if not verts.size:
+            break
+        changed = False
+        for v in verts:
+            star = inc.indices[inc.indptr[v] : inc.indptr[v + 1]]
+            m = n[star[0]]
+            trials = [ring[v], -ring[v], m, -m]
+            for sgn in (1.0, -1.0):
+                side = star[sgn * (n[star] @ m) > 0.0]
+                if side.size:
+                    d, val = cone_directions(f[side], a)
+                    trials.append(d[v])
+            # boxes of the other faces; inflated by the trial moves (2 amount)
+            tri = x[f]
+            lo, hi = tri.min(axis=1) - 2.0 * amount, tri.max(axis=1) + 2.0 * amount
+            best = len(_local_pairs(f, x, star, lo, hi))
+            pick = None
+            for d in trials:
+                if not np.any(d):
+                    continue
+                for s in (amount, 2.0 * amount):
+                    xt = x[v] + s * d
+                    old = x[v].copy()
+                    x[v] = xt
+                    k = len(_local_pairs(f, x, star, lo, hi))
+                    x[v] = old
+                    if k < best:
+                        best, pick = k, xt
+            if pick is not None:
+                x[v] = pick
+                changed = True
+        pairs = surface_self_intersections(f, x)
+        if not changed or not len(pairs):
+            break
+    return x, pairs
 
 
 def untangle_displacements(
