@@ -175,24 +175,38 @@ def _angle_gradient(x: FloatArray) -> tuple[FloatArray, FloatArray, None]:
     """Closed-form gradient of the angle: the bending modes of Bridson et al. 2003,
     ``d theta/d x2 = -|e| nA / |nA|^2``, ``d theta/d x3 = -|e| nB / |nB|^2``, the edge
     nodes from the flaps' projections on the edge and translation invariance."""
-    x0, x1, x2, x3 = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
-    e = x1 - x0
-    nA, nB = np.cross(e, x2 - x0), np.cross(x3 - x0, e)
-    le = np.linalg.norm(e, axis=1)
-    qA = np.einsum("ni,ni->n", nA, nA)
-    qB = np.einsum("ni,ni->n", nB, nB)
-    gA = nA / qA[:, None]
-    gB = nB / qB[:, None]
-    ue = e / le[:, None]
-    d2 = -le[:, None] * gA
-    d3 = -le[:, None] * gB
+    x0 = x[:, 0]
+    e, a, b = x[:, 1] - x0, x[:, 2] - x0, x[:, 3] - x0
+    nA, nB = _cross3(e, a), _cross3(b, e)
+    ee = _dot3(e, e)
+    le = np.sqrt(ee)
+    qA = _dot3(nA, nA)
+    qB = _dot3(nB, nB)
+    d2 = -(le / qA)[:, None] * nA
+    d3 = -(le / qB)[:, None] * nB
     # edge nodes: projections of the flaps on the edge (translation invariance fixes x0)
-    t2 = np.einsum("ni,ni->n", x2 - x0, ue) / le
-    t3 = np.einsum("ni,ni->n", x3 - x0, ue) / le
+    t2 = _dot3(a, e) / ee
+    t3 = _dot3(b, e) / ee
     d1 = -(t2[:, None] * d2 + t3[:, None] * d3)
     d0 = -(d1 + d2 + d3)
     g = np.concatenate([d0, d1, d2, d3], axis=1)
-    return dihedral_angle(x), g, None
+    # the angle from the same normals (as dihedral_angle)
+    sgn = _dot3(_cross3(nA, nB), e) / np.where(le > 0, le, 1.0)
+    return np.arctan2(sgn, _dot3(nA, nB)), g, None
+
+
+def _cross3(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Row-wise cross product of ``(n, 3)`` arrays (faster than ``np.cross`` here)."""
+    out = np.empty_like(p)
+    out[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
+    out[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
+    out[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    return out
+
+
+def _dot3(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Row-wise dot product of ``(n, 3)`` arrays."""
+    return p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1] + p[:, 2] * q[:, 2]
 
 
 def hinge_stiffness(

@@ -638,9 +638,89 @@ class ShellMechanics(Mechanics):
         return self.kin.F(self.arr(self.u))
 
     def element_critical_step(self, F=None) -> float:
-        """A bound of the critical explicit step, ``2 / sqrt(lambda)`` with
-        ``lambda`` the largest Gershgorin row sum of ``M^-1/2 K M^-1/2`` (membrane and
-        bending tangent at the current state, grip rows excluded); global."""
+        """A safe critical explicit step ``2 / sqrt(lambda)`` without assembling a
+        tangent (global, equal on all ranks).
+
+        ``lambda`` bounds the largest eigenvalue of ``M^-1 K`` (membrane plus bending
+        tangent at ``F`` or the current state, grip nodes excluded) from above by the
+        element eigenvalue theorem, for each part separately (``lambda_max(K_m + K_b)
+        <= lambda_max(K_m) + lambda_max(K_b)`` in the ``M`` inner product):
+
+        - membrane: each node's lumped mass ``m_i`` is split among its triangles in
+          proportion to their ``h w A`` (``D_e,i = m_i c_e / sum_e' c_e'``, so
+          ``sum_e D_e = M``); then ``x^T K_m x = sum_e x_e^T K_e x_e <= max_e
+          lambda_max(D_e^-1/2 K_e D_e^-1/2) x^T M x``;
+        - bending: each node's mass is split equally among its hinges, the same bound
+          over the hinges' Gauss-Newton Hessians ``2 k_h g g^T`` (``g = grad
+          theta``), whose eigenvalue is ``2 k_h |D_h^-1/2 g|^2`` in closed form. The
+          curvature term ``2 k_h (theta - theta_rest) grad^2 theta`` is left out
+          (zero at the rest angle); the bending part is about ``h^2 / (12 h_e^2)``
+          of the membrane's (0.2 % for the 1 mm panel of 40K triangles), well inside
+          the integrator's ``cfl`` factor.
+
+        The membrane part is one batched ``eigvalsh`` of the ``9 x 9`` element
+        matrices (no global matrix, no Python loop over cells); see
+        :meth:`element_eigenvalue_bound`. tests/shells checks the bound against the
+        largest eigenvalue of the assembled ``M^-1 K``.
+
+        Args:
+            F: ``(num_local_cells, 3, 2)`` membrane gradients (None: current state).
+        """
+        lam = self.element_eigenvalue_bound(F)
+        return 2.0 / np.sqrt(lam) if lam > 0 else np.inf
+
+    def element_eigenvalue_bound(self, F=None) -> float:
+        """Upper bound of ``lambda_max(M^-1 K)`` [1/s^2] from element eigenvalues
+        (see :meth:`element_critical_step`; collective, equal on all ranks)."""
+        u = self.arr(self.u)
+        if F is None:
+            F = self.kin.F(u)
+        d = 3
+        # membrane: the mass share of each triangle corner
+        c = self._cell_scale
+        n = len(c)
+        zeros_h = np.zeros(self.hinges.num * 12)
+        share = self._vec_sum.sum(np.concatenate([np.repeat(c, 9), zeros_h]))
+        share = self._to_local(share)[:, 0]  # (num_local_blocks,) sum of c_e per node
+        m = self.mass
+        free = ~self.held.astype(bool)
+        lam_m = 0.0
+        if n:
+            _, _, C = _membrane.membrane_stress_and_tangent(
+                self.membrane_material, F, self.definite
+            )
+            Kc = _membrane.element_stiffness(C, self.kin.frame.grad_N, c)
+            dofs = self.kin.dofs
+            De = m[dofs] * c[:, None] / np.where(share[dofs] > 0, share[dofs], np.inf)
+            ok = free[dofs] & (De > 0)
+            s = np.where(ok, 1.0 / np.sqrt(np.where(ok, De, 1.0)), 0.0)
+            s = np.repeat(s, d, axis=1)  # (n, 9)
+            lam_m = float(np.linalg.eigvalsh(s[:, :, None] * Kc * s[:, None, :])[:, -1].max())
+        # bending: the mass of a node split equally among its hinges
+        lam_b = 0.0
+        if self.hinges.num > 0 or self.comm.size > 1:
+            count = self._vec_sum.sum(np.concatenate([np.zeros(n * 9), np.ones(len(zeros_h))]))
+            owned = np.column_stack([m[: self.n_owned], count.reshape(-1, 3)[:, 0]])
+            mh = self._gather(owned).reshape(-1, 4, 2)
+            xh = self._hinge_positions(u)
+            hg = self.hinges
+            if hg.num:
+                # Gauss-Newton hinge Hessian 2 k g g^T: its eigenvalue is 2 k |S g|^2
+                _, g, _ = _bending.dihedral_angle_derivatives(xh, hessian=False)
+                Dh = mh[:, :, 0] / np.maximum(mh[:, :, 1], 1.0)
+                ok = ~self._hinge_held & (Dh > 0)
+                s = np.where(ok, 1.0 / np.sqrt(np.where(ok, Dh, 1.0)), 0.0)
+                sg = np.repeat(s, d, axis=1) * g  # (h, 12)
+                lam_b = float(np.max(2.0 * hg.k * np.einsum("ni,ni->n", sg, sg)))
+        both = np.array([max(lam_m, 0.0), max(lam_b, 0.0)])
+        self.comm.Allreduce(MPI.IN_PLACE, both, op=MPI.MAX)
+        return float(both.sum())
+
+    def gershgorin_critical_step(self) -> float:
+        """The former estimate, for comparison: ``2 / sqrt(lambda)`` with ``lambda``
+        the largest Gershgorin row sum of the *assembled* ``M^-1/2 K M^-1/2``
+        (membrane and bending tangent at the current state, grip rows excluded;
+        assembles the tangent; global)."""
         self.internal_force(self.arr(self.u), tangent=True)
         ai, aj, av = self._K.getValuesCSR()  # the owned rows
         rows = np.repeat(np.arange(len(ai) - 1), np.diff(ai))
