@@ -136,3 +136,35 @@ def test_quasi_static_cantilever_is_close_to_plate_theory_and_rank_independent(a
     ratio = w / w_plate
     ok = 1.0 < ratio < 1.6 and abs(w - w_serial) < 1e-8 * w and its < 30
     assert_all(ok, f"ratio {ratio}, {w} vs serial {w_serial}, {its} Newton iterations")
+
+
+def _true_lambda_max(sys) -> float:
+    """Largest eigenvalue of the assembled ``M^-1 K`` on the free dofs (serial, dense)."""
+    K = sys.assemble_tangent()
+    ai, aj, av = K.getValuesCSR()
+    n = len(ai) - 1
+    A = np.zeros((n, n))
+    A[np.repeat(np.arange(n), np.diff(ai)), aj] = av
+    free = ~np.repeat(sys.held[: sys.n_owned].astype(bool), 3)
+    s = 1.0 / np.sqrt(np.repeat(sys.mass[: sys.n_owned], 3)[free])
+    return float(np.linalg.eigvalsh(A[np.ix_(free, free)] * s[:, None] * s[None, :])[-1])
+
+
+@pytest.mark.parametrize("mass_rule", ["paper", "fraction"])
+@pytest.mark.parametrize("thickness", [0.002, 0.05])
+def test_element_eigenvalue_bound_is_above_the_true_one_and_close(mass_rule, thickness):
+    """The tangent-free element bound (membrane eigenvalues + Gauss-Newton hinges) lies
+    above the assembled ``lambda_max(M^-1 K)`` of a bent, stretched, cut strip, and
+    within a factor 2 of it; the critical step is ``2 / sqrt(bound)``."""
+    body = strip((6, 3))
+    body.cut_plane((0.5 + 0.3 / 6, 0.1, 0.0), (1.0, 0.4, 0.0))
+    sys = ShellMechanics(body, MAT, ShellModel(thickness), grips=[clamp(6)], mass_rule=mass_rule)
+    X = sys.kin.X
+    u = sys.arr(sys.u)
+    u[:] = np.column_stack([0.05 * X[:, 0], 0.02 * X[:, 1], 0.3 * X[:, 0] ** 2])
+    sys.apply_grips(u, None, 0.0)
+    sys.internal_force(u)
+    bound = sys.element_eigenvalue_bound()
+    true = _true_lambda_max(sys)
+    assert true <= bound <= 2.0 * true, (true, bound)
+    assert sys.element_critical_step() == pytest.approx(2.0 / np.sqrt(bound))
