@@ -195,6 +195,10 @@ CLAIMS = {
     ),
     # a straight cut: the crack follows the blade's path
     "demo_shell_blade": lambda s: s["fragments"] == 2 and abs(s["length_ratio"] - 1.0) < 1e-3,
+    # the scalpel cuts the hanging panel in two while it simulates; the state stays finite
+    "demo_shell_figure18": lambda s: (
+        s["fragments"] == 2 and s["finite"] and s["max_sag"] > 0 and s["steps"] > 0
+    ),
     # the impact drives a crack from the notch tip, away from the impacted strip
     "demo_kalthoff_winkler": lambda s: (
         s["crack_nodes"] > 0 and 0.0 < s["angle_deg"] < 90.0 and s["initiation_us"] < 35.0
