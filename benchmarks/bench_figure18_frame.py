@@ -126,8 +126,7 @@ def main() -> None:
         params=dict(
             cut_event_s=one["cut_event_s"], rebuild_s=one["rebuild_s"], step_s=one["step_cut_s"]
         ),
-        notes="value: a cut event minus the rebuild of the shell system, in steps of the "
-        "cut panel",
+        notes="value: a cut event minus the rebuild of the shell system, in steps of the cut panel",
     )
     if two is not None:
         emit(
@@ -142,8 +141,7 @@ def main() -> None:
                 and two["fragments"] == one["fragments"],
                 peak_mib_per_rank=two["peak_mib_per_rank"],
             ),
-            notes="value: seconds per frame on 2 ranks; baseline: on 1 rank (speedup = 1 / "
-            "ratio)",
+            notes="value: seconds per frame on 2 ranks; baseline: on 1 rank (speedup = 1 / ratio)",
         )
 
 

@@ -76,10 +76,13 @@ class RowSum:
         self._ex = _Exchange(comm, dest)
         got, _ = exchange_rows(comm, dest, rows[~self.local][:, None])
         self.pos = np.concatenate([rows[self.local], got[:, 0]]) - int(ranges[rank])
+        self._all_local = bool(self.local.all()) and comm.size == 1
 
     def sum(self, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """Summed values ``(n_owned_rows,)`` (collective)."""
         values = np.asarray(values, dtype=np.float64)
+        if self._all_local:  # one rank: no exchange, no masks
+            return np.bincount(self.pos, weights=values, minlength=self.n)
         got = self._ex.send(values[~self.local][:, None])
         v = np.concatenate([values[self.local], got[:, 0]])
         return np.bincount(self.pos, weights=v, minlength=self.n)
@@ -105,16 +108,22 @@ class BlockGather:
         req, src = exchange_rows(comm, owner, ub[:, None])
         self.req_local = req[:, 0] - int(block_ranges[comm.rank])
         self._ex = _Exchange(comm, src)
+        # out[order] = received rows, then out[inv]: one composed index into them
+        slot = np.empty(self.num_unique, dtype=np.int64)
+        slot[self.order] = np.arange(self.num_unique)
+        self._pos = slot[self.inv]
+        # one rank: the received rows are owned[req_local[ex.order]]
+        self._direct = self.req_local[self._ex.order][self._pos] if comm.size == 1 else None
 
     def __call__(self, owned: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Gather rows of ``owned`` (``(num_owned_blocks, q)``, this rank's owned
         blocks) for the wanted blocks: ``(m, q)`` (collective)."""
         owned = np.asarray(owned, dtype=np.float64)
+        if self._direct is not None:
+            return np.take(owned, self._direct, axis=0)
         q = owned.shape[1]
         got = self._ex.send(owned[self.req_local].reshape(-1, q))
-        out = np.empty((self.num_unique, q))
-        out[self.order] = got
-        return out[self.inv]
+        return np.take(got, self._pos, axis=0)
 
 
 class BlockRowSum:

@@ -175,38 +175,34 @@ def _angle_gradient(x: FloatArray) -> tuple[FloatArray, FloatArray, None]:
     """Closed-form gradient of the angle: the bending modes of Bridson et al. 2003,
     ``d theta/d x2 = -|e| nA / |nA|^2``, ``d theta/d x3 = -|e| nB / |nB|^2``, the edge
     nodes from the flaps' projections on the edge and translation invariance."""
-    x0 = x[:, 0]
-    e, a, b = x[:, 1] - x0, x[:, 2] - x0, x[:, 3] - x0
+    xt = np.ascontiguousarray(x.transpose(1, 2, 0))  # (4 nodes, 3, n): contiguous rows
+    x0 = xt[0]
+    e, a, b = xt[1] - x0, xt[2] - x0, xt[3] - x0
     nA, nB = _cross3(e, a), _cross3(b, e)
     ee = _dot3(e, e)
     le = np.sqrt(ee)
-    qA = _dot3(nA, nA)
-    qB = _dot3(nB, nB)
-    d2 = -(le / qA)[:, None] * nA
-    d3 = -(le / qB)[:, None] * nB
+    d2 = nA * -(le / _dot3(nA, nA))
+    d3 = nB * -(le / _dot3(nB, nB))
     # edge nodes: projections of the flaps on the edge (translation invariance fixes x0)
-    t2 = _dot3(a, e) / ee
-    t3 = _dot3(b, e) / ee
-    d1 = -(t2[:, None] * d2 + t3[:, None] * d3)
+    d1 = -(d2 * (_dot3(a, e) / ee) + d3 * (_dot3(b, e) / ee))
     d0 = -(d1 + d2 + d3)
-    g = np.concatenate([d0, d1, d2, d3], axis=1)
+    g = np.concatenate([d0, d1, d2, d3], axis=0).T  # (n, 12)
     # the angle from the same normals (as dihedral_angle)
     sgn = _dot3(_cross3(nA, nB), e) / np.where(le > 0, le, 1.0)
     return np.arctan2(sgn, _dot3(nA, nB)), g, None
 
 
 def _cross3(p: FloatArray, q: FloatArray) -> FloatArray:
-    """Row-wise cross product of ``(n, 3)`` arrays (faster than ``np.cross`` here)."""
-    out = np.empty_like(p)
-    out[:, 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
-    out[:, 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
-    out[:, 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
-    return out
+    """Cross product of ``(3, n)`` arrays (component rows; contiguous, faster than
+    ``np.cross`` on ``(n, 3)``)."""
+    return np.stack(
+        [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]]
+    )
 
 
 def _dot3(p: FloatArray, q: FloatArray) -> FloatArray:
-    """Row-wise dot product of ``(n, 3)`` arrays."""
-    return p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1] + p[:, 2] * q[:, 2]
+    """Dot product of ``(3, n)`` arrays, ``(n,)``."""
+    return p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
 
 
 def hinge_stiffness(

@@ -173,13 +173,14 @@ class _ShellKinematics:
         if (self.dofs < 0).any():  # pragma: no cover - a bridge bug
             raise RuntimeError("a shell cell corner has no dof")
         self.X = V.tabulate_dof_coordinates()[:, :3].copy()
-        self.frame = _membrane.MembraneFrame(self.X[self.dofs])
+        self.Xc = self.X[self.dofs]  # (num_local_cells, 3, 3) rest corners
+        self.frame = _membrane.MembraneFrame(self.Xc)
         self.volume = self.frame.area
         self.num_owned_cells = msh.topology.index_map(msh.topology.dim).size_local
 
     def F(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """``(num_local_cells, 3, 2)`` membrane deformation gradients."""
-        return self.frame.F(self.X[self.dofs] + u[self.dofs])
+        return self.frame.F(self.Xc + np.take(u, self.dofs, axis=0))
 
 
 @dataclass
@@ -516,7 +517,7 @@ class ShellMechanics(Mechanics):
         if tangent:
             _, P, C = _membrane.membrane_stress_and_tangent(mm, F, self.definite)
         else:
-            _, P = _membrane.membrane_stress(mm, F)
+            _, P = _membrane.membrane_stress(mm, F, energy=False)
         fc = _membrane.element_force(P, fr.grad_N, self._cell_scale)
         xh = self._hinge_positions(u)
         hg = self.hinges

@@ -91,8 +91,12 @@ class MembraneFrame:
         """``(num_cells, 3, 2)`` deformation gradients of corner positions ``x``
         ``(num_cells, 3, 3)``."""
         x = np.asarray(x, dtype=np.float64)
-        Ds = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
-        return Ds @ self.Dm_inv
+        d1, d2 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+        Di = self.Dm_inv
+        F = np.empty((len(x), 3, 2))
+        F[:, :, 0] = d1 * Di[:, 0, 0, None] + d2 * Di[:, 1, 0, None]
+        F[:, :, 1] = d1 * Di[:, 0, 1, None] + d2 * Di[:, 1, 1, None]
+        return F
 
 
 def _unit_perpendicular(u: FloatArray) -> FloatArray:
@@ -163,23 +167,29 @@ def _svd_lapack(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
 
 
 def membrane_stress(
-    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike
-) -> tuple[FloatArray, FloatArray]:
+    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike, energy: bool = True
+) -> tuple[FloatArray | None, FloatArray]:
     """Energy density and stress of a plane-stress material on ``3 x 2`` gradients.
 
     Args:
         material: from :func:`membrane_material`.
         F: ``(num_cells, 3, 2)``.
+        energy: also the energy density (False: None in its place; the forces of a
+            time step do not need it).
 
     Returns:
-        ``psi (n,)`` [J/m^3] and ``P (n, 3, 2)`` [Pa].
+        ``psi (n,)`` [J/m^3] (or None) and ``P (n, 3, 2)`` [Pa].
     """
     F = np.asarray(F, dtype=np.float64)
     U, s, V = _svd(F)
     mu, lam = material.cellwise_lame(len(s), 2)
-    psi = material.psi_hat(s, mu, lam)
+    psi = material.psi_hat(s, mu, lam) if energy else None
     Ph = material.P_hat(s, mu, lam)
-    P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
+    # P = U[:, :, :2] diag(Ph) V^T, written out (2 x 2 V)
+    a, b = U[:, :, 0] * Ph[:, 0, None], U[:, :, 1] * Ph[:, 1, None]
+    P = np.empty((len(s), 3, 2))
+    P[:, :, 0] = a * V[:, 0, 0, None] + b * V[:, 0, 1, None]
+    P[:, :, 1] = a * V[:, 1, 0, None] + b * V[:, 1, 1, None]
     return psi, P
 
 
@@ -228,7 +238,7 @@ def membrane_stress_and_tangent(
 
 def element_force(P: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
     """Nodal internal forces ``scale * P @ grad N_a``, ``(num_cells, 3 nodes, 3)``."""
-    return scale[:, None, None] * np.einsum("nij,naj->nai", P, grad_N)
+    return scale[:, None, None] * (grad_N @ np.swapaxes(P, 1, 2))  # matmul: 3x einsum
 
 
 def element_stiffness(C: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
