@@ -64,7 +64,10 @@ from vnode_dolfinx.shells import ShellModel, shell_scene
 # from outside the panel across it, in `--frames` equal moves. The critical step is
 # the element-eigenvalue bound of `ShellMechanics.element_critical_step` (no tangent
 # is assembled); it is re-estimated after every cut and every `ADAPT_EVERY` steps
-# (the panel's strains stay small, so its bound changes little between cuts).
+# (the panel's strains stay small, so its bound changes little between cuts). The
+# bound lies above the true `lambda_max(M^-1 K)` (1.2 to 1.8 times it in
+# tests/shells), so the demo runs at `CFL = 0.8` of its step, not the integrator's
+# default 0.5: still below the true critical step, with 1.6 times fewer steps.
 
 # +
 MATERIAL = NeoHookean(E=1.0e6, nu=0.3, density=1000.0)
@@ -75,6 +78,7 @@ START = np.array([-0.05, 0.30, 0.0])  # m, first plan position of the edge
 PATH_LENGTH = 1.25  # m (the blade leaves the panel)
 FRAME = 1.0 / 24.0  # s of simulated time per frame
 ADAPT_EVERY = 100
+CFL = 0.8  # of the element bound's step (the bound lies above lambda_max: 0.8 is safe)
 
 
 def edge_at(s: float) -> np.ndarray:
@@ -92,7 +96,7 @@ def panel_scene(comm, n: int):
         body,
         MATERIAL,
         ShellModel(thickness=THICKNESS),
-        PaperNewmark(adapt_every=ADAPT_EVERY),
+        PaperNewmark(cfl=CFL, adapt_every=ADAPT_EVERY),
         loads=[Gravity((0.0, 0.0, -9.81))],
         grips=[grip],
         progress=False,

@@ -690,13 +690,13 @@ class ShellMechanics(Mechanics):
             _, _, C = _membrane.membrane_stress_and_tangent(
                 self.membrane_material, F, self.definite
             )
-            Kc = _membrane.element_stiffness(C, self.kin.frame.grad_N, c)
             dofs = self.kin.dofs
             De = m[dofs] * c[:, None] / np.where(share[dofs] > 0, share[dofs], np.inf)
             ok = free[dofs] & (De > 0)
-            s = np.where(ok, 1.0 / np.sqrt(np.where(ok, De, 1.0)), 0.0)
-            s = np.repeat(s, d, axis=1)  # (n, 9)
-            lam_m = float(np.linalg.eigvalsh(s[:, :, None] * Kc * s[:, None, :])[:, -1].max())
+            s2 = np.where(ok, 1.0 / np.where(ok, De, 1.0), 0.0)  # (n, 3) inverse shares
+            lam_m = float(
+                np.max(_membrane.scaled_element_eigenvalue(C, self.kin.frame.grad_N, c, s2))
+            )
         # bending: the mass of a node split equally among its hinges
         lam_b = 0.0
         if self.hinges.num > 0 or self.comm.size > 1:

@@ -247,3 +247,34 @@ def element_stiffness(C: FloatArray, grad_N: FloatArray, scale: FloatArray) -> F
     C4 = C.reshape(n, 3, 2, 3, 2)
     K = np.einsum("nijkl,naj,nbl->naibk", C4, grad_N, grad_N, optimize=True)
     return scale[:, None, None] * K.reshape(n, 9, 9)
+
+
+def scaled_element_eigenvalue(
+    C: FloatArray, grad_N: FloatArray, scale: FloatArray, inv_mass: FloatArray
+) -> FloatArray:
+    """Largest eigenvalue of ``S K_e S`` per cell, ``K_e`` the :func:`element_stiffness`
+    and ``S = diag(inv_mass)^(1/2)`` (per node, the same for its 3 components).
+
+    Without the ``9 x 9`` matrices: ``K_e = scale B^T C B`` with ``B = G^T (x) I_3``
+    (``G = grad_N``, ``3 x 2``), so the nonzero eigenvalues of ``S K_e S`` are those of
+    ``scale R C R`` with ``R = (G^T S^2 G)^(1/2) (x) I_3`` (``6 x 6``; the ``2 x 2``
+    square root in closed form).
+
+    Args:
+        C: ``(n, 6, 6)`` tangents; grad_N: ``(n, 3, 2)``; scale: ``(n,)``;
+        inv_mass: ``(n, 3)`` per-node factors ``S^2`` (0 for a node that does not count).
+
+    Returns:
+        ``(n,)`` largest eigenvalues.
+    """
+    A = np.einsum("naj,na,nak->njk", grad_N, inv_mass, grad_N)  # (n, 2, 2) SPD or PSD
+    # sqrt of a 2 x 2 PSD matrix: (A + sqrt(det) I) / sqrt(tr + 2 sqrt(det))
+    det = np.maximum(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0], 0.0)
+    r = np.sqrt(det)
+    t = np.sqrt(np.maximum(A[:, 0, 0] + A[:, 1, 1] + 2.0 * r, 0.0))
+    R2 = (A + r[:, None, None] * np.eye(2)) / np.where(t > 0, t, 1.0)[:, None, None]
+    R = np.zeros((len(C), 6, 6))
+    for i in range(3):  # the 3 world components (rows i*2 + j of C)
+        R[:, 2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = R2
+    Ms = R @ C @ R
+    return scale * np.linalg.eigvalsh(0.5 * (Ms + np.swapaxes(Ms, 1, 2)))[:, -1]
