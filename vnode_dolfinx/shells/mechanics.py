@@ -486,7 +486,10 @@ class ShellMechanics(Mechanics):
         )
         cols = np.concatenate([np.tile(cb, (1, 3)).ravel(), np.tile(hb, (1, 4)).ravel(), own])
         self._pattern = (rows, cols)
-        self._mat_sum = BlockRowSum(self.comm, self._block_ranges, rows, cols)
+        # the matrix pattern is built at the first tangent (never, for the paper's
+        # explicit scheme without Rayleigh beta or bending damping: a cut's rebuild
+        # then skips it)
+        self._mat_sum = None
         # held flags of the hinge nodes (grips act on owned and ghost blocks alike)
         held_owned = self.held[: self.n_owned].astype(np.float64)[:, None]
         self._hinge_held = self._gather(held_owned)[:, 0].reshape(-1, 4) > 0.5
@@ -546,6 +549,8 @@ class ShellMechanics(Mechanics):
         return np.concatenate([Kb.reshape(-1, 3, 3), Hb.reshape(-1, 3, 3), diag])
 
     def _assemble(self, Kc, Hh) -> None:
+        if self._mat_sum is None:
+            self._mat_sum = BlockRowSum(self.comm, self._block_ranges, *self._pattern)
         self._K = self._mat_sum.matrix(self._eliminate(Kc, Hh, 1.0))
 
     def assemble_tangent(self) -> PETSc.Mat:

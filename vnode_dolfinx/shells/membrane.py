@@ -267,7 +267,7 @@ def scaled_element_eigenvalue(
     Returns:
         ``(n,)`` largest eigenvalues.
     """
-    A = np.einsum("naj,na,nak->njk", grad_N, inv_mass, grad_N)  # (n, 2, 2) SPD or PSD
+    A = np.swapaxes(grad_N * inv_mass[:, :, None], 1, 2) @ grad_N  # (n, 2, 2), PSD
     # sqrt of a 2 x 2 PSD matrix: (A + sqrt(det) I) / sqrt(tr + 2 sqrt(det))
     det = np.maximum(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0], 0.0)
     r = np.sqrt(det)
