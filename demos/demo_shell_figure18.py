@@ -32,7 +32,7 @@
 # ```
 # python demos/demo_shell_figure18.py                 # 39762 triangles, 8 frames
 # mpirun -n 2 python demos/demo_shell_figure18.py
-# python demos/demo_shell_figure18.py --quick         # 1152 triangles, 3 frames
+# python demos/demo_shell_figure18.py --quick         # 288 triangles, 2 frames
 # ```
 
 # +
@@ -108,12 +108,12 @@ def parse_args(argv=None):
     parser = DemoParser(
         "A scalpel cutting a 40K-triangle shell while it simulates (figure 18).",
         out="out_shell_figure18",
-        quick_help="1152 triangles, 3 frames",
+        quick_help="288 triangles, 2 frames",
     )
     parser.add_argument(
-        "--n", type=int, default=141, quick=24, help="cells per side (2 n^2 triangles)"
+        "--n", type=int, default=141, quick=12, help="cells per side (2 n^2 triangles)"
     )
-    parser.add_argument("--frames", type=int, default=8, quick=3, help="frames (scalpel moves)")
+    parser.add_argument("--frames", type=int, default=8, quick=2, help="frames (scalpel moves)")
     return parser.parse(argv)
 
 
