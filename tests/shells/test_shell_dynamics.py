@@ -150,6 +150,7 @@ def _true_lambda_max(sys) -> float:
     return float(np.linalg.eigvalsh(A[np.ix_(free, free)] * s[:, None] * s[None, :])[-1])
 
 
+@pytest.mark.serial  # a dense eigenvalue of the whole matrix: one rank
 @pytest.mark.parametrize("mass_rule", ["paper", "fraction"])
 @pytest.mark.parametrize("thickness", [0.002, 0.05])
 def test_element_eigenvalue_bound_is_above_the_true_one_and_close(mass_rule, thickness):
