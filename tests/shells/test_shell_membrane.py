@@ -12,7 +12,11 @@ from vnode_dolfinx.shells import (
     membrane_stress,
     membrane_stress_and_tangent,
 )
-from vnode_dolfinx.shells.membrane import element_force, element_stiffness
+from vnode_dolfinx.shells.membrane import (
+    element_force,
+    element_stiffness,
+    scaled_element_eigenvalue,
+)
 
 MATERIALS = [NeoHookean(E=2e3, nu=0.3), FixedCorotated(E=2e3, nu=0.3), Corotated(E=2e3, nu=0.2)]
 
@@ -130,3 +134,59 @@ def test_deformation_gradient_carries_the_edge_metric(seed):
     assert np.allclose(np.swapaxes(Dm, 1, 2) @ C @ Dm, np.swapaxes(Ds, 1, 2) @ Ds, atol=1e-12)
     assert np.allclose(np.swapaxes(Dm, 1, 2) @ Dm, np.swapaxes(D0, 1, 2) @ D0, atol=1e-12)
     assert np.allclose(np.einsum("nia,ni->na", fr.T, fr.normal), 0.0, atol=1e-12)
+
+
+def _lapack_stress(mm, F):
+    """Energy and stress through numpy's SVD (the reference of the closed form)."""
+    s = np.linalg.svd(F, compute_uv=False)
+    U, _, Vh = np.linalg.svd(F, full_matrices=False)
+    mu, lam = mm.cellwise_lame(len(s), 2)
+    return mm.psi_hat(s, mu, lam), (U * mm.P_hat(s, mu, lam)[:, None, :]) @ Vh
+
+
+@pytest.mark.parametrize("material", MATERIALS, ids=lambda m: type(m).__name__)
+def test_closed_form_svd_stress_matches_lapack_also_on_degenerate_gradients(material):
+    """The closed-form 3 x 2 SVD gives LAPACK's energy and stress on random, rotated,
+    equal-stretch, nearly collapsed and tiny gradients; on rank-one ones (where the
+    second left singular vector is any normal of the first) the parts of ``P`` that do
+    not depend on that choice, ``P^T P`` and ``F^T P``. The energy flag only drops the
+    energy."""
+    mm = membrane_material(material)
+    rng = np.random.default_rng(3)
+    F = rng.normal(size=(400, 3, 2)) * 0.4 + np.eye(3)[:, :2]
+    F[:40] = np.einsum("nij,jk->nik", np.stack([rotation(k) for k in range(40)]), np.eye(3)[:, :2])
+    F[40:80, :, 1] = 0.7 * F[40:80, :, 0]  # rank one
+    F[80:100] = 1.3 * np.eye(3)[:, :2]  # equal stretches
+    F[100:110, :, 1] = 1e-9 * F[100:110, :, 1]  # nearly collapsed
+    F[110:120] *= 1e-3
+    psi, P = membrane_stress(mm, F)
+    psi_ref, P_ref = _lapack_stress(mm, F)
+    scale = np.abs(P_ref).max()
+    assert np.allclose(psi, psi_ref, rtol=1e-9, atol=1e-12 * np.abs(psi_ref).max())
+    unique = np.ones(len(F), bool)
+    unique[40:80] = False
+    assert np.abs(P - P_ref)[unique].max() < 1e-9 * scale
+    for left in (P, F):
+        a = np.swapaxes(left, 1, 2) @ P
+        b = np.swapaxes(left if left is F else P_ref, 1, 2) @ P_ref
+        assert np.abs(a - b)[~unique].max() < 1e-9 * np.abs(b).max()
+    none, P2 = membrane_stress(mm, F, energy=False)
+    assert none is None and np.array_equal(P, P2)
+
+
+def test_scaled_element_eigenvalue_is_that_of_the_scaled_9x9_stiffness():
+    """The 6 x 6 form gives the largest eigenvalue of ``S K_e S`` (a node with a zero
+    factor, a grip node, included)."""
+    rng = np.random.default_rng(5)
+    fr = MembraneFrame(triangles(30))
+    mm = membrane_material(MATERIALS[0])
+    F = rng.normal(size=(30, 3, 2)) * 0.3 + np.eye(3)[:, :2]
+    _, _, C = membrane_stress_and_tangent(mm, F)
+    scale = rng.uniform(0.5, 2.0, 30)
+    inv_mass = rng.uniform(0.2, 3.0, (30, 3))
+    inv_mass[:5, 1] = 0.0
+    K = element_stiffness(C, fr.grad_N, scale)
+    s = np.repeat(np.sqrt(inv_mass), 3, axis=1)
+    ref = np.linalg.eigvalsh(s[:, :, None] * K * s[:, None, :])[:, -1]
+    got = scaled_element_eigenvalue(C, fr.grad_N, scale, inv_mass)
+    assert np.allclose(got, ref, rtol=1e-10)

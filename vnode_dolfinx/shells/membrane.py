@@ -154,18 +154,6 @@ def _svd(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     return U, s, V
 
 
-def _svd_lapack(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The same decomposition through ``numpy.linalg.svd`` (the reference of tests)."""
-    U, s, Vh = np.linalg.svd(F, full_matrices=True)
-    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
-    flipV = np.linalg.det(V) < 0
-    V[flipV, :, 1] *= -1.0
-    U[flipV, :, 1] *= -1.0
-    flipU = np.linalg.det(U) < 0
-    U[flipU, :, 2] *= -1.0
-    return U, s, V
-
-
 def membrane_stress(
     material: _materials.DiagonalizedMaterial, F: npt.ArrayLike, energy: bool = True
 ) -> tuple[FloatArray | None, FloatArray]:
