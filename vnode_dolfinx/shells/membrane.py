@@ -91,41 +91,93 @@ class MembraneFrame:
         """``(num_cells, 3, 2)`` deformation gradients of corner positions ``x``
         ``(num_cells, 3, 3)``."""
         x = np.asarray(x, dtype=np.float64)
-        Ds = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)
-        return Ds @ self.Dm_inv
+        d1, d2 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+        Di = self.Dm_inv
+        F = np.empty((len(x), 3, 2))
+        F[:, :, 0] = d1 * Di[:, 0, 0, None] + d2 * Di[:, 1, 0, None]
+        F[:, :, 1] = d1 * Di[:, 0, 1, None] + d2 * Di[:, 1, 1, None]
+        return F
+
+
+def _unit_perpendicular(u: FloatArray) -> FloatArray:
+    """``(n, 3)`` unit vectors perpendicular to the unit vectors ``u (n, 3)``."""
+    k = np.argmin(np.abs(u), axis=1)
+    w = np.cross(u, np.eye(3)[k])
+    return w / np.linalg.norm(w, axis=1)[:, None]
 
 
 def _svd(F: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``F (n, 3, 2) = U[:, :, :2] diag(s) V^T`` with proper rotations ``U (n, 3, 3)``,
-    ``V (n, 2, 2)`` and ``s >= 0`` sorted decreasing."""
-    U, s, Vh = np.linalg.svd(F, full_matrices=True)
-    V = np.ascontiguousarray(np.swapaxes(Vh, 1, 2))
-    flipV = np.linalg.det(V) < 0
-    V[flipV, :, 1] *= -1.0
-    U[flipV, :, 1] *= -1.0
-    flipU = np.linalg.det(U) < 0
-    U[flipU, :, 2] *= -1.0
+    ``V (n, 2, 2)`` and ``s >= 0`` sorted decreasing.
+
+    Closed form (about 5 times faster than LAPACK's batched SVD on ``3 x 2``
+    matrices): ``V`` rotates by the angle that diagonalises the ``2 x 2`` Gram matrix
+    ``F^T F = [[a, b], [b, c]]``, ``phi = atan2(2 b, a - c) / 2``; ``y_j = F v_j`` with
+    ``y_2`` re-orthogonalised against ``u_1 = y_1 / |y_1|``, ``s_j = |y_j|`` (no square
+    root of a difference, so a small ``s_2`` keeps its relative accuracy); ``u_3 = u_1
+    x u_2``. A zero ``y_j`` (a collapsed triangle) takes any unit vector perpendicular
+    to the ones before.
+    """
+    F = np.asarray(F, dtype=np.float64)
+    f1, f2 = F[:, :, 0], F[:, :, 1]
+    a = np.einsum("ni,ni->n", f1, f1)
+    c = np.einsum("ni,ni->n", f2, f2)
+    b = np.einsum("ni,ni->n", f1, f2)
+    phi = 0.5 * np.arctan2(2.0 * b, a - c)
+    cs, sn = np.cos(phi), np.sin(phi)
+    V = np.empty((len(F), 2, 2))
+    V[:, 0, 0], V[:, 1, 0] = cs, sn
+    V[:, 0, 1], V[:, 1, 1] = -sn, cs
+    y1 = f1 * cs[:, None] + f2 * sn[:, None]
+    y2 = f2 * cs[:, None] - f1 * sn[:, None]
+    s1 = np.linalg.norm(y1, axis=1)
+    scale = np.maximum(np.sqrt(a + c), 1e-300)
+    tiny = 1e-14 * scale
+    ok1 = s1 > tiny
+    u1 = y1 / np.where(ok1, s1, 1.0)[:, None]
+    if not ok1.all():
+        u1[~ok1] = np.array([1.0, 0.0, 0.0])
+    y2 = y2 - np.einsum("ni,ni->n", u1, y2)[:, None] * u1
+    s2 = np.linalg.norm(y2, axis=1)
+    ok2 = s2 > tiny
+    u2 = y2 / np.where(ok2, s2, 1.0)[:, None]
+    if not ok2.all():
+        u2[~ok2] = _unit_perpendicular(u1[~ok2])
+    s = np.column_stack([s1, s2])
+    U = np.stack([u1, u2, np.cross(u1, u2)], axis=2)
+    # phi picks the larger eigenvalue of F^T F first; round-off may swap near-equal ones
+    swap = s2 > s1
+    if swap.any():
+        s[swap] = s[swap][:, ::-1]
+        U[swap, :, 0], U[swap, :, 1] = U[swap, :, 1].copy(), -U[swap, :, 0]
+        V[swap, :, 0], V[swap, :, 1] = V[swap, :, 1].copy(), -V[swap, :, 0]
     return U, s, V
 
 
 def membrane_stress(
-    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike
-) -> tuple[FloatArray, FloatArray]:
+    material: _materials.DiagonalizedMaterial, F: npt.ArrayLike, energy: bool = True
+) -> tuple[FloatArray | None, FloatArray]:
     """Energy density and stress of a plane-stress material on ``3 x 2`` gradients.
 
     Args:
         material: from :func:`membrane_material`.
         F: ``(num_cells, 3, 2)``.
+        energy: also the energy density (False: None in its place; the forces of a
+            time step do not need it).
 
     Returns:
-        ``psi (n,)`` [J/m^3] and ``P (n, 3, 2)`` [Pa].
+        ``psi (n,)`` [J/m^3] (or None) and ``P (n, 3, 2)`` [Pa].
     """
     F = np.asarray(F, dtype=np.float64)
     U, s, V = _svd(F)
     mu, lam = material.cellwise_lame(len(s), 2)
-    psi = material.psi_hat(s, mu, lam)
+    psi = material.psi_hat(s, mu, lam) if energy else None
     Ph = material.P_hat(s, mu, lam)
-    P = (U[:, :, :2] * Ph[:, None, :]) @ np.swapaxes(V, 1, 2)
+    # P = U[:, :, :2] diag(Ph) V^T, written out (2 x 2 V)
+    a, b = U[:, :, 0] * Ph[:, 0, None], U[:, :, 1] * Ph[:, 1, None]
+    P = np.empty((len(s), 3, 2))
+    P[:, :, 0] = a * V[:, 0, 0, None] + b * V[:, 0, 1, None]
+    P[:, :, 1] = a * V[:, 1, 0, None] + b * V[:, 1, 1, None]
     return psi, P
 
 
@@ -174,7 +226,7 @@ def membrane_stress_and_tangent(
 
 def element_force(P: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
     """Nodal internal forces ``scale * P @ grad N_a``, ``(num_cells, 3 nodes, 3)``."""
-    return scale[:, None, None] * np.einsum("nij,naj->nai", P, grad_N)
+    return scale[:, None, None] * (grad_N @ np.swapaxes(P, 1, 2))  # matmul: 3x einsum
 
 
 def element_stiffness(C: FloatArray, grad_N: FloatArray, scale: FloatArray) -> FloatArray:
@@ -183,3 +235,34 @@ def element_stiffness(C: FloatArray, grad_N: FloatArray, scale: FloatArray) -> F
     C4 = C.reshape(n, 3, 2, 3, 2)
     K = np.einsum("nijkl,naj,nbl->naibk", C4, grad_N, grad_N, optimize=True)
     return scale[:, None, None] * K.reshape(n, 9, 9)
+
+
+def scaled_element_eigenvalue(
+    C: FloatArray, grad_N: FloatArray, scale: FloatArray, inv_mass: FloatArray
+) -> FloatArray:
+    """Largest eigenvalue of ``S K_e S`` per cell, ``K_e`` the :func:`element_stiffness`
+    and ``S = diag(inv_mass)^(1/2)`` (per node, the same for its 3 components).
+
+    Without the ``9 x 9`` matrices: ``K_e = scale B^T C B`` with ``B = G^T (x) I_3``
+    (``G = grad_N``, ``3 x 2``), so the nonzero eigenvalues of ``S K_e S`` are those of
+    ``scale R C R`` with ``R = (G^T S^2 G)^(1/2) (x) I_3`` (``6 x 6``; the ``2 x 2``
+    square root in closed form).
+
+    Args:
+        C: ``(n, 6, 6)`` tangents; grad_N: ``(n, 3, 2)``; scale: ``(n,)``;
+        inv_mass: ``(n, 3)`` per-node factors ``S^2`` (0 for a node that does not count).
+
+    Returns:
+        ``(n,)`` largest eigenvalues.
+    """
+    A = np.swapaxes(grad_N * inv_mass[:, :, None], 1, 2) @ grad_N  # (n, 2, 2), PSD
+    # sqrt of a 2 x 2 PSD matrix: (A + sqrt(det) I) / sqrt(tr + 2 sqrt(det))
+    det = np.maximum(A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0], 0.0)
+    r = np.sqrt(det)
+    t = np.sqrt(np.maximum(A[:, 0, 0] + A[:, 1, 1] + 2.0 * r, 0.0))
+    R2 = (A + r[:, None, None] * np.eye(2)) / np.where(t > 0, t, 1.0)[:, None, None]
+    R = np.zeros((len(C), 6, 6))
+    for i in range(3):  # the 3 world components (rows i*2 + j of C)
+        R[:, 2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = R2
+    Ms = R @ C @ R
+    return scale * np.linalg.eigvalsh(0.5 * (Ms + np.swapaxes(Ms, 1, 2)))[:, -1]
