@@ -212,6 +212,20 @@ def test_cli_bad_usage(tmp_path, capsys):
         assert not (tmp_path / "out" / "dynamics.md").exists(), name
 
 
+def test_cli_writes_the_report(tmp_path):
+    """The command end to end at the smallest sizes: CSV, markdown with the reach-time
+    tables and the acceptance lines, PNG."""
+    argv = ["dynamics", "--out", str(tmp_path), "--name", "tiny", "--methods", "conforming"]
+    argv += ["--mass-rules", "fraction", "--modal-n", "3", "4", "--reference-n", "3", "4", "6"]
+    argv += ["--modes", "1", "--pulse-n", "20", "--integrators", "paper-newmark"]
+    assert cli.main(argv) == 0
+    if MPI.COMM_WORLD.rank == 0:
+        text = (tmp_path / "tiny.md").read_text()
+        assert "first reaches the error" in text and "first reaches the amplitude" in text
+        assert "Acceptance" in text and "paper-newmark, conforming" in text
+        assert (tmp_path / "tiny.png").stat().st_size > 0
+
+
 # ------------------------------------------------------------------ ranks
 @pytest.mark.mpi
 def test_rank_independent_errors(assert_all):

@@ -258,7 +258,7 @@ def modal_markdown(rows: Sequence[dict], ref: dict, base: CantileverCase) -> str
         "\nRun time at which each curve first reaches the error (max over the modes; "
         "first ladder point, log-log interpolation in brackets):\n\n"
     )
-    reach_table(buf, rows)
+    reach_table(buf, rows, TOLS)
     buf.write(
         "\nEmbedded over conforming at equal error: run time, and (independent of the "
         "machine's load) dofs:\n\n"
@@ -412,7 +412,7 @@ def pulse_markdown(rows: Sequence[dict], base: PulseCase) -> str:
         "\nRun time at which each curve first reaches the amplitude error (first ladder "
         "point; log-log interpolation in brackets):\n\n"
     )
-    reach_table(buf, rows)
+    reach_table(buf, rows, TOLS)
     buf.write(
         "\nAcceptance (second-order integrators: arrival within one step and amplitude "
         "within 2 %):\n\n"
