@@ -219,8 +219,22 @@ def sub_simplex_fractions(
     k = tab.k
     b = sub_simplex_barycentric(parent, state, cells)
     m = b.shape[0]
-    B = b[:, tab.sub_points, :]  # (m, n_sub, k, k)
-    frac = np.linalg.det(B.reshape(m * tab.n_sub, k, k)).reshape(m, tab.n_sub)
+    frac = np.empty((m, tab.n_sub))
+    # centre pieces: the determinant of the k barycentric rows (each summing to 1) is
+    # (-1)^(k-1) times that of the differences to the first row in the first k-1
+    # coordinates, written out (a batched LU is several times slower)
+    sp_ = tab.sub_points[k:]
+    B = b[:, sp_, :]  # (m, n_centre, k, k)
+    d = B[:, :, 1:, : k - 1] - B[:, :, :1, : k - 1]  # (m, n_centre, k-1, k-1)
+    if k == 4:
+        det = (
+            d[..., 0, 0] * (d[..., 1, 1] * d[..., 2, 2] - d[..., 1, 2] * d[..., 2, 1])
+            - d[..., 0, 1] * (d[..., 1, 0] * d[..., 2, 2] - d[..., 1, 2] * d[..., 2, 0])
+            + d[..., 0, 2] * (d[..., 1, 0] * d[..., 2, 1] - d[..., 1, 1] * d[..., 2, 0])
+        )
+        frac[:, k:] = -det
+    else:
+        frac[:, k:] = d[..., 0, 0] * d[..., 1, 1] - d[..., 0, 1] * d[..., 1, 0]
     # corner piece i: (i, e_ij, e_ik, ...); its fraction is the product of the
     # barycentric coordinates of the edge points away from corner i
     for i in range(k):
@@ -391,17 +405,27 @@ def build_topology(state: CutState, previous: SimTopology | None = None) -> SimT
 
 def _cut_region(state: CutState) -> dict:
     """Step 1: the affected vertices (``in_a (nv,)`` flags, ``vertices``) of the cut
-    cells, their one rings (``cells (m,)``, ``relpos (nc,)`` position in it or -1),
-    and the regions of those cells (``nreg (m,)``, ``roc (m, k)`` region of each
-    corner, -1 where void)."""
+    cells, their one rings (``cells (m,)``, ``relpos (nc,)`` position in it, -1 for a
+    cell outside every one ring, -2 for a cell whose material was all removed), and
+    the regions of those cells (``nreg (m,)``, ``roc (m, k)`` region of each corner,
+    -1 where void).
+
+    A cell whose material was all removed (sculpting) has no region, hence no slot
+    and no replica: it is left out of the one rings (``relpos`` -2), which after
+    sculpting a block is most of the mesh. Its vertices still count as affected, so
+    the pieces of their one rings it separated stay apart.
+    """
     parent = state.parent
     tab = parent.tables
+    cut = (state.mask != 0) | (state.void != 0)
+    dead = cut & (tab.n_regions[state.mask, state.void] == 0)
     in_a = np.zeros(parent.num_vertices, dtype=bool)
-    in_a[parent.cells[state.cut_cells].ravel()] = True
+    in_a[parent.cells[cut].ravel()] = True
     a_vertices = np.flatnonzero(in_a)
-    vc = parent.vertex_cells
-    rel = np.unique(vc[a_vertices].indices) if len(a_vertices) else np.zeros(0, np.int64)
+    ring = in_a[parent.cells].any(axis=1)  # the one rings of the affected vertices
+    rel = np.flatnonzero(ring & ~dead)
     relpos = np.full(parent.num_cells, -1, dtype=np.int64)
+    relpos[dead] = -2
     relpos[rel] = np.arange(len(rel))
     rmask, rvoid = state.mask[rel], state.void[rel]
     return {
@@ -564,13 +588,14 @@ def _replicas(state: CutState, region: dict, scoops: dict, nodes: dict) -> dict:
         rt, rnodes, rsub = rt[o], rnodes[o], rsub[o]
 
     counts = np.ones(nc, dtype=np.int64)
+    counts[relpos == -2] = 0  # all material removed: no replica
     counts[rel] = np.bincount(rt, minlength=m) if m else 0
     cell_start = np.zeros(nc + 1, dtype=np.int64)
     np.cumsum(counts, out=cell_start[1:])
     n_rep = int(cell_start[-1])
     cells = np.empty((n_rep, k), dtype=np.int64)
     cell_material = np.full(n_rep, tab.full_sub, dtype=np.int64)
-    plain = relpos < 0
+    plain = relpos == -1
     cells[cell_start[:-1][plain]] = real_of_vertex[parent.cells[plain]]
     if len(rt):
         pos = cell_start[rel][rt] + (
