@@ -103,15 +103,20 @@ def run_demo(demo: Path, nprocs: int, cwd: Path, *args: str, env=None) -> Run:
 _RUNS: dict[tuple[str, int], Run] = {}
 
 
-@pytest.fixture
-def demo_run(request, tmp_path_factory):
+def quick_run(demo: Path, nprocs: int, tmp_path_factory) -> Run:
     """The ``--quick`` run of ``demo`` on ``nprocs`` ranks (run once, then reused)."""
-    demo, nprocs = request.getfixturevalue("demo"), request.getfixturevalue("nprocs")
     key = (demo.stem, nprocs)
     if key not in _RUNS:
         cwd = tmp_path_factory.mktemp(f"{demo.stem}_n{nprocs}")
         _RUNS[key] = run_demo(demo, nprocs, cwd, "--quick")
     return _RUNS[key]
+
+
+@pytest.fixture
+def demo_run(request, tmp_path_factory):
+    """The ``--quick`` run of ``demo`` on ``nprocs`` ranks (run once, then reused)."""
+    demo, nprocs = request.getfixturevalue("demo"), request.getfixturevalue("nprocs")
+    return quick_run(demo, nprocs, tmp_path_factory)
 
 
 # --- what each README row claims, as a check of the quick run's summary.json ---------
@@ -126,12 +131,27 @@ def _scalpel(s):
     )
 
 
+def _sculpt(s):
+    vol, uz = s["fragment_volumes_m3"], s["fragment_mean_uz_m"]
+    head = vol.index(min(vol))
+    return (
+        s["sculpted"]["fragments"] == 1  # one sculpture on its pedestal
+        and s["sculpted"]["replicas"] < s["block_cells"]  # most of the block is gone
+        and s["indelible_vertices"] > 0
+        and s["indelible_vertices_kept"]
+        and s["fragments"] == 2  # the cut through the neck frees the head
+        and uz[head] < uz[1 - head] < 0.0  # which falls further than the held rest
+    )
+
+
 def _collision_free(s):
     return s["all_collision_free"] and s["max_intersections"] == 0
 
 
 CLAIMS = {
     "demo_scalpel": _scalpel,
+    # a block sculpted with an indelible pedestal, simulated, then cut through the neck
+    "demo_sculpt": _sculpt,
     # a cantilever under gravity; P1 tetrahedra are stiffer than the beam (locking)
     "demo_elasticity": lambda s: (
         s["strain_energy_J"] > 0
@@ -238,6 +258,29 @@ def test_demo_claim(demo, nprocs, demo_run):
     """What the README's row says the demo shows, from its summary.json."""
     summary = demo_run.summary()
     assert CLAIMS[demo.stem](summary), json.dumps(summary, indent=1)[:4000]
+
+
+@serial_only
+def test_sculpt_demo_is_rank_independent(tmp_path_factory):
+    """demo_sculpt: the same cut cells (by global parent id), topology and fragments on
+    1 and 2 ranks, and the same motion (the quick runs of the tests above, reused)."""
+    demo = ROOT / "demos" / "demo_sculpt.py"
+    a, b = (quick_run(demo, n, tmp_path_factory).summary() for n in (1, 2))
+    keys = (
+        "sculpted",
+        "sculpted_cut_cells_digest",
+        "indelible_vertices",
+        "nodes",
+        "virtual_nodes",
+        "replicas",
+        "fragments",
+        "cut_cells",
+        "cut_cells_digest",
+        "steps",
+    )
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+    assert b["fragment_volumes_m3"] == pytest.approx(a["fragment_volumes_m3"], rel=1e-12)
+    assert b["fragment_mean_uz_m"] == pytest.approx(a["fragment_mean_uz_m"], rel=1e-8)
 
 
 @serial_only
