@@ -994,13 +994,14 @@ class CutBody:
             return self._fragments
         comm, topo = self.comm, self.topology
         rep = self.cell_replica
-        gnodes = self.numbering.node_gid[topo.cells[rep]]  # (n, k)
+        lnodes = topo.cells[rep]  # (n, k) local sim nodes, one-to-one with global ids
+        gnodes = self.numbering.node_gid[lnodes]
         n = len(rep)
-        un, inv = np.unique(gnodes, return_inverse=True)
-        inv = inv.reshape(gnodes.shape)
         k = gnodes.shape[1]
         rows = np.repeat(np.arange(n), k)
-        g = sp.coo_matrix((np.ones(n * k), (rows, n + inv.ravel())), shape=(n + len(un),) * 2)
+        g = sp.coo_matrix(
+            (np.ones(n * k), (rows, n + lnodes.ravel())), shape=(n + topo.num_nodes,) * 2
+        )
         _, lab = connected_components(g.tocsr(), directed=False)
         _, loc = np.unique(lab[:n], return_inverse=True)
         loc = loc.ravel()

@@ -524,13 +524,24 @@ def sculpt(state: CutState, phi: LevelSet, *, indelible: npt.ArrayLike | None = 
     tab = parent.tables
     k = tab.k
     pos = phi_v[parent.cells] > 0  # (nc, k)
-    cand = np.flatnonzero(pos.any(axis=1))
-    roc = tab.region_of_corner[cut.mask[cand], cut.void[cand]]  # (m, k)
-    p = pos[cand]
-    void_bits = np.zeros(len(cand), dtype=np.int64)
+    npos = pos.sum(axis=1)
+    # A cell with every corner positive loses every region that is left: its corners
+    # not yet void. Only cells with both signs need their regions looked at.
+    full = (1 << k) - 1
+    outside = np.flatnonzero(npos == k)
+    out_bits = full & ~cut.void[outside]
+    mixed = np.flatnonzero((npos > 0) & (npos < k))
+    roc = tab.region_of_corner[cut.mask[mixed], cut.void[mixed]]  # (m, k)
+    p = pos[mixed]
+    corner_bit = 1 << np.arange(k)
+    mixed_bits = np.zeros(len(mixed), dtype=np.int64)
     for r in range(k):
         in_r = roc == r
         all_pos = (p | ~in_r).all(axis=1) & in_r.any(axis=1)
-        void_bits |= np.where(all_pos, (in_r * (1 << np.arange(k))).sum(axis=1), 0)
+        mixed_bits |= np.where(all_pos, (in_r * corner_bit).sum(axis=1), 0)
+    cand = np.concatenate([outside, mixed])
+    void_bits = np.concatenate([out_bits, mixed_bits])
     sel = void_bits != 0
-    return cut.with_cuts(cand[sel], np.zeros(int(sel.sum()), dtype=np.int64), void=void_bits[sel])
+    o = np.argsort(cand[sel], kind="stable")
+    cells_v, bits_v = cand[sel][o], void_bits[sel][o]
+    return cut.with_cuts(cells_v, np.zeros(len(cells_v), dtype=np.int64), void=bits_v)
