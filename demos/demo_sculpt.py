@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import resource
 import time
 
 from mpi4py import MPI
@@ -199,7 +200,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--png", type=int, default=1, help="render PNG pictures (0: none)")
     args = parser.parse(argv)
     comm = MPI.COMM_WORLD
-    wall = {}
+    wall = {}  # wall seconds (max over ranks); cpu: process time, for a loaded machine
 
     # the block, on rank 0, distributed by dolfinx
     t0 = time.perf_counter()
@@ -246,12 +247,13 @@ def main(argv=None) -> dict:
     for f in range(1, args.frames + 1):
         t_end = f * args.frame_time
         comm.barrier()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         k = 0
         while sysm.t < t_end * (1 - 1e-12):
             scene.step(min(scene.integrator.suggested_dt(sysm), t_end - sysm.t))
             k += 1
         seconds = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+        cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
         steps += k
         s = body.summary()
         motion = fragment_motion(scene)
@@ -261,6 +263,7 @@ def main(argv=None) -> dict:
                 "t_s": sysm.t,
                 "steps": k,
                 "seconds": seconds,
+                "cpu_seconds": cpu,
                 "fragments": s["fragments"],
                 "replicas": s["replicas"],
                 "cut": cut.done and f == 2,
@@ -295,9 +298,14 @@ def main(argv=None) -> dict:
         "t_end_s": sysm.t,
         "frames": frames,
         "seconds_per_frame": [fr["seconds"] for fr in frames],
+        "cpu_seconds_per_frame": [fr["cpu_seconds"] for fr in frames],
         "fragment_volumes_m3": [m["volume_m3"] for m in motion],
         "fragment_mean_uz_m": [m["mean_uz_m"] for m in motion],
         "timings_s": {k: round(v, 4) for k, v in scene.timings.items()},
+        "peak_rss_mb_per_rank": [
+            round(m / 1024.0, 1)
+            for m in comm.allgather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        ],
     }
     if comm.rank == 0:
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
