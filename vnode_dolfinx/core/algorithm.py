@@ -579,11 +579,13 @@ def _replicas(state: CutState, region: dict, scoops: dict, nodes: dict) -> dict:
         v = rcells[rt, j]
         rnodes[:, j] = np.where(in_a[v], slot_node[_slot(rt, j, rreg, k)], real_of_vertex[v])
     if len(rt):
-        uniq, inv = np.unique(np.column_stack([rt, rnodes]), axis=0, return_inverse=True)
-        inv = inv.ravel()
-        usub = np.zeros(len(uniq), dtype=np.int64)
-        np.bitwise_or.at(usub, inv, rsub)
-        rt, rnodes, rsub = uniq[:, 0], uniq[:, 1:], usub
+        # the distinct rows (cell, nodes) in lexicographic order, their regions merged
+        rows = np.column_stack([rt, rnodes])
+        o = np.lexsort(rows.T[::-1])
+        rows = rows[o]
+        starts = np.flatnonzero(np.r_[True, (rows[1:] != rows[:-1]).any(axis=1)])
+        usub = np.bitwise_or.reduceat(rsub[o], starts)
+        rt, rnodes, rsub = rows[starts, 0], rows[starts, 1:], usub
         o = np.lexsort((_lowest_bit(rsub), rt))
         rt, rnodes, rsub = rt[o], rnodes[o], rsub[o]
 
