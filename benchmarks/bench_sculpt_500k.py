@@ -6,6 +6,8 @@ cut state, the virtual node algorithm, the new dolfinx mesh (``create_mesh`` wit
 the keep-in-place partitioner), the numbering, the fragment labels and the counts,
 everything the call does. Baseline, in the same run: dolfinx ``create_mesh`` of the
 sculpted mesh (the same cells and coordinates, dolfinx's default partitioner).
+Both are timed as CPU (process) seconds, best of two, so that a machine shared with
+other jobs does not distort the ratio (wall seconds are recorded too).
 Target: ratio <= 1.5. The record also holds the peak resident memory of every rank
 and, under ``scaling``, the same measurement at 48K, 138K and 258K tetrahedra.
 
@@ -31,6 +33,7 @@ from demo_sculpt import BLOCK, figure, in_pedestal
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.spaces import create_mesh
+from vnode_dolfinx.core import CutState
 from vnode_dolfinx.core.meshgen import box_tetrahedra
 
 FULL = (40, 40, 52)  # 499,200 tetrahedra
@@ -49,35 +52,44 @@ def sculpted_arrays(body: CutBody) -> tuple[np.ndarray, np.ndarray]:
     return cells, topo.x[mine]
 
 
+def timed(comm, f) -> tuple[float, float]:
+    """``(cpu, wall)`` seconds of ``f()`` (max over ranks; cpu is process time, which
+    a loaded machine does not inflate as it does the wall time)."""
+    comm.barrier()
+    c0, t0 = time.process_time(), time.perf_counter()
+    f()
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    return comm.allreduce(cpu, op=MPI.MAX), comm.allreduce(wall, op=MPI.MAX)
+
+
 def measure(comm, n: tuple[int, int, int]) -> dict:
-    """Sculpt the block of ``6 * nx * ny * nz`` tetrahedra once and time it against
-    ``create_mesh`` of the sculpted mesh (best of two); sizes, counts, peak memory."""
+    """Sculpt the block of ``6 * nx * ny * nz`` tetrahedra and time it against
+    ``create_mesh`` of the sculpted mesh, best of two each (the body is reset to its
+    uncut state between the two sculpts); sizes, counts, times."""
     x, cells = box_tetrahedra(n, BLOCK) if comm.rank == 0 else (None, None)
     phi = comm.bcast(figure(x) if comm.rank == 0 else None)
     keep = comm.bcast(in_pedestal(x) if comm.rank == 0 else None)
     body = CutBody.from_arrays(comm, x, cells)
     del x, cells
-    comm.barrier()
-    t0 = time.perf_counter()
-    body.sculpt(phi, indelible=keep)
-    t_sculpt = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+    sculpt = []
+    for r in range(2):
+        if r:
+            body.reset_state(CutState.empty(body.local.parent, eps=body.state.eps))
+        sculpt.append(timed(comm, lambda: body.sculpt(phi, indelible=keep)))
     rep_cells, rep_x = sculpted_arrays(body)
-    t_cm = []
-    for _ in range(2):
-        comm.barrier()
-        t0 = time.perf_counter()
-        msh = create_mesh(comm, rep_cells, rep_x)
-        t_cm.append(comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
-        del msh
+    cm = [timed(comm, lambda: create_mesh(comm, rep_cells, rep_x)) for _ in range(2)]
     s = body.summary()
+    (sc, sw), (cc, cw) = min(sculpt), min(cm)
     return {
         "num_cells": body.local.num_global_cells,
         "replicas": s["replicas"],
         "nodes": s["nodes"],
         "cut_cells": s["cut_cells"],
-        "sculpt_s": t_sculpt,
-        "create_mesh_s": min(t_cm),
-        "ratio": t_sculpt / min(t_cm),
+        "sculpt_cpu_s": sc,
+        "create_mesh_cpu_s": cc,
+        "ratio": sc / cc,
+        "sculpt_wall_s": sw,
+        "create_mesh_wall_s": cw,
     }
 
 
@@ -90,17 +102,18 @@ def main() -> None:
     last = rows[-1]
     emit(
         "sculpt_500k",
-        last["sculpt_s"],
-        last["create_mesh_s"],
+        last["sculpt_cpu_s"],
+        last["create_mesh_cpu_s"],
         1.5,
         {
             **{k: last[k] for k in ("num_cells", "replicas", "nodes", "cut_cells")},
             "peak_rss_mb_per_rank": [round(p, 1) for p in peak],
             "scaling": rows,
         },
-        notes="value: CutBody.sculpt of the block (cut state, virtual node algorithm, "
-        "dolfinx mesh, numbering, counts); baseline: dolfinx create_mesh of the sculpted "
-        "mesh (same cells and coordinates), same run; scaling: the same at smaller sizes",
+        notes="value: CPU seconds of CutBody.sculpt of the block (cut state, virtual node "
+        "algorithm, dolfinx mesh, numbering, counts); baseline: CPU seconds of dolfinx "
+        "create_mesh of the sculpted mesh (same cells and coordinates), same run, best of "
+        "two each; scaling: the same (and wall seconds) at every size",
     )
 
 
