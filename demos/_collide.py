@@ -99,19 +99,22 @@ def frame_record(scene, collider, out: Path, index: int, title: str, bounds) -> 
     return rec
 
 
-def ground_scene(body, material, thickness: float, cuts=()):
+def ground_scene(body, material, thickness: float, cuts=(), *, shapes=(), **options):
     """``(scene, collider)``: ``body`` of ``material`` under gravity above a frictional
-    ground plane z = 0, with self-collision at proximity ``thickness`` [m] (its saved
-    surface checked with the exact test after every step) and the scheduled ``cuts``."""
+    ground plane z = 0 (and the further rigid ``shapes``, same friction), with
+    self-collision at proximity ``thickness`` [m] (its saved surface checked with the
+    exact test after every step) and the scheduled ``cuts``; ``options`` go to
+    :class:`~vnode_dolfinx.dynamics.Scene` (``fracture=``, ``progress=``)."""
     collider = SelfCollider(thickness=thickness, check=True)
     scene = Scene(
         body,
         material,
         PaperNewmark(cfl=0.5),
         loads=[Gravity((0.0, 0.0, -9.81))],
-        obstacles=[RigidCollider([Plane((0, 0, 0), (0, 0, 1))], friction=0.5)],
+        obstacles=[RigidCollider([Plane((0, 0, 0), (0, 0, 1)), *shapes], friction=0.5)],
         self_collision=collider,
         cuts=list(cuts),
+        **options,
     )
     return scene, collider
 

@@ -42,15 +42,12 @@ from mpi4py import MPI
 
 import numpy as np
 from _cli import DemoParser
-from _collide import collision_summary, finish, frame_record, output_dir
+from _collide import collision_summary, finish, frame_record, ground_scene, output_dir
 
 from vnode_dolfinx.bridge.cutbody import CutBody
 from vnode_dolfinx.bridge.frames import VolumeWriter
 from vnode_dolfinx.bridge.meshes import box_simplices
-from vnode_dolfinx.collisions.obstacles import Moving, Plane, Sphere, linear_motion
-from vnode_dolfinx.collisions.rigid import RigidCollider
-from vnode_dolfinx.collisions.self_scene import SelfCollider
-from vnode_dolfinx.dynamics import Gravity, PaperNewmark, Scene
+from vnode_dolfinx.collisions.obstacles import Moving, Sphere, linear_motion
 from vnode_dolfinx.fracture import Fracture, SceneFracture
 from vnode_dolfinx.physics import NeoHookean
 
@@ -64,7 +61,6 @@ height = 5e-4  # gap to the ground at t = 0 [m]
 radius = 0.07  # the ball [m]
 material = NeoHookean(E=2.0e5, nu=0.3, density=1000.0)  # a soft, brittle block
 thickness = 1e-3  # self-collision proximity [m]
-friction = 0.5  # ground
 
 
 def main(argv=None, comm=None):
@@ -94,16 +90,8 @@ def main(argv=None, comm=None):
         Sphere((0.0, 0.0, 0.0), radius),
         linear_motion((0.0, args.speed, 0.0), offset=(size[0] / 3, -radius, height + size[2] / 2)),
     )
-    collider = SelfCollider(thickness=thickness, check=True)
-    scene = Scene(
-        body,
-        material,
-        PaperNewmark(cfl=0.5),
-        loads=[Gravity((0.0, 0.0, -9.81))],
-        obstacles=[RigidCollider([Plane((0, 0, 0), (0, 0, 1)), ball], friction=friction)],
-        self_collision=collider,
-        fracture=fracture,
-        progress=False,
+    scene, collider = ground_scene(
+        body, material, thickness, shapes=[ball], fracture=fracture, progress=False
     )
     volume = VolumeWriter(out, comm)
     bounds = np.array([[-0.05, -0.1, 0.0], [size[0] + 0.05, size[1] + 0.3, size[2] + 0.02]])
