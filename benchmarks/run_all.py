@@ -119,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         for p in sorted(new):
             rec = json.loads(p.read_text())
+            if not isinstance(rec, dict) or "name" not in rec:
+                continue  # a side file of the benchmark (e.g. per-step data), not a record
             rec["wall_s"] = wall
             rows.append(rec)
     print()
