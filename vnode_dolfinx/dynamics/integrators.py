@@ -74,19 +74,12 @@ def _extra_damping(sys) -> bool:
 
 
 def _matrix(sys, cK: float, cM: float, cC: float):
-    """``cK K + cM M (+ cC C_extra)``; a volume system solved by MUMPS writes into the
-    matrix it keeps (same sparsity from one Newton iteration and step to the next, so
-    MUMPS keeps its analysis); release it with :func:`_release`. With a Krylov
-    preconditioner each solve gets a new matrix: a kept one made a restored 2-rank
-    run (whose first matrix is new) differ from the uninterrupted run in the last
-    bits, and saves only a copy there."""
+    """``cK K + cM M (+ cC C_extra)``; a volume system may write it into a matrix it
+    keeps (:meth:`Mechanics.system_matrix` with ``reuse``); release it with
+    :func:`_release`."""
     if _extra_damping(sys):
         return sys.system_matrix(cK, cM, cC=cC)
-    if (
-        isinstance(sys, Mechanics)
-        and type(sys).system_matrix is Mechanics.system_matrix
-        and sys.pc == "lu"
-    ):
+    if isinstance(sys, Mechanics) and type(sys).system_matrix is Mechanics.system_matrix:
         return sys.system_matrix(cK, cM, reuse=True)
     return sys.system_matrix(cK, cM)
 

@@ -203,6 +203,7 @@ class Mechanics:
         self.plastic: PlasticState | None = None
         self.embedded: EmbeddedNodes | None = None  # see embedded_nodes()
         self._ksp = None
+        self._A_cache = None  # (K, kept system matrix), see system_matrix(reuse=True)
         self._grip_warned: set = set()
         self._setup(None)
 
@@ -693,18 +694,21 @@ class Mechanics:
 
         Args:
             cK, cM: the coefficients.
-            reuse: write into one matrix kept by this system (same sparsity as ``K``,
-                until the next topology change) instead of a new one: the caller must
-                not destroy it. A KSP given the same matrix again sees an unchanged
-                nonzero pattern and keeps its symbolic set-up (MUMPS: the analysis
-                and ordering; only the numeric factorisation is redone).
+            reuse: with ``pc="lu"``, write into one matrix kept by this system (same
+                sparsity as ``K``, until the next topology change) instead of a new
+                one: the caller must not destroy it (:meth:`owns_matrix`). MUMPS given
+                the same matrix again keeps its analysis and ordering; only the
+                numeric factorisation is redone. Krylov preconditioners get a new
+                matrix: a kept one made a restored 2-rank run (whose first matrix is
+                new) differ from the uninterrupted run in the last bits, and saves
+                only a copy there.
 
         Returns:
-            A new matrix (the caller destroys it), or with ``reuse`` the kept one.
+            A new matrix (the caller destroys it), or the kept one.
         """
         K = self._K
-        if reuse:
-            cache = getattr(self, "_A_cache", None)
+        if reuse and self.pc == "lu":
+            cache = self._A_cache
             if cache is not None and cache[0] is K:
                 A = K.copy(cache[1], PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             else:
@@ -723,13 +727,11 @@ class Mechanics:
     def owns_matrix(self, A: PETSc.Mat) -> bool:
         """True when ``A`` is the matrix :meth:`system_matrix` keeps (``reuse=True``;
         not to be destroyed by the caller)."""
-        cache = getattr(self, "_A_cache", None)
-        return cache is not None and cache[1] is A
+        return self._A_cache is not None and self._A_cache[1] is A
 
     def _drop_matrix_cache(self) -> None:
-        cache = getattr(self, "_A_cache", None)
-        if cache is not None:
-            cache[1].destroy()
+        if self._A_cache is not None:
+            self._A_cache[1].destroy()
         self._A_cache = None
 
     def _destroy_solver(self) -> None:
