@@ -529,6 +529,10 @@ def _front_search(f, a, x, pairs, amount, sweeps=3):
         if not verts.size:
             break
         changed = False
+        # boxes of the faces, inflated by the trial moves (2 amount); a move updates
+        # the boxes of the moved vertex's faces only
+        tri = x[f]
+        lo, hi = tri.min(axis=1) - 2.0 * amount, tri.max(axis=1) + 2.0 * amount
         for v in verts:
             star = inc.indices[inc.indptr[v] : inc.indptr[v + 1]]
             m = n[star[0]]
@@ -538,9 +542,6 @@ def _front_search(f, a, x, pairs, amount, sweeps=3):
                 if side.size:
                     d, val = cone_directions(f[side], a)
                     trials.append(d[v])
-            # boxes of the other faces; inflated by the trial moves (2 amount)
-            tri = x[f]
-            lo, hi = tri.min(axis=1) - 2.0 * amount, tri.max(axis=1) + 2.0 * amount
             best = len(_local_pairs(f, x, star, lo, hi))
             pick = None
             for d in trials:
@@ -557,6 +558,9 @@ def _front_search(f, a, x, pairs, amount, sweeps=3):
             if pick is not None:
                 x[v] = pick
                 changed = True
+                tri = x[f[star]]
+                lo[star] = tri.min(axis=1) - 2.0 * amount
+                hi[star] = tri.max(axis=1) + 2.0 * amount
         pairs = surface_self_intersections(f, x)
         if not changed or not len(pairs):
             break
